@@ -1,0 +1,515 @@
+//! One agent's controller: configuration checked once at construction, then
+//! [`Agent::step`] once per tick, allocation-free.
+
+use crate::gains::Gains;
+use crate::law::{self, Coupling, Evaluation, Form, Input};
+use crate::model::ArmModel;
+use crate::trajectory::Trajectory;
+use crate::Real;
+use core::fmt;
+use nalgebra::{SVector, Vector2};
+use shared::{
+    AgentId, Command, Measurement, NeighbourSample, StepOutput, Telemetry, MAX_DYN_PARAMS,
+};
+
+/// A directed edge (i, j): agent i receives j's samples with weight w_ij and coupling gains
+/// γ_ij,1, γ_ij,2 (eq. 14). Invariant (checked at construction): w > 0, 0 ≤ γ2 ≤ γ1, finite.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Link<F> {
+    /// The sender j.
+    pub from: AgentId,
+    /// w_ij.
+    pub w: F,
+    /// γ_ij,1.
+    pub gamma1: F,
+    /// γ_ij,2.
+    pub gamma2: F,
+}
+
+/// Everything fixed about one agent's controller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AgentConfig<F, M, T> {
+    /// This agent (i).
+    pub id: AgentId,
+    /// The arm's parameterization (`masses`, `standard`, …).
+    pub model: M,
+    /// The common desired trajectory x_d(t).
+    pub trajectory: T,
+    /// The gains of SPEC §3.
+    pub gains: Gains<F>,
+    /// `literal` or `chain-rule` (15).
+    pub form: Form,
+    /// Controller period h, s.
+    pub period: F,
+    /// Smallest |det Ĵ| the agent inverts; below it the tick is refused.
+    pub min_det: F,
+}
+
+/// The adaptive states that forward Euler advances each tick: x̂, θ̂k, θ̂d.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct State<F: Real, const P: usize> {
+    /// Observer state x̂, m.
+    pub xh: Vector2<F>,
+    /// Kinematic estimate θ̂k.
+    pub theta_k: Vector2<F>,
+    /// Dynamic estimate θ̂d.
+    pub theta_d: SVector<F, P>,
+}
+
+/// Why an agent could not be built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ConfigError {
+    /// More links than the capacity `N` chosen at compile time.
+    TooManyNeighbours {
+        /// `N`.
+        capacity: usize,
+        /// Links given.
+        got: usize,
+    },
+    /// A gain is not finite and positive.
+    Gain(&'static str),
+    /// The period h or `min_det` is not finite and positive.
+    Period,
+    /// An agent listed itself as a neighbour.
+    SelfLink,
+    /// Two links from the same sender.
+    DuplicateLink(AgentId),
+    /// A link whose weight is not finite and positive.
+    Weight(AgentId),
+    /// A link whose γ's break 0 ≤ γ2 ≤ γ1 (i.e. d̄ outside [0, 1]) or are not finite.
+    Gamma(AgentId),
+    /// The initial state has a NaN or infinity.
+    InitialState,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::TooManyNeighbours { capacity, got } => {
+                write!(f, "{got} neighbours exceed the controller's capacity of {capacity}")
+            }
+            Self::Gain(name) => write!(f, "gain `{name}` must be finite and positive"),
+            Self::Period => write!(f, "the period and min_det must be finite and positive"),
+            Self::SelfLink => write!(f, "an agent cannot be its own neighbour"),
+            Self::DuplicateLink(j) => write!(f, "neighbour {j} is listed twice"),
+            Self::Weight(j) => write!(f, "the weight of neighbour {j} must be finite and positive"),
+            Self::Gamma(j) => write!(f, "neighbour {j}: need 0 <= gamma2 <= gamma1, finite"),
+            Self::InitialState => write!(f, "the initial state must be finite"),
+        }
+    }
+}
+
+/// Why a tick was refused. The agent's state is left as it was.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StepError {
+    /// The measurement is for another agent.
+    WrongAgent {
+        /// This agent.
+        expected: AgentId,
+        /// The measurement's agent.
+        got: AgentId,
+    },
+    /// A measured or delivered quantity is NaN or infinite.
+    NonFinite(&'static str),
+    /// Not one delivered sample per link.
+    NeighbourCount {
+        /// Links.
+        expected: usize,
+        /// Samples delivered.
+        got: usize,
+    },
+    /// The sample in a link's slot comes from another sender.
+    UnexpectedNeighbour {
+        /// Slot (link) index.
+        slot: usize,
+        /// The link's sender.
+        expected: AgentId,
+        /// The sample's sender.
+        got: AgentId,
+    },
+    /// Ĵ cannot be inverted.
+    SingularJacobian(law::SingularJacobian),
+}
+
+impl fmt::Display for StepError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::WrongAgent { expected, got } => {
+                write!(f, "measurement for agent {got} sent to agent {expected}")
+            }
+            Self::NonFinite(what) => write!(f, "{what} is not finite"),
+            Self::NeighbourCount { expected, got } => {
+                write!(f, "{got} neighbour samples delivered, {expected} expected")
+            }
+            Self::UnexpectedNeighbour {
+                slot,
+                expected,
+                got,
+            } => write!(f, "slot {slot} expects agent {expected}'s sample, got agent {got}'s"),
+            Self::SingularJacobian(s) => write!(f, "estimated Jacobian is singular (det {})", s.det),
+        }
+    }
+}
+
+/// A link with the one piece of history it needs: the previous sample's send time, from which
+/// ḋ is estimated as 1 − Δs / h (the rate at which the delivered send time advances).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct LinkState<F> {
+    link: Link<F>,
+    last_sent_t: Option<F>,
+}
+
+/// One agent's controller with at most `N` neighbours and `P` dynamic parameters.
+///
+/// Invariants, established by [`Agent::new`]: at most `N` links, none from the agent itself,
+/// no sender twice; gains, period and the state finite; `P ≤ MAX_DYN_PARAMS`.
+#[derive(Clone, Debug)]
+pub struct Agent<F: Real, M, T, const P: usize, const N: usize> {
+    config: AgentConfig<F, M, T>,
+    links: heapless::Vec<LinkState<F>, N>,
+    state: State<F, P>,
+}
+
+fn finite<F: Real>(v: &[F]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl<F, M, T, const P: usize, const N: usize> Agent<F, M, T, P, N>
+where
+    F: Real,
+    M: ArmModel<F, P>,
+    T: Trajectory<F>,
+{
+    /// Builds an agent from its configuration, its incoming links and its initial state.
+    pub fn new(
+        config: AgentConfig<F, M, T>,
+        links: &[Link<F>],
+        initial: State<F, P>,
+    ) -> Result<Self, ConfigError> {
+        const { assert!(P <= MAX_DYN_PARAMS, "P exceeds the telemetry's MAX_DYN_PARAMS") };
+        config.gains.validate().map_err(ConfigError::Gain)?;
+        let positive = |x: F| x.is_finite() && x > F::zero();
+        if !positive(config.period) || !positive(config.min_det) {
+            return Err(ConfigError::Period);
+        }
+        if links.len() > N {
+            return Err(ConfigError::TooManyNeighbours {
+                capacity: N,
+                got: links.len(),
+            });
+        }
+        let mut checked = heapless::Vec::new();
+        for (k, l) in links.iter().enumerate() {
+            if l.from == config.id {
+                return Err(ConfigError::SelfLink);
+            }
+            if links[..k].iter().any(|o| o.from == l.from) {
+                return Err(ConfigError::DuplicateLink(l.from));
+            }
+            if !positive(l.w) {
+                return Err(ConfigError::Weight(l.from));
+            }
+            let ordered = F::zero() <= l.gamma2 && l.gamma2 <= l.gamma1;
+            if !(finite(&[l.gamma1, l.gamma2]) && ordered) {
+                return Err(ConfigError::Gamma(l.from));
+            }
+            // Cannot fail: links.len() <= N was checked above.
+            let _ = checked.push(LinkState {
+                link: *l,
+                last_sent_t: None,
+            });
+        }
+        let s = &initial;
+        if !(finite(s.xh.as_slice()) && finite(s.theta_k.as_slice()) && finite(s.theta_d.as_slice()))
+        {
+            return Err(ConfigError::InitialState);
+        }
+        Ok(Self {
+            config,
+            links: checked,
+            state: initial,
+        })
+    }
+
+    /// This agent's id.
+    pub fn id(&self) -> AgentId {
+        self.config.id
+    }
+
+    /// The current adaptive state (after the last step's update).
+    pub fn state(&self) -> &State<F, P> {
+        &self.state
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AgentConfig<F, M, T> {
+        &self.config
+    }
+
+    /// The senders, in the order [`Agent::step`] expects their samples.
+    pub fn neighbours(&self) -> impl Iterator<Item = AgentId> + '_ {
+        self.links.iter().map(|l| l.link.from)
+    }
+
+    /// One tick (SPEC §4): reads the measurement and one delivered sample per link (in link
+    /// order), computes τ_k and the own sample from the state at t_k, then advances x̂, θ̂k, θ̂d
+    /// by forward Euler. On error nothing changes.
+    pub fn step(
+        &mut self,
+        m: &Measurement<F>,
+        delivered: &[NeighbourSample<F>],
+    ) -> Result<StepOutput<F>, StepError> {
+        let ev = self.evaluate(m, delivered)?;
+        let h = self.config.period;
+        let telemetry = self.telemetry(&ev);
+        let st = &mut self.state;
+        st.xh += ev.xh_dot * h;
+        st.theta_k += ev.theta_k_dot * h;
+        st.theta_d += ev.theta_d_dot * h;
+        for (l, s) in self.links.iter_mut().zip(delivered) {
+            l.last_sent_t = Some(s.sent_t);
+        }
+        Ok(StepOutput {
+            command: Command {
+                tick: m.tick,
+                tau: ev.tau.into(),
+                agent: self.config.id,
+            },
+            sample: NeighbourSample {
+                sent_tick: m.tick as i64,
+                sent_t: m.t,
+                dxh: ev.dxh.into(),
+                dxh_dot: ev.dxh_dot.into(),
+                from: self.config.id,
+            },
+            telemetry,
+        })
+    }
+
+    /// Every intermediate of this tick without changing the agent (what `step` uses).
+    pub fn evaluate(
+        &self,
+        m: &Measurement<F>,
+        delivered: &[NeighbourSample<F>],
+    ) -> Result<Evaluation<F, P>, StepError> {
+        let cfg = &self.config;
+        if m.agent != cfg.id {
+            return Err(StepError::WrongAgent {
+                expected: cfg.id,
+                got: m.agent,
+            });
+        }
+        if !finite(&[m.t]) {
+            return Err(StepError::NonFinite("time t"));
+        }
+        if !finite(&m.q) || !finite(&m.q_dot) {
+            return Err(StepError::NonFinite("joint measurement q, q_dot"));
+        }
+        if !finite(&m.x) {
+            return Err(StepError::NonFinite("task position x"));
+        }
+        if delivered.len() != self.links.len() {
+            return Err(StepError::NeighbourCount {
+                expected: self.links.len(),
+                got: delivered.len(),
+            });
+        }
+        let mut couplings: heapless::Vec<Coupling<F>, N> = heapless::Vec::new();
+        for (slot, (l, s)) in self.links.iter().zip(delivered).enumerate() {
+            if s.from != l.link.from {
+                return Err(StepError::UnexpectedNeighbour {
+                    slot,
+                    expected: l.link.from,
+                    got: s.from,
+                });
+            }
+            if !(finite(&s.dxh) && finite(&s.dxh_dot) && finite(&[s.sent_t])) {
+                return Err(StepError::NonFinite("delivered neighbour sample"));
+            }
+            let d_dot = match l.last_sent_t {
+                Some(prev) => F::one() - (s.sent_t - prev) / cfg.period,
+                None => F::zero(),
+            };
+            // Cannot fail: one coupling per link and links.len() <= N.
+            let _ = couplings.push(Coupling {
+                w: l.link.w,
+                gamma1: l.link.gamma1,
+                gamma2: l.link.gamma2,
+                dxh: s.dxh.into(),
+                dxh_dot: s.dxh_dot.into(),
+                d_dot,
+            });
+        }
+        let input = Input {
+            q: m.q.into(),
+            q_dot: m.q_dot.into(),
+            x: m.x.into(),
+            reference: cfg.trajectory.at(m.t),
+            xh: self.state.xh,
+            theta_k: self.state.theta_k,
+            theta_d: self.state.theta_d,
+        };
+        law::evaluate(&cfg.model, &cfg.gains, cfg.form, cfg.min_det, &input, &couplings)
+            .map_err(StepError::SingularJacobian)
+    }
+
+    fn telemetry(&self, ev: &Evaluation<F, P>) -> Telemetry<F> {
+        let st = &self.state;
+        let mut theta_d = [F::zero(); MAX_DYN_PARAMS];
+        theta_d[..P].copy_from_slice(st.theta_d.as_slice());
+        Telemetry {
+            xh: st.xh.into(),
+            theta_k: st.theta_k.into(),
+            theta_d,
+            s: ev.s.into(),
+            n_theta_d: P as u8,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Circle, Masses, TwoLink};
+
+    type TestAgent = Agent<f64, Masses<f64>, Circle<f64>, 2, 2>;
+
+    fn id(n: u16) -> AgentId {
+        AgentId::new(n).unwrap()
+    }
+
+    fn config(form: Form) -> AgentConfig<f64, Masses<f64>, Circle<f64>> {
+        AgentConfig {
+            id: id(1),
+            model: Masses::new(TwoLink::paper()),
+            trajectory: Circle::paper(),
+            gains: Gains::paper(),
+            form,
+            period: 1e-3,
+            min_det: 1e-6,
+        }
+    }
+
+    fn link(n: u16) -> Link<f64> {
+        Link {
+            from: id(n),
+            w: 0.5,
+            gamma1: 0.75,
+            gamma2: 0.5,
+        }
+    }
+
+    fn state() -> State<f64, 2> {
+        State {
+            xh: Vector2::new(0.6, 0.5),
+            theta_k: Vector2::new(2.0, 2.9),
+            theta_d: SVector::from([0.4, 0.8]),
+        }
+    }
+
+    fn measurement(tick: u64) -> Measurement<f64> {
+        Measurement {
+            tick,
+            t: tick as f64 * 1e-3,
+            q: [-0.5, 2.3],
+            q_dot: [0.1, -0.2],
+            x: [0.61, 0.52],
+            agent: id(1),
+        }
+    }
+
+    fn sample(from: u16, sent_tick: i64) -> NeighbourSample<f64> {
+        NeighbourSample {
+            sent_tick,
+            sent_t: sent_tick as f64 * 1e-3,
+            dxh: [0.01, -0.02],
+            dxh_dot: [0.3, 0.1],
+            from: id(from),
+        }
+    }
+
+    #[test]
+    fn capacity_is_checked_at_construction() {
+        let e = TestAgent::new(config(Form::Literal), &[link(2), link(3), link(4)], state());
+        assert_eq!(e.unwrap_err(), ConfigError::TooManyNeighbours { capacity: 2, got: 3 });
+    }
+
+    #[test]
+    fn self_and_duplicate_links_are_rejected() {
+        let e = TestAgent::new(config(Form::Literal), &[link(1)], state());
+        assert_eq!(e.unwrap_err(), ConfigError::SelfLink);
+        let e = TestAgent::new(config(Form::Literal), &[link(2), link(2)], state());
+        assert_eq!(e.unwrap_err(), ConfigError::DuplicateLink(id(2)));
+    }
+
+    #[test]
+    fn non_positive_gain_weight_and_bad_gamma_are_rejected() {
+        let mut c = config(Form::Literal);
+        c.gains.k3 = 0.0;
+        assert_eq!(TestAgent::new(c, &[], state()).unwrap_err(), ConfigError::Gain("k3"));
+        let mut l = link(2);
+        l.w = -1.0;
+        let e = TestAgent::new(config(Form::Literal), &[l], state());
+        assert_eq!(e.unwrap_err(), ConfigError::Weight(id(2)));
+        let mut l = link(2);
+        l.gamma2 = -0.1;
+        let e = TestAgent::new(config(Form::Literal), &[l], state());
+        assert_eq!(e.unwrap_err(), ConfigError::Gamma(id(2)));
+    }
+
+    #[test]
+    fn a_refused_tick_changes_nothing() {
+        let mut a = TestAgent::new(config(Form::Literal), &[link(2)], state()).unwrap();
+        let mut m = measurement(0);
+        m.q_dot[1] = f64::NAN;
+        assert!(matches!(a.step(&m, &[sample(2, -1)]), Err(StepError::NonFinite(_))));
+        assert_eq!(a.state(), &state());
+        let e = a.step(&measurement(0), &[sample(3, -1)]).unwrap_err();
+        assert!(matches!(e, StepError::UnexpectedNeighbour { slot: 0, .. }));
+        let e = a.step(&measurement(0), &[]).unwrap_err();
+        assert_eq!(e, StepError::NeighbourCount { expected: 1, got: 0 });
+        assert_eq!(a.state(), &state());
+    }
+
+    #[test]
+    fn step_advances_the_state_by_one_euler_step() {
+        let mut a = TestAgent::new(config(Form::Literal), &[link(2)], state()).unwrap();
+        let ev = a.evaluate(&measurement(0), &[sample(2, -1)]).unwrap();
+        let out = a.step(&measurement(0), &[sample(2, -1)]).unwrap();
+        assert_eq!(a.state().xh, state().xh + ev.xh_dot * 1e-3);
+        assert_eq!(a.state().theta_k, state().theta_k + ev.theta_k_dot * 1e-3);
+        assert_eq!(a.state().theta_d, state().theta_d + ev.theta_d_dot * 1e-3);
+        assert_eq!(out.telemetry.xh, [0.6, 0.5], "telemetry is the pre-update state");
+        assert_eq!(out.sample.dxh, <[f64; 2]>::from(ev.dxh));
+        assert_eq!(out.command.tau, <[f64; 2]>::from(ev.tau));
+    }
+
+    /// The chain-rule factor (1 − ḋ) equals the number of sample periods the delivered send
+    /// time advanced since the last tick; literal ignores it.
+    #[test]
+    fn chain_rule_uses_the_advance_of_the_delivered_send_time() {
+        let run = |form, second_sent: i64| {
+            let mut a = TestAgent::new(config(form), &[link(2)], state()).unwrap();
+            a.step(&measurement(0), &[sample(2, 10)]).unwrap();
+            a.evaluate(&measurement(1), &[sample(2, second_sent)]).unwrap().xr_ddot
+        };
+        // Advance by one period: ḋ = 0, both forms agree.
+        assert!((run(Form::ChainRule, 11) - run(Form::Literal, 11)).norm() < 1e-15);
+        // Held sample (advance 0): ḋ = 1, the delayed term vanishes; advance 2: ḋ = −1.
+        let held = run(Form::ChainRule, 10);
+        let doubled = run(Form::ChainRule, 12);
+        let literal = run(Form::Literal, 10);
+        // xr_ddot is affine in the factor (1 − ḋ): literal (factor 1) is the midpoint of 0 and 2.
+        assert!(((held + doubled) / 2.0 - literal).norm() < 1e-12);
+        assert!((held - literal).norm() > 1e-6);
+    }
+
+    #[test]
+    fn the_first_tick_assumes_a_constant_delay() {
+        let mut lit = TestAgent::new(config(Form::Literal), &[link(2)], state()).unwrap();
+        let mut chain = TestAgent::new(config(Form::ChainRule), &[link(2)], state()).unwrap();
+        let a = lit.step(&measurement(0), &[sample(2, -300)]).unwrap();
+        let b = chain.step(&measurement(0), &[sample(2, -300)]).unwrap();
+        assert_eq!(a, b);
+    }
+}

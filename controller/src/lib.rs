@@ -1,0 +1,46 @@
+//! The per-agent controller of *Task-Space Cooperative Tracking Control for Networked
+//! Uncalibrated Multiple Euler–Lagrange Systems*, as settled by the project's SPEC (§3–4).
+//!
+//! `#![no_std]`, no `alloc`: every type has a fixed size, chosen at compile time (the neighbour
+//! capacity `N`, the number of dynamic parameters `P`) and checked once, at construction.
+//! The core is generic over the float type `F` (`f64` on the host, `f32` on a Cortex-M4F).
+//!
+//! Layers, each one way in and one way out:
+//! - [`model`]: the arm's linear parameterizations, Ĵ and Y_k (eq. 6, 10) and Y_d (eq. 9).
+//! - [`law`]: the control law as pure functions named after the paper's equations, and
+//!   [`law::evaluate`], one tick's derivatives from one tick's inputs.
+//! - [`agent`]: [`Agent::step`], the one entry point per tick: measurement and delivered
+//!   neighbour samples in, torque, own sample and telemetry out; forward-Euler state update.
+//!
+//! Equation map: observer (11) [`law::observer`], kinematic adaptation (23)
+//! [`law::adapt_kinematics`], reference velocity (14) [`law::reference_velocity`], reference
+//! acceleration (15) [`law::reference_acceleration`], sliding vector (16)
+//! [`law::sliding_vector`], torque (20) [`law::torque`], dynamic adaptation (22)
+//! [`law::adapt_dynamics`].
+#![no_std]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod agent;
+pub mod gains;
+pub mod law;
+pub mod model;
+pub mod trajectory;
+
+pub use agent::{Agent, AgentConfig, ConfigError, Link, StepError};
+pub use gains::Gains;
+pub use law::Form;
+pub use model::{ArmModel, Masses, Standard, StandardNoGravity, TwoLink};
+pub use nalgebra;
+pub use shared;
+pub use trajectory::{Circle, Reference, Trajectory};
+
+/// The float types the core runs on: `f32` and `f64`.
+pub trait Real: nalgebra::RealField + Copy {}
+impl<F: nalgebra::RealField + Copy> Real for F {}
+
+/// `x` as an `F`; used for the few literal constants of the models.
+#[inline]
+pub(crate) fn lit<F: Real>(x: f64) -> F {
+    nalgebra::convert(x)
+}

@@ -1,0 +1,175 @@
+//! Wire types and the small vocabulary that the controller core and the host both use.
+//!
+//! Every message is plain `#[repr(C)]`, `Copy` data with fixed-size arrays, so it can cross an
+//! in-process hand-over or a shared-memory transport unchanged. Messages are generic over the
+//! float type `F` (`f64` on the host, `f32` on a microcontroller); the shared-memory transport
+//! carries the `f64` instances.
+//!
+//! Vectors are `[F; 2]`: both the joint space and the task space of the arms are two-dimensional.
+#![no_std]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+use core::fmt;
+
+/// Largest number of dynamic parameters any parameterization uses (`standard`, a1..a5).
+pub const MAX_DYN_PARAMS: usize = 5;
+
+/// An agent's number as the paper writes it: 1-based, `1..=N`.
+///
+/// Invariant: the value is at least 1. [`AgentId::new`] enforces it; use [`AgentId::index`] for
+/// 0-based indexing into per-agent arrays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[repr(transparent)]
+pub struct AgentId(u16);
+
+impl AgentId {
+    /// The agent numbered `n` (1-based); `None` for 0.
+    pub const fn new(n: u16) -> Option<Self> {
+        if n == 0 {
+            None
+        } else {
+            Some(Self(n))
+        }
+    }
+
+    /// The agent at 0-based position `index` in a list of agents.
+    ///
+    /// # Panics
+    /// If `index + 1` does not fit in a `u16` (more than 65,535 agents).
+    pub fn from_index(index: usize) -> Self {
+        let n = u16::try_from(index + 1).expect("agent index fits in u16");
+        Self(n)
+    }
+
+    /// The paper's 1-based number.
+    pub const fn get(self) -> u16 {
+        self.0
+    }
+
+    /// 0-based position in per-agent arrays.
+    pub const fn index(self) -> usize {
+        self.0 as usize - 1
+    }
+}
+
+impl fmt::Display for AgentId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
+/// What an agent reads from its arm at tick `tick` (time `t = tick · h`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct Measurement<F> {
+    /// Controller tick number k (t = k h).
+    pub tick: u64,
+    /// Time of the tick, s.
+    pub t: F,
+    /// Joint angles q, rad.
+    pub q: [F; 2],
+    /// Joint rates q̇, rad/s.
+    pub q_dot: [F; 2],
+    /// Task-space (tool-tip) position x in the arm's base frame, m. No task velocity is measured.
+    pub x: [F; 2],
+    /// The agent this measurement is for.
+    pub agent: AgentId,
+}
+
+/// What agent `from` publishes every tick for its neighbours (SPEC §4), and what the network
+/// later delivers to them, delayed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct NeighbourSample<F> {
+    /// The tick at which the sample was sent; negative for the virtual samples of the
+    /// prehistory (SPEC §5: before `from` sent anything that old it counts as at rest).
+    pub sent_tick: i64,
+    /// Send time s = sent_tick · h, s.
+    pub sent_t: F,
+    /// Estimated tracking error Δx̂ = x̂ − x_d at the send time, m.
+    pub dxh: [F; 2],
+    /// Its rate Δx̂̇ = x̂̇ − ẋ_d at the send time (from the observer), m/s.
+    pub dxh_dot: [F; 2],
+    /// The sender.
+    pub from: AgentId,
+}
+
+/// The torque an agent commands for the tick starting at `tick` (held over one period).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct Command<F> {
+    /// The tick this torque belongs to.
+    pub tick: u64,
+    /// Joint torques τ, N m.
+    pub tau: [F; 2],
+    /// The commanding agent.
+    pub agent: AgentId,
+}
+
+/// The controller's internal quantities at a tick, before that tick's state update: what the
+/// host records beside the plant's own state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct Telemetry<F> {
+    /// Observer state x̂, m.
+    pub xh: [F; 2],
+    /// Kinematic estimate θ̂k.
+    pub theta_k: [F; 2],
+    /// Dynamic estimate θ̂d; entries past `n_theta_d` are zero.
+    pub theta_d: [F; MAX_DYN_PARAMS],
+    /// Sliding vector S = q̇ − q̇_r, rad/s.
+    pub s: [F; 2],
+    /// How many entries of `theta_d` are in use (2 for `masses`, 5 or 3 for `standard`).
+    pub n_theta_d: u8,
+}
+
+impl<F: Copy> Telemetry<F> {
+    /// The used part of θ̂d.
+    pub fn theta_d(&self) -> &[F] {
+        &self.theta_d[..usize::from(self.n_theta_d)]
+    }
+}
+
+/// Everything one controller tick produces: the single way out of the core's `step`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct StepOutput<F> {
+    /// Torque for the plant.
+    pub command: Command<F>,
+    /// Own sample for the neighbours.
+    pub sample: NeighbourSample<F>,
+    /// Internal quantities for recording.
+    pub telemetry: Telemetry<F>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn agent_id_zero_is_rejected() {
+        assert_eq!(AgentId::new(0), None);
+    }
+
+    #[test]
+    fn agent_id_index_round_trips() {
+        for i in 0..100 {
+            let id = AgentId::from_index(i);
+            assert_eq!(id.index(), i);
+            assert_eq!(AgentId::new(id.get()), Some(id));
+        }
+    }
+
+    #[test]
+    fn telemetry_exposes_only_used_parameters() {
+        let t = Telemetry {
+            xh: [0.0; 2],
+            theta_k: [0.0; 2],
+            theta_d: [1.0, 2.0, 0.0, 0.0, 0.0],
+            s: [0.0; 2],
+            n_theta_d: 2,
+        };
+        assert_eq!(t.theta_d(), &[1.0, 2.0]);
+    }
+}
