@@ -1,0 +1,249 @@
+//! Streaming run metrics (SPEC §7 quantities): errors per tick, checkpoints, convergence times.
+
+use serde::Serialize;
+
+/// Thresholds for convergence times, m.
+pub const THRESHOLDS: [f64; 3] = [1e-2, 1e-3, 1e-4];
+
+/// RMS and maximum of a set of norms at one instant (over agents, or over agent pairs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Spread {
+    /// √(mean of squares).
+    pub rms: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Spread {
+    fn of(values: impl Iterator<Item = f64>) -> Self {
+        let (mut n, mut sq, mut max) = (0usize, 0.0, 0.0f64);
+        for v in values {
+            n += 1;
+            sq += v * v;
+            max = max.max(v);
+        }
+        Self {
+            rms: if n == 0 { 0.0 } else { (sq / n as f64).sqrt() },
+            max,
+        }
+    }
+}
+
+/// The errors of one tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Errors {
+    /// ‖Δx_i‖ = ‖x_i − x_d‖ over agents, m.
+    pub tracking: Spread,
+    /// ‖Δ̃x_i‖ = ‖x̂_i − x_i‖ over agents, m.
+    pub observer: Spread,
+    /// ‖x_i − x_j‖ over all pairs i < j, m.
+    pub synchronization: Spread,
+    /// ‖θ̂k_i − θk‖ over agents.
+    pub theta_k: Spread,
+    /// ‖θ̂d_i − θd‖ over agents.
+    pub theta_d: Spread,
+}
+
+/// One agent's quantities at a tick, as the metrics and the recording need them.
+#[derive(Clone, Copy, Debug)]
+pub struct AgentTick<'a> {
+    /// Measured x_i.
+    pub x: [f64; 2],
+    /// True task velocity ẋ_i (recorded, never measured by an agent).
+    pub v: [f64; 2],
+    /// Observer state x̂_i.
+    pub xh: [f64; 2],
+    /// θ̂k_i.
+    pub theta_k: [f64; 2],
+    /// θ̂d_i.
+    pub theta_d: &'a [f64],
+    /// τ_i.
+    pub tau: [f64; 2],
+}
+
+/// Metrics at one checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Checkpoint {
+    /// Time, s.
+    pub t: f64,
+    /// Errors at t.
+    pub errors: Errors,
+    /// Largest |τ| per joint over [0, t], N m.
+    pub peak_tau: [f64; 2],
+}
+
+/// Time after which the maximum error stays below each threshold (`None`: not by the end).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Convergence {
+    /// Threshold, m.
+    pub threshold: f64,
+    /// For the tracking error, s.
+    pub tracking: Option<f64>,
+    /// For the observer error, s.
+    pub observer: Option<f64>,
+    /// For the synchronization error, s.
+    pub synchronization: Option<f64>,
+}
+
+/// Accumulates metrics tick by tick.
+#[derive(Clone, Debug)]
+pub struct Metrics {
+    period: f64,
+    theta_k: [f64; 2],
+    theta_d: Vec<f64>,
+    checkpoint_ticks: Vec<u64>,
+    peak_tau: [f64; 2],
+    /// Per threshold, the last tick whose (tracking, observer, sync) max was at or above it.
+    last_above: [[Option<u64>; 3]; 3],
+    last_tick: Option<u64>,
+    last_errors: Errors,
+    non_finite: Option<u64>,
+    /// Checkpoints reached so far.
+    pub checkpoints: Vec<Checkpoint>,
+}
+
+impl Metrics {
+    /// Metrics against the true parameters, with snapshots at `checkpoints` (s).
+    pub fn new(period: f64, theta_k: [f64; 2], theta_d: Vec<f64>, checkpoints: &[f64]) -> Self {
+        Self {
+            period,
+            theta_k,
+            theta_d,
+            checkpoint_ticks: checkpoints.iter().map(|c| (c / period).round() as u64).collect(),
+            peak_tau: [0.0; 2],
+            last_above: [[None; 3]; 3],
+            last_tick: None,
+            last_errors: Errors::default(),
+            non_finite: None,
+            checkpoints: Vec::new(),
+        }
+    }
+
+    /// Adds tick `k` with desired position `xd`.
+    pub fn tick(&mut self, k: u64, xd: [f64; 2], agents: &[AgentTick<'_>]) {
+        let norm = |a: [f64; 2], b: [f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+        let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+        let pairs = agents
+            .iter()
+            .enumerate()
+            .flat_map(|(i, a)| agents[i + 1..].iter().map(move |b| norm(a.x, b.x)));
+        let e = Errors {
+            tracking: Spread::of(agents.iter().map(|a| norm(a.x, xd))),
+            observer: Spread::of(agents.iter().map(|a| norm(a.xh, a.x))),
+            synchronization: Spread::of(pairs),
+            theta_k: Spread::of(agents.iter().map(|a| dist(&a.theta_k, &self.theta_k))),
+            theta_d: Spread::of(agents.iter().map(|a| dist(a.theta_d, &self.theta_d))),
+        };
+        for a in agents {
+            for j in 0..2 {
+                self.peak_tau[j] = self.peak_tau[j].max(a.tau[j].abs());
+            }
+        }
+        let maxima = [e.tracking.max, e.observer.max, e.synchronization.max];
+        if self.non_finite.is_none() && !maxima.iter().chain(&[e.theta_k.max, e.theta_d.max]).all(|v| v.is_finite()) {
+            self.non_finite = Some(k);
+        }
+        for (row, thr) in self.last_above.iter_mut().zip(THRESHOLDS) {
+            for (slot, m) in row.iter_mut().zip(maxima) {
+                if !(m < thr) {
+                    *slot = Some(k);
+                }
+            }
+        }
+        self.last_tick = Some(k);
+        self.last_errors = e;
+        if self.checkpoint_ticks.contains(&k) {
+            self.push_checkpoint(k);
+        }
+    }
+
+    fn push_checkpoint(&mut self, k: u64) {
+        let t = k as f64 * self.period;
+        if self.checkpoints.last().is_some_and(|c| c.t >= t) {
+            return;
+        }
+        self.checkpoints.push(Checkpoint {
+            t,
+            errors: self.last_errors,
+            peak_tau: self.peak_tau,
+        });
+    }
+
+    /// Adds the final state as a checkpoint (if it is not one already).
+    pub fn finish(&mut self) {
+        if let Some(k) = self.last_tick {
+            self.push_checkpoint(k);
+        }
+    }
+
+    /// The errors of the latest tick.
+    pub fn latest(&self) -> Errors {
+        self.last_errors
+    }
+
+    /// The first tick at which any error was NaN or infinite.
+    pub fn first_non_finite(&self) -> Option<u64> {
+        self.non_finite
+    }
+
+    /// Convergence times per threshold.
+    pub fn convergence(&self) -> Vec<Convergence> {
+        let last = self.last_tick.unwrap_or(0);
+        let time = |above: Option<u64>| match above {
+            None => Some(0.0),
+            Some(k) if k >= last => None,
+            Some(k) => Some((k + 1) as f64 * self.period),
+        };
+        THRESHOLDS
+            .iter()
+            .zip(&self.last_above)
+            .map(|(&threshold, row)| Convergence {
+                threshold,
+                tracking: time(row[0]),
+                observer: time(row[1]),
+                synchronization: time(row[2]),
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64) -> AgentTick<'static> {
+        AgentTick {
+            x: [x, 0.0],
+            v: [0.0; 2],
+            xh: [x, 0.0],
+            theta_k: [1.0, 1.1],
+            theta_d: &[0.5, 0.5],
+            tau: [x, -2.0 * x],
+        }
+    }
+
+    #[test]
+    fn convergence_time_is_the_first_tick_after_the_last_excursion() {
+        let mut m = Metrics::new(0.1, [1.0, 1.1], vec![0.5, 0.5], &[0.2]);
+        for (k, e) in [0.5, 0.05, 0.02, 0.005, 0.0005, 0.0004].into_iter().enumerate() {
+            m.tick(k as u64, [0.0, 0.0], &[at(e)]);
+        }
+        m.finish();
+        let c = m.convergence();
+        assert!((c[0].tracking.unwrap() - 0.3).abs() < 1e-12, "{c:?}");
+        assert!((c[1].tracking.unwrap() - 0.4).abs() < 1e-12);
+        assert_eq!(c[2].tracking, None, "still above 1e-4 at the end");
+        assert_eq!(m.checkpoints.len(), 2);
+        assert_eq!(m.checkpoints[0].errors.tracking.max, 0.02);
+        assert_eq!(m.checkpoints[1].peak_tau, [0.5, 1.0]);
+    }
+
+    #[test]
+    fn synchronization_spans_all_pairs() {
+        let mut m = Metrics::new(0.1, [1.0, 1.1], vec![0.5, 0.5], &[]);
+        m.tick(0, [0.0, 0.0], &[at(0.0), at(1.0), at(3.0)]);
+        let s = m.latest().synchronization;
+        assert_eq!(s.max, 3.0);
+        assert!((s.rms - ((1.0 + 9.0 + 4.0) / 3.0f64).sqrt()).abs() < 1e-12);
+    }
+}

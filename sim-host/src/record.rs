@@ -1,0 +1,166 @@
+//! Recording: `timeseries.csv` in the layout of SPEC §9, and the in-memory series the figures
+//! are drawn from (one point per CSV row).
+
+use crate::metrics::AgentTick;
+use std::fmt::Write as _;
+use std::io::{BufWriter, Write};
+
+/// The SPEC §9 header for `n` agents with `p` dynamic parameters.
+pub fn header(n: usize, p: usize) -> String {
+    let mut h = String::from("t,xd1,xd2");
+    for i in 1..=n {
+        for name in ["x", "dx", "obs", "thk"] {
+            let _ = write!(h, ",{name}{i}_1,{name}{i}_2");
+        }
+        for k in 1..=p {
+            let _ = write!(h, ",thd{i}_{k}");
+        }
+        let _ = write!(h, ",tau{i}_1,tau{i}_2");
+    }
+    h
+}
+
+/// One agent's recorded series.
+#[derive(Clone, Debug, Default)]
+pub struct AgentSeries {
+    /// x_i.
+    pub x: Vec<[f64; 2]>,
+    /// Δx_i = x_i − x_d.
+    pub dx: Vec<[f64; 2]>,
+    /// Δẋ_i = ẋ_i − ẋ_d (true velocities).
+    pub dv: Vec<[f64; 2]>,
+    /// Δ̃x_i = x̂_i − x_i.
+    pub obs: Vec<[f64; 2]>,
+    /// θ̂k_i.
+    pub theta_k: Vec<[f64; 2]>,
+    /// θ̂d_i (one Vec of length p per row).
+    pub theta_d: Vec<Vec<f64>>,
+    /// τ_i.
+    pub tau: Vec<[f64; 2]>,
+}
+
+/// Everything recorded, row by row.
+#[derive(Clone, Debug, Default)]
+pub struct Series {
+    /// Row times, s.
+    pub t: Vec<f64>,
+    /// x_d.
+    pub xd: Vec<[f64; 2]>,
+    /// Per agent.
+    pub agents: Vec<AgentSeries>,
+}
+
+/// Writes a CSV row every `every` ticks and keeps the same rows in [`Series`].
+pub struct Recorder<W: Write> {
+    csv: BufWriter<W>,
+    every: u64,
+    line: String,
+    /// The rows so far.
+    pub series: Series,
+}
+
+fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+impl<W: Write> Recorder<W> {
+    /// A recorder for `n` agents with `p` dynamic parameters; writes the header at once.
+    pub fn new(out: W, every: u32, n: usize, p: usize) -> std::io::Result<Self> {
+        let mut csv = BufWriter::with_capacity(1 << 16, out);
+        writeln!(csv, "{}", header(n, p))?;
+        Ok(Self {
+            csv,
+            every: u64::from(every),
+            line: String::with_capacity(64 * (n * (10 + p) + 3)),
+            series: Series {
+                agents: vec![AgentSeries::default(); n],
+                ..Series::default()
+            },
+        })
+    }
+
+    /// Records tick `k` (time `t`) if it is a row tick. Values are the tick's, before its
+    /// state update; `tau` is applied over the tick starting at `t`.
+    pub fn tick(&mut self, k: u64, t: f64, xd: [f64; 2], xd_dot: [f64; 2], agents: &[AgentTick<'_>]) -> std::io::Result<()> {
+        if k % self.every != 0 {
+            return Ok(());
+        }
+        let l = &mut self.line;
+        l.clear();
+        // `{:?}` prints the shortest decimal that reads back to the same f64 (≥ 10 digits where
+        // needed), in plain or exponent notation as SPEC §9 allows.
+        let _ = write!(l, "{t:?},{:?},{:?}", xd[0], xd[1]);
+        self.series.t.push(t);
+        self.series.xd.push(xd);
+        for (a, s) in agents.iter().zip(&mut self.series.agents) {
+            let dx = sub(a.x, xd);
+            let obs = sub(a.xh, a.x);
+            for v in [a.x, dx, obs, a.theta_k] {
+                let _ = write!(l, ",{:?},{:?}", v[0], v[1]);
+            }
+            for v in a.theta_d {
+                let _ = write!(l, ",{v:?}");
+            }
+            let _ = write!(l, ",{:?},{:?}", a.tau[0], a.tau[1]);
+            s.x.push(a.x);
+            s.dx.push(dx);
+            s.dv.push(sub(a.v, xd_dot));
+            s.obs.push(obs);
+            s.theta_k.push(a.theta_k);
+            s.theta_d.push(a.theta_d.to_vec());
+            s.tau.push(a.tau);
+        }
+        l.push('\n');
+        self.csv.write_all(l.as_bytes())
+    }
+
+    /// Flushes the CSV (every row recorded so far is complete on disk).
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.csv.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_follows_spec_9() {
+        let h = header(2, 2);
+        assert_eq!(
+            h,
+            "t,xd1,xd2,x1_1,x1_2,dx1_1,dx1_2,obs1_1,obs1_2,thk1_1,thk1_2,thd1_1,thd1_2,tau1_1,tau1_2,\
+             x2_1,x2_2,dx2_1,dx2_2,obs2_1,obs2_2,thk2_1,thk2_2,thd2_1,thd2_2,tau2_1,tau2_2"
+        );
+    }
+
+    #[test]
+    fn rows_round_trip_every_value_exactly() {
+        let mut buf = Vec::new();
+        {
+            let mut r = Recorder::new(&mut buf, 2, 1, 2).unwrap();
+            let a = AgentTick {
+                x: [0.1 + 0.2, 1.0 / 3.0],
+                v: [0.0; 2],
+                xh: [1e-300, -2.5e-7],
+                theta_k: [std::f64::consts::PI, 1.1],
+                theta_d: &[0.5, 0.75],
+                tau: [-25.0, 1e20],
+            };
+            for k in 0..3 {
+                r.tick(k, k as f64 * 1e-3, [0.5, 0.6], [0.0; 2], &[a]).unwrap();
+            }
+            r.flush().unwrap();
+        }
+        let text = String::from_utf8(buf).unwrap();
+        let rows: Vec<&str> = text.lines().collect();
+        assert_eq!(rows.len(), 3, "header and the rows of ticks 0 and 2");
+        let v: Vec<f64> = rows[2].split(',').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(v[0], 2e-3);
+        assert_eq!(v[3], 0.1 + 0.2);
+        assert_eq!(v[4], 1.0 / 3.0);
+        assert_eq!(v[7], 1e-300 - (0.1 + 0.2), "obs = x̂ − x");
+        assert_eq!(v[9], std::f64::consts::PI);
+        assert_eq!(v[14], 1e20);
+    }
+}

@@ -1,0 +1,245 @@
+//! The host's tick loop: plants, network and a bank of controllers, one way per tick:
+//! measure → step (through a [`ControllerBank`]) → publish → record → integrate.
+
+use crate::agents::{self, AgentStep, ControllerKind};
+use crate::metrics::{AgentTick, Metrics};
+use crate::network::Network;
+use crate::plant::Plant;
+use crate::record::Recorder;
+use crate::scenario::Scenario;
+use controller::Trajectory;
+use shared::{AgentId, Command, Measurement, NeighbourSample, StepOutput, Telemetry, MAX_DYN_PARAMS};
+use std::io::Write;
+
+/// A tick that could not be completed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("tick {tick} (t = {t} s), agent {agent}: {message}")]
+pub struct TickError {
+    /// The tick.
+    pub tick: u64,
+    /// Its time, s.
+    pub t: f64,
+    /// The agent that failed.
+    pub agent: AgentId,
+    /// What happened.
+    pub message: String,
+}
+
+/// Runs every agent's controller for one tick. The in-process bank calls the cores directly;
+/// the hardware-in-the-loop transports carry the same messages to controller processes.
+pub trait ControllerBank {
+    /// Steps all agents at tick `k`: measurements and delivered samples in agent order in,
+    /// one output per agent out.
+    fn step(
+        &mut self,
+        k: u64,
+        measurements: &[Measurement<f64>],
+        delivered: &[Vec<NeighbourSample<f64>>],
+        outputs: &mut [StepOutput<f64>],
+    ) -> Result<(), TickError>;
+}
+
+/// The controllers in this process.
+pub struct InProcess {
+    agents: Vec<Box<dyn AgentStep>>,
+}
+
+impl InProcess {
+    /// Builds every agent of `scenario`, each with x̂(0) = its measured x(0).
+    pub fn new(scenario: &Scenario, xh0: &[[f64; 2]], kind: ControllerKind) -> Result<Self, String> {
+        let agents = scenario
+            .agents
+            .iter()
+            .zip(xh0)
+            .map(|(spec, &x0)| {
+                agents::build(scenario, spec, x0, kind).map_err(|e| format!("agent {}: {e}", spec.id))
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Self { agents })
+    }
+}
+
+impl ControllerBank for InProcess {
+    fn step(
+        &mut self,
+        k: u64,
+        measurements: &[Measurement<f64>],
+        delivered: &[Vec<NeighbourSample<f64>>],
+        outputs: &mut [StepOutput<f64>],
+    ) -> Result<(), TickError> {
+        for (((a, m), d), o) in self.agents.iter_mut().zip(measurements).zip(delivered).zip(outputs) {
+            *o = a.step(m, d).map_err(|e| TickError {
+                tick: k,
+                t: m.t,
+                agent: m.agent,
+                message: e.to_string(),
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// The host's world: true plants, the network, and the buffers of one tick.
+pub struct Simulation {
+    scenario: Scenario,
+    plants: Vec<Plant>,
+    network: Network,
+    measurements: Vec<Measurement<f64>>,
+    delivered: Vec<Vec<NeighbourSample<f64>>>,
+    outputs: Vec<StepOutput<f64>>,
+    theta_d: Vec<[f64; MAX_DYN_PARAMS]>,
+    next_tick: u64,
+}
+
+fn idle_output(agent: AgentId) -> StepOutput<f64> {
+    StepOutput {
+        command: Command { tick: 0, tau: [0.0; 2], agent },
+        sample: NeighbourSample { sent_tick: 0, sent_t: 0.0, dxh: [0.0; 2], dxh_dot: [0.0; 2], from: agent },
+        telemetry: Telemetry { xh: [0.0; 2], theta_k: [0.0; 2], theta_d: [0.0; MAX_DYN_PARAMS], s: [0.0; 2], n_theta_d: 0 },
+    }
+}
+
+impl Simulation {
+    /// Plants at rest at their q(0); the network's prehistory rests at x̂(0) = x(0).
+    pub fn new(scenario: Scenario) -> Self {
+        let plants: Vec<Plant> = scenario.agents.iter().map(|a| Plant::new(scenario.plant, a.q0)).collect();
+        let xh0: Vec<[f64; 2]> = plants.iter().map(Plant::tip).collect();
+        let network = Network::new(&scenario, xh0);
+        let n = scenario.agents.len();
+        Self {
+            measurements: scenario
+                .agents
+                .iter()
+                .map(|a| Measurement { tick: 0, t: 0.0, q: a.q0, q_dot: [0.0; 2], x: [0.0; 2], agent: a.id })
+                .collect(),
+            delivered: scenario.agents.iter().map(|a| vec![idle_output(a.id).sample; a.neighbours.len()]).collect(),
+            outputs: scenario.agents.iter().map(|a| idle_output(a.id)).collect(),
+            theta_d: vec![[0.0; MAX_DYN_PARAMS]; n],
+            plants,
+            network,
+            scenario,
+            next_tick: 0,
+        }
+    }
+
+    /// The scenario.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Each agent's measured x(0), its observer's initial state.
+    pub fn initial_xh(&self) -> Vec<[f64; 2]> {
+        self.plants.iter().map(Plant::tip).collect()
+    }
+
+    /// The plants.
+    pub fn plants(&self) -> &[Plant] {
+        &self.plants
+    }
+
+    /// The network.
+    pub fn network(&self) -> &Network {
+        &self.network
+    }
+
+    /// Ticks completed.
+    pub fn ticks_done(&self) -> u64 {
+        self.next_tick
+    }
+
+    /// One tick: measure every plant, deliver, step the bank, publish the own samples. The
+    /// plants are not moved: call [`Simulation::integrate`] after recording.
+    pub fn tick(&mut self, bank: &mut dyn ControllerBank) -> Result<&[StepOutput<f64>], TickError> {
+        let k = self.next_tick;
+        let t = k as f64 * self.scenario.period;
+        for ((m, p), d) in self.measurements.iter_mut().zip(&self.plants).zip(&mut self.delivered) {
+            let s = p.state();
+            *m = Measurement { tick: k, t, q: s.q, q_dot: s.q_dot, x: p.tip(), agent: m.agent };
+            self.network.deliver(k, m.agent, d);
+        }
+        bank.step(k, &self.measurements, &self.delivered, &mut self.outputs)?;
+        for o in &self.outputs {
+            self.network.publish(o.sample);
+        }
+        self.next_tick = k + 1;
+        Ok(&self.outputs)
+    }
+
+    /// Integrates every plant over one period under the last tick's torques (zero-order hold).
+    pub fn integrate(&mut self) {
+        let (h, n) = (self.scenario.period, self.scenario.substeps);
+        for (p, o) in self.plants.iter_mut().zip(&self.outputs) {
+            p.advance(o.command.tau, h, n);
+        }
+    }
+
+    /// The last tick's quantities per agent, for metrics and recording.
+    pub fn agent_ticks(&mut self) -> Vec<AgentTick<'_>> {
+        for (buf, o) in self.theta_d.iter_mut().zip(&self.outputs) {
+            *buf = o.telemetry.theta_d;
+        }
+        let p = self.scenario.n_theta_d();
+        self.plants
+            .iter()
+            .zip(&self.outputs)
+            .zip(&self.theta_d)
+            .map(|((pl, o), th)| AgentTick {
+                x: pl.tip(),
+                v: pl.tip_velocity(),
+                xh: o.telemetry.xh,
+                theta_k: o.telemetry.theta_k,
+                theta_d: &th[..p],
+                tau: o.command.tau,
+            })
+            .collect()
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ending {
+    /// Every tick ran.
+    Complete,
+    /// A tick failed; everything before it is recorded.
+    Failed(TickError),
+    /// Stopped from outside (Ctrl-C) after the last recorded tick.
+    Interrupted,
+}
+
+/// Drives a simulation to the end (or the first failure), recording every tick.
+///
+/// `on_tick(k)` is called after each tick (progress); returning `false` stops the run.
+pub fn run<W: Write>(
+    sim: &mut Simulation,
+    bank: &mut dyn ControllerBank,
+    recorder: &mut Recorder<W>,
+    metrics: &mut Metrics,
+    mut on_tick: impl FnMut(u64) -> bool,
+) -> std::io::Result<Ending> {
+    let last = sim.scenario.ticks();
+    let (h, traj) = (sim.scenario.period, sim.scenario.trajectory);
+    let mut ending = Ending::Complete;
+    for k in 0..=last {
+        if let Err(e) = sim.tick(bank) {
+            ending = Ending::Failed(e);
+            break;
+        }
+        let t = k as f64 * h;
+        let r = traj.at(t);
+        let (xd, xd_dot) = ([r.x.x, r.x.y], [r.v.x, r.v.y]);
+        let ticks = sim.agent_ticks();
+        metrics.tick(k, xd, &ticks);
+        recorder.tick(k, t, xd, xd_dot, &ticks)?;
+        drop(ticks);
+        if k < last {
+            sim.integrate();
+        }
+        if !on_tick(k) {
+            ending = Ending::Interrupted;
+            break;
+        }
+    }
+    recorder.flush()?;
+    metrics.finish();
+    Ok(ending)
+}
