@@ -325,3 +325,57 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod derivative_tests {
+    use super::*;
+
+    fn arm() -> Masses<f64> {
+        Masses::new(TwoLink::paper())
+    }
+
+    /// Ĵ̇ equals d/dt Ĵ(q(t), θ̂k(t)) along q = q0 + t q̇, θ̂k = θ0 + t θ̂̇k (central differences).
+    #[test]
+    fn jacobian_dot_matches_finite_differences() {
+        let m = arm();
+        let (q0, qd) = (Vector2::new(-0.4, 2.2), Vector2::new(0.7, -1.3));
+        let (th0, thd) = (Vector2::new(1.8, 2.4), Vector2::new(-0.3, 0.9));
+        let eps = 1e-6;
+        let j = |t: f64| m.jacobian(&m.pose(&(q0 + qd * t)), &(th0 + thd * t));
+        let fd = (j(eps) - j(-eps)) / (2.0 * eps);
+        let analytic = m.jacobian_dot(&m.pose(&q0), &qd, &th0, &thd);
+        assert!((fd - analytic).norm() < 1e-8, "fd {fd} vs analytic {analytic}");
+    }
+
+    /// Eq. 10: Ĵ(q, θ̂k) q̇ = Y_k(q, q̇) θ̂k for any θ̂k.
+    #[test]
+    fn kinematic_regressor_reproduces_the_estimated_jacobian() {
+        let m = arm();
+        let p = m.pose(&Vector2::new(0.3, -1.1));
+        let (qd, th) = (Vector2::new(-0.5, 2.0), Vector2::new(2.7, 1.3));
+        let lhs = m.jacobian(&p, &th) * qd;
+        let rhs = m.kinematic_regressor(&p, &qd) * th;
+        assert!((lhs - rhs).norm() < 1e-14);
+    }
+
+    /// The angle-addition shortcut for q1 + q2 agrees with direct evaluation.
+    #[test]
+    fn pose_trigonometry_matches_direct_evaluation() {
+        let q = Vector2::<f64>::new(1.234, -2.5);
+        let p = Trig::new(&q);
+        assert!(libm::fabs(p.s12 - libm::sin(q.x + q.y)) < 1e-15);
+        assert!(libm::fabs(p.c12 - libm::cos(q.x + q.y)) < 1e-15);
+    }
+
+    /// The `standard` regressor without gravity is the gravity regressor's first three columns.
+    #[test]
+    fn no_gravity_regressor_drops_the_gravity_columns() {
+        let arm = TwoLink::paper();
+        let (s, z) = (Standard::new(arm), StandardNoGravity::new(arm));
+        let p = s.pose(&Vector2::new(0.2, 0.9));
+        let v = [Vector2::new(0.1, -0.4), Vector2::new(1.0, 0.5), Vector2::new(-2.0, 3.0)];
+        let full = s.dynamic_regressor(&p, &v[0], &v[1], &v[2]);
+        let part = z.dynamic_regressor(&p, &v[0], &v[1], &v[2]);
+        assert_eq!(full.fixed_columns::<3>(0).into_owned(), part);
+    }
+}

@@ -2,15 +2,12 @@
 
 use crate::agents::ControllerKind;
 use crate::check;
-use crate::metrics::Metrics;
-use crate::record::Recorder;
 use crate::report::{self, FinalEstimate, Summary};
 use crate::scenario::{Scenario, ScenarioError};
-use crate::sim::{self, Ending, InProcess, Simulation};
+use crate::sim::{self, Ending, InProcess};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Instant;
 
 /// Adaptive task-space cooperative tracking of networked robot arms: the host side.
 #[derive(Parser, Debug)]
@@ -137,13 +134,9 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
     let csv_path = out.join("timeseries.csv");
     let csv = std::fs::File::create(&csv_path).map_err(|e| format!("{}: {e}", csv_path.display()))?;
-    let mut sim = Simulation::new(scenario.clone());
     let mut bank = match args.mode {
-        Mode::InProcess => InProcess::new(scenario, &sim.initial_xh(), args.controller)?,
+        Mode::InProcess => InProcess::new(scenario, args.controller)?,
     };
-    let mut recorder = Recorder::new(csv, scenario.record_every, scenario.agents.len(), scenario.n_theta_d())
-        .map_err(|e| format!("{}: {e}", csv_path.display()))?;
-    let mut metrics = Metrics::new(scenario.period, scenario.plant.theta_k(), scenario.true_theta_d(), &scenario.checkpoints);
     let last = scenario.ticks();
     let bar = indicatif::ProgressBar::new(last + 1);
     bar.set_style(
@@ -152,34 +145,31 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
             .progress_chars("=> "),
     );
     bar.set_message(format!("{} ({:?})", scenario.name, args.controller));
-    let started = Instant::now();
-    let ending = sim::run(&mut sim, &mut bank, &mut recorder, &mut metrics, |k| {
+    let outcome = sim::simulate(scenario, &mut bank, csv, |k| {
         if k % 500 == 0 {
             bar.set_position(k + 1);
         }
         true
     })
     .map_err(|e| format!("{}: {e}", csv_path.display()))?;
-    let wall = started.elapsed().as_secs_f64();
     bar.finish_and_clear();
+    let (ending, metrics, series) = (&outcome.ending, &outcome.metrics, &outcome.series);
 
     let figures = if args.no_figures {
         Vec::new()
     } else {
-        crate::figures::draw_all(&out.join("figures"), &recorder.series, scenario.plant.theta_k(), &scenario.true_theta_d())
+        crate::figures::draw_all(&out.join("figures"), series, scenario.plant.theta_k(), &scenario.true_theta_d())
             .map_err(|e| format!("{}: drawing figures: {e}", out.join("figures").display()))?
             .iter()
             .filter_map(|p| p.file_name().map(|f| f.to_string_lossy().into_owned()))
             .collect()
     };
-    let ticks = sim.ticks_done();
-    let simulated = ticks.saturating_sub(1) as f64 * scenario.period;
-    let (complete, ending_name, error) = match &ending {
+    let (ticks, simulated, wall) = (outcome.ticks, outcome.simulated_s, outcome.wall_s);
+    let (complete, ending_name, error) = match ending {
         Ending::Complete => (true, "complete", None),
         Ending::Failed(e) => (false, "failed", Some(e.to_string())),
         Ending::Interrupted => (false, "interrupted", None),
     };
-    let series = &recorder.series;
     let final_estimates = series
         .agents
         .iter()
@@ -212,7 +202,7 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
         true_theta_d: scenario.true_theta_d(),
         final_estimates,
         graph: check::check(scenario),
-        network: sim.network().stats(ticks),
+        network: outcome.edge_stats.clone(),
         wall_time_s: wall,
         real_time_factor: simulated / wall.max(1e-12),
     };

@@ -3,13 +3,14 @@
 
 use crate::agents::{self, AgentStep, ControllerKind};
 use crate::metrics::{AgentTick, Metrics};
-use crate::network::Network;
+use crate::network::{EdgeStats, Network};
 use crate::plant::Plant;
-use crate::record::Recorder;
+use crate::record::{Recorder, Series};
 use crate::scenario::Scenario;
 use controller::Trajectory;
 use shared::{AgentId, Command, Measurement, NeighbourSample, StepOutput, Telemetry, MAX_DYN_PARAMS};
 use std::io::Write;
+use std::time::Instant;
 
 /// A tick that could not be completed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -46,12 +47,12 @@ pub struct InProcess {
 
 impl InProcess {
     /// Builds every agent of `scenario`, each with x̂(0) = its measured x(0).
-    pub fn new(scenario: &Scenario, xh0: &[[f64; 2]], kind: ControllerKind) -> Result<Self, String> {
+    pub fn new(scenario: &Scenario, kind: ControllerKind) -> Result<Self, String> {
         let agents = scenario
             .agents
             .iter()
-            .zip(xh0)
-            .map(|(spec, &x0)| {
+            .zip(initial_tips(scenario))
+            .map(|(spec, x0)| {
                 agents::build(scenario, spec, x0, kind).map_err(|e| format!("agent {}: {e}", spec.id))
             })
             .collect::<Result<_, _>>()?;
@@ -79,6 +80,12 @@ impl ControllerBank for InProcess {
     }
 }
 
+/// Each agent's tool tip x(0) at its initial joint angles: what it measures first, and so its
+/// observer's initial state x̂(0) = x(0) (SPEC §6).
+pub fn initial_tips(scenario: &Scenario) -> Vec<[f64; 2]> {
+    scenario.agents.iter().map(|a| Plant::new(scenario.plant, a.q0).tip()).collect()
+}
+
 /// The host's world: true plants, the network, and the buffers of one tick.
 pub struct Simulation {
     scenario: Scenario,
@@ -103,8 +110,7 @@ impl Simulation {
     /// Plants at rest at their q(0); the network's prehistory rests at x̂(0) = x(0).
     pub fn new(scenario: Scenario) -> Self {
         let plants: Vec<Plant> = scenario.agents.iter().map(|a| Plant::new(scenario.plant, a.q0)).collect();
-        let xh0: Vec<[f64; 2]> = plants.iter().map(Plant::tip).collect();
-        let network = Network::new(&scenario, xh0);
+        let network = Network::new(&scenario, initial_tips(&scenario));
         let n = scenario.agents.len();
         Self {
             measurements: scenario
@@ -125,11 +131,6 @@ impl Simulation {
     /// The scenario.
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
-    }
-
-    /// Each agent's measured x(0), its observer's initial state.
-    pub fn initial_xh(&self) -> Vec<[f64; 2]> {
-        self.plants.iter().map(Plant::tip).collect()
     }
 
     /// The plants.
@@ -242,4 +243,55 @@ pub fn run<W: Write>(
     recorder.flush()?;
     metrics.finish();
     Ok(ending)
+}
+
+/// What a finished (or stopped) run leaves.
+#[derive(Debug)]
+pub struct Outcome {
+    /// How it ended.
+    pub ending: Ending,
+    /// The streaming metrics.
+    pub metrics: Metrics,
+    /// The recorded rows.
+    pub series: Series,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Simulated time reached, s.
+    pub simulated_s: f64,
+    /// Per-edge network statistics.
+    pub edge_stats: Vec<EdgeStats>,
+    /// Wall time of the tick loop, s.
+    pub wall_s: f64,
+}
+
+/// Runs `scenario` with the controllers of `bank` (built for this scenario), writing the CSV
+/// to `csv`. `on_tick` as for [`run`].
+pub fn simulate<W: Write>(
+    scenario: &Scenario,
+    bank: &mut dyn ControllerBank,
+    csv: W,
+    on_tick: impl FnMut(u64) -> bool,
+) -> std::io::Result<Outcome> {
+    let mut sim = Simulation::new(scenario.clone());
+    let mut recorder = Recorder::new(csv, scenario.record_every, scenario.agents.len(), scenario.n_theta_d())?;
+    let mut metrics = Metrics::new(scenario.period, scenario.plant.theta_k(), scenario.true_theta_d(), &scenario.checkpoints);
+    let started = Instant::now();
+    let ending = run(&mut sim, bank, &mut recorder, &mut metrics, on_tick)?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let ticks = sim.ticks_done();
+    Ok(Outcome {
+        ending,
+        metrics,
+        series: recorder.series,
+        ticks,
+        simulated_s: ticks.saturating_sub(1) as f64 * scenario.period,
+        edge_stats: sim.network().stats(ticks),
+        wall_s,
+    })
+}
+
+/// [`simulate`] with the in-process controllers and no CSV: for tests and batch studies.
+pub fn simulate_in_process(scenario: &Scenario, kind: ControllerKind) -> Result<Outcome, String> {
+    let mut bank = InProcess::new(scenario, kind)?;
+    simulate(scenario, &mut bank, std::io::sink(), |_| true).map_err(|e| e.to_string())
 }
