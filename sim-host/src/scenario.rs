@@ -504,3 +504,112 @@ impl Validator<'_> {
         Ok(AgentSpec { id, q0, theta_k0, theta_d0, neighbours })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The paper scenario's text with one replacement (which must apply).
+    fn paper_with(from: &str, to: &str) -> String {
+        assert!(PAPER_TOML.contains(from), "fixture text `{from}` not in paper.toml");
+        PAPER_TOML.replacen(from, to, 1)
+    }
+
+    fn error_of(text: &str) -> ScenarioError {
+        Scenario::parse(text, "t.toml").expect_err("should be rejected")
+    }
+
+    fn line_containing(text: &str, needle: &str) -> usize {
+        text.lines().position(|l| l.contains(needle)).expect("needle") + 1
+    }
+
+    #[test]
+    fn built_in_paper_scenario_is_the_spec_scenario() {
+        let s = Scenario::paper();
+        assert_eq!(s.agents.len(), 6);
+        assert_eq!(s.ticks(), 20_000);
+        assert_eq!(s.edges().count(), 14);
+        let e = &s.agents[0].neighbours[0];
+        assert_eq!((e.from.get(), e.weight, e.gammas()), (2, 0.5, (0.75, 0.5)));
+        assert_eq!(s.true_theta_d(), vec![0.5, 0.5]);
+    }
+
+    #[test]
+    fn malformed_toml_names_the_line() {
+        let text = paper_with("k1 = 1.35", "k1 = = 1.35");
+        let e = error_of(&text);
+        assert_eq!(e.line, Some(line_containing(&text, "k1 = =")), "{e}");
+        assert!(e.to_string().starts_with("t.toml:"), "{e}");
+    }
+
+    #[test]
+    fn missing_field_is_named() {
+        let e = error_of(&paper_with("period = 0.001           # controller period h, s (SPEC §4)\n", ""));
+        assert!(e.message.contains("period"), "{e}");
+        assert!(e.line.is_some());
+    }
+
+    #[test]
+    fn non_positive_gain_names_the_field_and_line() {
+        let text = paper_with("k3 = 55.0", "k3 = -55.0");
+        let e = error_of(&text);
+        assert_eq!(e.field, "gains.k3");
+        assert_eq!(e.line, Some(line_containing(&text, "k3 = -55.0")));
+    }
+
+    #[test]
+    fn unknown_neighbour_is_rejected_with_its_place() {
+        let text = paper_with("{ from = 3, weight = 1.0, delay = \"y\" },\n]", "{ from = 9, weight = 1.0, delay = \"y\" },\n]");
+        let e = error_of(&text);
+        assert_eq!(e.field, "agents[1].neighbours[0].from");
+        assert!(e.message.contains("agent 9 does not exist"), "{e}");
+        assert_eq!(e.line, Some(line_containing(&text, "from = 9")));
+    }
+
+    #[test]
+    fn delay_rate_reaching_one_is_rejected() {
+        let e = error_of(&paper_with("x = { offset = 0.3, amplitude = 0.5, omega = 0.5 }", "x = { offset = 0.3, amplitude = 2.0, omega = 0.5 }"));
+        assert_eq!(e.field, "delays.x");
+        assert!(e.message.contains("reaches 1"), "{e}");
+    }
+
+    #[test]
+    fn duplicate_edge_is_rejected() {
+        let text = paper_with("    { from = 4, weight = 0.2, delay = \"z\" },\n    { from = 6", "    { from = 4, weight = 0.2, delay = \"z\" },\n    { from = 4, weight = 0.3, delay = \"z\" },\n    { from = 6");
+        let e = error_of(&text);
+        assert_eq!(e.field, "agents[0].neighbours[2].from");
+        assert!(e.message.contains("duplicate edge (1, 4)"), "{e}");
+    }
+
+    #[test]
+    fn self_loop_unknown_delay_class_and_wrong_parameter_count_are_rejected() {
+        let e = error_of(&paper_with("{ from = 3, weight = 1.0, delay = \"y\" },\n]", "{ from = 2, weight = 1.0, delay = \"y\" },\n]"));
+        assert!(e.message.contains("own neighbour"), "{e}");
+        let e = error_of(&paper_with("{ from = 3, weight = 1.0, delay = \"y\" },\n]", "{ from = 3, weight = 1.0, delay = \"q\" },\n]"));
+        assert_eq!(e.field, "agents[1].neighbours[0].delay");
+        let e = error_of(&paper_with("parameterization = \"masses\"", "parameterization = \"standard\""));
+        assert_eq!(e.field, "agents[0].theta_d0");
+    }
+
+    #[test]
+    fn unknown_fields_are_rejected_not_ignored() {
+        let e = error_of(&paper_with("k1 = 1.35", "k1 = 1.35\nk9 = 2.0"));
+        assert!(e.message.contains("k9"), "{e}");
+    }
+
+    #[test]
+    fn zero_gravity_standard_uses_three_parameters() {
+        let text = paper_with("g = 9.81", "g = 0.0").replace("parameterization = \"masses\"", "parameterization = \"standard\"");
+        let text = regex_free_replace_theta_d(&text, "[1.0, 0.2, 0.1]");
+        let s = Scenario::parse(&text, "t.toml").unwrap();
+        assert_eq!(s.n_theta_d(), 3);
+        assert_eq!(s.true_theta_d().len(), 3);
+    }
+
+    fn regex_free_replace_theta_d(text: &str, with: &str) -> String {
+        text.lines()
+            .map(|l| if l.starts_with("theta_d0") { format!("theta_d0 = {with}") } else { l.to_string() })
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+}
