@@ -86,7 +86,10 @@ impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::TooManyNeighbours { capacity, got } => {
-                write!(f, "{got} neighbours exceed the controller's capacity of {capacity}")
+                write!(
+                    f,
+                    "{got} neighbours exceed the controller's capacity of {capacity}"
+                )
             }
             Self::Gain(name) => write!(f, "gain `{name}` must be finite and positive"),
             Self::Period => write!(f, "the period and min_det must be finite and positive"),
@@ -145,8 +148,13 @@ impl fmt::Display for StepError {
                 slot,
                 expected,
                 got,
-            } => write!(f, "slot {slot} expects agent {expected}'s sample, got agent {got}'s"),
-            Self::SingularJacobian(s) => write!(f, "estimated Jacobian is singular (det {})", s.det),
+            } => write!(
+                f,
+                "slot {slot} expects agent {expected}'s sample, got agent {got}'s"
+            ),
+            Self::SingularJacobian(s) => {
+                write!(f, "estimated Jacobian is singular (det {})", s.det)
+            }
         }
     }
 }
@@ -186,7 +194,12 @@ where
         links: &[Link<F>],
         initial: State<F, P>,
     ) -> Result<Self, ConfigError> {
-        const { assert!(P <= MAX_DYN_PARAMS, "P exceeds the telemetry's MAX_DYN_PARAMS") };
+        const {
+            assert!(
+                P <= MAX_DYN_PARAMS,
+                "P exceeds the telemetry's MAX_DYN_PARAMS"
+            )
+        };
         config.gains.validate().map_err(ConfigError::Gain)?;
         let positive = |x: F| x.is_finite() && x > F::zero();
         if !positive(config.period) || !positive(config.min_det) {
@@ -220,7 +233,9 @@ where
             });
         }
         let s = &initial;
-        if !(finite(s.xh.as_slice()) && finite(s.theta_k.as_slice()) && finite(s.theta_d.as_slice()))
+        if !(finite(s.xh.as_slice())
+            && finite(s.theta_k.as_slice())
+            && finite(s.theta_d.as_slice()))
         {
             return Err(ConfigError::InitialState);
         }
@@ -349,8 +364,15 @@ where
             theta_k: self.state.theta_k,
             theta_d: self.state.theta_d,
         };
-        law::evaluate(&cfg.model, &cfg.gains, cfg.form, cfg.min_det, &input, &couplings)
-            .map_err(StepError::SingularJacobian)
+        law::evaluate(
+            &cfg.model,
+            &cfg.gains,
+            cfg.form,
+            cfg.min_det,
+            &input,
+            &couplings,
+        )
+        .map_err(StepError::SingularJacobian)
     }
 
     fn telemetry(&self, ev: &Evaluation<F, P>) -> Telemetry<F> {
@@ -431,7 +453,13 @@ mod tests {
     #[test]
     fn capacity_is_checked_at_construction() {
         let e = TestAgent::new(config(Form::Literal), &[link(2), link(3), link(4)], state());
-        assert_eq!(e.unwrap_err(), ConfigError::TooManyNeighbours { capacity: 2, got: 3 });
+        assert_eq!(
+            e.unwrap_err(),
+            ConfigError::TooManyNeighbours {
+                capacity: 2,
+                got: 3
+            }
+        );
     }
 
     #[test]
@@ -446,7 +474,10 @@ mod tests {
     fn non_positive_gain_weight_and_bad_gamma_are_rejected() {
         let mut c = config(Form::Literal);
         c.gains.k3 = 0.0;
-        assert_eq!(TestAgent::new(c, &[], state()).unwrap_err(), ConfigError::Gain("k3"));
+        assert_eq!(
+            TestAgent::new(c, &[], state()).unwrap_err(),
+            ConfigError::Gain("k3")
+        );
         let mut l = link(2);
         l.w = -1.0;
         let e = TestAgent::new(config(Form::Literal), &[l], state());
@@ -462,12 +493,21 @@ mod tests {
         let mut a = TestAgent::new(config(Form::Literal), &[link(2)], state()).unwrap();
         let mut m = measurement(0);
         m.q_dot[1] = f64::NAN;
-        assert!(matches!(a.step(&m, &[sample(2, -1)]), Err(StepError::NonFinite(_))));
+        assert!(matches!(
+            a.step(&m, &[sample(2, -1)]),
+            Err(StepError::NonFinite(_))
+        ));
         assert_eq!(a.state(), &state());
         let e = a.step(&measurement(0), &[sample(3, -1)]).unwrap_err();
         assert!(matches!(e, StepError::UnexpectedNeighbour { slot: 0, .. }));
         let e = a.step(&measurement(0), &[]).unwrap_err();
-        assert_eq!(e, StepError::NeighbourCount { expected: 1, got: 0 });
+        assert_eq!(
+            e,
+            StepError::NeighbourCount {
+                expected: 1,
+                got: 0
+            }
+        );
         assert_eq!(a.state(), &state());
     }
 
@@ -479,7 +519,11 @@ mod tests {
         assert_eq!(a.state().xh, state().xh + ev.xh_dot * 1e-3);
         assert_eq!(a.state().theta_k, state().theta_k + ev.theta_k_dot * 1e-3);
         assert_eq!(a.state().theta_d, state().theta_d + ev.theta_d_dot * 1e-3);
-        assert_eq!(out.telemetry.xh, [0.6, 0.5], "telemetry is the pre-update state");
+        assert_eq!(
+            out.telemetry.xh,
+            [0.6, 0.5],
+            "telemetry is the pre-update state"
+        );
         assert_eq!(out.sample.dxh, <[f64; 2]>::from(ev.dxh));
         assert_eq!(out.command.tau, <[f64; 2]>::from(ev.tau));
     }
@@ -491,7 +535,9 @@ mod tests {
         let run = |form, second_sent: i64| {
             let mut a = TestAgent::new(config(form), &[link(2)], state()).unwrap();
             a.step(&measurement(0), &[sample(2, 10)]).unwrap();
-            a.evaluate(&measurement(1), &[sample(2, second_sent)]).unwrap().xr_ddot
+            a.evaluate(&measurement(1), &[sample(2, second_sent)])
+                .unwrap()
+                .xr_ddot
         };
         // Advance by one period: ḋ = 0, both forms agree.
         assert!((run(Form::ChainRule, 11) - run(Form::Literal, 11)).norm() < 1e-15);

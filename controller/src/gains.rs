@@ -54,7 +54,10 @@ impl<F: Real> Gains<F> {
             ("alpha", self.alpha),
             ("beta", self.beta),
         ];
-        match named.iter().find(|(_, v)| !(v.is_finite() && *v > F::zero())) {
+        match named
+            .iter()
+            .find(|(_, v)| !(v.is_finite() && *v > F::zero()))
+        {
             Some((name, _)) => Err(name),
             None => Ok(()),
         }

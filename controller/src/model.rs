@@ -160,7 +160,12 @@ impl<F: Real> TwoLink<F> {
     }
 
     #[inline]
-    fn jacobian_dot_at(p: &Trig<F>, qd: &Vector2<F>, th: &Vector2<F>, th_dot: &Vector2<F>) -> Matrix2<F> {
+    fn jacobian_dot_at(
+        p: &Trig<F>,
+        qd: &Vector2<F>,
+        th: &Vector2<F>,
+        th_dot: &Vector2<F>,
+    ) -> Matrix2<F> {
         let w12 = qd.x + qd.y;
         // ∂Ĵ/∂q q̇ ...
         let by_q = Matrix2::new(
@@ -344,7 +349,10 @@ mod derivative_tests {
         let j = |t: f64| m.jacobian(&m.pose(&(q0 + qd * t)), &(th0 + thd * t));
         let fd = (j(eps) - j(-eps)) / (2.0 * eps);
         let analytic = m.jacobian_dot(&m.pose(&q0), &qd, &th0, &thd);
-        assert!((fd - analytic).norm() < 1e-8, "fd {fd} vs analytic {analytic}");
+        assert!(
+            (fd - analytic).norm() < 1e-8,
+            "fd {fd} vs analytic {analytic}"
+        );
     }
 
     /// Eq. 10: Ĵ(q, θ̂k) q̇ = Y_k(q, q̇) θ̂k for any θ̂k.
@@ -373,7 +381,11 @@ mod derivative_tests {
         let arm = TwoLink::paper();
         let (s, z) = (Standard::new(arm), StandardNoGravity::new(arm));
         let p = s.pose(&Vector2::new(0.2, 0.9));
-        let v = [Vector2::new(0.1, -0.4), Vector2::new(1.0, 0.5), Vector2::new(-2.0, 3.0)];
+        let v = [
+            Vector2::new(0.1, -0.4),
+            Vector2::new(1.0, 0.5),
+            Vector2::new(-2.0, 3.0),
+        ];
         let full = s.dynamic_regressor(&p, &v[0], &v[1], &v[2]);
         let part = z.dynamic_regressor(&p, &v[0], &v[1], &v[2]);
         assert_eq!(full.fixed_columns::<3>(0).into_owned(), part);

@@ -17,7 +17,11 @@ fn cases() -> Vec<Value> {
 }
 
 fn vec_of(v: &Value) -> Vec<f64> {
-    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect()
 }
 
 /// A golden matrix (list of rows) or vector (one column), flattened row-major.
@@ -32,7 +36,10 @@ fn flat(v: &Value) -> (usize, Vec<f64>) {
 
 fn v2<F: Real>(v: &Value) -> Vector2<F> {
     let x = vec_of(v);
-    Vector2::new(controller::nalgebra::convert(x[0]), controller::nalgebra::convert(x[1]))
+    Vector2::new(
+        controller::nalgebra::convert(x[0]),
+        controller::nalgebra::convert(x[1]),
+    )
 }
 
 /// The measured tool tip under the true geometry l1 = 1, L2 = 1.1 (SPEC §1).
@@ -77,7 +84,9 @@ fn assert_close(name: &str, case: usize, got: &[f64], want: &[f64], tol: f64) {
 }
 
 fn as_f64<F: Real>(m: &[F]) -> Vec<f64> {
-    m.iter().map(|x| controller::nalgebra::try_convert(*x).unwrap()).collect()
+    m.iter()
+        .map(|x| controller::nalgebra::try_convert(*x).unwrap())
+        .collect()
 }
 
 /// Row-major entries of a (column-major) nalgebra matrix.
@@ -93,7 +102,12 @@ where
     as_f64(&entries)
 }
 
-fn check_evaluation<F: Real, const P: usize>(c: usize, out: &Value, ev: &Evaluation<F, P>, tol: f64) {
+fn check_evaluation<F: Real, const P: usize>(
+    c: usize,
+    out: &Value,
+    ev: &Evaluation<F, P>,
+    tol: f64,
+) {
     let vectors = [
         ("dx", ev.dx),
         ("obs_err", ev.obs_err),
@@ -111,11 +125,29 @@ fn check_evaluation<F: Real, const P: usize>(c: usize, out: &Value, ev: &Evaluat
     for (name, v) in vectors {
         assert_close(name, c, &as_f64(v.as_slice()), &flat(&out[name]).1, tol);
     }
-    assert_close("J_hat", c, &row_major(&ev.j_hat), &flat(&out["J_hat"]).1, tol);
+    assert_close(
+        "J_hat",
+        c,
+        &row_major(&ev.j_hat),
+        &flat(&out["J_hat"]).1,
+        tol,
+    );
     assert_close("Y_k", c, &row_major(&ev.y_k), &flat(&out["Y_k"]).1, tol);
-    assert_close("J_hat_dot", c, &row_major(&ev.j_hat_dot), &flat(&out["J_hat_dot"]).1, tol);
+    assert_close(
+        "J_hat_dot",
+        c,
+        &row_major(&ev.j_hat_dot),
+        &flat(&out["J_hat_dot"]).1,
+        tol,
+    );
     assert_close("Y_d", c, &row_major(&ev.y_d), &flat(&out["Y_d"]).1, tol);
-    assert_close("theta_d_dot", c, &as_f64(ev.theta_d_dot.as_slice()), &flat(&out["theta_d_dot"]).1, tol);
+    assert_close(
+        "theta_d_dot",
+        c,
+        &as_f64(ev.theta_d_dot.as_slice()),
+        &flat(&out["theta_d_dot"]).1,
+        tol,
+    );
 }
 
 /// Evaluates one case through the pure law (every intermediate) and through `Agent::step`
@@ -135,7 +167,9 @@ fn run_case<F: Real, M: ArmModel<F, P> + Copy, const P: usize>(
     let x = tip(&q);
     assert_close("x", c, &x, &flat(&out["x"]).1, 1e-12);
     let theta_d: SVector<F, P> = SVector::from_iterator(
-        vec_of(&inp["theta_d"]).into_iter().map(controller::nalgebra::convert),
+        vec_of(&inp["theta_d"])
+            .into_iter()
+            .map(controller::nalgebra::convert),
     );
     let neighbours: Vec<Coupling<F>> = inp["neighbours"]
         .as_array()
@@ -154,7 +188,10 @@ fn run_case<F: Real, M: ArmModel<F, P> + Copy, const P: usize>(
     let input = Input {
         q: v2(&inp["q"]),
         q_dot: v2(&inp["q_dot"]),
-        x: Vector2::new(controller::nalgebra::convert(x[0]), controller::nalgebra::convert(x[1])),
+        x: Vector2::new(
+            controller::nalgebra::convert(x[0]),
+            controller::nalgebra::convert(x[1]),
+        ),
         reference: trajectory.at(t),
         xh: v2(&inp["xh"]),
         theta_k: v2(&inp["theta_k"]),
@@ -211,13 +248,41 @@ fn run_case<F: Real, M: ArmModel<F, P> + Copy, const P: usize>(
         // was checked through the pure law above.
         return;
     }
-    let delivered: Vec<_> = neighbours.iter().enumerate().map(|(k, n)| sample(k, n, F::zero())).collect();
+    let delivered: Vec<_> = neighbours
+        .iter()
+        .enumerate()
+        .map(|(k, n)| sample(k, n, F::zero()))
+        .collect();
     let o = agent.step(&m, &delivered).unwrap();
-    assert_close("tau (agent)", c, &as_f64(&o.command.tau), &flat(&out["tau"]).1, tol);
+    assert_close(
+        "tau (agent)",
+        c,
+        &as_f64(&o.command.tau),
+        &flat(&out["tau"]).1,
+        tol,
+    );
     let st = agent.state();
-    assert_close("xh_next", c, &as_f64(st.xh.as_slice()), &flat(&out["xh_next"]).1, tol);
-    assert_close("theta_k_next", c, &as_f64(st.theta_k.as_slice()), &flat(&out["theta_k_next"]).1, tol);
-    assert_close("theta_d_next", c, &as_f64(st.theta_d.as_slice()), &flat(&out["theta_d_next"]).1, tol);
+    assert_close(
+        "xh_next",
+        c,
+        &as_f64(st.xh.as_slice()),
+        &flat(&out["xh_next"]).1,
+        tol,
+    );
+    assert_close(
+        "theta_k_next",
+        c,
+        &as_f64(st.theta_k.as_slice()),
+        &flat(&out["theta_k_next"]).1,
+        tol,
+    );
+    assert_close(
+        "theta_d_next",
+        c,
+        &as_f64(st.theta_d.as_slice()),
+        &flat(&out["theta_d_next"]).1,
+        tol,
+    );
 }
 
 fn run_all<F: Real>(tol: f64) {

@@ -99,7 +99,9 @@ pub fn build(
             theta_k: Vector2::from(spec.theta_k0),
             theta_d: SVector::<f64, P>::from_iterator(spec.theta_d0.iter().copied()),
         };
-        Ok(Box::new(Agent::<_, _, _, P, MAX_NEIGHBOURS>::new(config, links, state)?))
+        Ok(Box::new(Agent::<_, _, _, P, MAX_NEIGHBOURS>::new(
+            config, links, state,
+        )?))
     }
     match (scenario.parameterization, scenario.n_theta_d()) {
         (Parameterization::Masses, _) => boxed(Masses::new(arm), scenario, &links, spec, xh0),

@@ -127,7 +127,10 @@ pub fn check(scenario: &Scenario) -> Findings {
     for (_, e) in scenario.edges() {
         sends[e.from.index()] = true;
     }
-    let silent_agents: Vec<u16> = (0..n).filter(|&i| !sends[i]).map(|i| AgentId::from_index(i).get()).collect();
+    let silent_agents: Vec<u16> = (0..n)
+        .filter(|&i| !sends[i])
+        .map(|i| AgentId::from_index(i).get())
+        .collect();
     let ticks = scenario.ticks();
     let edge_findings: Vec<EdgeFinding> = scenario
         .edges()
@@ -176,7 +179,9 @@ pub fn check(scenario: &Scenario) -> Findings {
             clamped.join(" ")
         ));
     }
-    let amplitude_rule = edge_findings.iter().any(|f| (f.dbar - f.rate_bound).abs() > 1e-12);
+    let amplitude_rule = edge_findings
+        .iter()
+        .any(|f| (f.dbar - f.rate_bound).abs() > 1e-12);
     if amplitude_rule {
         warnings.push("some d_bar differ from the delay-rate bound A*omega of eq. 13 (the paper's printed gammas use d_bar = A)".into());
     }
@@ -201,9 +206,17 @@ impl Findings {
     /// Human-readable report.
     pub fn render(&self, scenario: &Scenario) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "scenario `{}`: {} agents, {} edges, {} s at h = {} s", scenario.name, self.agents, self.edges, scenario.duration, scenario.period);
+        let _ = writeln!(
+            s,
+            "scenario `{}`: {} agents, {} edges, {} s at h = {} s",
+            scenario.name, self.agents, self.edges, scenario.duration, scenario.period
+        );
         let _ = writeln!(s, "strongly connected components: {:?}", self.components);
-        let _ = writeln!(s, "strongly connected: {}", if self.strongly_connected { "yes" } else { "NO" });
+        let _ = writeln!(
+            s,
+            "strongly connected: {}",
+            if self.strongly_connected { "yes" } else { "NO" }
+        );
         let _ = writeln!(s, "\nedge (i<-j)  w     delay  d range [s]       clamped  |d_dot|<=  d_bar  gamma1  gamma2");
         for f in &self.edge_findings {
             let _ = writeln!(

@@ -69,7 +69,10 @@ pub fn main() -> ExitCode {
             Ok(s) => {
                 let f = check::check(&s);
                 if json {
-                    println!("{}", serde_json::to_string_pretty(&f).expect("findings serialize"));
+                    println!(
+                        "{}",
+                        serde_json::to_string_pretty(&f).expect("findings serialize")
+                    );
                 } else {
                     print!("{}", f.render(&s));
                 }
@@ -100,7 +103,10 @@ fn run(args: RunArgs) -> ExitCode {
     };
     if let Some(d) = args.duration {
         if !(d.is_finite() && d >= scenario.period) {
-            return fail_input(&format!("--duration: must be at least one period ({} s), got {d}", scenario.period));
+            return fail_input(&format!(
+                "--duration: must be at least one period ({} s), got {d}",
+                scenario.period
+            ));
         }
         scenario.duration = d;
     }
@@ -133,7 +139,8 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
     let out = &args.out;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
     let csv_path = out.join("timeseries.csv");
-    let csv = std::fs::File::create(&csv_path).map_err(|e| format!("{}: {e}", csv_path.display()))?;
+    let csv =
+        std::fs::File::create(&csv_path).map_err(|e| format!("{}: {e}", csv_path.display()))?;
     let mut bank = match args.mode {
         Mode::InProcess => InProcess::new(scenario, args.controller)?,
     };
@@ -158,11 +165,16 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
     let figures = if args.no_figures {
         Vec::new()
     } else {
-        crate::figures::draw_all(&out.join("figures"), series, scenario.plant.theta_k(), &scenario.true_theta_d())
-            .map_err(|e| format!("{}: drawing figures: {e}", out.join("figures").display()))?
-            .iter()
-            .filter_map(|p| p.file_name().map(|f| f.to_string_lossy().into_owned()))
-            .collect()
+        crate::figures::draw_all(
+            &out.join("figures"),
+            series,
+            scenario.plant.theta_k(),
+            &scenario.true_theta_d(),
+        )
+        .map_err(|e| format!("{}: drawing figures: {e}", out.join("figures").display()))?
+        .iter()
+        .filter_map(|p| p.file_name().map(|f| f.to_string_lossy().into_owned()))
+        .collect()
     };
     let (ticks, simulated, wall) = (outcome.ticks, outcome.simulated_s, outcome.wall_s);
     let (complete, ending_name, error) = match ending {
@@ -188,8 +200,12 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
         error,
         scenario: scenario.name.clone(),
         controller: args.controller,
-        mode: format!("{:?}", args.mode).to_lowercase(),
-        form: format!("{:?}", scenario.form).to_lowercase(),
+        mode: args.mode.to_possible_value().map(|v| v.get_name().to_owned()).unwrap_or_default(),
+        form: match scenario.form {
+            controller::Form::Literal => "literal",
+            controller::Form::ChainRule => "chain-rule",
+        }
+        .into(),
         parameterization: format!("{:?}", scenario.parameterization).to_lowercase(),
         period_s: scenario.period,
         duration_s: scenario.duration,
@@ -210,6 +226,7 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
     let path = out.join("summary.json");
     std::fs::write(&path, json).map_err(|e| format!("{}: {e}", path.display()))?;
     let path = out.join("report.md");
-    std::fs::write(&path, report::markdown(&summary, &figures)).map_err(|e| format!("{}: {e}", path.display()))?;
+    std::fs::write(&path, report::markdown(&summary, &figures))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(summary)
 }

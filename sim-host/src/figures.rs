@@ -41,8 +41,13 @@ struct Line {
 }
 
 fn bounds(lines: &[Line], log: bool) -> (f64, f64) {
-    let vals = lines.iter().flat_map(|l| l.ys.iter().copied()).filter(|v| v.is_finite() && (!log || *v > 0.0));
-    let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let vals = lines
+        .iter()
+        .flat_map(|l| l.ys.iter().copied())
+        .filter(|v| v.is_finite() && (!log || *v > 0.0));
+    let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
     if !lo.is_finite() {
         return if log { (1e-6, 1.0) } else { (-1.0, 1.0) };
     }
@@ -54,7 +59,14 @@ fn bounds(lines: &[Line], log: bool) -> (f64, f64) {
     }
 }
 
-fn panel(area: &Area<'_>, title: &str, y_desc: &str, t: &[f64], lines: &[Line], log: bool) -> DrawResult<()> {
+fn panel(
+    area: &Area<'_>,
+    title: &str,
+    y_desc: &str,
+    t: &[f64],
+    lines: &[Line],
+    log: bool,
+) -> DrawResult<()> {
     let t_end = t.last().copied().unwrap_or(1.0).max(1e-9);
     let (lo, hi) = bounds(lines, log);
     let mut builder = ChartBuilder::on(area);
@@ -63,13 +75,24 @@ fn panel(area: &Area<'_>, title: &str, y_desc: &str, t: &[f64], lines: &[Line], 
         .margin(8)
         .x_label_area_size(36)
         .y_label_area_size(70);
-    let legend = |c: RGBColor| move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2));
+    let legend = |c: RGBColor| {
+        move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+    };
     macro_rules! draw {
         ($chart:expr) => {{
             let mut chart = $chart;
-            chart.configure_mesh().x_desc("t [s]").y_desc(y_desc).label_style(("sans-serif", 13)).draw()?;
+            chart
+                .configure_mesh()
+                .x_desc("t [s]")
+                .y_desc(y_desc)
+                .label_style(("sans-serif", 13))
+                .draw()?;
             for l in lines {
-                let pts = t.iter().copied().zip(l.ys.iter().copied()).filter(|(_, y)| y.is_finite() && (!log || *y > 0.0));
+                let pts = t
+                    .iter()
+                    .copied()
+                    .zip(l.ys.iter().copied())
+                    .filter(|(_, y)| y.is_finite() && (!log || *y > 0.0));
                 let style = l.color.stroke_width(if l.dashed { 1 } else { 2 });
                 if l.dashed {
                     chart.draw_series(DashedLineSeries::new(pts, 6, 4, style))?
@@ -108,11 +131,21 @@ fn agent_lines(s: &Series, f: impl Fn(usize, usize) -> f64, shown: usize) -> Vec
 }
 
 fn reference(label: &str, ys: Vec<f64>) -> Line {
-    Line { label: label.into(), ys, color: BLACK, dashed: true }
+    Line {
+        label: label.into(),
+        ys,
+        color: BLACK,
+        dashed: true,
+    }
 }
 
 /// Draws a figure of `panels` (title, y label, lines, log) in a grid of `cols` columns.
-fn figure(path: &Path, t: &[f64], cols: usize, panels: Vec<(String, &str, Vec<Line>, bool)>) -> DrawResult<()> {
+fn figure(
+    path: &Path,
+    t: &[f64],
+    cols: usize,
+    panels: Vec<(String, &str, Vec<Line>, bool)>,
+) -> DrawResult<()> {
     let rows = panels.len().div_ceil(cols);
     let root = BitMapBackend::new(path, (640 * cols as u32, 380 * rows as u32)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -125,22 +158,35 @@ fn figure(path: &Path, t: &[f64], cols: usize, panels: Vec<(String, &str, Vec<Li
 }
 
 /// Draws every figure into `dir`; returns the files written.
-pub fn draw_all(dir: &Path, s: &Series, true_theta_k: [f64; 2], true_theta_d: &[f64]) -> DrawResult<Vec<PathBuf>> {
+pub fn draw_all(
+    dir: &Path,
+    s: &Series,
+    true_theta_k: [f64; 2],
+    true_theta_d: &[f64],
+) -> DrawResult<Vec<PathBuf>> {
     register_font();
     std::fs::create_dir_all(dir)?;
     let n = s.agents.len();
     let shown = n.min(MAX_AGENTS_SHOWN);
-    let of = if shown < n { format!(" (agents 1-{shown} of {n})") } else { String::new() };
+    let of = if shown < n {
+        format!(" (agents 1-{shown} of {n})")
+    } else {
+        String::new()
+    };
     let a = &s.agents;
     let axis = ["X", "Y"];
     let mut written = Vec::new();
-    let mut out = |name: &str, cols: usize, panels: Vec<(String, &str, Vec<Line>, bool)>| -> DrawResult<()> {
-        let p = dir.join(name);
-        figure(&p, &s.t, cols, panels)?;
-        written.push(p);
-        Ok(())
-    };
-    let per_axis = |title: &str, y: &'static str, get: &dyn Fn(usize, usize, usize) -> f64, extra: &dyn Fn(usize) -> Option<Line>| {
+    let mut out =
+        |name: &str, cols: usize, panels: Vec<(String, &str, Vec<Line>, bool)>| -> DrawResult<()> {
+            let p = dir.join(name);
+            figure(&p, &s.t, cols, panels)?;
+            written.push(p);
+            Ok(())
+        };
+    let per_axis = |title: &str,
+                    y: &'static str,
+                    get: &dyn Fn(usize, usize, usize) -> f64,
+                    extra: &dyn Fn(usize) -> Option<Line>| {
         (0..2)
             .map(|d| {
                 let mut lines = agent_lines(s, |i, r| get(i, r, d), shown);
@@ -150,21 +196,56 @@ pub fn draw_all(dir: &Path, s: &Series, true_theta_k: [f64; 2], true_theta_d: &[
             .collect::<Vec<_>>()
     };
     let none = |_| None;
-    out("fig2_position_errors.png", 2, per_axis("Position error x - x_d", "[m]", &|i, r, d| a[i].dx[r][d], &none))?;
-    out("fig3_velocity_errors.png", 2, per_axis("Velocity error dx/dt - dx_d/dt", "[m/s]", &|i, r, d| a[i].dv[r][d], &none))?;
+    out(
+        "fig2_position_errors.png",
+        2,
+        per_axis(
+            "Position error x - x_d",
+            "[m]",
+            &|i, r, d| a[i].dx[r][d],
+            &none,
+        ),
+    )?;
+    out(
+        "fig3_velocity_errors.png",
+        2,
+        per_axis(
+            "Velocity error dx/dt - dx_d/dt",
+            "[m/s]",
+            &|i, r, d| a[i].dv[r][d],
+            &none,
+        ),
+    )?;
     out(
         "fig4_positions.png",
         2,
-        per_axis("Position x", "[m]", &|i, r, d| a[i].x[r][d], &|d| Some(reference("x_d", s.xd.iter().map(|x| x[d]).collect()))),
+        per_axis("Position x", "[m]", &|i, r, d| a[i].x[r][d], &|d| {
+            Some(reference("x_d", s.xd.iter().map(|x| x[d]).collect()))
+        }),
     )?;
     // Fig. 5: X-axis synchronization errors between consecutive agents (1,2), (2,3), ..., (N,1).
-    let pairs: Vec<(usize, usize)> = (0..n.min(6)).map(|i| (i, (i + 1) % n)).filter(|(i, j)| i != j).collect();
+    let pairs: Vec<(usize, usize)> = (0..n.min(6))
+        .map(|i| (i, (i + 1) % n))
+        .filter(|(i, j)| i != j)
+        .collect();
     let sync = pairs
         .iter()
         .map(|&(i, j)| {
-            let ys = (0..s.t.len()).map(|r| a[i].x[r][0] - a[j].x[r][0]).collect();
-            let line = Line { label: format!("x{} - x{}", i + 1, j + 1), ys, color: COLORS[i % COLORS.len()], dashed: false };
-            (format!("Synchronization error, agents {} and {} (X)", i + 1, j + 1), "[m]", vec![line], false)
+            let ys = (0..s.t.len())
+                .map(|r| a[i].x[r][0] - a[j].x[r][0])
+                .collect();
+            let line = Line {
+                label: format!("x{} - x{}", i + 1, j + 1),
+                ys,
+                color: COLORS[i % COLORS.len()],
+                dashed: false,
+            };
+            (
+                format!("Synchronization error, agents {} and {} (X)", i + 1, j + 1),
+                "[m]",
+                vec![line],
+                false,
+            )
         })
         .collect::<Vec<_>>();
     if !sync.is_empty() {
@@ -174,38 +255,88 @@ pub fn draw_all(dir: &Path, s: &Series, true_theta_k: [f64; 2], true_theta_d: &[
         .map(|d| {
             let mut lines = agent_lines(s, |i, r| a[i].theta_k[r][d], shown);
             lines.push(reference("true", vec![true_theta_k[d]; s.t.len()]));
-            (format!("Kinematic estimate theta_k,{}{of}", d + 1), "", lines, false)
+            (
+                format!("Kinematic estimate theta_k,{}{of}", d + 1),
+                "",
+                lines,
+                false,
+            )
         })
         .collect();
     out("fig6_kinematic_estimates.png", 2, estimates)?;
-    out("torques.png", 2, per_axis("Joint torque tau", "[N m]", &|i, r, d| a[i].tau[r][d], &none))?;
+    out(
+        "torques.png",
+        2,
+        per_axis(
+            "Joint torque tau",
+            "[N m]",
+            &|i, r, d| a[i].tau[r][d],
+            &none,
+        ),
+    )?;
     let dynamic = (0..true_theta_d.len())
         .map(|p| {
             let mut lines = agent_lines(s, |i, r| a[i].theta_d[r][p], shown);
             lines.push(reference("true", vec![true_theta_d[p]; s.t.len()]));
-            (format!("Dynamic estimate theta_d,{}{of}", p + 1), "", lines, false)
+            (
+                format!("Dynamic estimate theta_d,{}{of}", p + 1),
+                "",
+                lines,
+                false,
+            )
         })
         .collect();
     out("dynamic_estimates.png", 2, dynamic)?;
     let norm = |v: [f64; 2]| v[0].hypot(v[1]);
-    let max_over = |f: &dyn Fn(usize, usize) -> f64| (0..s.t.len()).map(|r| (0..n).map(|i| f(i, r)).fold(0.0, f64::max)).collect::<Vec<_>>();
+    let max_over = |f: &dyn Fn(usize, usize) -> f64| {
+        (0..s.t.len())
+            .map(|r| (0..n).map(|i| f(i, r)).fold(0.0, f64::max))
+            .collect::<Vec<_>>()
+    };
     let sync_max = (0..s.t.len())
         .map(|r| {
             let mut m = 0.0f64;
             for i in 0..n {
                 for j in i + 1..n {
-                    m = m.max(norm([a[i].x[r][0] - a[j].x[r][0], a[i].x[r][1] - a[j].x[r][1]]));
+                    m = m.max(norm([
+                        a[i].x[r][0] - a[j].x[r][0],
+                        a[i].x[r][1] - a[j].x[r][1],
+                    ]));
                 }
             }
             m
         })
         .collect();
     let norms = vec![
-        Line { label: "max_i |x_i - x_d|".into(), ys: max_over(&|i, r| norm(a[i].dx[r])), color: COLORS[0], dashed: false },
-        Line { label: "max_i |x^_i - x_i|".into(), ys: max_over(&|i, r| norm(a[i].obs[r])), color: COLORS[1], dashed: false },
-        Line { label: "max_ij |x_i - x_j|".into(), ys: sync_max, color: COLORS[2], dashed: false },
-        Line { label: "max_i |dx_i/dt - dx_d/dt|".into(), ys: max_over(&|i, r| norm(a[i].dv[r])), color: COLORS[3], dashed: false },
+        Line {
+            label: "max_i |x_i - x_d|".into(),
+            ys: max_over(&|i, r| norm(a[i].dx[r])),
+            color: COLORS[0],
+            dashed: false,
+        },
+        Line {
+            label: "max_i |x^_i - x_i|".into(),
+            ys: max_over(&|i, r| norm(a[i].obs[r])),
+            color: COLORS[1],
+            dashed: false,
+        },
+        Line {
+            label: "max_ij |x_i - x_j|".into(),
+            ys: sync_max,
+            color: COLORS[2],
+            dashed: false,
+        },
+        Line {
+            label: "max_i |dx_i/dt - dx_d/dt|".into(),
+            ys: max_over(&|i, r| norm(a[i].dv[r])),
+            color: COLORS[3],
+            dashed: false,
+        },
     ];
-    out("error_norms_log.png", 1, vec![("Error norms (log scale)".into(), "", norms, true)])?;
+    out(
+        "error_norms_log.png",
+        1,
+        vec![("Error norms (log scale)".into(), "", norms, true)],
+    )?;
     Ok(written)
 }

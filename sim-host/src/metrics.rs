@@ -109,7 +109,10 @@ impl Metrics {
             period,
             theta_k,
             theta_d,
-            checkpoint_ticks: checkpoints.iter().map(|c| (c / period).round() as u64).collect(),
+            checkpoint_ticks: checkpoints
+                .iter()
+                .map(|c| (c / period).round() as u64)
+                .collect(),
             peak_tau: [0.0; 2],
             last_above: [[None; 3]; 3],
             last_tick: None,
@@ -121,8 +124,15 @@ impl Metrics {
 
     /// Adds tick `k` with desired position `xd`.
     pub fn tick(&mut self, k: u64, xd: [f64; 2], agents: &[AgentTick<'_>]) {
-        let norm = |a: [f64; 2], b: [f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
-        let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+        let norm =
+            |a: [f64; 2], b: [f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+        let dist = |a: &[f64], b: &[f64]| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
         let pairs = agents
             .iter()
             .enumerate()
@@ -140,12 +150,18 @@ impl Metrics {
             }
         }
         let maxima = [e.tracking.max, e.observer.max, e.synchronization.max];
-        if self.non_finite.is_none() && !maxima.iter().chain(&[e.theta_k.max, e.theta_d.max]).all(|v| v.is_finite()) {
+        if self.non_finite.is_none()
+            && !maxima
+                .iter()
+                .chain(&[e.theta_k.max, e.theta_d.max])
+                .all(|v| v.is_finite())
+        {
             self.non_finite = Some(k);
         }
         for (row, thr) in self.last_above.iter_mut().zip(THRESHOLDS) {
             for (slot, m) in row.iter_mut().zip(maxima) {
-                if !(m < thr) {
+                // NaN counts as above: a diverged run never "converges".
+                if m >= thr || m.is_nan() {
                     *slot = Some(k);
                 }
             }
@@ -225,7 +241,10 @@ mod tests {
     #[test]
     fn convergence_time_is_the_first_tick_after_the_last_excursion() {
         let mut m = Metrics::new(0.1, [1.0, 1.1], vec![0.5, 0.5], &[0.2]);
-        for (k, e) in [0.5, 0.05, 0.02, 0.005, 0.0005, 0.0004].into_iter().enumerate() {
+        for (k, e) in [0.5, 0.05, 0.02, 0.005, 0.0005, 0.0004]
+            .into_iter()
+            .enumerate()
+        {
             m.tick(k as u64, [0.0, 0.0], &[at(e)]);
         }
         m.finish();

@@ -154,15 +154,26 @@ mod tests {
     const H: f64 = 1e-3;
 
     fn constant(d: f64) -> Delay {
-        Delay { offset: d, amplitude: 0.0, omega: 0.0 }
+        Delay {
+            offset: d,
+            amplitude: 0.0,
+            omega: 0.0,
+        }
     }
 
     #[test]
     fn zero_delay_delivers_the_previous_tick_never_the_current_one() {
         for k in 1..50 {
-            assert_eq!(Network::sample_number(k, H, &constant(0.0)), (k as i64 - 1, false));
+            assert_eq!(
+                Network::sample_number(k, H, &constant(0.0)),
+                (k as i64 - 1, false)
+            );
         }
-        assert_eq!(Network::sample_number(0, H, &constant(0.0)).0, -1, "tick 0 sees the prehistory");
+        assert_eq!(
+            Network::sample_number(0, H, &constant(0.0)).0,
+            -1,
+            "tick 0 sees the prehistory"
+        );
     }
 
     #[test]
@@ -178,7 +189,11 @@ mod tests {
     #[test]
     fn negative_delays_are_clamped_to_zero_and_counted() {
         // c + A sin(ωt) with c = -1: always negative, always clamped.
-        let d = Delay { offset: -1.0, amplitude: 0.5, omega: 0.5 };
+        let d = Delay {
+            offset: -1.0,
+            amplitude: 0.5,
+            omega: 0.5,
+        };
         assert_eq!(Network::sample_number(10, H, &d), (9, true));
         assert_eq!(d.at(1.0), 0.0);
     }
@@ -197,7 +212,13 @@ mod tests {
         s.agents[1].neighbours.clear();
         let xh0 = vec![[0.0, 0.0], [0.7, 0.4]];
         let mut net = Network::new(&s, xh0);
-        let blank = NeighbourSample { sent_tick: 0, sent_t: 0.0, dxh: [0.0; 2], dxh_dot: [0.0; 2], from: AgentId::from_index(1) };
+        let blank = NeighbourSample {
+            sent_tick: 0,
+            sent_t: 0.0,
+            dxh: [0.0; 2],
+            dxh_dot: [0.0; 2],
+            from: AgentId::from_index(1),
+        };
         let mut out = [blank];
         net.deliver(10, AgentId::from_index(0), &mut out);
         // t = 10 ms, d = 50.5 ms: sample m = floor(-40.5) = -41, sent at s = -41 ms.
@@ -207,7 +228,13 @@ mod tests {
         assert_eq!(out[0].dxh_dot, [-r.v.x, -r.v.y]);
         // Once agent 2 has sent samples old enough, they are delivered exactly.
         for k in 0..=60 {
-            net.publish(NeighbourSample { sent_tick: k, sent_t: k as f64 * H, dxh: [k as f64, 0.0], dxh_dot: [0.0; 2], from: AgentId::from_index(1) });
+            net.publish(NeighbourSample {
+                sent_tick: k,
+                sent_t: k as f64 * H,
+                dxh: [k as f64, 0.0],
+                dxh_dot: [0.0; 2],
+                from: AgentId::from_index(1),
+            });
         }
         net.deliver(61, AgentId::from_index(0), &mut out);
         // t = 61 ms: floor(10.5) = 10.
@@ -218,7 +245,11 @@ mod tests {
     fn sample_and_hold_repeats_a_sample_while_the_delay_grows() {
         // Over a rising delay, successive ticks may select the same sample; never a newer one
         // before an older one (ḋ < 1 keeps the order).
-        let d = Delay { offset: 0.3, amplitude: 0.6, omega: 0.5 };
+        let d = Delay {
+            offset: 0.3,
+            amplitude: 0.6,
+            omega: 0.5,
+        };
         let mut last = i64::MIN;
         let mut repeats = 0;
         for k in 0..20_000 {

@@ -47,7 +47,10 @@ impl ArmParams {
         let i1 = self.m1 * self.l1 * self.l1 / 12.0;
         let i2 = self.m2 * self.l2 * self.l2 / 12.0;
         [
-            self.m1 * self.lc1 * self.lc1 + i1 + self.m2 * (self.l1 * self.l1 + self.lc2 * self.lc2) + i2,
+            self.m1 * self.lc1 * self.lc1
+                + i1
+                + self.m2 * (self.l1 * self.l1 + self.lc2 * self.lc2)
+                + i2,
             self.m2 * self.l1 * self.lc2,
             self.m2 * self.lc2 * self.lc2 + i2,
             (self.m1 * self.lc1 + self.m2 * self.l1) * self.g,
@@ -114,7 +117,10 @@ impl Plant {
     /// C(q, q̇) in Christoffel form: a2 s2 [[−q̇2, −(q̇1 + q̇2)], [q̇1, 0]].
     pub fn coriolis(&self, q: [f64; 2], q_dot: [f64; 2]) -> Mat2 {
         let k = self.a[1] * q[1].sin();
-        [[-k * q_dot[1], -k * (q_dot[0] + q_dot[1])], [k * q_dot[0], 0.0]]
+        [
+            [-k * q_dot[1], -k * (q_dot[0] + q_dot[1])],
+            [k * q_dot[0], 0.0],
+        ]
     }
 
     /// g(q) = [a4 c1 + a5 c12, a5 c12].
@@ -229,7 +235,9 @@ mod tests {
             let hm = p.inertia([q[0] - eps * v[0], q[1] - eps * v[1]]);
             let c = p.coriolis(q, v);
             let n: Vec<f64> = (0..4)
-                .map(|k| (hp[k / 2][k % 2] - hm[k / 2][k % 2]) / (2.0 * eps) - 2.0 * c[k / 2][k % 2])
+                .map(|k| {
+                    (hp[k / 2][k % 2] - hm[k / 2][k % 2]) / (2.0 * eps) - 2.0 * c[k / 2][k % 2]
+                })
                 .collect();
             assert!(n[0].abs() < 1e-8 && n[3].abs() < 1e-8, "diagonal {n:?}");
             assert!((n[1] + n[2]).abs() < 1e-8, "not skew: {n:?}");

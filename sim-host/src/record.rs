@@ -81,7 +81,14 @@ impl<W: Write> Recorder<W> {
 
     /// Records tick `k` (time `t`) if it is a row tick. Values are the tick's, before its
     /// state update; `tau` is applied over the tick starting at `t`.
-    pub fn tick(&mut self, k: u64, t: f64, xd: [f64; 2], xd_dot: [f64; 2], agents: &[AgentTick<'_>]) -> std::io::Result<()> {
+    pub fn tick(
+        &mut self,
+        k: u64,
+        t: f64,
+        xd: [f64; 2],
+        xd_dot: [f64; 2],
+        agents: &[AgentTick<'_>],
+    ) -> std::io::Result<()> {
         if k % self.every != 0 {
             return Ok(());
         }
@@ -148,7 +155,8 @@ mod tests {
                 tau: [-25.0, 1e20],
             };
             for k in 0..3 {
-                r.tick(k, k as f64 * 1e-3, [0.5, 0.6], [0.0; 2], &[a]).unwrap();
+                r.tick(k, k as f64 * 1e-3, [0.5, 0.6], [0.0; 2], &[a])
+                    .unwrap();
             }
             r.flush().unwrap();
         }

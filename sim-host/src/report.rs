@@ -69,7 +69,8 @@ pub struct FinalEstimate {
 }
 
 fn opt(v: Option<f64>) -> String {
-    v.map(|t| format!("{t:.3}")).unwrap_or_else(|| "not reached".into())
+    v.map(|t| format!("{t:.3}"))
+        .unwrap_or_else(|| "not reached".into())
 }
 
 /// The metrics table (markdown) of a summary.
@@ -91,9 +92,18 @@ pub fn table(s: &Summary) -> String {
 /// `report.md`: the run, its table, convergence, findings and figures.
 pub fn markdown(s: &Summary, figures: &[String]) -> String {
     let mut m = String::new();
-    let _ = writeln!(m, "# Run report: scenario `{}`, controller `{:?}`\n", s.scenario, s.controller);
+    let _ = writeln!(
+        m,
+        "# Run report: scenario `{}`, controller `{:?}`\n",
+        s.scenario, s.controller
+    );
     if !s.complete {
-        let _ = writeln!(m, "**PARTIAL RUN ({}):** {}\n", s.ending, s.error.as_deref().unwrap_or("stopped"));
+        let _ = writeln!(
+            m,
+            "**PARTIAL RUN ({}):** {}\n",
+            s.ending,
+            s.error.as_deref().unwrap_or("stopped")
+        );
     }
     let _ = writeln!(
         m,
@@ -104,14 +114,32 @@ pub fn markdown(s: &Summary, figures: &[String]) -> String {
     m.push_str(&table(s));
     let _ = writeln!(m, "\n## Convergence (time after which the maximum stays below)\n\n| threshold [m] | tracking [s] | observer [s] | synchronization [s] |\n|---|---|---|---|");
     for c in &s.convergence {
-        let _ = writeln!(m, "| {:.0e} | {} | {} | {} |", c.threshold, opt(c.tracking), opt(c.observer), opt(c.synchronization));
+        let _ = writeln!(
+            m,
+            "| {:.0e} | {} | {} | {} |",
+            c.threshold,
+            opt(c.tracking),
+            opt(c.observer),
+            opt(c.synchronization)
+        );
     }
     let _ = writeln!(m, "\n## Final estimates\n\nTrue θk = {:?}, true θd = {:?}.\n\n| agent | θ̂k | θ̂d |\n|---|---|---|", s.true_theta_k, s.true_theta_d);
     for f in &s.final_estimates {
         let th: Vec<String> = f.theta_d.iter().map(|v| format!("{v:.4}")).collect();
-        let _ = writeln!(m, "| {} | ({:.4}, {:.4}) | ({}) |", f.agent, f.theta_k[0], f.theta_k[1], th.join(", "));
+        let _ = writeln!(
+            m,
+            "| {} | ({:.4}, {:.4}) | ({}) |",
+            f.agent,
+            f.theta_k[0],
+            f.theta_k[1],
+            th.join(", ")
+        );
     }
-    let _ = writeln!(m, "\n## Graph and delays\n\nStrongly connected components: {:?} (strongly connected: {}).\n", s.graph.components, s.graph.strongly_connected);
+    let _ = writeln!(
+        m,
+        "\n## Graph and delays\n\nStrongly connected components: {:?} (strongly connected: {}).\n",
+        s.graph.components, s.graph.strongly_connected
+    );
     for w in &s.graph.warnings {
         let _ = writeln!(m, "- {w}");
     }

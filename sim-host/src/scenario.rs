@@ -212,7 +212,9 @@ impl Scenario {
 
     /// Every edge as (receiver i, edge).
     pub fn edges(&self) -> impl Iterator<Item = (AgentId, &Edge)> {
-        self.agents.iter().flat_map(|a| a.neighbours.iter().map(move |e| (a.id, e)))
+        self.agents
+            .iter()
+            .flat_map(|a| a.neighbours.iter().map(move |e| (a.id, e)))
     }
 
     /// The largest delay on any edge, s.
@@ -222,7 +224,11 @@ impl Scenario {
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].bytes().filter(|&b| b == b'\n').count() + 1
+    text[..offset.min(text.len())]
+        .bytes()
+        .filter(|&b| b == b'\n')
+        .count()
+        + 1
 }
 
 // ---- the file's shape ----------------------------------------------------------------------
@@ -309,7 +315,12 @@ struct Validator<'a> {
 }
 
 impl Validator<'_> {
-    fn err<T>(&self, span: std::ops::Range<usize>, field: &str, message: impl Into<String>) -> Result<T, ScenarioError> {
+    fn err<T>(
+        &self,
+        span: std::ops::Range<usize>,
+        field: &str,
+        message: impl Into<String>,
+    ) -> Result<T, ScenarioError> {
         Err(ScenarioError {
             file: self.file.into(),
             line: Some(line_of(self.text, span.start)),
@@ -323,11 +334,19 @@ impl Validator<'_> {
         if x.is_finite() && x > 0.0 {
             Ok(x)
         } else {
-            self.err(v.span(), field, format!("must be finite and positive, got {x}"))
+            self.err(
+                v.span(),
+                field,
+                format!("must be finite and positive, got {x}"),
+            )
         }
     }
 
-    fn finite<const K: usize>(&self, v: &Spanned<[f64; K]>, field: &str) -> Result<[f64; K], ScenarioError> {
+    fn finite<const K: usize>(
+        &self,
+        v: &Spanned<[f64; K]>,
+        field: &str,
+    ) -> Result<[f64; K], ScenarioError> {
         let x = *v.get_ref();
         if x.iter().all(|c| c.is_finite()) {
             Ok(x)
@@ -339,7 +358,11 @@ impl Validator<'_> {
     fn count(&self, v: &Spanned<i64>, field: &str) -> Result<u32, ScenarioError> {
         match u32::try_from(*v.get_ref()) {
             Ok(n) if n >= 1 => Ok(n),
-            _ => self.err(v.span(), field, format!("must be a whole number >= 1, got {}", v.get_ref())),
+            _ => self.err(
+                v.span(),
+                field,
+                format!("must be a whole number >= 1, got {}", v.get_ref()),
+            ),
         }
     }
 
@@ -353,19 +376,38 @@ impl Validator<'_> {
         let record_every = self.count(&raw.record_every, "record_every")?;
         let checkpoints = raw.checkpoints.get_ref().clone();
         if let Some(bad) = checkpoints.iter().find(|c| !(c.is_finite() && **c > 0.0)) {
-            return self.err(raw.checkpoints.span(), "checkpoints", format!("times must be positive, got {bad}"));
+            return self.err(
+                raw.checkpoints.span(),
+                "checkpoints",
+                format!("times must be positive, got {bad}"),
+            );
         }
         let plant = *raw.plant.get_ref();
         let p = &plant;
-        let lengths = [("l1", p.l1), ("l2", p.l2), ("lc1", p.lc1), ("lc2", p.lc2), ("m1", p.m1), ("m2", p.m2)];
+        let lengths = [
+            ("l1", p.l1),
+            ("l2", p.l2),
+            ("lc1", p.lc1),
+            ("lc2", p.lc2),
+            ("m1", p.m1),
+            ("m2", p.m2),
+        ];
         for (name, v) in lengths {
             if !(v.is_finite() && v > 0.0) {
-                return self.err(raw.plant.span(), &format!("plant.{name}"), format!("must be finite and positive, got {v}"));
+                return self.err(
+                    raw.plant.span(),
+                    &format!("plant.{name}"),
+                    format!("must be finite and positive, got {v}"),
+                );
             }
         }
         for (name, v) in [("l0", p.l0), ("g", p.g)] {
             if !(v.is_finite() && v >= 0.0) {
-                return self.err(raw.plant.span(), &format!("plant.{name}"), format!("must be finite and >= 0, got {v}"));
+                return self.err(
+                    raw.plant.span(),
+                    &format!("plant.{name}"),
+                    format!("must be finite and >= 0, got {v}"),
+                );
             }
         }
         let g = &raw.gains;
@@ -385,14 +427,29 @@ impl Validator<'_> {
             phase: tr.phase,
             omega: tr.omega,
         };
-        if !(trajectory.centre.iter().all(|c| c.is_finite()) && tr.phase.is_finite() && tr.omega.is_finite()) {
-            return self.err(tr.radius.span(), "trajectory", "centre, phase and omega must be finite");
+        if !(trajectory.centre.iter().all(|c| c.is_finite())
+            && tr.phase.is_finite()
+            && tr.omega.is_finite())
+        {
+            return self.err(
+                tr.radius.span(),
+                "trajectory",
+                "centre, phase and omega must be finite",
+            );
         }
         for (name, d) in &raw.delays {
-            let RawDelay { offset, amplitude, omega } = *d.get_ref();
+            let RawDelay {
+                offset,
+                amplitude,
+                omega,
+            } = *d.get_ref();
             let field = format!("delays.{name}");
             if !(offset.is_finite() && amplitude.is_finite() && omega.is_finite()) {
-                return self.err(d.span(), &field, "offset, amplitude and omega must be finite");
+                return self.err(
+                    d.span(),
+                    &field,
+                    "offset, amplitude and omega must be finite",
+                );
             }
             if amplitude < 0.0 || omega < 0.0 {
                 return self.err(d.span(), &field, "amplitude and omega must be >= 0");
@@ -433,27 +490,51 @@ impl Validator<'_> {
         })
     }
 
-    fn agent(&self, k: usize, n: usize, a: &RawAgent, raw: &RawScenario, n_theta: usize) -> Result<AgentSpec, ScenarioError> {
+    fn agent(
+        &self,
+        k: usize,
+        n: usize,
+        a: &RawAgent,
+        raw: &RawScenario,
+        n_theta: usize,
+    ) -> Result<AgentSpec, ScenarioError> {
         let at = format!("agents[{k}]");
         if *a.id.get_ref() != k as i64 + 1 {
-            return self.err(a.id.span(), &format!("{at}.id"), format!(
-                "agents must be numbered 1..{n} in order; expected {}, got {}", k + 1, a.id.get_ref()
-            ));
+            return self.err(
+                a.id.span(),
+                &format!("{at}.id"),
+                format!(
+                    "agents must be numbered 1..{n} in order; expected {}, got {}",
+                    k + 1,
+                    a.id.get_ref()
+                ),
+            );
         }
         let id = AgentId::from_index(k);
         let q0 = self.finite(&a.q0, &format!("{at}.q0"))?;
         let theta_k0 = self.finite(&a.theta_k0, &format!("{at}.theta_k0"))?;
         let theta_d0 = a.theta_d0.get_ref().clone();
         if theta_d0.len() != n_theta || !theta_d0.iter().all(|x| x.is_finite()) {
-            return self.err(a.theta_d0.span(), &format!("{at}.theta_d0"), format!(
-                "needs {n_theta} finite values for parameterization {:?} (g = {}), got {:?}",
-                raw.parameterization, raw.plant.get_ref().g, theta_d0
-            ));
+            return self.err(
+                a.theta_d0.span(),
+                &format!("{at}.theta_d0"),
+                format!(
+                    "needs {n_theta} finite values for parameterization {:?} (g = {}), got {:?}",
+                    raw.parameterization,
+                    raw.plant.get_ref().g,
+                    theta_d0
+                ),
+            );
         }
         if a.neighbours.len() > MAX_NEIGHBOURS {
-            return self.err(a.id.span(), &format!("{at}.neighbours"), format!(
-                "{} neighbours exceed the controller capacity of {MAX_NEIGHBOURS}", a.neighbours.len()
-            ));
+            return self.err(
+                a.id.span(),
+                &format!("{at}.neighbours"),
+                format!(
+                    "{} neighbours exceed the controller capacity of {MAX_NEIGHBOURS}",
+                    a.neighbours.len()
+                ),
+            );
         }
         let mut neighbours: Vec<Edge> = Vec::with_capacity(a.neighbours.len());
         for (e, edge) in a.neighbours.iter().enumerate() {
@@ -461,28 +542,56 @@ impl Validator<'_> {
             let field = |f: &str| format!("{at}.neighbours[{e}].{f}");
             let from = *edge.from.get_ref();
             if from < 1 || from > n as i64 {
-                return self.err(edge.from.span(), &field("from"), format!("agent {from} does not exist (agents are 1..{n})"));
+                return self.err(
+                    edge.from.span(),
+                    &field("from"),
+                    format!("agent {from} does not exist (agents are 1..{n})"),
+                );
             }
             let from = AgentId::from_index(from as usize - 1);
             if from == id {
-                return self.err(edge.from.span(), &field("from"), format!("agent {id} cannot be its own neighbour"));
+                return self.err(
+                    edge.from.span(),
+                    &field("from"),
+                    format!("agent {id} cannot be its own neighbour"),
+                );
             }
             if neighbours.iter().any(|o| o.from == from) {
-                return self.err(edge.from.span(), &field("from"), format!("duplicate edge ({id}, {from}): agent {from} is listed twice"));
+                return self.err(
+                    edge.from.span(),
+                    &field("from"),
+                    format!("duplicate edge ({id}, {from}): agent {from} is listed twice"),
+                );
             }
             let weight = self.positive(&edge.weight, &field("weight"))?;
             let name = edge.delay.get_ref();
             let Some(class) = raw.delays.get(name) else {
                 let known: Vec<&str> = raw.delays.keys().map(String::as_str).collect();
-                return self.err(edge.delay.span(), &field("delay"), format!("unknown delay class `{name}` (defined: {known:?})"));
+                return self.err(
+                    edge.delay.span(),
+                    &field("delay"),
+                    format!("unknown delay class `{name}` (defined: {known:?})"),
+                );
             };
-            let RawDelay { offset, amplitude, omega } = *class.get_ref();
-            let delay = Delay { offset, amplitude, omega };
+            let RawDelay {
+                offset,
+                amplitude,
+                omega,
+            } = *class.get_ref();
+            let delay = Delay {
+                offset,
+                amplitude,
+                omega,
+            };
             let dbar = match &edge.dbar {
                 Some(d) => {
                     let v = *d.get_ref();
                     if !(0.0..=1.0).contains(&v) {
-                        return self.err(d.span(), &field("dbar"), format!("must lie in [0, 1] (eq. 13), got {v}"));
+                        return self.err(
+                            d.span(),
+                            &field("dbar"),
+                            format!("must lie in [0, 1] (eq. 13), got {v}"),
+                        );
                     }
                     v
                 }
@@ -499,9 +608,21 @@ impl Validator<'_> {
                     v
                 }
             };
-            neighbours.push(Edge { from, weight, delay_name: name.clone(), delay, dbar });
+            neighbours.push(Edge {
+                from,
+                weight,
+                delay_name: name.clone(),
+                delay,
+                dbar,
+            });
         }
-        Ok(AgentSpec { id, q0, theta_k0, theta_d0, neighbours })
+        Ok(AgentSpec {
+            id,
+            q0,
+            theta_k0,
+            theta_d0,
+            neighbours,
+        })
     }
 }
 
@@ -511,7 +632,10 @@ mod tests {
 
     /// The paper scenario's text with one replacement (which must apply).
     fn paper_with(from: &str, to: &str) -> String {
-        assert!(PAPER_TOML.contains(from), "fixture text `{from}` not in paper.toml");
+        assert!(
+            PAPER_TOML.contains(from),
+            "fixture text `{from}` not in paper.toml"
+        );
         PAPER_TOML.replacen(from, to, 1)
     }
 
@@ -520,7 +644,10 @@ mod tests {
     }
 
     fn line_containing(text: &str, needle: &str) -> usize {
-        text.lines().position(|l| l.contains(needle)).expect("needle") + 1
+        text.lines()
+            .position(|l| l.contains(needle))
+            .expect("needle")
+            + 1
     }
 
     #[test]
@@ -544,7 +671,10 @@ mod tests {
 
     #[test]
     fn missing_field_is_named() {
-        let e = error_of(&paper_with("period = 0.001           # controller period h, s (SPEC §4)\n", ""));
+        let e = error_of(&paper_with(
+            "period = 0.001           # controller period h, s (SPEC §4)\n",
+            "",
+        ));
         assert!(e.message.contains("period"), "{e}");
         assert!(e.line.is_some());
     }
@@ -559,7 +689,10 @@ mod tests {
 
     #[test]
     fn unknown_neighbour_is_rejected_with_its_place() {
-        let text = paper_with("{ from = 3, weight = 1.0, delay = \"y\" },\n]", "{ from = 9, weight = 1.0, delay = \"y\" },\n]");
+        let text = paper_with(
+            "{ from = 3, weight = 1.0, delay = \"y\" },\n]",
+            "{ from = 9, weight = 1.0, delay = \"y\" },\n]",
+        );
         let e = error_of(&text);
         assert_eq!(e.field, "agents[1].neighbours[0].from");
         assert!(e.message.contains("agent 9 does not exist"), "{e}");
@@ -568,7 +701,10 @@ mod tests {
 
     #[test]
     fn delay_rate_reaching_one_is_rejected() {
-        let e = error_of(&paper_with("x = { offset = 0.3, amplitude = 0.5, omega = 0.5 }", "x = { offset = 0.3, amplitude = 2.0, omega = 0.5 }"));
+        let e = error_of(&paper_with(
+            "x = { offset = 0.3, amplitude = 0.5, omega = 0.5 }",
+            "x = { offset = 0.3, amplitude = 2.0, omega = 0.5 }",
+        ));
         assert_eq!(e.field, "delays.x");
         assert!(e.message.contains("reaches 1"), "{e}");
     }
@@ -583,11 +719,20 @@ mod tests {
 
     #[test]
     fn self_loop_unknown_delay_class_and_wrong_parameter_count_are_rejected() {
-        let e = error_of(&paper_with("{ from = 3, weight = 1.0, delay = \"y\" },\n]", "{ from = 2, weight = 1.0, delay = \"y\" },\n]"));
+        let e = error_of(&paper_with(
+            "{ from = 3, weight = 1.0, delay = \"y\" },\n]",
+            "{ from = 2, weight = 1.0, delay = \"y\" },\n]",
+        ));
         assert!(e.message.contains("own neighbour"), "{e}");
-        let e = error_of(&paper_with("{ from = 3, weight = 1.0, delay = \"y\" },\n]", "{ from = 3, weight = 1.0, delay = \"q\" },\n]"));
+        let e = error_of(&paper_with(
+            "{ from = 3, weight = 1.0, delay = \"y\" },\n]",
+            "{ from = 3, weight = 1.0, delay = \"q\" },\n]",
+        ));
         assert_eq!(e.field, "agents[1].neighbours[0].delay");
-        let e = error_of(&paper_with("parameterization = \"masses\"", "parameterization = \"standard\""));
+        let e = error_of(&paper_with(
+            "parameterization = \"masses\"",
+            "parameterization = \"standard\"",
+        ));
         assert_eq!(e.field, "agents[0].theta_d0");
     }
 
@@ -599,7 +744,10 @@ mod tests {
 
     #[test]
     fn zero_gravity_standard_uses_three_parameters() {
-        let text = paper_with("g = 9.81", "g = 0.0").replace("parameterization = \"masses\"", "parameterization = \"standard\"");
+        let text = paper_with("g = 9.81", "g = 0.0").replace(
+            "parameterization = \"masses\"",
+            "parameterization = \"standard\"",
+        );
         let text = regex_free_replace_theta_d(&text, "[1.0, 0.2, 0.1]");
         let s = Scenario::parse(&text, "t.toml").unwrap();
         assert_eq!(s.n_theta_d(), 3);
@@ -608,7 +756,13 @@ mod tests {
 
     fn regex_free_replace_theta_d(text: &str, with: &str) -> String {
         text.lines()
-            .map(|l| if l.starts_with("theta_d0") { format!("theta_d0 = {with}") } else { l.to_string() })
+            .map(|l| {
+                if l.starts_with("theta_d0") {
+                    format!("theta_d0 = {with}")
+                } else {
+                    l.to_string()
+                }
+            })
             .collect::<Vec<_>>()
             .join("\n")
     }

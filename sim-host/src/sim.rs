@@ -8,7 +8,9 @@ use crate::plant::Plant;
 use crate::record::{Recorder, Series};
 use crate::scenario::Scenario;
 use controller::Trajectory;
-use shared::{AgentId, Command, Measurement, NeighbourSample, StepOutput, Telemetry, MAX_DYN_PARAMS};
+use shared::{
+    AgentId, Command, Measurement, NeighbourSample, StepOutput, Telemetry, MAX_DYN_PARAMS,
+};
 use std::io::Write;
 use std::time::Instant;
 
@@ -53,7 +55,8 @@ impl InProcess {
             .iter()
             .zip(initial_tips(scenario))
             .map(|(spec, x0)| {
-                agents::build(scenario, spec, x0, kind).map_err(|e| format!("agent {}: {e}", spec.id))
+                agents::build(scenario, spec, x0, kind)
+                    .map_err(|e| format!("agent {}: {e}", spec.id))
             })
             .collect::<Result<_, _>>()?;
         Ok(Self { agents })
@@ -68,7 +71,13 @@ impl ControllerBank for InProcess {
         delivered: &[Vec<NeighbourSample<f64>>],
         outputs: &mut [StepOutput<f64>],
     ) -> Result<(), TickError> {
-        for (((a, m), d), o) in self.agents.iter_mut().zip(measurements).zip(delivered).zip(outputs) {
+        for (((a, m), d), o) in self
+            .agents
+            .iter_mut()
+            .zip(measurements)
+            .zip(delivered)
+            .zip(outputs)
+        {
             *o = a.step(m, d).map_err(|e| TickError {
                 tick: k,
                 t: m.t,
@@ -83,7 +92,11 @@ impl ControllerBank for InProcess {
 /// Each agent's tool tip x(0) at its initial joint angles: what it measures first, and so its
 /// observer's initial state x̂(0) = x(0) (SPEC §6).
 pub fn initial_tips(scenario: &Scenario) -> Vec<[f64; 2]> {
-    scenario.agents.iter().map(|a| Plant::new(scenario.plant, a.q0).tip()).collect()
+    scenario
+        .agents
+        .iter()
+        .map(|a| Plant::new(scenario.plant, a.q0).tip())
+        .collect()
 }
 
 /// The host's world: true plants, the network, and the buffers of one tick.
@@ -100,25 +113,56 @@ pub struct Simulation {
 
 fn idle_output(agent: AgentId) -> StepOutput<f64> {
     StepOutput {
-        command: Command { tick: 0, tau: [0.0; 2], agent },
-        sample: NeighbourSample { sent_tick: 0, sent_t: 0.0, dxh: [0.0; 2], dxh_dot: [0.0; 2], from: agent },
-        telemetry: Telemetry { xh: [0.0; 2], theta_k: [0.0; 2], theta_d: [0.0; MAX_DYN_PARAMS], s: [0.0; 2], n_theta_d: 0 },
+        command: Command {
+            tick: 0,
+            tau: [0.0; 2],
+            agent,
+        },
+        sample: NeighbourSample {
+            sent_tick: 0,
+            sent_t: 0.0,
+            dxh: [0.0; 2],
+            dxh_dot: [0.0; 2],
+            from: agent,
+        },
+        telemetry: Telemetry {
+            xh: [0.0; 2],
+            theta_k: [0.0; 2],
+            theta_d: [0.0; MAX_DYN_PARAMS],
+            s: [0.0; 2],
+            n_theta_d: 0,
+        },
     }
 }
 
 impl Simulation {
     /// Plants at rest at their q(0); the network's prehistory rests at x̂(0) = x(0).
     pub fn new(scenario: Scenario) -> Self {
-        let plants: Vec<Plant> = scenario.agents.iter().map(|a| Plant::new(scenario.plant, a.q0)).collect();
+        let plants: Vec<Plant> = scenario
+            .agents
+            .iter()
+            .map(|a| Plant::new(scenario.plant, a.q0))
+            .collect();
         let network = Network::new(&scenario, initial_tips(&scenario));
         let n = scenario.agents.len();
         Self {
             measurements: scenario
                 .agents
                 .iter()
-                .map(|a| Measurement { tick: 0, t: 0.0, q: a.q0, q_dot: [0.0; 2], x: [0.0; 2], agent: a.id })
+                .map(|a| Measurement {
+                    tick: 0,
+                    t: 0.0,
+                    q: a.q0,
+                    q_dot: [0.0; 2],
+                    x: [0.0; 2],
+                    agent: a.id,
+                })
                 .collect(),
-            delivered: scenario.agents.iter().map(|a| vec![idle_output(a.id).sample; a.neighbours.len()]).collect(),
+            delivered: scenario
+                .agents
+                .iter()
+                .map(|a| vec![idle_output(a.id).sample; a.neighbours.len()])
+                .collect(),
             outputs: scenario.agents.iter().map(|a| idle_output(a.id)).collect(),
             theta_d: vec![[0.0; MAX_DYN_PARAMS]; n],
             plants,
@@ -153,9 +197,21 @@ impl Simulation {
     pub fn tick(&mut self, bank: &mut dyn ControllerBank) -> Result<&[StepOutput<f64>], TickError> {
         let k = self.next_tick;
         let t = k as f64 * self.scenario.period;
-        for ((m, p), d) in self.measurements.iter_mut().zip(&self.plants).zip(&mut self.delivered) {
+        for ((m, p), d) in self
+            .measurements
+            .iter_mut()
+            .zip(&self.plants)
+            .zip(&mut self.delivered)
+        {
             let s = p.state();
-            *m = Measurement { tick: k, t, q: s.q, q_dot: s.q_dot, x: p.tip(), agent: m.agent };
+            *m = Measurement {
+                tick: k,
+                t,
+                q: s.q,
+                q_dot: s.q_dot,
+                x: p.tip(),
+                agent: m.agent,
+            };
             self.network.deliver(k, m.agent, d);
         }
         bank.step(k, &self.measurements, &self.delivered, &mut self.outputs)?;
@@ -273,8 +329,18 @@ pub fn simulate<W: Write>(
     on_tick: impl FnMut(u64) -> bool,
 ) -> std::io::Result<Outcome> {
     let mut sim = Simulation::new(scenario.clone());
-    let mut recorder = Recorder::new(csv, scenario.record_every, scenario.agents.len(), scenario.n_theta_d())?;
-    let mut metrics = Metrics::new(scenario.period, scenario.plant.theta_k(), scenario.true_theta_d(), &scenario.checkpoints);
+    let mut recorder = Recorder::new(
+        csv,
+        scenario.record_every,
+        scenario.agents.len(),
+        scenario.n_theta_d(),
+    )?;
+    let mut metrics = Metrics::new(
+        scenario.period,
+        scenario.plant.theta_k(),
+        scenario.true_theta_d(),
+        &scenario.checkpoints,
+    );
     let started = Instant::now();
     let ending = run(&mut sim, bank, &mut recorder, &mut metrics, on_tick)?;
     let wall_s = started.elapsed().as_secs_f64();

@@ -4,7 +4,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn sim_host(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sim-host")).args(args).output().expect("sim-host runs")
+    Command::new(env!("CARGO_BIN_EXE_sim-host"))
+        .args(args)
+        .output()
+        .expect("sim-host runs")
 }
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -15,7 +18,8 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn paper_text() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper.toml")).unwrap()
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper.toml"))
+        .unwrap()
 }
 
 /// Runs `sim-host run` on the paper scenario with one text replacement; returns the output
@@ -27,7 +31,14 @@ fn run_edited(name: &str, from: &str, to: &str) -> (Output, PathBuf) {
     let file = dir.join("s.toml");
     std::fs::write(&file, text.replacen(from, to, 1)).unwrap();
     let out = dir.join("out");
-    let o = sim_host(&["run", "--scenario", file.to_str().unwrap(), "--out", out.to_str().unwrap(), "--no-figures"]);
+    let o = sim_host(&[
+        "run",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--no-figures",
+    ]);
     (o, out)
 }
 
@@ -38,7 +49,10 @@ fn assert_rejected(o: &Output, out: &Path, expect: &[&str]) {
     for e in expect {
         assert!(err.contains(e), "`{e}` not in: {err}");
     }
-    assert!(!out.exists(), "no output is written for a rejected scenario");
+    assert!(
+        !out.exists(),
+        "no output is written for a rejected scenario"
+    );
 }
 
 #[test]
@@ -61,19 +75,35 @@ fn non_positive_gain_is_rejected() {
 
 #[test]
 fn missing_neighbour_is_rejected() {
-    let (o, out) = run_edited("neighbour", "{ from = 2, weight = 0.5, delay = \"x\" }", "{ from = 7, weight = 0.5, delay = \"x\" }");
-    assert_rejected(&o, &out, &["agents[0].neighbours[0].from", "agent 7 does not exist"]);
+    let (o, out) = run_edited(
+        "neighbour",
+        "{ from = 2, weight = 0.5, delay = \"x\" }",
+        "{ from = 7, weight = 0.5, delay = \"x\" }",
+    );
+    assert_rejected(
+        &o,
+        &out,
+        &["agents[0].neighbours[0].from", "agent 7 does not exist"],
+    );
 }
 
 #[test]
 fn delay_rate_of_one_is_rejected() {
-    let (o, out) = run_edited("rate", "m = { offset = 0.4, amplitude = 0.4, omega = 0.5 }", "m = { offset = 0.4, amplitude = 0.4, omega = 2.5 }");
+    let (o, out) = run_edited(
+        "rate",
+        "m = { offset = 0.4, amplitude = 0.4, omega = 0.5 }",
+        "m = { offset = 0.4, amplitude = 0.4, omega = 2.5 }",
+    );
     assert_rejected(&o, &out, &["delays.m", "reaches 1"]);
 }
 
 #[test]
 fn duplicate_edge_is_rejected() {
-    let (o, out) = run_edited("dup", "{ from = 3, weight = 0.5, delay = \"x\" }", "{ from = 3, weight = 0.5, delay = \"x\" },\n    { from = 3, weight = 0.1, delay = \"x\" }");
+    let (o, out) = run_edited(
+        "dup",
+        "{ from = 3, weight = 0.5, delay = \"x\" }",
+        "{ from = 3, weight = 0.5, delay = \"x\" },\n    { from = 3, weight = 0.1, delay = \"x\" }",
+    );
     assert_rejected(&o, &out, &["duplicate edge (6, 3)"]);
 }
 
@@ -106,16 +136,30 @@ fn short_run_writes_the_spec_csv_summary_and_report() {
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     assert_eq!(header.len(), 3 + 6 * 12);
     assert_eq!(&header[..5], &["t", "xd1", "xd2", "x1_1", "x1_2"]);
-    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
     assert_eq!(rows.len(), 51, "rows every 10 ms from 0 to 0.5 s");
     assert_eq!(rows[1][0], 0.01);
-    assert!(rows.iter().all(|r| r.len() == header.len() && r.iter().all(|v| v.is_finite())));
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(rows
+        .iter()
+        .all(|r| r.len() == header.len() && r.iter().all(|v| v.is_finite())));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["complete"], true);
     assert_eq!(summary["graph"]["strongly_connected"], false);
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("| t [s] |") && report.contains("figures/fig2_position_errors.png"));
-    for f in ["fig2_position_errors", "fig3_velocity_errors", "fig4_positions", "fig5_sync_errors", "fig6_kinematic_estimates", "torques", "dynamic_estimates", "error_norms_log"] {
+    for f in [
+        "fig2_position_errors",
+        "fig3_velocity_errors",
+        "fig4_positions",
+        "fig5_sync_errors",
+        "fig6_kinematic_estimates",
+        "torques",
+        "dynamic_estimates",
+        "error_norms_log",
+    ] {
         let png = std::fs::read(out.join("figures").join(format!("{f}.png"))).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{f} is a PNG");
     }
@@ -124,14 +168,26 @@ fn short_run_writes_the_spec_csv_summary_and_report() {
 #[test]
 fn a_failing_tick_keeps_what_was_recorded_and_marks_the_summary_partial() {
     // A singular initial kinematic estimate (θ̂k = 0) makes Ĵ non-invertible at the first tick.
-    let (o, out) = run_edited("singular", "theta_k0 = [2.0236432494005134, 2.9009273926518704]", "theta_k0 = [0.0, 0.0]");
-    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    let (o, out) = run_edited(
+        "singular",
+        "theta_k0 = [2.0236432494005134, 2.9009273926518704]",
+        "theta_k0 = [0.0, 0.0]",
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("agent 1") && err.contains("singular"), "{err}");
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["complete"], false);
     assert_eq!(summary["ending"], "failed");
     let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1, "only the header: no tick completed");
-    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("PARTIAL RUN"));
+    assert!(std::fs::read_to_string(out.join("report.md"))
+        .unwrap()
+        .contains("PARTIAL RUN"));
 }

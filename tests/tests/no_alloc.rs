@@ -65,16 +65,40 @@ fn step_allocations<F: controller::Real>() -> u64 {
         period: c(1e-3),
         min_det: c(1e-6),
     };
-    let links: Vec<Link<F>> = (2..=4).map(|n| Link { from: id(n), w: c(0.3), gamma1: c(0.75), gamma2: c(0.5) }).collect();
-    let state = State { xh: Vector2::new(c(0.6), c(0.5)), theta_k: Vector2::new(c(2.0), c(2.9)), theta_d: SVector::from([c(0.4), c(0.8)]) };
+    let links: Vec<Link<F>> = (2..=4)
+        .map(|n| Link {
+            from: id(n),
+            w: c(0.3),
+            gamma1: c(0.75),
+            gamma2: c(0.5),
+        })
+        .collect();
+    let state = State {
+        xh: Vector2::new(c(0.6), c(0.5)),
+        theta_k: Vector2::new(c(2.0), c(2.9)),
+        theta_d: SVector::from([c(0.4), c(0.8)]),
+    };
     let mut agent: Agent<F, _, _, 2, 8> = Agent::new(config, &links, state).unwrap();
     let mut samples: Vec<NeighbourSample<F>> = (2..=4)
-        .map(|n| NeighbourSample { sent_tick: -5, sent_t: c(-5e-3), dxh: [c(0.01), c(0.02)], dxh_dot: [c(0.1), c(-0.1)], from: id(n) })
+        .map(|n| NeighbourSample {
+            sent_tick: -5,
+            sent_t: c(-5e-3),
+            dxh: [c(0.01), c(0.02)],
+            dxh_dot: [c(0.1), c(-0.1)],
+            from: id(n),
+        })
         .collect();
     allocations(|| {
         for k in 0..10_000u64 {
             let t = c(k as f64 * 1e-3);
-            let m = Measurement { tick: k, t, q: [c(-0.5), c(2.3)], q_dot: [c(0.1), c(-0.2)], x: [c(0.62), c(0.52)], agent: id(1) };
+            let m = Measurement {
+                tick: k,
+                t,
+                q: [c(-0.5), c(2.3)],
+                q_dot: [c(0.1), c(-0.2)],
+                x: [c(0.62), c(0.52)],
+                agent: id(1),
+            };
             for s in &mut samples {
                 s.sent_tick += 1;
                 s.sent_t += c(1e-3);

@@ -10,7 +10,14 @@ fn controller_builds_for_thumbv7em_none_eabihf() {
     // A separate target dir: the outer `cargo test` may still hold the main one's lock.
     let out = Command::new(cargo)
         .current_dir(root)
-        .args(["build", "--release", "-p", "controller", "--target", "thumbv7em-none-eabihf"])
+        .args([
+            "build",
+            "--release",
+            "-p",
+            "controller",
+            "--target",
+            "thumbv7em-none-eabihf",
+        ])
         .arg("--target-dir")
         .arg(root.join("target").join("thumbv7em-check"))
         .output()

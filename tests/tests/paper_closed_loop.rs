@@ -14,7 +14,11 @@ fn run(mut scenario: Scenario, duration: f64, kind: ControllerKind) -> Outcome {
 }
 
 fn at(o: &Outcome, t: f64) -> &Checkpoint {
-    o.metrics.checkpoints.iter().find(|c| (c.t - t).abs() < 1e-9).unwrap_or_else(|| panic!("no checkpoint at {t}"))
+    o.metrics
+        .checkpoints
+        .iter()
+        .find(|c| (c.t - t).abs() < 1e-9)
+        .unwrap_or_else(|| panic!("no checkpoint at {t}"))
 }
 
 fn paper_run() -> Outcome {
@@ -37,15 +41,30 @@ fn every_error_shrinks_over_the_paper_run() {
     let (start, mid, end) = (at(&o, 0.001), at(&o, 5.0), at(&o, 20.0));
     let e = |c: &Checkpoint| c.errors;
     for (name, f) in [
-        ("tracking", (|c: &Checkpoint| c.errors.tracking.max) as fn(&Checkpoint) -> f64),
+        (
+            "tracking",
+            (|c: &Checkpoint| c.errors.tracking.max) as fn(&Checkpoint) -> f64,
+        ),
         ("synchronization", |c| c.errors.synchronization.max),
         ("theta_k", |c| c.errors.theta_k.max),
     ] {
-        assert!(f(end) < f(mid) && f(mid) < f(start), "{name}: {} -> {} -> {}", f(start), f(mid), f(end));
+        assert!(
+            f(end) < f(mid) && f(mid) < f(start),
+            "{name}: {} -> {} -> {}",
+            f(start),
+            f(mid),
+            f(end)
+        );
     }
     // The observer starts exact (x̂(0) = x(0)), is kicked by the first transient, then decays.
-    assert!(e(end).observer.max < 0.5 * e(mid).observer.max, "observer error did not decay");
-    assert!(e(end).theta_d.max < e(start).theta_d.max, "theta_d error grew");
+    assert!(
+        e(end).observer.max < 0.5 * e(mid).observer.max,
+        "observer error did not decay"
+    );
+    assert!(
+        e(end).theta_d.max < e(start).theta_d.max,
+        "theta_d error grew"
+    );
 }
 
 /// SPEC §7: the largest ‖Δx_i‖ is about 1e-2 m near t = 20 s (slow θ̂k adaptation).
@@ -61,11 +80,22 @@ fn tracking_error_near_20_s_is_about_a_centimetre() {
 fn torque_peaks_early_and_settles_to_gravity_load() {
     let o = paper_run();
     let early = at(&o, 0.1).peak_tau[0];
-    assert!((15.0..40.0).contains(&early), "peak |tau1| in the first 0.1 s = {early}");
-    assert_eq!(at(&o, 20.0).peak_tau[0], early, "the peak is in the first 0.1 s");
+    assert!(
+        (15.0..40.0).contains(&early),
+        "peak |tau1| in the first 0.1 s = {early}"
+    );
+    assert_eq!(
+        at(&o, 20.0).peak_tau[0],
+        early,
+        "the peak is in the first 0.1 s"
+    );
     for (i, a) in o.series.agents.iter().enumerate() {
         let tau1 = a.tau.last().unwrap()[0];
-        assert!((4.0..7.5).contains(&tau1), "agent {}: tau1 at the end = {tau1}", i + 1);
+        assert!(
+            (4.0..7.5).contains(&tau1),
+            "agent {}: tau1 at the end = {tau1}",
+            i + 1
+        );
     }
 }
 
@@ -79,9 +109,15 @@ fn baseline_performs_about_the_same() {
     assert_eq!(base.ending, Ending::Complete);
     let (p, b) = (at(&paper, 20.0).errors, at(&base, 20.0).errors);
     let ratio = b.tracking.max / p.tracking.max;
-    assert!((0.5..2.0).contains(&ratio), "baseline/paper tracking at 20 s = {ratio}");
+    assert!(
+        (0.5..2.0).contains(&ratio),
+        "baseline/paper tracking at 20 s = {ratio}"
+    );
     let ratio = b.synchronization.max / p.synchronization.max;
-    assert!((0.5..2.0).contains(&ratio), "baseline/paper sync at 20 s = {ratio}");
+    assert!(
+        (0.5..2.0).contains(&ratio),
+        "baseline/paper sync at 20 s = {ratio}"
+    );
 }
 
 /// SPEC §7: with θ̂k(0) = true, ‖Δx_i‖ is below 1e-3 m within about 3 s. This implementation
@@ -94,7 +130,9 @@ fn true_kinematics_converge_below_a_millimetre_within_seconds() {
         a.theta_k0 = true_k;
     }
     let o = run(s, 10.0, ControllerKind::Paper);
-    let t = o.metrics.convergence()[1].tracking.expect("converges below 1e-3");
+    let t = o.metrics.convergence()[1]
+        .tracking
+        .expect("converges below 1e-3");
     assert!(t < 5.0, "below 1e-3 m only after {t} s");
 }
 
@@ -104,7 +142,9 @@ fn long_run_falls_below_a_millimetre_after_half_a_minute() {
     let mut s = Scenario::paper();
     s.checkpoints = vec![30.0, 60.0];
     let o = run(s, 60.0, ControllerKind::Paper);
-    let t = o.metrics.convergence()[1].tracking.expect("below 1e-3 m by 60 s");
+    let t = o.metrics.convergence()[1]
+        .tracking
+        .expect("below 1e-3 m by 60 s");
     assert!((25.0..50.0).contains(&t), "below 1e-3 m after {t} s");
     let end = at(&o, 60.0).errors.tracking.max;
     assert!((2e-5..1e-3).contains(&end), "max |dx| at 60 s = {end}");
@@ -121,7 +161,11 @@ fn a_three_millisecond_period_does_not_converge() {
         Ending::Failed(_) => true,
         _ => o.metrics.latest().tracking.max > 0.05 || o.metrics.first_non_finite().is_some(),
     };
-    assert!(diverged, "h = 3 ms still converged: {:?}", o.metrics.latest());
+    assert!(
+        diverged,
+        "h = 3 ms still converged: {:?}",
+        o.metrics.latest()
+    );
 }
 
 #[test]
@@ -130,7 +174,10 @@ fn check_reports_the_paper_graph_is_not_strongly_connected() {
     assert!(!f.strongly_connected);
     assert_eq!(f.components, vec![vec![2, 3, 4, 6], vec![1], vec![5]]);
     assert_eq!(f.silent_agents, vec![5]);
-    assert!(f.warnings.iter().any(|w| w.contains("not strongly connected")));
+    assert!(f
+        .warnings
+        .iter()
+        .any(|w| w.contains("not strongly connected")));
 }
 
 #[test]
@@ -139,7 +186,14 @@ fn check_reports_the_clamped_delays_and_the_paper_gammas() {
     assert_eq!(f.edges, 14);
     for e in &f.edge_findings {
         let expect_clamped = e.delay != "m";
-        assert_eq!(e.clamped_fraction > 0.0, expect_clamped, "edge ({},{}) class {}", e.to, e.from, e.delay);
+        assert_eq!(
+            e.clamped_fraction > 0.0,
+            expect_clamped,
+            "edge ({},{}) class {}",
+            e.to,
+            e.from,
+            e.delay
+        );
         let (g1, g2) = match e.delay.as_str() {
             "x" => (0.75, 0.5),
             "y" => (0.7, 0.4),

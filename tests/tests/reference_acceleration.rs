@@ -12,13 +12,22 @@ use controller::{Circle, Gains, Masses, Trajectory, TwoLink};
 type V = Vector2<f64>;
 
 fn q_of(t: f64) -> (V, V) {
-    let q = V::new(-0.5 + 0.3 * (1.3 * t).sin(), 2.3 + 0.2 * (0.7 * t + 0.4).cos());
-    let qd = V::new(0.3 * 1.3 * (1.3 * t).cos(), -0.2 * 0.7 * (0.7 * t + 0.4).sin());
+    let q = V::new(
+        -0.5 + 0.3 * (1.3 * t).sin(),
+        2.3 + 0.2 * (0.7 * t + 0.4).cos(),
+    );
+    let qd = V::new(
+        0.3 * 1.3 * (1.3 * t).cos(),
+        -0.2 * 0.7 * (0.7 * t + 0.4).sin(),
+    );
     (q, qd)
 }
 
 fn tip(q: V) -> V {
-    V::new(q.x.cos() + 1.1 * (q.x + q.y).cos(), q.x.sin() + 1.1 * (q.x + q.y).sin())
+    V::new(
+        q.x.cos() + 1.1 * (q.x + q.y).cos(),
+        q.x.sin() + 1.1 * (q.x + q.y).sin(),
+    )
 }
 
 /// Neighbour k's Δx̂ at send time s and its rate.
@@ -47,7 +56,14 @@ fn eval(t: f64, xh: V, thk: V, form: Form) -> Evaluation<f64, 2> {
         .map(|(k, &(w, gamma1, gamma2))| {
             let (d, d_dot) = delay(k, t);
             let (dxh, dxh_dot) = neighbour_signal(k, t - d);
-            Coupling { w, gamma1, gamma2, dxh, dxh_dot, d_dot }
+            Coupling {
+                w,
+                gamma1,
+                gamma2,
+                dxh,
+                dxh_dot,
+                d_dot,
+            }
         })
         .collect();
     let input = Input {
@@ -87,10 +103,15 @@ fn check_at(t0: f64) -> (f64, f64) {
     let eps = 2e-5;
     let (xp, tp) = states_at(t0, xh0, thk0, eps, 20);
     let (xm, tm) = states_at(t0, xh0, thk0, -eps, 20);
-    let fd = (eval(t0 + eps, xp, tp, Form::Literal).qr_dot - eval(t0 - eps, xm, tm, Form::Literal).qr_dot) / (2.0 * eps);
+    let fd = (eval(t0 + eps, xp, tp, Form::Literal).qr_dot
+        - eval(t0 - eps, xm, tm, Form::Literal).qr_dot)
+        / (2.0 * eps);
     let chain = eval(t0, xh0, thk0, Form::ChainRule).qr_ddot;
     let literal = eval(t0, xh0, thk0, Form::Literal).qr_ddot;
-    ((chain - fd).norm() / fd.norm(), (literal - fd).norm() / fd.norm())
+    (
+        (chain - fd).norm() / fd.norm(),
+        (literal - fd).norm() / fd.norm(),
+    )
 }
 
 #[test]
@@ -106,6 +127,9 @@ fn literal_reference_acceleration_misses_the_delay_rate_factor() {
     // At these times ḋ is far from 0, so the printed (15) is visibly not the derivative.
     for t0 in [0.7, 8.4] {
         let (chain, literal) = check_at(t0);
-        assert!(literal > 100.0 * chain.max(1e-9), "t0 = {t0}: literal {literal:e}, chain {chain:e}");
+        assert!(
+            literal > 100.0 * chain.max(1e-9),
+            "t0 = {t0}: literal {literal:e}, chain {chain:e}"
+        );
     }
 }

@@ -7,7 +7,13 @@ use sim_host::plant::{ArmParams, JointState, Plant};
 use workspace_tests::Rng;
 
 fn arm_of(p: &ArmParams) -> TwoLink<f64> {
-    TwoLink { l1: p.l1, l2: p.l2, lc1: p.lc1, lc2: p.lc2, g: p.g }
+    TwoLink {
+        l1: p.l1,
+        l2: p.l2,
+        lc1: p.lc1,
+        lc2: p.lc2,
+        g: p.g,
+    }
 }
 
 /// A random physical arm near the paper's.
@@ -29,16 +35,36 @@ fn plant_side(p: &Plant, q: [f64; 2], qd: [f64; 2], xi_d: [f64; 2], xi_dd: [f64;
     let h = p.inertia(q);
     let c = p.coriolis(q, qd);
     let g = p.gravity(q);
-    std::array::from_fn(|r| h[r][0] * xi_dd[0] + h[r][1] * xi_dd[1] + c[r][0] * xi_d[0] + c[r][1] * xi_d[1] + g[r])
+    std::array::from_fn(|r| {
+        h[r][0] * xi_dd[0] + h[r][1] * xi_dd[1] + c[r][0] * xi_d[0] + c[r][1] * xi_d[1] + g[r]
+    })
 }
 
-fn check_dynamic<M: ArmModel<f64, P>, const P: usize>(model: &M, theta: SVector<f64, P>, plant: &Plant, rng: &mut Rng) {
-    let (q, qd, xi_d, xi_dd) = (rng.vec2(-3.0, 3.0), rng.vec2(-3.0, 3.0), rng.vec2(-3.0, 3.0), rng.vec2(-10.0, 10.0));
-    let y = model.dynamic_regressor(&model.pose(&q.into()), &qd.into(), &xi_d.into(), &xi_dd.into());
+fn check_dynamic<M: ArmModel<f64, P>, const P: usize>(
+    model: &M,
+    theta: SVector<f64, P>,
+    plant: &Plant,
+    rng: &mut Rng,
+) {
+    let (q, qd, xi_d, xi_dd) = (
+        rng.vec2(-3.0, 3.0),
+        rng.vec2(-3.0, 3.0),
+        rng.vec2(-3.0, 3.0),
+        rng.vec2(-10.0, 10.0),
+    );
+    let y = model.dynamic_regressor(
+        &model.pose(&q.into()),
+        &qd.into(),
+        &xi_d.into(),
+        &xi_dd.into(),
+    );
     let lhs = y * theta;
     let rhs = plant_side(plant, q, qd, xi_d, xi_dd);
     let scale = 1.0 + rhs[0].abs().max(rhs[1].abs());
-    assert!((lhs - Vector2::from(rhs)).norm() < 1e-12 * scale, "Y_d θd = {lhs:?}, plant {rhs:?}");
+    assert!(
+        (lhs - Vector2::from(rhs)).norm() < 1e-12 * scale,
+        "Y_d θd = {lhs:?}, plant {rhs:?}"
+    );
 }
 
 #[test]
@@ -47,14 +73,21 @@ fn kinematic_regressor_times_true_parameters_is_the_true_task_velocity() {
     for _ in 0..200 {
         let params = random_params(&mut rng, 9.81);
         let mut plant = Plant::new(params, [0.0; 2]);
-        let s = JointState { q: rng.vec2(-3.0, 3.0), q_dot: rng.vec2(-3.0, 3.0) };
+        let s = JointState {
+            q: rng.vec2(-3.0, 3.0),
+            q_dot: rng.vec2(-3.0, 3.0),
+        };
         plant.set_state(s);
         let model = Masses::new(arm_of(&params));
         let pose = model.pose(&s.q.into());
-        let yk = model.kinematic_regressor(&pose, &s.q_dot.into()) * Vector2::from(params.theta_k());
+        let yk =
+            model.kinematic_regressor(&pose, &s.q_dot.into()) * Vector2::from(params.theta_k());
         let j = model.jacobian(&pose, &Vector2::from(params.theta_k())) * Vector2::from(s.q_dot);
         let v = Vector2::from(plant.tip_velocity());
-        assert!((yk - v).norm() < 1e-12 && (j - v).norm() < 1e-12, "{yk:?} {j:?} {v:?}");
+        assert!(
+            (yk - v).norm() < 1e-12 && (j - v).norm() < 1e-12,
+            "{yk:?} {j:?} {v:?}"
+        );
     }
 }
 
@@ -64,7 +97,12 @@ fn masses_regressor_times_true_masses_is_the_plant_dynamics() {
     for _ in 0..200 {
         let params = random_params(&mut rng, 9.81);
         let plant = Plant::new(params, [0.0; 2]);
-        check_dynamic(&Masses::new(arm_of(&params)), SVector::from([params.m1, params.m2]), &plant, &mut rng);
+        check_dynamic(
+            &Masses::new(arm_of(&params)),
+            SVector::from([params.m1, params.m2]),
+            &plant,
+            &mut rng,
+        );
     }
 }
 
@@ -74,7 +112,12 @@ fn standard_regressor_times_true_parameters_is_the_plant_dynamics() {
     for _ in 0..200 {
         let params = random_params(&mut rng, 9.81);
         let plant = Plant::new(params, [0.0; 2]);
-        check_dynamic(&Standard::new(arm_of(&params)), SVector::from(params.standard()), &plant, &mut rng);
+        check_dynamic(
+            &Standard::new(arm_of(&params)),
+            SVector::from(params.standard()),
+            &plant,
+            &mut rng,
+        );
     }
 }
 
@@ -85,7 +128,12 @@ fn standard_regressor_without_gravity_is_the_horizontal_plant_dynamics() {
         let params = random_params(&mut rng, 0.0);
         let plant = Plant::new(params, [0.0; 2]);
         let a = params.standard();
-        check_dynamic(&StandardNoGravity::new(arm_of(&params)), SVector::from([a[0], a[1], a[2]]), &plant, &mut rng);
+        check_dynamic(
+            &StandardNoGravity::new(arm_of(&params)),
+            SVector::from([a[0], a[1], a[2]]),
+            &plant,
+            &mut rng,
+        );
     }
 }
 

@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The project's test command (README, .ci/run): installs what the tests need, then runs
+# every test of the workspace in release mode (the closed-loop scenario tests are long in debug).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+cargo test --workspace --release
