@@ -200,7 +200,11 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
         error,
         scenario: scenario.name.clone(),
         controller: args.controller,
-        mode: args.mode.to_possible_value().map(|v| v.get_name().to_owned()).unwrap_or_default(),
+        mode: args
+            .mode
+            .to_possible_value()
+            .map(|v| v.get_name().to_owned())
+            .unwrap_or_default(),
         form: match scenario.form {
             controller::Form::Literal => "literal",
             controller::Form::ChainRule => "chain-rule",
