@@ -5,7 +5,8 @@
 set -euo pipefail
 
 # Debian packages the tests need (tools called by tests, C libraries of -sys crates).
-APT_PACKAGES=()
+# libclang-dev: iceoryx2's POSIX layer runs bindgen at build time.
+APT_PACKAGES=(libclang-dev)
 
 cd "$(dirname "$0")/.."
 

@@ -7,13 +7,20 @@
 //!
 //! Vectors are `[F; 2]`: both the joint space and the task space of the arms are two-dimensional.
 #![no_std]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 use core::fmt;
 
+#[cfg(feature = "iceoryx2")]
+mod zero_copy;
+
 /// Largest number of dynamic parameters any parameterization uses (`standard`, a1..a5).
 pub const MAX_DYN_PARAMS: usize = 5;
+
+/// Largest number of neighbours of one agent that a message can carry (and the host's
+/// controllers accept).
+pub const MAX_NEIGHBOURS: usize = 16;
 
 /// An agent's number as the paper writes it: 1-based, `1..=N`.
 ///
@@ -141,6 +148,88 @@ pub struct StepOutput<F> {
     pub sample: NeighbourSample<F>,
     /// Internal quantities for recording.
     pub telemetry: Telemetry<F>,
+}
+
+/// Fault flags an agent or the host raises; bits of [`AgentStatus::faults`].
+pub mod fault {
+    /// The measurement had a NaN or infinity: the tick was refused, the torque held.
+    pub const NON_FINITE_MEASUREMENT: u32 = 1 << 0;
+    /// The measurement was addressed to another agent: refused, torque held.
+    pub const WRONG_AGENT: u32 = 1 << 1;
+    /// A delivered neighbour sample was malformed (count, sender or value): refused, held.
+    pub const BAD_NEIGHBOUR_SAMPLE: u32 = 1 << 2;
+    /// Ĵ was singular: refused, held.
+    pub const SINGULAR_JACOBIAN: u32 = 1 << 3;
+    /// The host lost the agent (timeout or dead process) and applied its safe torque.
+    pub const LOST: u32 = 1 << 4;
+    /// The agent was restarted and rejoined with fresh estimates.
+    pub const RESTARTED: u32 = 1 << 5;
+    /// Real-time mode: no output by the collection deadline; the previous torque is held and no
+    /// sample is sent this tick.
+    pub const LATE: u32 = 1 << 6;
+}
+
+/// What the host sends one agent per tick: the measurement and the delivered samples.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct AgentInput<F> {
+    /// The measurement of this tick.
+    pub measurement: Measurement<F>,
+    /// Delivered samples, one per link in link order; entries past `n_samples` are unused.
+    pub samples: [NeighbourSample<F>; MAX_NEIGHBOURS],
+    /// How many entries of `samples` are in use.
+    pub n_samples: u32,
+    /// Non-zero: the run is over, the agent should exit.
+    pub stop: u32,
+    /// Host clock (CLOCK_MONOTONIC, ns) when this input was published.
+    pub sent_ns: u64,
+    /// Start of the run on the host clock (CLOCK_MONOTONIC, ns): tick k is due at
+    /// `epoch_ns + k · period` in real-time mode.
+    pub epoch_ns: u64,
+}
+
+impl<F: Copy> AgentInput<F> {
+    /// The samples in use.
+    pub fn samples(&self) -> &[NeighbourSample<F>] {
+        let n = (self.n_samples as usize).min(MAX_NEIGHBOURS);
+        &self.samples[..n]
+    }
+}
+
+/// An agent's health and timing, sent with every output.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct AgentStatus {
+    /// Outputs sent so far (1 for the first).
+    pub sequence: u64,
+    /// [`fault`] bits raised at this tick.
+    pub faults: u32,
+    /// Ticks refused so far.
+    pub refused: u32,
+    /// Time spent in the core's `step`, ns.
+    pub step_ns: u64,
+    /// Wake-up lateness against the agent's own deadline (real-time mode), ns.
+    pub lateness_ns: u64,
+    /// Heap allocations in the agent's own loop code since start-up, transport excluded
+    /// (expected 0).
+    pub allocations: u64,
+    /// Heap allocations inside the transport's publish calls since start-up (iceoryx2 0.10
+    /// allocates one reference-counted state per loaned sample).
+    pub transport_allocations: u64,
+    /// The answered input's `sent_ns` (host clock, ns).
+    pub input_sent_ns: u64,
+    /// When this output was published (CLOCK_MONOTONIC, ns).
+    pub sent_ns: u64,
+}
+
+/// What an agent sends back per tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct AgentOutput<F> {
+    /// Torque, own sample, telemetry. On a refused tick: the held torque and the last sample.
+    pub output: StepOutput<F>,
+    /// Health and timing.
+    pub status: AgentStatus,
 }
 
 #[cfg(test)]

@@ -17,6 +17,27 @@ struct Route {
     max_age: f64,
 }
 
+/// The newest sample in a sender's history `ring` with a tick ≤ `m`, if it still holds one.
+/// Normally that is sample `m` itself; while a faulted sender publishes nothing, the last one it
+/// sent is held.
+fn newest_at_or_before(
+    ring: &[NeighbourSample<f64>],
+    capacity: usize,
+    m: i64,
+) -> Option<NeighbourSample<f64>> {
+    if m < 0 {
+        return None;
+    }
+    let exact = ring[m as usize % capacity];
+    if exact.sent_tick == m {
+        return Some(exact);
+    }
+    ring.iter()
+        .filter(|s| (0..=m).contains(&s.sent_tick))
+        .max_by_key(|s| s.sent_tick)
+        .copied()
+}
+
 /// Per-edge statistics of a run.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct EdgeStats {
@@ -66,6 +87,7 @@ impl Network {
                     .collect()
             })
             .collect();
+        // Empty slots carry an impossible tick so that they are never selected.
         let empty = NeighbourSample {
             sent_tick: i64::MIN,
             sent_t: f64::NAN,
@@ -103,21 +125,22 @@ impl Network {
             let (m, clamped) = Self::sample_number(k, self.period, &route.delay);
             route.clamped += u64::from(clamped);
             let j = route.from.index();
-            *slot = if m < 0 {
-                let s = m as f64 * self.period;
-                let r = self.trajectory.at(s);
-                let xh0 = self.xh0[j];
-                NeighbourSample {
-                    sent_tick: m,
-                    sent_t: s,
-                    dxh: [xh0[0] - r.x.x, xh0[1] - r.x.y],
-                    dxh_dot: [-r.v.x, -r.v.y],
-                    from: route.from,
+            *slot = match newest_at_or_before(&self.history[j], self.capacity, m) {
+                Some(sample) => sample,
+                None => {
+                    // Before j sent anything that old: j rests at its initial state (SPEC §5).
+                    let m = m.min(-1);
+                    let s = m as f64 * self.period;
+                    let r = self.trajectory.at(s);
+                    let xh0 = self.xh0[j];
+                    NeighbourSample {
+                        sent_tick: m,
+                        sent_t: s,
+                        dxh: [xh0[0] - r.x.x, xh0[1] - r.x.y],
+                        dxh_dot: [-r.v.x, -r.v.y],
+                        from: route.from,
+                    }
                 }
-            } else {
-                let s = self.history[j][m as usize % self.capacity];
-                debug_assert_eq!(s.sent_tick, m, "history keeps every deliverable sample");
-                s
             };
             route.max_age = route.max_age.max(t - slot.sent_t);
         }
@@ -259,5 +282,51 @@ mod tests {
             last = m;
         }
         assert!(repeats > 0);
+    }
+}
+
+#[cfg(test)]
+mod hold_tests {
+    use super::*;
+
+    #[test]
+    fn a_silent_sender_is_held_at_its_last_sample() {
+        let mut s = crate::scenario::Scenario::paper();
+        s.agents.truncate(2);
+        s.agents[0].neighbours = vec![crate::scenario::Edge {
+            from: AgentId::from_index(1),
+            weight: 1.0,
+            delay_name: "zero".into(),
+            delay: Delay {
+                offset: 0.0,
+                amplitude: 0.0,
+                omega: 0.0,
+            },
+            dbar: 0.0,
+        }];
+        s.agents[1].neighbours.clear();
+        let mut net = Network::new(&s, vec![[0.0; 2]; 2]);
+        let sample = |k: i64| NeighbourSample {
+            sent_tick: k,
+            sent_t: k as f64 * 1e-3,
+            dxh: [k as f64, 0.0],
+            dxh_dot: [0.0; 2],
+            from: AgentId::from_index(1),
+        };
+        for k in 0..10 {
+            net.publish(sample(k));
+        }
+        let mut out = [sample(0)];
+        // Agent 2 falls silent after tick 9: ticks 10..5000 keep delivering sample 9.
+        for k in [11, 500, 5000] {
+            net.deliver(k, AgentId::from_index(0), &mut out);
+            assert_eq!(out[0].sent_tick, 9, "tick {k}");
+        }
+        net.publish(sample(5000));
+        net.deliver(5001, AgentId::from_index(0), &mut out);
+        assert_eq!(
+            out[0].sent_tick, 5000,
+            "fresh samples flow again after a restart"
+        );
     }
 }

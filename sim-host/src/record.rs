@@ -5,7 +5,8 @@ use crate::metrics::AgentTick;
 use std::fmt::Write as _;
 use std::io::{BufWriter, Write};
 
-/// The SPEC §9 header for `n` agents with `p` dynamic parameters.
+/// The SPEC §9 header for `n` agents with `p` dynamic parameters, followed by one
+/// `fault{i}` column per agent (the [`shared::fault`] bits of the tick, 0 when healthy).
 pub fn header(n: usize, p: usize) -> String {
     let mut h = String::from("t,xd1,xd2");
     for i in 1..=n {
@@ -16,6 +17,9 @@ pub fn header(n: usize, p: usize) -> String {
             let _ = write!(h, ",thd{i}_{k}");
         }
         let _ = write!(h, ",tau{i}_1,tau{i}_2");
+    }
+    for i in 1..=n {
+        let _ = write!(h, ",fault{i}");
     }
     h
 }
@@ -88,6 +92,7 @@ impl<W: Write> Recorder<W> {
         xd: [f64; 2],
         xd_dot: [f64; 2],
         agents: &[AgentTick<'_>],
+        faults: &[u32],
     ) -> std::io::Result<()> {
         if k % self.every != 0 {
             return Ok(());
@@ -117,6 +122,9 @@ impl<W: Write> Recorder<W> {
             s.theta_d.push(a.theta_d.to_vec());
             s.tau.push(a.tau);
         }
+        for f in faults {
+            let _ = write!(l, ",{f}");
+        }
         l.push('\n');
         self.csv.write_all(l.as_bytes())
     }
@@ -137,7 +145,7 @@ mod tests {
         assert_eq!(
             h,
             "t,xd1,xd2,x1_1,x1_2,dx1_1,dx1_2,obs1_1,obs1_2,thk1_1,thk1_2,thd1_1,thd1_2,tau1_1,tau1_2,\
-             x2_1,x2_2,dx2_1,dx2_2,obs2_1,obs2_2,thk2_1,thk2_2,thd2_1,thd2_2,tau2_1,tau2_2"
+             x2_1,x2_2,dx2_1,dx2_2,obs2_1,obs2_2,thk2_1,thk2_2,thd2_1,thd2_2,tau2_1,tau2_2,fault1,fault2"
         );
     }
 
@@ -155,7 +163,7 @@ mod tests {
                 tau: [-25.0, 1e20],
             };
             for k in 0..3 {
-                r.tick(k, k as f64 * 1e-3, [0.5, 0.6], [0.0; 2], &[a])
+                r.tick(k, k as f64 * 1e-3, [0.5, 0.6], [0.0; 2], &[a], &[0])
                     .unwrap();
             }
             r.flush().unwrap();

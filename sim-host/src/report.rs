@@ -2,8 +2,11 @@
 
 use crate::agents::ControllerKind;
 use crate::check::Findings;
+use crate::hil::clock::Tail;
+use crate::hil::host::HilSummary;
 use crate::metrics::{Checkpoint, Convergence};
 use crate::network::EdgeStats;
+use crate::sim::FaultLog;
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -51,6 +54,10 @@ pub struct Summary {
     pub graph: Findings,
     /// What the network delivered per edge.
     pub network: Vec<EdgeStats>,
+    /// Per agent, the ticks with fault bits.
+    pub faults: Vec<FaultLog>,
+    /// Timing and faults of a hardware-in-the-loop run.
+    pub hil: Option<HilSummary>,
     /// Wall time of the simulation loop (no figures), s.
     pub wall_time_s: f64,
     /// Simulated seconds per wall second.
@@ -142,6 +149,56 @@ pub fn markdown(s: &Summary, figures: &[String]) -> String {
     );
     for w in &s.graph.warnings {
         let _ = writeln!(m, "- {w}");
+    }
+    if s.faults.iter().any(|f| f.ticks > 0) {
+        let _ = writeln!(m, "\n## Faults\n\n| agent | faulted ticks | flags | first | last |\n|---|---|---|---|---|");
+        for f in s.faults.iter().filter(|f| f.ticks > 0) {
+            let _ = writeln!(
+                m,
+                "| {} | {} | {:#x} | {:?} | {:?} |",
+                f.agent, f.ticks, f.flags, f.first_tick, f.last_tick
+            );
+        }
+    }
+    if let Some(h) = &s.hil {
+        let _ = writeln!(
+            m,
+            "\n## Hardware in the loop (`{}`, run `{}`)\n",
+            h.mode, h.run
+        );
+        let _ = writeln!(m, "| quantity | count | p50 [µs] | p99 [µs] | p99.9 [µs] | max [µs] |\n|---|---|---|---|---|---|");
+        let rows: [(&str, &Tail); 5] = [
+            ("tick round trip (lockstep)", &h.tick_round_trip),
+            ("input → output", &h.input_to_output),
+            ("core step", &h.step),
+            ("host wake-up lateness (realtime)", &h.host_lateness),
+            ("agent wake-up lateness (realtime)", &h.agent_lateness),
+        ];
+        for (name, t) in rows.iter().filter(|(_, t)| t.count > 0) {
+            let _ = writeln!(
+                m,
+                "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                t.count, t.p50_us, t.p99_us, t.p999_us, t.max_us
+            );
+        }
+        let _ = writeln!(
+            m,
+            "\nHost stalls (wake-ups > 10 periods late, counted apart): {} ({:.3} s). Overruns: {}. Lost agents: {}. Allocations in the agents' loops: {:?} (inside iceoryx2's publish: {:?}).",
+            h.host_stalls, h.host_stall_s, h.overruns, h.lost.len(), h.agent_allocations, h.agent_transport_allocations
+        );
+        for l in &h.lost {
+            let _ = writeln!(
+                m,
+                "- agent {} lost at tick {}: {}{}",
+                l.agent,
+                l.tick,
+                l.reason,
+                if l.restarted { " (restarted)" } else { "" }
+            );
+        }
+        for n in &h.rt {
+            let _ = writeln!(m, "- --rt: {n}");
+        }
     }
     if !figures.is_empty() {
         let _ = writeln!(m, "\n## Figures\n");

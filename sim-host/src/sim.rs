@@ -32,13 +32,16 @@ pub struct TickError {
 /// the hardware-in-the-loop transports carry the same messages to controller processes.
 pub trait ControllerBank {
     /// Steps all agents at tick `k`: measurements and delivered samples in agent order in,
-    /// one output per agent out.
+    /// one output per agent out, and per agent the [`shared::fault`] bits of this tick (0 when
+    /// healthy). An agent with faults other than `RESTARTED` sends no sample this tick; its
+    /// output carries the torque the host must apply (held or safe).
     fn step(
         &mut self,
         k: u64,
         measurements: &[Measurement<f64>],
         delivered: &[Vec<NeighbourSample<f64>>],
         outputs: &mut [StepOutput<f64>],
+        faults: &mut [u32],
     ) -> Result<(), TickError>;
 }
 
@@ -70,7 +73,9 @@ impl ControllerBank for InProcess {
         measurements: &[Measurement<f64>],
         delivered: &[Vec<NeighbourSample<f64>>],
         outputs: &mut [StepOutput<f64>],
+        _faults: &mut [u32],
     ) -> Result<(), TickError> {
+        // In process, a refused tick is a failure of the run: there is no transport to blame.
         for (((a, m), d), o) in self
             .agents
             .iter_mut()
@@ -107,11 +112,30 @@ pub struct Simulation {
     measurements: Vec<Measurement<f64>>,
     delivered: Vec<Vec<NeighbourSample<f64>>>,
     outputs: Vec<StepOutput<f64>>,
+    faults: Vec<u32>,
+    fault_log: Vec<FaultLog>,
     theta_d: Vec<[f64; MAX_DYN_PARAMS]>,
     next_tick: u64,
 }
 
-fn idle_output(agent: AgentId) -> StepOutput<f64> {
+/// One agent's faults over a run.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct FaultLog {
+    /// Agent number.
+    pub agent: u16,
+    /// Ticks with any fault bit.
+    pub ticks: u64,
+    /// All bits seen.
+    pub flags: u32,
+    /// First faulted tick.
+    pub first_tick: Option<u64>,
+    /// Last faulted tick.
+    pub last_tick: Option<u64>,
+}
+
+/// Zero torque, a zero sample and zero telemetry: what stands for an agent that has not
+/// stepped yet.
+pub fn idle_output(agent: AgentId) -> StepOutput<f64> {
     StepOutput {
         command: Command {
             tick: 0,
@@ -164,6 +188,15 @@ impl Simulation {
                 .map(|a| vec![idle_output(a.id).sample; a.neighbours.len()])
                 .collect(),
             outputs: scenario.agents.iter().map(|a| idle_output(a.id)).collect(),
+            faults: vec![0; n],
+            fault_log: scenario
+                .agents
+                .iter()
+                .map(|a| FaultLog {
+                    agent: a.id.get(),
+                    ..FaultLog::default()
+                })
+                .collect(),
             theta_d: vec![[0.0; MAX_DYN_PARAMS]; n],
             plants,
             network,
@@ -185,6 +218,16 @@ impl Simulation {
     /// The network.
     pub fn network(&self) -> &Network {
         &self.network
+    }
+
+    /// The last tick's fault bits per agent.
+    pub fn faults(&self) -> &[u32] {
+        &self.faults
+    }
+
+    /// Faults per agent so far.
+    pub fn fault_log(&self) -> &[FaultLog] {
+        &self.fault_log
     }
 
     /// Ticks completed.
@@ -214,9 +257,32 @@ impl Simulation {
             };
             self.network.deliver(k, m.agent, d);
         }
-        bank.step(k, &self.measurements, &self.delivered, &mut self.outputs)?;
-        for o in &self.outputs {
-            self.network.publish(o.sample);
+        self.faults.fill(0);
+        bank.step(
+            k,
+            &self.measurements,
+            &self.delivered,
+            &mut self.outputs,
+            &mut self.faults,
+        )?;
+        for ((o, &f), log) in self
+            .outputs
+            .iter()
+            .zip(&self.faults)
+            .zip(&mut self.fault_log)
+        {
+            if f & !shared::fault::RESTARTED == 0 {
+                self.network.publish(o.sample);
+            }
+            if f != 0 {
+                log.ticks += 1;
+                log.flags |= f;
+                log.first_tick.get_or_insert(k);
+                log.last_tick = Some(k);
+            }
+        }
+        for (buf, o) in self.theta_d.iter_mut().zip(&self.outputs) {
+            *buf = o.telemetry.theta_d;
         }
         self.next_tick = k + 1;
         Ok(&self.outputs)
@@ -231,10 +297,7 @@ impl Simulation {
     }
 
     /// The last tick's quantities per agent, for metrics and recording.
-    pub fn agent_ticks(&mut self) -> Vec<AgentTick<'_>> {
-        for (buf, o) in self.theta_d.iter_mut().zip(&self.outputs) {
-            *buf = o.telemetry.theta_d;
-        }
+    pub fn agent_ticks(&self) -> Vec<AgentTick<'_>> {
         let p = self.scenario.n_theta_d();
         self.plants
             .iter()
@@ -286,7 +349,7 @@ pub fn run<W: Write>(
         let (xd, xd_dot) = ([r.x.x, r.x.y], [r.v.x, r.v.y]);
         let ticks = sim.agent_ticks();
         metrics.tick(k, xd, &ticks);
-        recorder.tick(k, t, xd, xd_dot, &ticks)?;
+        recorder.tick(k, t, xd, xd_dot, &ticks, sim.faults())?;
         drop(ticks);
         if k < last {
             sim.integrate();
@@ -316,6 +379,8 @@ pub struct Outcome {
     pub simulated_s: f64,
     /// Per-edge network statistics.
     pub edge_stats: Vec<EdgeStats>,
+    /// Per-agent faults.
+    pub faults: Vec<FaultLog>,
     /// Wall time of the tick loop, s.
     pub wall_s: f64,
 }
@@ -352,6 +417,7 @@ pub fn simulate<W: Write>(
         ticks,
         simulated_s: ticks.saturating_sub(1) as f64 * scenario.period,
         edge_stats: sim.network().stats(ticks),
+        faults: sim.fault_log().to_vec(),
         wall_s,
     })
 }

@@ -22,8 +22,8 @@ fn paper_text() -> String {
         .unwrap()
 }
 
-/// Runs `sim-host run` on the paper scenario with one text replacement; returns the output
-/// and the directory it was told to write into.
+/// Runs `sim-host run` (in-process) on the paper scenario with one text replacement; returns
+/// the output and the directory it was told to write into.
 fn run_edited(name: &str, from: &str, to: &str) -> (Output, PathBuf) {
     let dir = temp_dir(name);
     let text = paper_text();
@@ -33,6 +33,8 @@ fn run_edited(name: &str, from: &str, to: &str) -> (Output, PathBuf) {
     let out = dir.join("out");
     let o = sim_host(&[
         "run",
+        "--mode",
+        "in-process",
         "--scenario",
         file.to_str().unwrap(),
         "--out",
@@ -134,7 +136,11 @@ fn short_run_writes_the_spec_csv_summary_and_report() {
     let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(header.len(), 3 + 6 * 12);
+    assert_eq!(
+        header.len(),
+        3 + 6 * 12 + 6,
+        "SPEC §9 columns, then fault1..fault6"
+    );
     assert_eq!(&header[..5], &["t", "xd1", "xd2", "x1_1", "x1_2"]);
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())

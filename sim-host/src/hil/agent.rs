@@ -1,0 +1,261 @@
+//! The controller process: one agent's core behind iceoryx2. Set-up (scenario, node, ports)
+//! happens once; the loop then only waits, receives, steps, sends.
+
+use super::clock::{now_ns, sleep_until};
+use super::link::{self, AgentPorts, Input, Output, HOST_NODE};
+use super::HilMode;
+use crate::agents::{self, AgentStep, ControllerKind};
+use crate::scenario::Scenario;
+use shared::{fault, AgentId, AgentStatus, StepOutput};
+use std::time::Duration;
+
+/// How long an agent waits for input before it checks that the host is alive.
+pub const HOST_CHECK: Duration = Duration::from_millis(100);
+
+/// What the process was told.
+#[derive(Clone, Debug)]
+pub struct AgentArgs {
+    /// The run's name (the iceoryx2 prefix).
+    pub run: String,
+    /// Which agent.
+    pub agent: AgentId,
+    /// The scenario (for gains, links and initial estimates; not the plant).
+    pub scenario: Scenario,
+    /// Paper or baseline γ's.
+    pub controller: ControllerKind,
+    /// Lockstep or real time.
+    pub mode: HilMode,
+    /// Real-time period, ns.
+    pub period_ns: u64,
+    /// This process replaces a lost one: its first output carries `RESTARTED`.
+    pub restarted: bool,
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Exit {
+    /// The host said the run is over.
+    Stopped,
+    /// The host's node is gone: it died or was killed.
+    HostGone,
+}
+
+/// The core and what it held last; turns inputs into outputs.
+struct Controller {
+    args: AgentArgs,
+    core: Option<Box<dyn AgentStep>>,
+    last: Option<StepOutput<f64>>,
+    status: AgentStatus,
+    allocations: fn() -> u64,
+    allocations_at_start: Option<u64>,
+}
+
+fn refusal_bits(e: &controller::StepError) -> u32 {
+    use controller::StepError as E;
+    match e {
+        E::NonFinite(what) if what.contains("neighbour") => fault::BAD_NEIGHBOUR_SAMPLE,
+        E::NonFinite(_) => fault::NON_FINITE_MEASUREMENT,
+        E::WrongAgent { .. } => fault::WRONG_AGENT,
+        E::NeighbourCount { .. } | E::UnexpectedNeighbour { .. } => fault::BAD_NEIGHBOUR_SAMPLE,
+        E::SingularJacobian(_) => fault::SINGULAR_JACOBIAN,
+    }
+}
+
+impl Controller {
+    /// The output for `input`: the core's, or on a refused tick the held torque and last sample.
+    fn handle(&mut self, input: &Input) -> Output {
+        let m = &input.measurement;
+        let started = now_ns();
+        if self.core.is_none() && m.agent == self.args.agent && m.x.iter().all(|v| v.is_finite()) {
+            // x̂(0) = the first measured x (SPEC §6); built once, before the first step.
+            let spec = &self.args.scenario.agents[self.args.agent.index()];
+            match agents::build(&self.args.scenario, spec, m.x, self.args.controller) {
+                Ok(core) => self.core = Some(core),
+                Err(e) => eprintln!(
+                    "agent {}: cannot build the controller: {e}",
+                    self.args.agent
+                ),
+            }
+        }
+        let result = match self.core.as_mut() {
+            Some(core) => core.step(m, input.samples()),
+            None => Err(controller::StepError::WrongAgent {
+                expected: self.args.agent,
+                got: m.agent,
+            }),
+        };
+        let step_ns = now_ns() - started;
+        self.status.sequence += 1;
+        self.status.step_ns = step_ns;
+        let output = match result {
+            Ok(o) => {
+                self.status.faults = if self.args.restarted && self.last.is_none() {
+                    fault::RESTARTED
+                } else {
+                    0
+                };
+                self.last = Some(o);
+                self.allocations_at_start
+                    .get_or_insert_with(self.allocations);
+                o
+            }
+            Err(e) => {
+                self.status.faults = refusal_bits(&e);
+                self.status.refused += 1;
+                let mut held = self
+                    .last
+                    .unwrap_or_else(|| crate::sim::idle_output(self.args.agent));
+                held.command.tick = m.tick;
+                held
+            }
+        };
+        self.status.allocations = self.allocations_at_start.map_or(0, |a| {
+            (self.allocations)() - a - self.status.transport_allocations
+        });
+        Output {
+            output,
+            status: self.status,
+        }
+    }
+
+    /// Publishes `out` and wakes the host, counting the transport's allocations apart.
+    fn send(
+        &mut self,
+        ports: &AgentPorts,
+        mut out: Output,
+        input_sent_ns: u64,
+    ) -> Result<(), String> {
+        out.status.input_sent_ns = input_sent_ns;
+        out.status.sent_ns = now_ns();
+        let before = (self.allocations)();
+        ports
+            .output
+            .send_copy(out)
+            .map_err(|e| format!("sending output: {e:?}"))?;
+        ports
+            .host
+            .notify()
+            .map_err(|e| format!("waking the host: {e:?}"))?;
+        if self.allocations_at_start.is_some() {
+            self.status.transport_allocations += (self.allocations)() - before;
+        }
+        Ok(())
+    }
+}
+
+/// Runs agent `args.agent` until the host stops the run or dies. `allocations` reads the
+/// process's allocation counter (the loop reports how many it made after its first step).
+pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, String> {
+    let config = link::config(&args.run).map_err(|e| e.to_string())?;
+    let node = link::node(&config, &format!("agent{}", args.agent)).map_err(|e| e.to_string())?;
+    let ports = AgentPorts::open(&node, args.agent, args.scenario.agents.len())
+        .map_err(|e| e.to_string())?;
+    let mode = args.mode;
+    let period_ns = args.period_ns;
+    let mut c = Controller {
+        args,
+        core: None,
+        last: None,
+        status: AgentStatus::default(),
+        allocations,
+        allocations_at_start: None,
+    };
+    match mode {
+        HilMode::Lockstep => lockstep(&ports, &config, &mut c),
+        HilMode::Realtime => realtime(&ports, &config, &mut c, period_ns),
+    }
+}
+
+/// Wakes on the host's event, answers every input in order.
+fn lockstep(
+    ports: &AgentPorts,
+    config: &iceoryx2::prelude::Config,
+    c: &mut Controller,
+) -> Result<Exit, String> {
+    loop {
+        let woken = ports
+            .listener
+            .timed_wait(|_| {}, HOST_CHECK)
+            .map_err(|e| format!("waiting for input: {e:?}"))?;
+        let mut got = false;
+        while let Some(sample) = ports
+            .input
+            .receive()
+            .map_err(|e| format!("receiving input: {e:?}"))?
+        {
+            let input = *sample.payload();
+            drop(sample);
+            got = true;
+            if input.stop != 0 {
+                return Ok(Exit::Stopped);
+            }
+            let out = c.handle(&input);
+            c.send(ports, out, input.sent_ns)?;
+        }
+        // Only a real time-out (no notification at all) makes the agent look for the host: a
+        // wake-up for an input already taken in the previous round is normal.
+        if woken == 0 && !got && !link::node_alive(config, HOST_NODE) {
+            return Ok(Exit::HostGone);
+        }
+    }
+}
+
+/// Wakes at its own absolute deadlines, half a period after the host's deadline for the tick
+/// it expects next; steps on the newest input if there is a new one, and never waits for the
+/// host: a late answer is simply late. The schedule follows the host's epoch, which the host
+/// moves past its own stalls.
+fn realtime(
+    ports: &AgentPorts,
+    config: &iceoryx2::prelude::Config,
+    c: &mut Controller,
+    period_ns: u64,
+) -> Result<Exit, String> {
+    let mut last_tick: Option<u64> = None;
+    let mut deadline = now_ns() + period_ns;
+    let mut last_input_ns = now_ns();
+    loop {
+        sleep_until(deadline);
+        let woke = now_ns();
+        let mut newest: Option<Input> = None;
+        while let Some(sample) = ports
+            .input
+            .receive()
+            .map_err(|e| format!("receiving input: {e:?}"))?
+        {
+            let input = *sample.payload();
+            drop(sample);
+            if input.stop != 0 {
+                return Ok(Exit::Stopped);
+            }
+            if newest.is_none_or(|n| input.measurement.tick >= n.measurement.tick) {
+                newest = Some(input);
+            }
+        }
+        match newest {
+            Some(input) if last_tick.is_none_or(|t| input.measurement.tick > t) => {
+                last_input_ns = woke;
+                let tick = input.measurement.tick;
+                last_tick = Some(tick);
+                let mut out = c.handle(&input);
+                let due = input.epoch_ns + tick * period_ns + period_ns / 2;
+                out.status.lateness_ns = woke.saturating_sub(due);
+                c.send(ports, out, input.sent_ns)?;
+                deadline = input.epoch_ns + (tick + 1) * period_ns + period_ns / 2;
+            }
+            _ => {
+                if woke - last_input_ns > HOST_CHECK.as_nanos() as u64 {
+                    if !link::node_alive(config, HOST_NODE) {
+                        return Ok(Exit::HostGone);
+                    }
+                    last_input_ns = woke;
+                }
+                // Nothing new yet: look again a tenth of a period later.
+                deadline = woke + period_ns / 10;
+            }
+        }
+        if deadline < now_ns() {
+            // Overran the next deadline: take the next input as soon as it is there.
+            deadline = now_ns();
+        }
+    }
+}

@@ -1,0 +1,308 @@
+//! The iceoryx2 set-up both sides share, built once before any loop: a per-run prefix (so two
+//! runs on one machine never cross), one node per process, one publish-subscribe service per
+//! agent and direction, and event services for wake-ups. Both sides create every service
+//! through the functions here, so their settings always agree.
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use shared::{AgentId, AgentInput, AgentOutput};
+
+/// Host → agent, once per tick.
+pub type Input = AgentInput<f64>;
+/// Agent → host, once per tick.
+pub type Output = AgentOutput<f64>;
+/// The service type: inter-process shared memory.
+pub type Ipc = ipc::Service;
+
+/// Name of the host's node; agents watch it to notice a dead host.
+pub const HOST_NODE: &str = "host";
+
+/// A set-up failure, with what was being set up.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("iceoryx2: {what}: {detail}")]
+pub struct LinkError {
+    /// What was being set up.
+    pub what: String,
+    /// iceoryx2's error.
+    pub detail: String,
+}
+
+fn ctx<T, E: std::fmt::Debug>(r: Result<T, E>, what: impl Into<String>) -> Result<T, LinkError> {
+    r.map_err(|e| LinkError {
+        what: what.into(),
+        detail: format!("{e:?}"),
+    })
+}
+
+/// The iceoryx2 configuration of run `run`: every file the run creates starts with
+/// `tsc_<run>_`. `run` may hold letters, digits, `-` and `.`.
+pub fn config(run: &str) -> Result<Config, LinkError> {
+    let mut c = Config::default();
+    c.global.prefix = ctx(
+        FileName::new(format!("tsc_{run}_").as_bytes()),
+        format!("run name `{run}`"),
+    )?;
+    Ok(c)
+}
+
+/// A node named `name` under `config`. iceoryx2's signal handlers are disabled: the host
+/// handles Ctrl-C itself, and agents stop on the host's word or death.
+pub fn node(config: &Config, name: &str) -> Result<Node<Ipc>, LinkError> {
+    let node_name = ctx(NodeName::new(name), format!("node name `{name}`"))?;
+    ctx(
+        NodeBuilder::new()
+            .name(&node_name)
+            .config(config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>(),
+        format!("creating node `{name}`"),
+    )
+}
+
+/// Removes the resources of dead nodes of this run (a killed agent or host); how many.
+pub fn clean_dead_nodes(config: &Config) -> usize {
+    let mut cleaned = 0;
+    let _ = Node::<Ipc>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+/// Removes what the run left in `/dev/shm` once every process of it is gone. iceoryx2 frees
+/// each node's and service's resources when they drop, but keeps one 16-byte global
+/// management segment per prefix by design; with a prefix per run it would pile up. Returns
+/// the files removed. Does nothing while any node of the run is alive.
+pub fn remove_run_files(config: &Config, run: &str) -> usize {
+    let mut any_alive = false;
+    let _ = Node::<Ipc>::list(config, |state| {
+        any_alive |= matches!(state, NodeState::Alive(_));
+        CallbackProgression::Continue
+    });
+    if any_alive {
+        return 0;
+    }
+    let prefix = format!("tsc_{run}_");
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    dir.flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
+}
+
+/// Whether a live node named `name` exists in this run.
+pub fn node_alive(config: &Config, name: &str) -> bool {
+    let mut alive = false;
+    let _ = Node::<Ipc>::list(config, |state| {
+        if let NodeState::Alive(view) = &state {
+            if view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+            {
+                alive = true;
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
+fn service_name(s: &str) -> Result<ServiceName, LinkError> {
+    ctx(ServiceName::new(s), format!("service name `{s}`"))
+}
+
+/// Agent `id`'s input service (host publishes, agent subscribes). Two subscribers and
+/// publishers allow a restarted process to join before the dead one is cleaned up.
+pub fn input_service(
+    node: &Node<Ipc>,
+    id: AgentId,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Input, ()>,
+    LinkError,
+> {
+    let name = format!("agent{id}/input");
+    ctx(
+        node.service_builder(&service_name(&name)?)
+            .publish_subscribe::<Input>()
+            .max_publishers(2)
+            .max_subscribers(2)
+            .subscriber_max_buffer_size(4)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create(),
+        format!("service `{name}`"),
+    )
+}
+
+/// Agent `id`'s output service (agent publishes, host subscribes).
+pub fn output_service(
+    node: &Node<Ipc>,
+    id: AgentId,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Output, ()>,
+    LinkError,
+> {
+    let name = format!("agent{id}/output");
+    ctx(
+        node.service_builder(&service_name(&name)?)
+            .publish_subscribe::<Output>()
+            .max_publishers(2)
+            .max_subscribers(2)
+            .subscriber_max_buffer_size(8)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create(),
+        format!("service `{name}`"),
+    )
+}
+
+/// The event that wakes agent `id` (its input is there).
+pub fn agent_wake(
+    node: &Node<Ipc>,
+    id: AgentId,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, LinkError> {
+    let name = format!("agent{id}/wake");
+    ctx(
+        node.service_builder(&service_name(&name)?)
+            .event()
+            .max_notifiers(2)
+            .max_listeners(2)
+            .open_or_create(),
+        format!("service `{name}`"),
+    )
+}
+
+/// The event that wakes the host (an output is there); every agent notifies it.
+pub fn host_wake(
+    node: &Node<Ipc>,
+    agents: usize,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, LinkError> {
+    let name = "host/wake";
+    ctx(
+        node.service_builder(&service_name(name)?)
+            .event()
+            .max_notifiers(2 * agents + 2)
+            .max_listeners(2)
+            .max_nodes(2 * agents + 4)
+            .open_or_create(),
+        format!("service `{name}`"),
+    )
+}
+
+/// The host's ports, one set per agent.
+pub struct HostPorts {
+    /// Per agent: inputs out.
+    pub inputs: Vec<Publisher<Ipc, Input, ()>>,
+    /// Per agent: outputs in.
+    pub outputs: Vec<Subscriber<Ipc, Output, ()>>,
+    /// Per agent: its wake-up.
+    pub wake: Vec<Notifier<Ipc>>,
+    /// The host's wake-up.
+    pub listener: Listener<Ipc>,
+    /// Per agent: the input service (to see whether the agent is connected).
+    pub input_services:
+        Vec<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Input, ()>>,
+    /// Per agent: the output service.
+    pub output_services:
+        Vec<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Output, ()>>,
+}
+
+impl HostPorts {
+    /// Opens every service of `agents` agents and the host's ports on them.
+    pub fn open(node: &Node<Ipc>, agents: usize) -> Result<Self, LinkError> {
+        let mut p = Self {
+            inputs: Vec::new(),
+            outputs: Vec::new(),
+            wake: Vec::new(),
+            listener: ctx(
+                host_wake(node, agents)?.listener_builder().create(),
+                "host listener",
+            )?,
+            input_services: Vec::new(),
+            output_services: Vec::new(),
+        };
+        for i in 0..agents {
+            let id = AgentId::from_index(i);
+            let input = input_service(node, id)?;
+            let output = output_service(node, id)?;
+            p.inputs.push(ctx(
+                input.publisher_builder().create(),
+                format!("agent {id} input publisher"),
+            )?);
+            p.outputs.push(ctx(
+                output.subscriber_builder().buffer_size(8).create(),
+                format!("agent {id} output subscriber"),
+            )?);
+            p.wake.push(ctx(
+                agent_wake(node, id)?.notifier_builder().create(),
+                format!("agent {id} wake notifier"),
+            )?);
+            p.input_services.push(input);
+            p.output_services.push(output);
+        }
+        Ok(p)
+    }
+
+    /// Whether agent `i` (0-based) is connected: it subscribes to its input and publishes output.
+    pub fn connected(&self, i: usize) -> bool {
+        self.input_services[i]
+            .dynamic_config()
+            .number_of_subscribers()
+            >= 1
+            && self.output_services[i]
+                .dynamic_config()
+                .number_of_publishers()
+                >= 1
+    }
+}
+
+/// One agent's ports.
+pub struct AgentPorts {
+    /// Its inputs.
+    pub input: Subscriber<Ipc, Input, ()>,
+    /// Its outputs.
+    pub output: Publisher<Ipc, Output, ()>,
+    /// Its wake-up.
+    pub listener: Listener<Ipc>,
+    /// The host's wake-up.
+    pub host: Notifier<Ipc>,
+}
+
+impl AgentPorts {
+    /// Opens agent `id`'s services (of a run of `agents` agents) and its ports on them.
+    pub fn open(node: &Node<Ipc>, id: AgentId, agents: usize) -> Result<Self, LinkError> {
+        Ok(Self {
+            input: ctx(
+                input_service(node, id)?
+                    .subscriber_builder()
+                    .buffer_size(4)
+                    .create(),
+                "input subscriber",
+            )?,
+            output: ctx(
+                output_service(node, id)?.publisher_builder().create(),
+                "output publisher",
+            )?,
+            listener: ctx(
+                agent_wake(node, id)?.listener_builder().create(),
+                "wake listener",
+            )?,
+            host: ctx(
+                host_wake(node, agents)?.notifier_builder().create(),
+                "host notifier",
+            )?,
+        })
+    }
+}

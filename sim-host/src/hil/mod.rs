@@ -1,0 +1,33 @@
+//! Hardware-in-the-loop over iceoryx2 shared memory: each agent's controller runs as its own
+//! process (`sim-host agent`) and talks to the host only through the `shared` messages.
+//!
+//! - [`link`]: the iceoryx2 set-up both sides share (per-run prefix, services, ports): done once,
+//!   before the loop, as in iceoryx2's own examples.
+//! - [`agent`]: the controller process's loop.
+//! - [`host`]: the host's [`crate::sim::ControllerBank`]s for `lockstep` and `realtime`.
+//! - [`clock`]: the monotonic clock, absolute-deadline sleeps and the optional real-time settings.
+
+pub mod agent;
+pub mod clock;
+pub mod host;
+pub mod link;
+
+/// How the host and the controller processes keep time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HilMode {
+    /// Simulated time advances only when every agent's output for the tick has arrived.
+    Lockstep,
+    /// Host and controllers each run at a fixed rate on the wall clock; late is late.
+    Realtime,
+}
+
+/// The torque the host applies to a plant whose controller is lost: a joint brake
+/// τ = −D q̇ with D = [`BRAKE_DAMPING`] N m s/rad. It only removes energy, needs no model, and is
+/// what a drive's safe-torque-off with dynamic braking does.
+pub const BRAKE_DAMPING: f64 = 2.0;
+
+/// The brake torque for joint rates `q_dot`.
+pub fn brake(q_dot: [f64; 2]) -> [f64; 2] {
+    [-BRAKE_DAMPING * q_dot[0], -BRAKE_DAMPING * q_dot[1]]
+}
