@@ -213,8 +213,9 @@ pub struct AgentStatus {
     /// Heap allocations in the agent's own loop code since start-up, transport excluded
     /// (expected 0).
     pub allocations: u64,
-    /// Heap allocations inside the transport's publish calls since start-up (iceoryx2 0.10
-    /// allocates one reference-counted state per loaned sample).
+    /// Heap allocations inside iceoryx2 calls since start-up: publishing (iceoryx2 0.10
+    /// allocates one reference-counted state per loaned sample) and the host-liveness check
+    /// (only after the host has been silent for a while).
     pub transport_allocations: u64,
     /// The answered input's `sent_ns` (host clock, ns).
     pub input_sent_ns: u64,

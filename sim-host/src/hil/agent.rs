@@ -118,6 +118,16 @@ impl Controller {
         }
     }
 
+    /// Whether the host's node is alive, counting iceoryx2's allocations apart.
+    fn host_alive(&mut self, config: &iceoryx2::prelude::Config) -> bool {
+        let before = (self.allocations)();
+        let alive = link::node_alive(config, HOST_NODE);
+        if self.allocations_at_start.is_some() {
+            self.status.transport_allocations += (self.allocations)() - before;
+        }
+        alive
+    }
+
     /// Publishes `out` and wakes the host, counting the transport's allocations apart.
     fn send(
         &mut self,
@@ -194,7 +204,7 @@ fn lockstep(
         }
         // Only a real time-out (no notification at all) makes the agent look for the host: a
         // wake-up for an input already taken in the previous round is normal.
-        if woken == 0 && !got && !link::node_alive(config, HOST_NODE) {
+        if woken == 0 && !got && !c.host_alive(config) {
             return Ok(Exit::HostGone);
         }
     }
@@ -244,7 +254,7 @@ fn realtime(
             }
             _ => {
                 if woke - last_input_ns > HOST_CHECK.as_nanos() as u64 {
-                    if !link::node_alive(config, HOST_NODE) {
+                    if !c.host_alive(config) {
                         return Ok(Exit::HostGone);
                     }
                     last_input_ns = woke;
@@ -257,5 +267,111 @@ fn realtime(
             // Overran the next deadline: take the next input as soon as it is there.
             deadline = now_ns();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::initial_tips;
+
+    fn no_count() -> u64 {
+        0
+    }
+
+    fn controller() -> Controller {
+        let scenario = Scenario::paper();
+        let args = AgentArgs {
+            run: "unit".into(),
+            agent: AgentId::from_index(1),
+            scenario,
+            controller: ControllerKind::Paper,
+            mode: HilMode::Lockstep,
+            period_ns: 1_000_000,
+            restarted: false,
+        };
+        Controller {
+            args,
+            core: None,
+            last: None,
+            status: AgentStatus::default(),
+            allocations: no_count,
+            allocations_at_start: None,
+        }
+    }
+
+    fn input(c: &Controller, tick: u64) -> Input {
+        let s = &c.args.scenario;
+        let spec = &s.agents[1];
+        let x = initial_tips(s)[1];
+        let m = shared::Measurement {
+            tick,
+            t: tick as f64 * 1e-3,
+            q: spec.q0,
+            q_dot: [0.0; 2],
+            x,
+            agent: spec.id,
+        };
+        let sample = shared::NeighbourSample {
+            sent_tick: -1,
+            sent_t: -1e-3,
+            dxh: [0.01, 0.02],
+            dxh_dot: [0.0; 2],
+            from: spec.neighbours[0].from,
+        };
+        let mut samples = [sample; shared::MAX_NEIGHBOURS];
+        samples[0] = sample;
+        Input {
+            measurement: m,
+            samples,
+            n_samples: spec.neighbours.len() as u32,
+            stop: 0,
+            sent_ns: 0,
+            epoch_ns: 0,
+        }
+    }
+
+    #[test]
+    fn a_non_finite_measurement_is_refused_the_torque_held_and_the_estimates_kept() {
+        let mut c = controller();
+        let good = c.handle(&input(&c, 0));
+        assert_eq!(good.status.faults, 0);
+        let mut bad = input(&c, 1);
+        bad.measurement.q_dot[0] = f64::NAN;
+        let refused = c.handle(&bad);
+        assert_eq!(refused.status.faults, fault::NON_FINITE_MEASUREMENT);
+        assert_eq!(refused.status.refused, 1);
+        assert_eq!(
+            refused.output.command.tau, good.output.command.tau,
+            "torque held"
+        );
+        assert_eq!(refused.output.command.tick, 1);
+        assert_eq!(
+            refused.output.telemetry, good.output.telemetry,
+            "estimates unchanged"
+        );
+        // The next good tick goes on from the state the refused tick left untouched.
+        let next = c.handle(&input(&c, 1));
+        assert_eq!(next.status.faults, 0);
+        assert!(next.output.telemetry.xh.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn a_measurement_for_another_agent_is_refused() {
+        let mut c = controller();
+        c.handle(&input(&c, 0));
+        let mut bad = input(&c, 1);
+        bad.measurement.agent = AgentId::new(999).unwrap();
+        assert_eq!(c.handle(&bad).status.faults, fault::WRONG_AGENT);
+    }
+
+    #[test]
+    fn an_agent_that_never_stepped_holds_zero_torque() {
+        let mut c = controller();
+        let mut bad = input(&c, 0);
+        bad.measurement.x[0] = f64::INFINITY;
+        let o = c.handle(&bad);
+        assert_ne!(o.status.faults, 0);
+        assert_eq!(o.output.command.tau, [0.0; 2]);
     }
 }

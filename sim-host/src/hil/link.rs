@@ -306,3 +306,96 @@ impl AgentPorts {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::{
+        AgentStatus, Command, Measurement, NeighbourSample, StepOutput, Telemetry, MAX_NEIGHBOURS,
+    };
+
+    fn sample(k: i64) -> NeighbourSample<f64> {
+        NeighbourSample {
+            sent_tick: -k,
+            sent_t: k as f64 * 1.5e-3,
+            dxh: [k as f64, -0.25],
+            dxh_dot: [1e-300, 3.0],
+            from: AgentId::from_index(k as usize % 7),
+        }
+    }
+
+    /// Every message crosses iceoryx2 shared memory unchanged, bit for bit.
+    #[test]
+    fn every_message_round_trips_through_shared_memory() {
+        let run = format!("unit-roundtrip-{}", std::process::id());
+        let config = config(&run).unwrap();
+        let node = node(&config, "roundtrip").unwrap();
+        let id = AgentId::from_index(2);
+        let input = Input {
+            measurement: Measurement {
+                tick: 42,
+                t: 0.042,
+                q: [-0.5, 2.3],
+                q_dot: [0.1, f64::MIN_POSITIVE],
+                x: [0.6, 0.5],
+                agent: id,
+            },
+            samples: core::array::from_fn(|k| sample(k as i64)),
+            n_samples: MAX_NEIGHBOURS as u32,
+            stop: 1,
+            sent_ns: u64::MAX,
+            epoch_ns: 7,
+        };
+        let output = Output {
+            output: StepOutput {
+                command: Command {
+                    tick: 42,
+                    tau: [25.5, -1e-9],
+                    agent: id,
+                },
+                sample: sample(3),
+                telemetry: Telemetry {
+                    xh: [0.1, 0.2],
+                    theta_k: [1.0, 1.1],
+                    theta_d: [0.5, 0.4, 0.3, 0.2, 0.1],
+                    s: [1e10, -1e-10],
+                    n_theta_d: 5,
+                },
+            },
+            status: AgentStatus {
+                sequence: 9,
+                faults: 0b101,
+                refused: 3,
+                step_ns: 250,
+                lateness_ns: 1,
+                allocations: 0,
+                transport_allocations: 2,
+                input_sent_ns: 5,
+                sent_ns: 6,
+            },
+        };
+        let ins = input_service(&node, id).unwrap();
+        let (tx, rx) = (
+            ins.publisher_builder().create().unwrap(),
+            ins.subscriber_builder().create().unwrap(),
+        );
+        tx.send_copy(input).unwrap();
+        let got = *rx.receive().unwrap().expect("input delivered").payload();
+        let outs = output_service(&node, id).unwrap();
+        let (otx, orx) = (
+            outs.publisher_builder().create().unwrap(),
+            outs.subscriber_builder().create().unwrap(),
+        );
+        otx.send_copy(output).unwrap();
+        let got_out = *orx.receive().unwrap().expect("output delivered").payload();
+        assert_eq!(got, input);
+        assert_eq!(got_out, output);
+        assert_eq!(got.samples().len(), MAX_NEIGHBOURS);
+        drop((tx, rx, otx, orx, ins, outs, node));
+        remove_run_files(&config, &run);
+        assert!(std::fs::read_dir("/dev/shm").unwrap().flatten().all(|e| !e
+            .file_name()
+            .to_string_lossy()
+            .starts_with(&format!("tsc_{run}_"))));
+    }
+}

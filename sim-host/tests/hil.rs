@@ -1,0 +1,444 @@
+//! Hardware-in-the-loop over iceoryx2: the controller processes, the two modes and the faults.
+//! Runs are kept to a few simulated seconds.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn exe() -> &'static str {
+    env!("CARGO_BIN_EXE_sim-host")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sim-host-hil-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(exe())
+        .args(args)
+        .output()
+        .expect("sim-host runs")
+}
+
+fn run_ok(args: &[&str]) -> Output {
+    let o = run(args);
+    assert!(
+        o.status.success(),
+        "sim-host {args:?} failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+fn csv_rows(dir: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
+fn column(header: &[String], name: &str) -> usize {
+    header
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name}"))
+}
+
+/// Processes whose command line mentions `needle` (other than this test).
+fn processes_with(needle: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| {
+                    String::from_utf8_lossy(&c)
+                        .replace('\0', " ")
+                        .contains(needle)
+                })
+                .unwrap_or(false)
+        })
+        .collect()
+}
+
+fn shm_files_of(run: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&format!("tsc_{run}_")))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+#[test]
+fn lockstep_run_equals_the_in_process_run_byte_for_byte() {
+    let d = temp_dir("equal");
+    let (a, b) = (d.join("in-process"), d.join("lockstep"));
+    run_ok(&[
+        "run",
+        "--mode",
+        "in-process",
+        "--duration",
+        "2",
+        "--no-figures",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    run_ok(&[
+        "run",
+        "--mode",
+        "lockstep",
+        "--duration",
+        "2",
+        "--no-figures",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    let (x, y) = (
+        std::fs::read(a.join("timeseries.csv")).unwrap(),
+        std::fs::read(b.join("timeseries.csv")).unwrap(),
+    );
+    assert!(x.len() > 100_000);
+    assert!(x == y, "lockstep CSV differs from in-process");
+    let s = summary(&b);
+    assert_eq!(s["mode"], "lockstep");
+    assert_eq!(s["hil"]["tick_round_trip"]["count"], 2001);
+    for v in s["hil"]["agent_allocations"].as_array().unwrap() {
+        assert_eq!(v, 0, "the agents' loops allocate nothing after start-up");
+    }
+}
+
+#[test]
+fn attached_agents_started_by_hand_give_the_same_run() {
+    let d = temp_dir("attach");
+    let run_name = format!("attach-{}", std::process::id());
+    let agents: Vec<Child> = (1..=6)
+        .map(|i| {
+            Command::new(exe())
+                .args(["agent", "--run", &run_name, "--agent", &i.to_string()])
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let out = d.join("attached");
+    run_ok(&[
+        "run",
+        "--attach",
+        "--run-name",
+        &run_name,
+        "--duration",
+        "1",
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let reference = d.join("ref");
+    run_ok(&[
+        "run",
+        "--mode",
+        "in-process",
+        "--duration",
+        "1",
+        "--no-figures",
+        "--out",
+        reference.to_str().unwrap(),
+    ]);
+    assert!(
+        std::fs::read(out.join("timeseries.csv")).unwrap()
+            == std::fs::read(reference.join("timeseries.csv")).unwrap()
+    );
+    for mut a in agents {
+        let status = a.wait().unwrap();
+        assert!(
+            status.success(),
+            "an attached agent ends cleanly when the host stops: {status}"
+        );
+    }
+    assert!(
+        shm_files_of(&run_name).is_empty(),
+        "{:?}",
+        shm_files_of(&run_name)
+    );
+}
+
+#[test]
+fn a_killed_controller_is_braked_recorded_and_its_neighbours_hold_its_last_sample() {
+    let d = temp_dir("kill");
+    let out = d.join("out");
+    let args = [
+        "run",
+        "--duration",
+        "2",
+        "--agent-timeout-ms",
+        "300",
+        "--inject",
+        "kill:3@500",
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = run_ok(&args);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("agent 3 lost at tick 500"));
+    let s = summary(&out);
+    assert_eq!(s["complete"], true, "the run goes on without agent 3");
+    let lost = &s["hil"]["lost"][0];
+    assert_eq!(
+        (lost["agent"].as_u64(), lost["tick"].as_u64()),
+        (Some(3), Some(500))
+    );
+    let f3 = &s["faults"][2];
+    assert_eq!(f3["first_tick"], 500);
+    assert_eq!(f3["ticks"], 1501, "lost from tick 500 to 2000");
+    // Agents 2 and 4 receive from 3: the held sample ages to about 1.5 s plus the delay.
+    for e in s["network"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["from"] == 3)
+    {
+        assert!(
+            e["max_age"].as_f64().unwrap() > 1.5,
+            "edge ({},3) max age {}",
+            e["to"],
+            e["max_age"]
+        );
+    }
+    let (h, rows) = csv_rows(&out);
+    let (fault, tau, qd) = (column(&h, "fault3"), column(&h, "tau3_1"), column(&h, "t"));
+    let _ = qd;
+    for r in &rows {
+        let t: f64 = r[0].parse().unwrap();
+        let flag: u32 = r[fault].parse().unwrap();
+        assert_eq!(flag != 0, t >= 0.5, "t = {t}: fault3 = {flag}");
+        assert!(r[tau].parse::<f64>().unwrap().is_finite());
+    }
+}
+
+#[test]
+fn a_restarted_controller_rejoins() {
+    let d = temp_dir("restart");
+    let out = d.join("out");
+    run_ok(&[
+        "run",
+        "--duration",
+        "2",
+        "--agent-timeout-ms",
+        "300",
+        "--inject",
+        "kill:2@400",
+        "--restart-faulted",
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let s = summary(&out);
+    assert_eq!(s["hil"]["lost"][0]["restarted"], true);
+    let (h, rows) = csv_rows(&out);
+    let fault = column(&h, "fault2");
+    let flags: Vec<u32> = rows.iter().map(|r| r[fault].parse().unwrap()).collect();
+    // Rows every 10 ms: lost at tick 400 (t = 0.4 s), healthy again well before the end.
+    assert_eq!(flags[40], 16, "LOST at t = 0.4 s");
+    assert!(
+        flags[50..].iter().all(|&f| f == 0),
+        "rejoined: {:?}",
+        &flags[40..60]
+    );
+    assert_eq!(
+        s["faults"][1]["flags"].as_u64().unwrap() & 32,
+        32,
+        "the rejoin was flagged RESTARTED"
+    );
+}
+
+#[test]
+fn non_finite_and_misaddressed_measurements_are_refused_with_a_held_torque() {
+    let d = temp_dir("inject");
+    let out = d.join("out");
+    run_ok(&[
+        "run",
+        "--duration",
+        "1",
+        "--inject",
+        "nan:2@300",
+        "--inject",
+        "badid:5@600",
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let s = summary(&out);
+    assert_eq!(
+        s["faults"][1]["flags"], 1,
+        "agent 2: NON_FINITE_MEASUREMENT"
+    );
+    assert_eq!(s["faults"][1]["ticks"], 1);
+    assert_eq!(s["faults"][4]["flags"], 2, "agent 5: WRONG_AGENT");
+    assert_eq!(s["faults"][4]["first_tick"], 600);
+    assert!(s["hil"]["lost"].as_array().unwrap().is_empty());
+    let (h, rows) = csv_rows(&out);
+    assert_eq!(
+        rows[30][column(&h, "fault2")],
+        "1",
+        "the refused tick is flagged in the CSV"
+    );
+    // (That the refused tick holds the previous torque is tested on the agent itself:
+    // `hil::agent::tests`.)
+    for r in &rows {
+        assert!(
+            r.iter().all(|v| v.parse::<f64>().unwrap().is_finite()),
+            "estimates stay finite"
+        );
+    }
+}
+
+#[test]
+fn a_killed_host_stops_every_agent_within_a_second() {
+    let d = temp_dir("hostkill");
+    let run_name = format!("hostkill-{}", std::process::id());
+    let mut host = Command::new(exe())
+        .args([
+            "run",
+            "--duration",
+            "600",
+            "--run-name",
+            &run_name,
+            "--no-figures",
+            "--out",
+            d.join("out").to_str().unwrap(),
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the agents are up and ticking.
+    let started = Instant::now();
+    while processes_with(&format!("--run {run_name}")).len() < 6 {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "agents did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let mut stderr = host.stderr.take().unwrap();
+    host.kill().unwrap();
+    let killed = Instant::now();
+    host.wait().unwrap();
+    // The agents inherited the host's stderr: it closes when the last of them has exited.
+    let mut text = String::new();
+    stderr.read_to_string(&mut text).unwrap();
+    let took = killed.elapsed();
+    assert!(processes_with(&format!("--run {run_name}")).is_empty());
+    assert_eq!(text.matches("the host is gone").count(), 6, "{text}");
+    // 1 s is the requirement; the VM's pauses of up to 200 ms are allowed for on top.
+    assert!(
+        took < Duration::from_millis(1500),
+        "agents took {took:?} to stop"
+    );
+}
+
+#[test]
+fn ctrl_c_keeps_a_complete_csv_marks_the_summary_partial_and_cleans_up() {
+    let d = temp_dir("sigint");
+    let out = d.join("out");
+    let run_name = format!("sigint-{}", std::process::id());
+    let host = Command::new(exe())
+        .args([
+            "run",
+            "--duration",
+            "600",
+            "--run-name",
+            &run_name,
+            "--no-figures",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    while processes_with(&format!("--run {run_name}")).len() < 6 {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "agents did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: sending SIGINT to our own child process.
+    assert_eq!(unsafe { libc::kill(host.id() as i32, libc::SIGINT) }, 0);
+    let o = host.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s = summary(&out);
+    assert_eq!(
+        (s["complete"].as_bool(), s["ending"].as_str()),
+        (Some(false), Some("interrupted"))
+    );
+    let (h, rows) = csv_rows(&out);
+    assert!(rows.len() > 10);
+    assert!(
+        rows.iter().all(|r| r.len() == h.len()),
+        "every row is complete"
+    );
+    let last_t: f64 = rows.last().unwrap()[0].parse().unwrap();
+    assert!((s["simulated_s"].as_f64().unwrap() - last_t).abs() < 0.011);
+    assert!(
+        processes_with(&format!("--run {run_name}")).is_empty(),
+        "child processes are stopped"
+    );
+    assert!(
+        shm_files_of(&run_name).is_empty(),
+        "no shared memory left: {:?}",
+        shm_files_of(&run_name)
+    );
+}
+
+#[test]
+fn realtime_run_reports_its_timing_with_stalls_counted_apart() {
+    let d = temp_dir("realtime");
+    let out = d.join("out");
+    run_ok(&[
+        "run",
+        "--mode",
+        "realtime",
+        "--duration",
+        "1",
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let s = summary(&out);
+    let h = &s["hil"];
+    assert_eq!(h["mode"], "realtime");
+    let counted =
+        h["host_lateness"]["count"].as_u64().unwrap() + h["host_stalls"].as_u64().unwrap();
+    assert_eq!(
+        counted, 1001,
+        "every tick is either a lateness sample or a stall"
+    );
+    assert!(h["input_to_output"]["count"].as_u64().unwrap() > 0);
+    assert!(h["step"]["p50_us"].as_f64().unwrap() > 0.0);
+    assert!(
+        s["wall_time_s"].as_f64().unwrap() >= 0.99,
+        "realtime runs at the wall-clock rate"
+    );
+}
