@@ -44,5 +44,12 @@ fn steps(c: &mut Criterion) {
     bench_step::<f32>(c, "f32");
 }
 
-criterion_group!(benches, steps);
+fn config() -> Criterion {
+    Criterion::default()
+        .warm_up_time(std::time::Duration::from_secs(1))
+        .measurement_time(std::time::Duration::from_secs(2))
+        .sample_size(50)
+}
+
+criterion_group! { name = benches; config = config(); targets = steps }
 criterion_main!(benches);

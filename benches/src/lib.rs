@@ -1,47 +1,33 @@
-//! Shared set-up for the benchmarks: a controller agent with realistic, changing inputs.
+//! Shared set-up for the benchmarks and the latency harness (`src/bin/latency.rs`).
 
-use controller::agent::State;
-use controller::nalgebra::{SVector, Vector2};
-use controller::{Agent, AgentConfig, Circle, Form, Gains, Link, Masses, Real, TwoLink};
+pub mod ipc;
+pub mod replay;
+pub mod timing;
+
+use controller::nalgebra::convert;
+use controller::{Link, Real};
+use replay::Core;
 use shared::{AgentId, Measurement, NeighbourSample};
 
-/// The benchmarked agent type: `masses`, up to 8 neighbours.
-pub type BenchAgent<F> = Agent<F, Masses<F>, Circle<F>, 2, 8>;
-
-fn c<F: Real>(x: f64) -> F {
-    controller::nalgebra::convert(x)
-}
-
-/// An agent with `neighbours` links and the paper's gains.
-pub fn agent<F: Real>(neighbours: u16) -> BenchAgent<F> {
-    let id = |n| AgentId::new(n).unwrap();
-    let config = AgentConfig {
-        id: id(1),
-        model: Masses::new(TwoLink::paper()),
-        trajectory: Circle::paper(),
-        gains: Gains::paper(),
-        form: Form::Literal,
-        period: c(1e-3),
-        min_det: c(1e-6),
-    };
+/// Paper agent 1's core with `neighbours` synthetic links (from agents 2, 3, …), for the
+/// neighbour-count variants.
+pub fn agent<F: Real>(neighbours: u16) -> Core<F> {
+    let base = replay::core::<F>(0);
     let links: Vec<Link<F>> = (2..2 + neighbours)
         .map(|n| Link {
-            from: id(n),
-            w: c(0.3),
-            gamma1: c(0.75),
-            gamma2: c(0.5),
+            from: AgentId::new(n).unwrap(),
+            w: convert(0.3),
+            gamma1: convert(0.75),
+            gamma2: convert(0.5),
         })
         .collect();
-    let state = State {
-        xh: Vector2::new(c(0.6), c(0.5)),
-        theta_k: Vector2::new(c(2.0), c(2.9)),
-        theta_d: SVector::from([c(0.4), c(0.8)]),
-    };
-    Agent::new(config, &links, state).expect("valid bench agent")
+    Core::new(*base.config(), &links, *base.state()).expect("valid bench agent")
 }
 
-/// Inputs of tick `k`: a slowly moving arm and neighbour samples advancing one tick per tick.
+/// Synthetic inputs of tick `k` for [`agent`]: a slowly moving arm and neighbour samples
+/// advancing one tick per tick.
 pub fn inputs<F: Real>(k: u64, neighbours: u16, out: &mut [NeighbourSample<F>]) -> Measurement<F> {
+    let c = |x: f64| -> F { convert(x) };
     let t = k as f64 * 1e-3;
     let (s, co) = (t * 3.0).sin_cos();
     for (j, o) in out.iter_mut().enumerate().take(usize::from(neighbours)) {

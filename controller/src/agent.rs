@@ -302,6 +302,7 @@ where
     }
 
     /// Every intermediate of this tick without changing the agent (what `step` uses).
+    #[inline]
     pub fn evaluate(
         &self,
         m: &Measurement<F>,
@@ -341,9 +342,10 @@ where
             if !(finite(&s.dxh) && finite(&s.dxh_dot) && finite(&[s.sent_t])) {
                 return Err(StepError::NonFinite("delivered neighbour sample"));
             }
-            let d_dot = match l.last_sent_t {
-                Some(prev) => F::one() - (s.sent_t - prev) / cfg.period,
-                None => F::zero(),
+            // ḋ only enters the chain-rule form; the literal form skips its division.
+            let d_dot = match (cfg.form, l.last_sent_t) {
+                (Form::ChainRule, Some(prev)) => F::one() - (s.sent_t - prev) / cfg.period,
+                _ => F::zero(),
             };
             // Cannot fail: one coupling per link and links.len() <= N.
             let _ = couplings.push(Coupling {

@@ -123,7 +123,8 @@ pub fn adapt_kinematics<F: Real>(
     dx: &Vector2<F>,
     obs_err: &Vector2<F>,
 ) -> Vector2<F> {
-    y_k.tr_mul(&(dx * g.k2 - obs_err * g.k3)) / g.gamma_k
+    // One division, then products: divisions are the slowest arithmetic in the step.
+    y_k.tr_mul(&(dx * g.k2 - obs_err * g.k3)) * (F::one() / g.gamma_k)
 }
 
 /// Reference task velocity, eq. 14:
@@ -187,7 +188,7 @@ pub fn adapt_dynamics<F: Real, const P: usize>(
     y_d: &SMatrix<F, 2, P>,
     s: &Vector2<F>,
 ) -> SVector<F, P> {
-    -y_d.tr_mul(s) / g.gamma_d
+    y_d.tr_mul(s) * (-F::one() / g.gamma_d)
 }
 
 /// Ĵ⁻¹, or the determinant when |det Ĵ| ≤ `min_det`.
@@ -195,7 +196,13 @@ pub fn adapt_dynamics<F: Real, const P: usize>(
 fn invert<F: Real>(j: &Matrix2<F>, min_det: F) -> Result<Matrix2<F>, SingularJacobian> {
     let det = j.m11 * j.m22 - j.m12 * j.m21;
     if det.abs() > min_det {
-        Ok(Matrix2::new(j.m22, -j.m12, -j.m21, j.m11) / det)
+        let inv = F::one() / det;
+        Ok(Matrix2::new(
+            j.m22 * inv,
+            -j.m12 * inv,
+            -j.m21 * inv,
+            j.m11 * inv,
+        ))
     } else {
         Err(SingularJacobian {
             det: nalgebra::try_convert(det).unwrap_or(f64::NAN),

@@ -36,8 +36,29 @@ pub use shared;
 pub use trajectory::{Circle, Reference, Trajectory};
 
 /// The float types the core runs on: `f32` and `f64`.
-pub trait Real: nalgebra::RealField + Copy {}
-impl<F: nalgebra::RealField + Copy> Real for F {}
+///
+/// The core's only transcendental function is [`Real::sincos`], taken from `libm` on every
+/// target. nalgebra's own `sin_cos` would switch to the platform's libm whenever any crate in the
+/// build enables `num-traits/std`, so host and microcontroller would round differently; with
+/// `libm` the same float type gives the same bits on both.
+pub trait Real: nalgebra::RealField + Copy {
+    /// (sin x, cos x) from `libm`.
+    fn sincos(self) -> (Self, Self);
+}
+
+impl Real for f32 {
+    #[inline]
+    fn sincos(self) -> (f32, f32) {
+        libm::sincosf(self)
+    }
+}
+
+impl Real for f64 {
+    #[inline]
+    fn sincos(self) -> (f64, f64) {
+        libm::sincos(self)
+    }
+}
 
 /// `x` as an `F`; used for the few literal constants of the models.
 #[inline]

@@ -133,8 +133,8 @@ pub struct Trig<F> {
 impl<F: Real> Trig<F> {
     #[inline]
     fn new(q: &Vector2<F>) -> Self {
-        let (s1, c1) = q.x.sin_cos();
-        let (s2, c2) = q.y.sin_cos();
+        let (s1, c1) = q.x.sincos();
+        let (s2, c2) = q.y.sincos();
         // Angle addition saves a third sin_cos; it agrees with sin_cos(q1 + q2) to rounding.
         Self {
             s1,

@@ -49,7 +49,7 @@ impl<F: Real> Circle<F> {
 impl<F: Real> Trajectory<F> for Circle<F> {
     #[inline]
     fn at(&self, t: F) -> Reference<F> {
-        let (s, c) = (self.phase + self.omega * t).sin_cos();
+        let (s, c) = (self.phase + self.omega * t).sincos();
         let (r, w) = (self.radius, self.omega);
         Reference {
             x: Vector2::new(self.centre[0] + r * s, self.centre[1] + r * c),

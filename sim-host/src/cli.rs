@@ -28,6 +28,25 @@ enum Command {
     /// One agent's controller as its own process, talking to a host run only through iceoryx2.
     /// Spawned by `run --mode lockstep|realtime`, or started by hand for `run --attach`.
     Agent(AgentCli),
+    /// Writes an N-agent scenario (directed ring plus random chords, time-varying delays on
+    /// every edge) for scale studies.
+    Generate {
+        /// Number of agents.
+        #[arg(long)]
+        agents: usize,
+        /// Extra random incoming edges per agent besides the ring's.
+        #[arg(long, default_value_t = 2)]
+        chords: usize,
+        /// Random seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Simulated duration written into the scenario, s.
+        #[arg(long, default_value_t = 20.0)]
+        duration: f64,
+        /// Output file.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Validates a scenario and prints its graph, delay and gain findings.
     Check {
         /// Scenario file (TOML); the built-in paper scenario when omitted.
@@ -173,6 +192,35 @@ pub fn main(allocations: fn() -> u64) -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Agent(a) => agent(a, allocations),
+        Command::Generate {
+            agents,
+            chords,
+            seed,
+            duration,
+            out,
+        } => {
+            let g = crate::generate::Generate {
+                agents,
+                chords,
+                seed,
+                duration,
+            };
+            match crate::generate::generate(&g) {
+                Ok((text, s)) => match std::fs::write(&out, text) {
+                    Ok(()) => {
+                        eprintln!(
+                            "wrote {} ({} agents, {} edges)",
+                            out.display(),
+                            s.agents.len(),
+                            s.edges().count()
+                        );
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => fail_input(&format!("{}: {e}", out.display())),
+                },
+                Err(e) => fail_input(&e),
+            }
+        }
         Command::Check { scenario, json } => match load(scenario.as_deref()) {
             Ok(s) => {
                 let f = check::check(&s);

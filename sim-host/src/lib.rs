@@ -7,6 +7,7 @@ pub mod agents;
 pub mod check;
 pub mod cli;
 pub mod figures;
+pub mod generate;
 pub mod hil;
 pub mod metrics;
 pub mod network;

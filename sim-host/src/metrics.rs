@@ -92,6 +92,10 @@ pub struct Metrics {
     theta_k: [f64; 2],
     theta_d: Vec<f64>,
     checkpoint_ticks: Vec<u64>,
+    /// Synchronization (O(N²) over pairs) is evaluated every this many ticks, at the
+    /// checkpoints and at the last tick; other ticks keep the previous value.
+    sync_every: u64,
+    last_run_tick: u64,
     peak_tau: [f64; 2],
     /// Per threshold, the last tick whose (tracking, observer, sync) max was at or above it.
     last_above: [[Option<u64>; 3]; 3],
@@ -103,9 +107,19 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    /// Metrics against the true parameters, with snapshots at `checkpoints` (s).
-    pub fn new(period: f64, theta_k: [f64; 2], theta_d: Vec<f64>, checkpoints: &[f64]) -> Self {
+    /// Metrics against the true parameters, with snapshots at `checkpoints` (s), for a run
+    /// whose last tick is `last_tick`, evaluating synchronization every `sync_every` ticks.
+    pub fn new(
+        period: f64,
+        theta_k: [f64; 2],
+        theta_d: Vec<f64>,
+        checkpoints: &[f64],
+        sync_every: u64,
+        last_tick: u64,
+    ) -> Self {
         Self {
+            sync_every: sync_every.max(1),
+            last_run_tick: last_tick,
             period,
             theta_k,
             theta_d,
@@ -133,14 +147,22 @@ impl Metrics {
                 .sum::<f64>()
                 .sqrt()
         };
-        let pairs = agents
-            .iter()
-            .enumerate()
-            .flat_map(|(i, a)| agents[i + 1..].iter().map(move |b| norm(a.x, b.x)));
+        let sync_tick = k % self.sync_every == 0
+            || k == self.last_run_tick
+            || self.checkpoint_ticks.contains(&k);
+        let synchronization = if sync_tick {
+            let pairs = agents
+                .iter()
+                .enumerate()
+                .flat_map(|(i, a)| agents[i + 1..].iter().map(move |b| norm(a.x, b.x)));
+            Spread::of(pairs)
+        } else {
+            self.last_errors.synchronization
+        };
         let e = Errors {
             tracking: Spread::of(agents.iter().map(|a| norm(a.x, xd))),
             observer: Spread::of(agents.iter().map(|a| norm(a.xh, a.x))),
-            synchronization: Spread::of(pairs),
+            synchronization,
             theta_k: Spread::of(agents.iter().map(|a| dist(&a.theta_k, &self.theta_k))),
             theta_d: Spread::of(agents.iter().map(|a| dist(a.theta_d, &self.theta_d))),
         };
@@ -159,9 +181,9 @@ impl Metrics {
             self.non_finite = Some(k);
         }
         for (row, thr) in self.last_above.iter_mut().zip(THRESHOLDS) {
-            for (slot, m) in row.iter_mut().zip(maxima) {
+            for (c, (slot, m)) in row.iter_mut().zip(maxima).enumerate() {
                 // NaN counts as above: a diverged run never "converges".
-                if m >= thr || m.is_nan() {
+                if (c < 2 || sync_tick) && (m >= thr || m.is_nan()) {
                     *slot = Some(k);
                 }
             }
@@ -240,7 +262,7 @@ mod tests {
 
     #[test]
     fn convergence_time_is_the_first_tick_after_the_last_excursion() {
-        let mut m = Metrics::new(0.1, [1.0, 1.1], vec![0.5, 0.5], &[0.2]);
+        let mut m = Metrics::new(0.1, [1.0, 1.1], vec![0.5, 0.5], &[0.2], 1, 5);
         for (k, e) in [0.5, 0.05, 0.02, 0.005, 0.0005, 0.0004]
             .into_iter()
             .enumerate()
@@ -259,7 +281,7 @@ mod tests {
 
     #[test]
     fn synchronization_spans_all_pairs() {
-        let mut m = Metrics::new(0.1, [1.0, 1.1], vec![0.5, 0.5], &[]);
+        let mut m = Metrics::new(0.1, [1.0, 1.1], vec![0.5, 0.5], &[], 1, 0);
         m.tick(0, [0.0, 0.0], &[at(0.0), at(1.0), at(3.0)]);
         let s = m.latest().synchronization;
         assert_eq!(s.max, 3.0);

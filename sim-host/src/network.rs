@@ -11,6 +11,8 @@ use shared::{AgentId, NeighbourSample};
 struct Route {
     from: AgentId,
     delay: Delay,
+    /// Index of the delay's ω in `Network::omegas`.
+    omega: usize,
     /// Ticks at which the raw delay was negative and clamped.
     clamped: u64,
     /// Largest age t_k − s of a delivered sample, s.
@@ -66,12 +68,18 @@ pub struct Network {
     /// Per sender, x̂_j(0): the prehistory's resting state.
     xh0: Vec<[f64; 2]>,
     capacity: usize,
+    /// The distinct delay rates ω of the edges, and sin(ω t_k) of the tick in `sines_tick`:
+    /// edges of one class share one sine per tick.
+    omegas: Vec<f64>,
+    sines: Vec<f64>,
+    sines_tick: Option<u64>,
 }
 
 impl Network {
     /// The network of a scenario; `xh0[j]` is agent j's initial observer state.
     pub fn new(scenario: &Scenario, xh0: Vec<[f64; 2]>) -> Self {
         let capacity = (scenario.max_delay() / scenario.period).ceil() as usize + 2;
+        let mut omegas: Vec<f64> = Vec::new();
         let routes = scenario
             .agents
             .iter()
@@ -81,6 +89,13 @@ impl Network {
                     .map(|e| Route {
                         from: e.from,
                         delay: e.delay,
+                        omega: match omegas.iter().position(|&w| w == e.delay.omega) {
+                            Some(i) => i,
+                            None => {
+                                omegas.push(e.delay.omega);
+                                omegas.len() - 1
+                            }
+                        },
                         clamped: 0,
                         max_age: 0.0,
                     })
@@ -102,14 +117,21 @@ impl Network {
             history: vec![vec![empty; capacity]; scenario.agents.len()],
             xh0,
             capacity,
+            sines: vec![0.0; omegas.len()],
+            omegas,
+            sines_tick: None,
         }
     }
 
     /// The sample number agent i uses at tick k over an edge with delay d (SPEC §5):
     /// m = min(⌊(t_k − d(t_k)) / h⌋, k − 1).
     pub fn sample_number(k: u64, period: f64, delay: &Delay) -> (i64, bool) {
+        Self::select(k, period, delay.raw(k as f64 * period))
+    }
+
+    /// [`Network::sample_number`] for the unclamped delay `raw` at tick k.
+    fn select(k: u64, period: f64, raw: f64) -> (i64, bool) {
         let t = k as f64 * period;
-        let raw = delay.raw(t);
         let d = raw.max(0.0);
         let m = ((t - d) / period).floor() as i64;
         (m.min(k as i64 - 1), raw < 0.0)
@@ -121,8 +143,16 @@ impl Network {
     /// If `out` is shorter than the receiver's links.
     pub fn deliver(&mut self, k: u64, receiver: AgentId, out: &mut [NeighbourSample<f64>]) {
         let t = k as f64 * self.period;
+        if self.sines_tick != Some(k) {
+            for (s, w) in self.sines.iter_mut().zip(&self.omegas) {
+                *s = (w * t).sin();
+            }
+            self.sines_tick = Some(k);
+        }
         for (route, slot) in self.routes[receiver.index()].iter_mut().zip(out.iter_mut()) {
-            let (m, clamped) = Self::sample_number(k, self.period, &route.delay);
+            // Same expression as `Delay::raw`, with the shared sine.
+            let raw = route.delay.offset + route.delay.amplitude * self.sines[route.omega];
+            let (m, clamped) = Self::select(k, self.period, raw);
             route.clamped += u64::from(clamped);
             let j = route.from.index();
             *slot = match newest_at_or_before(&self.history[j], self.capacity, m) {

@@ -68,12 +68,44 @@ pub struct JointState {
     pub q_dot: [f64; 2],
 }
 
+/// sin and cos of q1, q2 and q1 + q2 for one configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Angles {
+    s1: f64,
+    c1: f64,
+    s2: f64,
+    c2: f64,
+    s12: f64,
+    c12: f64,
+}
+
+impl Angles {
+    fn of(q: [f64; 2]) -> Self {
+        let (s1, c1) = q[0].sin_cos();
+        let (s2, c2) = q[1].sin_cos();
+        Self::from_parts(s1, c1, s2, c2)
+    }
+
+    fn from_parts(s1: f64, c1: f64, s2: f64, c2: f64) -> Self {
+        Self {
+            s1,
+            c1,
+            s2,
+            c2,
+            s12: s1 * c2 + c1 * s2,
+            c12: c1 * c2 - s1 * s2,
+        }
+    }
+}
+
 /// One arm: its parameters (with a1..a5 cached) and its state.
 #[derive(Clone, Debug)]
 pub struct Plant {
     params: ArmParams,
     a: [f64; 5],
     state: JointState,
+    /// The trigonometry of `state.q`.
+    angles: Angles,
 }
 
 /// H(q), the inertia matrix, row-major.
@@ -89,6 +121,7 @@ impl Plant {
                 q: q0,
                 q_dot: [0.0; 2],
             },
+            angles: Angles::of(q0),
         }
     }
 
@@ -105,18 +138,29 @@ impl Plant {
     /// Sets the joint state (tests and restarts).
     pub fn set_state(&mut self, s: JointState) {
         self.state = s;
+        self.angles = Angles::of(s.q);
     }
 
     /// H(q) = [[a1 + 2 a2 c2, a3 + a2 c2], [a3 + a2 c2, a3]].
     pub fn inertia(&self, q: [f64; 2]) -> Mat2 {
+        self.inertia_at(&Angles::of(q))
+    }
+
+    fn inertia_at(&self, an: &Angles) -> Mat2 {
         let [a1, a2, a3, _, _] = self.a;
-        let c2 = q[1].cos();
-        [[a1 + 2.0 * a2 * c2, a3 + a2 * c2], [a3 + a2 * c2, a3]]
+        [
+            [a1 + 2.0 * a2 * an.c2, a3 + a2 * an.c2],
+            [a3 + a2 * an.c2, a3],
+        ]
     }
 
     /// C(q, q̇) in Christoffel form: a2 s2 [[−q̇2, −(q̇1 + q̇2)], [q̇1, 0]].
     pub fn coriolis(&self, q: [f64; 2], q_dot: [f64; 2]) -> Mat2 {
-        let k = self.a[1] * q[1].sin();
+        self.coriolis_at(&Angles::of(q), q_dot)
+    }
+
+    fn coriolis_at(&self, an: &Angles, q_dot: [f64; 2]) -> Mat2 {
+        let k = self.a[1] * an.s2;
         [
             [-k * q_dot[1], -k * (q_dot[0] + q_dot[1])],
             [k * q_dot[0], 0.0],
@@ -125,8 +169,11 @@ impl Plant {
 
     /// g(q) = [a4 c1 + a5 c12, a5 c12].
     pub fn gravity(&self, q: [f64; 2]) -> [f64; 2] {
-        let c12 = (q[0] + q[1]).cos();
-        [self.a[3] * q[0].cos() + self.a[4] * c12, self.a[4] * c12]
+        self.gravity_at(&Angles::of(q))
+    }
+
+    fn gravity_at(&self, an: &Angles) -> [f64; 2] {
+        [self.a[3] * an.c1 + self.a[4] * an.c12, self.a[4] * an.c12]
     }
 
     /// Potential energy U with ∂U/∂q = g(q).
@@ -146,60 +193,67 @@ impl Plant {
 
     /// q̈ = H⁻¹ (τ − C q̇ − g).
     pub fn acceleration(&self, q: [f64; 2], q_dot: [f64; 2], tau: [f64; 2]) -> [f64; 2] {
-        let h = self.inertia(q);
-        let c = self.coriolis(q, q_dot);
-        let g = self.gravity(q);
+        self.acceleration_at(&Angles::of(q), q_dot, tau)
+    }
+
+    fn acceleration_at(&self, an: &Angles, q_dot: [f64; 2], tau: [f64; 2]) -> [f64; 2] {
+        let h = self.inertia_at(an);
+        let c = self.coriolis_at(an, q_dot);
+        let g = self.gravity_at(an);
         let rhs = [
             tau[0] - c[0][0] * q_dot[0] - c[0][1] * q_dot[1] - g[0],
             tau[1] - c[1][0] * q_dot[0] - c[1][1] * q_dot[1] - g[1],
         ];
-        let det = h[0][0] * h[1][1] - h[0][1] * h[1][0];
+        let inv_det = 1.0 / (h[0][0] * h[1][1] - h[0][1] * h[1][0]);
         [
-            (h[1][1] * rhs[0] - h[0][1] * rhs[1]) / det,
-            (h[0][0] * rhs[1] - h[1][0] * rhs[0]) / det,
+            (h[1][1] * rhs[0] - h[0][1] * rhs[1]) * inv_det,
+            (h[0][0] * rhs[1] - h[1][0] * rhs[0]) * inv_det,
         ]
     }
 
     /// Tool-tip position x = [l1 c1 + L2 c12, l1 s1 + L2 s12], L2 = l2 + l0 (base frame).
     pub fn tip(&self) -> [f64; 2] {
         let [l1, l2] = self.params.theta_k();
-        let q = self.state.q;
-        [
-            l1 * q[0].cos() + l2 * (q[0] + q[1]).cos(),
-            l1 * q[0].sin() + l2 * (q[0] + q[1]).sin(),
-        ]
+        let an = &self.angles;
+        [l1 * an.c1 + l2 * an.c12, l1 * an.s1 + l2 * an.s12]
     }
 
     /// Tool-tip velocity ẋ = J(q) q̇ (true, for recording only: no agent measures it).
     pub fn tip_velocity(&self) -> [f64; 2] {
         let [l1, l2] = self.params.theta_k();
-        let JointState { q, q_dot } = self.state;
-        let (s1, c1) = q[0].sin_cos();
-        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        let (an, q_dot) = (&self.angles, self.state.q_dot);
         let w12 = q_dot[0] + q_dot[1];
         [
-            -l1 * s1 * q_dot[0] - l2 * s12 * w12,
-            l1 * c1 * q_dot[0] + l2 * c12 * w12,
+            -l1 * an.s1 * q_dot[0] - l2 * an.s12 * w12,
+            l1 * an.c1 * q_dot[0] + l2 * an.c12 * w12,
         ]
     }
 
     /// Advances by `dt` under constant torque `tau`, with `substeps` classical RK4 steps.
     pub fn advance(&mut self, tau: [f64; 2], dt: f64, substeps: u32) {
         let h = dt / f64::from(substeps);
-        let f = |q: [f64; 2], v: [f64; 2]| (v, self.acceleration(q, v, tau));
-        let axpy = |x: [f64; 2], k: f64, y: [f64; 2]| [x[0] + k * y[0], x[1] + k * y[1]];
+        let scale = |k: f64, y: [f64; 2]| [k * y[0], k * y[1]];
+        let add = |x: [f64; 2], y: [f64; 2]| [x[0] + y[0], x[1] + y[1]];
         let JointState { mut q, mut q_dot } = self.state;
+        let mut an = self.angles;
         for _ in 0..substeps {
-            let (k1q, k1v) = f(q, q_dot);
-            let (k2q, k2v) = f(axpy(q, h / 2.0, k1q), axpy(q_dot, h / 2.0, k1v));
-            let (k3q, k3v) = f(axpy(q, h / 2.0, k2q), axpy(q_dot, h / 2.0, k2v));
-            let (k4q, k4v) = f(axpy(q, h, k3q), axpy(q_dot, h, k3v));
+            let k1q = q_dot;
+            let k1v = self.acceleration_at(&an, q_dot, tau);
+            let stage = |dq: [f64; 2], dv: [f64; 2]| {
+                let v = add(q_dot, dv);
+                (v, self.acceleration_at(&Angles::of(add(q, dq)), v, tau))
+            };
+            let (k2q, k2v) = stage(scale(h / 2.0, k1q), scale(h / 2.0, k1v));
+            let (k3q, k3v) = stage(scale(h / 2.0, k2q), scale(h / 2.0, k2v));
+            let (k4q, k4v) = stage(scale(h, k3q), scale(h, k3v));
             for d in 0..2 {
                 q[d] += h / 6.0 * (k1q[d] + 2.0 * k2q[d] + 2.0 * k3q[d] + k4q[d]);
                 q_dot[d] += h / 6.0 * (k1v[d] + 2.0 * k2v[d] + 2.0 * k3v[d] + k4v[d]);
             }
+            an = Angles::of(q);
         }
         self.state = JointState { q, q_dot };
+        self.angles = an;
     }
 }
 

@@ -220,6 +220,11 @@ impl Simulation {
         &self.network
     }
 
+    /// Agent `i`'s measurement and delivered samples of the last tick: what its controller got.
+    pub fn inputs(&self, i: usize) -> (&Measurement<f64>, &[NeighbourSample<f64>]) {
+        (&self.measurements[i], &self.delivered[i])
+    }
+
     /// The last tick's fault bits per agent.
     pub fn faults(&self) -> &[u32] {
         &self.faults
@@ -405,6 +410,8 @@ pub fn simulate<W: Write>(
         scenario.plant.theta_k(),
         scenario.true_theta_d(),
         &scenario.checkpoints,
+        u64::from(scenario.record_every),
+        scenario.ticks(),
     );
     let started = Instant::now();
     let ending = run(&mut sim, bank, &mut recorder, &mut metrics, on_tick)?;
