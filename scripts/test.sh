@@ -5,3 +5,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo test --workspace --release
+# The benchmarks must keep building (criterion targets are not built by `cargo test`).
+cargo bench -p benches --no-run
