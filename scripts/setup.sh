@@ -6,7 +6,8 @@ set -euo pipefail
 
 # Debian packages the tests need (tools called by tests, C libraries of -sys crates).
 # libclang-dev: iceoryx2's POSIX layer runs bindgen at build time.
-APT_PACKAGES=(libclang-dev)
+# qemu-system-arm, binutils-arm-none-eabi: the Cortex-M4F firmware runs under QEMU in the tests.
+APT_PACKAGES=(libclang-dev qemu-system-arm binutils-arm-none-eabi)
 
 cd "$(dirname "$0")/.."
 

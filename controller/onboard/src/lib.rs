@@ -1,0 +1,254 @@
+//! One agent's controller in closed loop against an on-board model of its arm, as the firmware
+//! runs it on a Cortex-M4F and as the host runs it to check the firmware's numbers. `no_std`,
+//! generic over the float type; no heap.
+//!
+//! The rehearsal is the paper's agent 1 (SPEC §6): its core with the paper's gains and its
+//! three incoming links (from agents 2, 4, 6 with their weights and γ's), its true arm from the
+//! `plant` crate (RK4, 4 sub-steps, zero-order hold). The network stays on the host; on the
+//! board the three neighbours are modelled as agents that already track x_d: each tick they
+//! deliver Δx̂_j = Δx̂̇_j = 0 sent one tick earlier, which keeps the coupling terms of (14)–(15)
+//! in the computation and pulls agent 1 toward x_d.
+#![no_std]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+use controller::agent::State;
+use controller::nalgebra::{convert, SVector, Vector2};
+use controller::{
+    Agent, AgentConfig, Circle, Form, Gains, Link, Masses, Real, Trajectory, TwoLink,
+};
+use plant::{ArmParams, Float, Plant};
+use shared::{AgentId, Measurement, NeighbourSample, StepOutput};
+
+/// Agent 1's initial joints, θ̂k(0) and θ̂d(0) (SPEC §6 table).
+pub const Q0: [f64; 2] = [-0.5750614002475418, 2.3233980768703724];
+/// θ̂k(0) of agent 1.
+pub const THETA_K0: [f64; 2] = [2.0236432494005134, 2.9009273926518704];
+/// θ̂d(0) of agent 1 (`masses`).
+pub const THETA_D0: [f64; 2] = [0.39675854484918294, 0.8095858330855639];
+/// Agent 1's links: (sender, w, γ1, γ2) for edges (1,2) x, (1,4) z, (1,6) m (SPEC §5).
+pub const LINKS: [(u16, f64, f64, f64); 3] =
+    [(2, 0.5, 0.75, 0.5), (4, 0.2, 0.65, 0.3), (6, 0.3, 0.8, 0.6)];
+/// Controller period h, s.
+pub const PERIOD: f64 = 1e-3;
+
+/// The float types the rehearsal runs on: those of both the core and the plant.
+pub trait Num: Real + Float {}
+impl<F: Real + Float> Num for F {}
+
+/// The core of agent 1.
+pub type Core<F> = Agent<F, Masses<F>, Circle<F>, 2, 3>;
+
+/// Agent 1 and its arm.
+pub struct Rehearsal<F: Num> {
+    core: Core<F>,
+    plant: Plant<F>,
+    tick: u64,
+}
+
+/// What a run shows: enough to judge it on the board and to compare it bit for bit on the host.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Report<F> {
+    /// Ticks run.
+    pub ticks: u64,
+    /// ‖x − x_d‖ at the first and the last tick, m.
+    pub tracking_error: [F; 2],
+    /// Largest |τ| over the run, N m.
+    pub peak_tau: F,
+    /// Final x̂, θ̂k, θ̂d.
+    pub xh: [F; 2],
+    /// Final θ̂k.
+    pub theta_k: [F; 2],
+    /// Final θ̂d.
+    pub theta_d: [F; 2],
+    /// Final tool tip.
+    pub x: [F; 2],
+    /// A fold of every torque's bits over the run: equal only if every tick was equal.
+    pub torque_digest: u64,
+    /// Every value stayed finite.
+    pub finite: bool,
+}
+
+fn c<F: Num>(x: f64) -> F {
+    convert(x)
+}
+
+fn c2<F: Num>(v: [f64; 2]) -> [F; 2] {
+    [c(v[0]), c(v[1])]
+}
+
+/// The bits of a value, for the digest (f32 and f64 alike).
+pub fn bits<F: Num>(x: F) -> u64 {
+    let v: f64 = controller::nalgebra::try_convert(x).unwrap_or(f64::NAN);
+    v.to_bits()
+}
+
+impl<F: Num> Rehearsal<F> {
+    /// Agent 1 of the paper at t = 0, its arm at rest at q(0), x̂(0) = x(0).
+    pub fn paper_agent1() -> Self {
+        let p = ArmParams::PAPER;
+        let plant = Plant::new(p, c2(Q0));
+        let arm = TwoLink {
+            l1: c(p.l1),
+            l2: c(p.l2),
+            lc1: c(p.lc1),
+            lc2: c(p.lc2),
+            g: c(p.g),
+        };
+        let config = AgentConfig {
+            id: AgentId::from_index(0),
+            model: Masses::new(arm),
+            trajectory: Circle::paper(),
+            gains: Gains::paper(),
+            form: Form::Literal,
+            period: c(PERIOD),
+            min_det: c(1e-6),
+        };
+        let links = LINKS.map(|(from, w, g1, g2)| Link {
+            from: AgentId::new(from).expect("non-zero id"),
+            w: c(w),
+            gamma1: c(g1),
+            gamma2: c(g2),
+        });
+        let x0 = plant.tip();
+        let state = State {
+            xh: Vector2::new(x0[0], x0[1]),
+            theta_k: Vector2::new(c(THETA_K0[0]), c(THETA_K0[1])),
+            theta_d: SVector::from([c(THETA_D0[0]), c(THETA_D0[1])]),
+        };
+        let core = Agent::new(config, &links, state).expect("agent 1 of the paper is valid");
+        Self {
+            core,
+            plant,
+            tick: 0,
+        }
+    }
+
+    /// This tick's measurement and the converged neighbours' samples (sent one tick ago).
+    pub fn inputs(&self) -> (Measurement<F>, [NeighbourSample<F>; 3]) {
+        let k = self.tick;
+        let s = self.plant.state();
+        let t: F = c(k as f64 * PERIOD);
+        let m = Measurement {
+            tick: k,
+            t,
+            q: s.q,
+            q_dot: s.q_dot,
+            x: self.plant.tip(),
+            agent: AgentId::from_index(0),
+        };
+        let sent = k as i64 - 1;
+        let samples = LINKS.map(|(from, ..)| NeighbourSample {
+            sent_tick: sent,
+            sent_t: c(sent as f64 * PERIOD),
+            dxh: [F::zero(); 2],
+            dxh_dot: [F::zero(); 2],
+            from: AgentId::new(from).expect("non-zero id"),
+        });
+        (m, samples)
+    }
+
+    /// The core, for a caller that times its step.
+    pub fn core_mut(&mut self) -> &mut Core<F> {
+        &mut self.core
+    }
+
+    /// Applies a step's torque over one period (RK4, 4 sub-steps) and moves to the next tick.
+    pub fn apply(&mut self, out: &StepOutput<F>) {
+        self.plant.advance(out.command.tau, c(PERIOD), 4);
+        self.tick += 1;
+    }
+
+    /// ‖x − x_d‖ now.
+    pub fn tracking_error(&self) -> F {
+        let r = Circle::<F>::paper().at(c(self.tick as f64 * PERIOD));
+        let x = self.plant.tip();
+        let (dx, dy) = (x[0] - r.x.x, x[1] - r.x.y);
+        (dx * dx + dy * dy).sqrt()
+    }
+
+    /// Runs `ticks` ticks, calling `timed(step)` around each core step (the firmware passes a
+    /// cycle counter; the host passes a plain call).
+    pub fn run(&mut self, ticks: u64, mut timed: impl FnMut(&mut dyn FnMut())) -> Report<F> {
+        let first = self.tracking_error();
+        let (mut peak, mut digest, mut finite) = (F::zero(), 0u64, true);
+        for _ in 0..ticks {
+            let (m, s) = self.inputs();
+            let mut out = None;
+            timed(&mut || out = Some(self.core.step(&m, &s)));
+            match out.expect("timed() runs the step") {
+                Ok(o) => {
+                    for tau in o.command.tau {
+                        peak = if tau.abs() > peak { tau.abs() } else { peak };
+                        digest = digest.rotate_left(7) ^ bits(tau);
+                        finite &= tau.is_finite();
+                    }
+                    self.apply(&o);
+                }
+                Err(_) => {
+                    finite = false;
+                    break;
+                }
+            }
+        }
+        let st = self.core.state();
+        Report {
+            ticks: self.tick,
+            tracking_error: [first, self.tracking_error()],
+            peak_tau: peak,
+            xh: [st.xh.x, st.xh.y],
+            theta_k: [st.theta_k.x, st.theta_k.y],
+            theta_d: [st.theta_d[0], st.theta_d[1]],
+            x: self.plant.tip(),
+            torque_digest: digest,
+            finite,
+        }
+    }
+}
+
+impl<F: Num> Report<F> {
+    /// Whether the run passed on the board: finite throughout, and the tracking error at least
+    /// halved.
+    pub fn passed(&self) -> bool {
+        let two: F = c(2.0);
+        self.finite && self.tracking_error[1] * two < self.tracking_error[0]
+    }
+
+    /// The values the host compares with the firmware's, as text: hexadecimal bits, exact.
+    pub fn write_bits(&self, out: &mut impl core::fmt::Write) -> core::fmt::Result {
+        let v = [
+            self.tracking_error[1],
+            self.xh[0],
+            self.xh[1],
+            self.theta_k[0],
+            self.theta_k[1],
+            self.theta_d[0],
+            self.theta_d[1],
+            self.x[0],
+            self.x[1],
+        ];
+        write!(
+            out,
+            "bits ticks={} digest={:016x}",
+            self.ticks, self.torque_digest
+        )?;
+        for x in v {
+            write!(out, " {:016x}", bits(x))?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rehearsal_converges_in_f64_and_f32() {
+        let r64 = Rehearsal::<f64>::paper_agent1().run(3000, |f| f());
+        assert!(r64.passed(), "{r64:?}");
+        let r32 = Rehearsal::<f32>::paper_agent1().run(3000, |f| f());
+        assert!(r32.passed(), "{r32:?}");
+        assert!((r32.tracking_error[1] as f64 - r64.tracking_error[1]).abs() < 1e-3);
+    }
+}
