@@ -149,5 +149,8 @@ fn main() -> ! {
     } else {
         debug::EXIT_FAILURE
     });
-    loop {}
+    // Only reached without a debugger or QEMU to end the program.
+    loop {
+        cortex_m::asm::wfi();
+    }
 }
