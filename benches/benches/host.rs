@@ -4,7 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use shared::AgentId;
-use sim_host::agents::ControllerKind;
+use sim_host::agents::{ControllerKind, FloatType};
 use sim_host::network::Network;
 use sim_host::plant::{ArmParams, JointState, Plant};
 use sim_host::scenario::Scenario;
@@ -14,14 +14,14 @@ use std::hint::black_box;
 fn paper_tick(c: &mut Criterion) {
     let scenario = Scenario::paper();
     let mut sim = Simulation::new(scenario.clone());
-    let mut bank = InProcess::new(&scenario, ControllerKind::Paper).unwrap();
+    let mut bank = InProcess::new(&scenario, ControllerKind::Paper, FloatType::F64).unwrap();
     let mut k = 0u64;
     c.bench_function("paper_tick_in_process_6_agents", |b| {
         b.iter(|| {
             // Restart the scenario every 20 s so the inputs stay those of the paper run.
             if k == scenario.ticks() {
                 sim = Simulation::new(scenario.clone());
-                bank = InProcess::new(&scenario, ControllerKind::Paper).unwrap();
+                bank = InProcess::new(&scenario, ControllerKind::Paper, FloatType::F64).unwrap();
                 k = 0;
             }
             black_box(sim.tick(&mut bank).unwrap());

@@ -5,7 +5,7 @@ use controller::agent::State;
 use controller::nalgebra::{convert, SVector, Vector2};
 use controller::{Agent, AgentConfig, Circle, Gains, Link, Masses, Real, TwoLink};
 use shared::{Measurement, NeighbourSample};
-use sim_host::agents::ControllerKind;
+use sim_host::agents::{ControllerKind, FloatType};
 use sim_host::scenario::Scenario;
 use sim_host::sim::{initial_tips, InProcess, Simulation};
 
@@ -34,7 +34,8 @@ pub fn record<F: Real>(i: usize, ticks: u64) -> Vec<Tick<F>> {
     let mut s = Scenario::paper();
     s.duration = ticks as f64 * s.period;
     let mut sim = Simulation::new(s.clone());
-    let mut bank = InProcess::new(&s, ControllerKind::Paper).expect("paper agents build");
+    let mut bank =
+        InProcess::new(&s, ControllerKind::Paper, FloatType::F64).expect("paper agents build");
     (0..ticks)
         .map(|_| {
             sim.tick(&mut bank).expect("the paper run does not fail");

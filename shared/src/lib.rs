@@ -138,6 +138,55 @@ impl<F: Copy> Telemetry<F> {
     }
 }
 
+impl<F: Copy> Measurement<F> {
+    /// The same measurement in another float type (`f64` on the wire, `f32` on a board).
+    pub fn map<G>(&self, f: impl Fn(F) -> G) -> Measurement<G> {
+        Measurement {
+            tick: self.tick,
+            t: f(self.t),
+            q: self.q.map(&f),
+            q_dot: self.q_dot.map(&f),
+            x: self.x.map(&f),
+            agent: self.agent,
+        }
+    }
+}
+
+impl<F: Copy> NeighbourSample<F> {
+    /// The same sample in another float type.
+    pub fn map<G>(&self, f: impl Fn(F) -> G) -> NeighbourSample<G> {
+        NeighbourSample {
+            sent_tick: self.sent_tick,
+            sent_t: f(self.sent_t),
+            dxh: self.dxh.map(&f),
+            dxh_dot: self.dxh_dot.map(&f),
+            from: self.from,
+        }
+    }
+}
+
+impl<F: Copy> StepOutput<F> {
+    /// The same output in another float type.
+    pub fn map<G>(&self, f: impl Fn(F) -> G) -> StepOutput<G> {
+        let (c, t) = (&self.command, &self.telemetry);
+        StepOutput {
+            command: Command {
+                tick: c.tick,
+                tau: c.tau.map(&f),
+                agent: c.agent,
+            },
+            sample: self.sample.map(&f),
+            telemetry: Telemetry {
+                xh: t.xh.map(&f),
+                theta_k: t.theta_k.map(&f),
+                theta_d: t.theta_d.map(&f),
+                s: t.s.map(&f),
+                n_theta_d: t.n_theta_d,
+            },
+        }
+    }
+}
+
 /// Everything one controller tick produces: the single way out of the core's `step`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C)]
@@ -249,6 +298,28 @@ mod tests {
             assert_eq!(id.index(), i);
             assert_eq!(AgentId::new(id.get()), Some(id));
         }
+    }
+
+    #[test]
+    fn map_round_trips_through_another_float_type() {
+        let id = AgentId::from_index(0);
+        let m = Measurement {
+            tick: 3,
+            t: 0.5,
+            q: [0.25, -1.0],
+            q_dot: [2.0, 0.125],
+            x: [0.75, 0.5],
+            agent: id,
+        };
+        assert_eq!(m.map(|x| x as f32).map(f64::from), m);
+        let s = NeighbourSample {
+            sent_tick: -2,
+            sent_t: -0.002,
+            dxh: [0.5, 0.25],
+            dxh_dot: [1.0, -1.0],
+            from: id,
+        };
+        assert_eq!(s.map(|x| x as f32).map(|x| x as f64).sent_tick, -2);
     }
 
     #[test]

@@ -3,10 +3,10 @@
 
 use crate::scenario::{AgentSpec, Parameterization, Scenario, MAX_NEIGHBOURS};
 use controller::agent::State;
-use controller::nalgebra::{SVector, Vector2};
+use controller::nalgebra::{convert, try_convert, SVector, Vector2};
 use controller::{
-    Agent, AgentConfig, ArmModel, Circle, ConfigError, Link, Masses, Standard, StandardNoGravity,
-    StepError, TwoLink,
+    Agent, AgentConfig, ArmModel, Circle, ConfigError, Gains, Link, Masses, Real, Standard,
+    StandardNoGravity, StepError, TwoLink,
 };
 use shared::{Measurement, NeighbourSample, StepOutput};
 
@@ -22,7 +22,19 @@ pub enum ControllerKind {
     Baseline,
 }
 
-/// One agent's controller, whatever its parameterization.
+/// The float type the controller cores compute in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FloatType {
+    /// Double precision (the host's default).
+    #[default]
+    F64,
+    /// Single precision, as on a Cortex-M4F: inputs are rounded to f32, outputs widened back.
+    F32,
+}
+
+/// One agent's controller, whatever its parameterization and float type, speaking the f64 wire
+/// messages.
 pub trait AgentStep: Send {
     /// [`controller::Agent::step`].
     fn step(
@@ -32,9 +44,18 @@ pub trait AgentStep: Send {
     ) -> Result<StepOutput<f64>, StepError>;
 }
 
-impl<M, const P: usize, const N: usize> AgentStep for Agent<f64, M, Circle<f64>, P, N>
+fn narrow<F: Real>(x: f64) -> F {
+    convert(x)
+}
+
+fn widen<F: Real>(x: F) -> f64 {
+    try_convert(x).unwrap_or(f64::NAN)
+}
+
+impl<F, M, const P: usize, const N: usize> AgentStep for Agent<F, M, Circle<F>, P, N>
 where
-    M: ArmModel<f64, P> + Send,
+    F: Real + Send,
+    M: ArmModel<F, P> + Send,
 {
     #[inline]
     fn step(
@@ -42,7 +63,31 @@ where
         m: &Measurement<f64>,
         delivered: &[NeighbourSample<f64>],
     ) -> Result<StepOutput<f64>, StepError> {
-        Agent::step(self, m, delivered)
+        // For f64 the conversions are exact copies; for f32 they round like a board's ADC path.
+        let mut samples = [delivered
+            .first()
+            .map_or_else(|| idle_sample(m.agent), |s| s.map(narrow)); N];
+        if delivered.len() > N {
+            return Err(StepError::NeighbourCount {
+                expected: N,
+                got: delivered.len(),
+            });
+        }
+        for (o, s) in samples.iter_mut().zip(delivered) {
+            *o = s.map(narrow);
+        }
+        let out = Agent::step(self, &m.map(narrow), &samples[..delivered.len()])?;
+        Ok(out.map(widen))
+    }
+}
+
+fn idle_sample<F: Real>(agent: shared::AgentId) -> NeighbourSample<F> {
+    NeighbourSample {
+        sent_tick: 0,
+        sent_t: F::zero(),
+        dxh: [F::zero(); 2],
+        dxh_dot: [F::zero(); 2],
+        from: agent,
     }
 }
 
@@ -52,17 +97,30 @@ pub fn build(
     spec: &AgentSpec,
     xh0: [f64; 2],
     kind: ControllerKind,
+    float: FloatType,
+) -> Result<Box<dyn AgentStep>, ConfigError> {
+    match float {
+        FloatType::F64 => build_in::<f64>(scenario, spec, xh0, kind),
+        FloatType::F32 => build_in::<f32>(scenario, spec, xh0, kind),
+    }
+}
+
+fn build_in<F: Real + Send>(
+    scenario: &Scenario,
+    spec: &AgentSpec,
+    xh0: [f64; 2],
+    kind: ControllerKind,
 ) -> Result<Box<dyn AgentStep>, ConfigError> {
     let p = &scenario.plant;
     // The controller knows the geometry used by the dynamics (SPEC §2), not θk nor the masses.
     let arm = TwoLink {
-        l1: p.l1,
-        l2: p.l2,
-        lc1: p.lc1,
-        lc2: p.lc2,
-        g: p.g,
+        l1: narrow(p.l1),
+        l2: narrow(p.l2),
+        lc1: narrow(p.lc1),
+        lc2: narrow(p.lc2),
+        g: narrow(p.g),
     };
-    let links: Vec<Link<f64>> = spec
+    let links: Vec<Link<F>> = spec
         .neighbours
         .iter()
         .map(|e| {
@@ -72,34 +130,48 @@ pub fn build(
             };
             Link {
                 from: e.from,
-                w: e.weight,
-                gamma1,
-                gamma2,
+                w: narrow(e.weight),
+                gamma1: narrow(gamma1),
+                gamma2: narrow(gamma2),
             }
         })
         .collect();
-    fn boxed<M: ArmModel<f64, P> + Send + 'static, const P: usize>(
+    fn boxed<F: Real + Send, M: ArmModel<F, P> + Send + 'static, const P: usize>(
         model: M,
         scenario: &Scenario,
-        links: &[Link<f64>],
+        links: &[Link<F>],
         spec: &AgentSpec,
         xh0: [f64; 2],
     ) -> Result<Box<dyn AgentStep>, ConfigError> {
+        let (g, tr) = (&scenario.gains, &scenario.trajectory);
         let config = AgentConfig {
             id: spec.id,
             model,
-            trajectory: scenario.trajectory,
-            gains: scenario.gains,
+            trajectory: Circle {
+                centre: tr.centre.map(narrow),
+                radius: narrow(tr.radius),
+                phase: narrow(tr.phase),
+                omega: narrow(tr.omega),
+            },
+            gains: Gains {
+                k1: narrow(g.k1),
+                k2: narrow(g.k2),
+                k3: narrow(g.k3),
+                gamma_d: narrow(g.gamma_d),
+                gamma_k: narrow(g.gamma_k),
+                alpha: narrow(g.alpha),
+                beta: narrow(g.beta),
+            },
             form: scenario.form,
-            period: scenario.period,
-            min_det: MIN_DET,
+            period: narrow(scenario.period),
+            min_det: narrow(MIN_DET),
         };
         let state = State {
-            xh: Vector2::from(xh0),
-            theta_k: Vector2::from(spec.theta_k0),
-            theta_d: SVector::<f64, P>::from_iterator(spec.theta_d0.iter().copied()),
+            xh: Vector2::from(xh0.map(narrow)),
+            theta_k: Vector2::from(spec.theta_k0.map(narrow)),
+            theta_d: SVector::<F, P>::from_iterator(spec.theta_d0.iter().map(|&v| narrow(v))),
         };
-        Ok(Box::new(Agent::<_, _, _, P, MAX_NEIGHBOURS>::new(
+        Ok(Box::new(Agent::<F, _, _, P, MAX_NEIGHBOURS>::new(
             config, links, state,
         )?))
     }

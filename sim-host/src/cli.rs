@@ -1,6 +1,6 @@
 //! The `sim-host` command line: `run` and `check`.
 
-use crate::agents::ControllerKind;
+use crate::agents::{ControllerKind, FloatType};
 use crate::check;
 use crate::hil::host::{Hil, HilOptions, Injection, RunFiles};
 use crate::hil::HilMode;
@@ -83,6 +83,9 @@ struct RunArgs {
     /// The paper's controller or the γ = 1 baseline ("controller 1").
     #[arg(long, value_enum, default_value_t = ControllerKind::Paper)]
     controller: ControllerKind,
+    /// The controllers' float type (f32: as on a Cortex-M4F).
+    #[arg(long, value_enum, default_value_t = FloatType::F64)]
+    float: FloatType,
     /// Transport between the host and the controllers.
     #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
     mode: Mode,
@@ -136,6 +139,9 @@ struct AgentCli {
     /// Lockstep or real time (must match the host).
     #[arg(long, value_enum, default_value_t = HilMode::Lockstep)]
     mode: HilMode,
+    /// The core's float type (must match the host).
+    #[arg(long, value_enum, default_value_t = FloatType::F64)]
+    float: FloatType,
     /// Real-time period in ns (must match the host).
     #[arg(long, default_value_t = 1_000_000)]
     period_ns: u64,
@@ -169,6 +175,7 @@ fn agent(cli: AgentCli, allocations: fn() -> u64) -> ExitCode {
         agent,
         scenario,
         controller: cli.controller,
+        float: cli.float,
         mode: cli.mode,
         period_ns: cli.period_ns,
         restarted: cli.restarted,
@@ -359,6 +366,7 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<HilOptions, String
         rt: args.rt,
         scenario_file,
         controller: args.controller,
+        float: args.float,
         agent_exe,
         injections: args
             .inject
@@ -381,7 +389,7 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
     // Declared before the bank, so dropped after it: removes the run's files once all is gone.
     let mut run_files = None;
     let mut bank = match args.mode {
-        Mode::InProcess => Bank::InProcess(InProcess::new(scenario, args.controller)?),
+        Mode::InProcess => Bank::InProcess(InProcess::new(scenario, args.controller, args.float)?),
         Mode::Lockstep | Mode::Realtime => {
             let opts = hil_options(scenario, args)?;
             run_files = Some(RunFiles::new(&opts.run)?);
@@ -455,6 +463,7 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
         error,
         scenario: scenario.name.clone(),
         controller: args.controller,
+        float: args.float,
         mode: args
             .mode
             .to_possible_value()

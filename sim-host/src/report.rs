@@ -1,6 +1,6 @@
 //! `summary.json` and `report.md` of a run.
 
-use crate::agents::ControllerKind;
+use crate::agents::{ControllerKind, FloatType};
 use crate::check::Findings;
 use crate::hil::clock::Tail;
 use crate::hil::host::HilSummary;
@@ -24,6 +24,8 @@ pub struct Summary {
     pub scenario: String,
     /// `paper` or `baseline`.
     pub controller: ControllerKind,
+    /// The controllers' float type.
+    pub float: FloatType,
     /// Transport mode.
     pub mode: String,
     /// `literal` or `chain-rule`.
@@ -114,8 +116,9 @@ pub fn markdown(s: &Summary, figures: &[String]) -> String {
     }
     let _ = writeln!(
         m,
-        "Mode `{}`, form `{}`, parameterization `{}`, h = {} s, simulated {:.3} s of {:.3} s in {} ticks; wall time {:.3} s (real-time factor {:.0}).\n",
-        s.mode, s.form, s.parameterization, s.period_s, s.simulated_s, s.duration_s, s.ticks, s.wall_time_s, s.real_time_factor
+        "Mode `{}`, controllers in `{:?}`, form `{}`, parameterization `{}`, h = {} s, simulated {:.3} s of {:.3} s in {} ticks; wall time {:.3} s (real-time factor {:.0}).\n",
+        s.mode,
+        s.float, s.form, s.parameterization, s.period_s, s.simulated_s, s.duration_s, s.ticks, s.wall_time_s, s.real_time_factor
     );
     let _ = writeln!(m, "## Errors at the checkpoints\n\nNorms per agent (tracking ‖x_i − x_d‖, observer ‖x̂_i − x_i‖), per pair (synchronization ‖x_i − x_j‖); RMS and max over agents or pairs at that instant; peak torques over [0, t].\n");
     m.push_str(&table(s));

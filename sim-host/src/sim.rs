@@ -1,7 +1,7 @@
 //! The host's tick loop: plants, network and a bank of controllers, one way per tick:
 //! measure → step (through a [`ControllerBank`]) → publish → record → integrate.
 
-use crate::agents::{self, AgentStep, ControllerKind};
+use crate::agents::{self, AgentStep, ControllerKind, FloatType};
 use crate::metrics::{AgentTick, Metrics};
 use crate::network::{EdgeStats, Network};
 use crate::plant::Plant;
@@ -52,13 +52,17 @@ pub struct InProcess {
 
 impl InProcess {
     /// Builds every agent of `scenario`, each with x̂(0) = its measured x(0).
-    pub fn new(scenario: &Scenario, kind: ControllerKind) -> Result<Self, String> {
+    pub fn new(
+        scenario: &Scenario,
+        kind: ControllerKind,
+        float: FloatType,
+    ) -> Result<Self, String> {
         let agents = scenario
             .agents
             .iter()
             .zip(initial_tips(scenario))
             .map(|(spec, x0)| {
-                agents::build(scenario, spec, x0, kind)
+                agents::build(scenario, spec, x0, kind, float)
                     .map_err(|e| format!("agent {}: {e}", spec.id))
             })
             .collect::<Result<_, _>>()?;
@@ -430,7 +434,11 @@ pub fn simulate<W: Write>(
 }
 
 /// [`simulate`] with the in-process controllers and no CSV: for tests and batch studies.
-pub fn simulate_in_process(scenario: &Scenario, kind: ControllerKind) -> Result<Outcome, String> {
-    let mut bank = InProcess::new(scenario, kind)?;
+pub fn simulate_in_process(
+    scenario: &Scenario,
+    kind: ControllerKind,
+    float: FloatType,
+) -> Result<Outcome, String> {
+    let mut bank = InProcess::new(scenario, kind, float)?;
     simulate(scenario, &mut bank, std::io::sink(), |_| true).map_err(|e| e.to_string())
 }

@@ -8,7 +8,7 @@ use controller::agent::State;
 use controller::nalgebra::{SVector, Vector2};
 use controller::{Agent, AgentConfig, Circle, Form, Gains, Link, Masses, TwoLink};
 use shared::{AgentId, Measurement, NeighbourSample};
-use sim_host::agents::ControllerKind;
+use sim_host::agents::{ControllerKind, FloatType};
 use sim_host::scenario::Scenario;
 use sim_host::sim::{InProcess, Simulation};
 
@@ -122,7 +122,7 @@ fn controller_step_allocates_nothing_in_f32() {
 fn host_tick_allocates_nothing_after_start_up() {
     let scenario = Scenario::paper();
     let mut sim = Simulation::new(scenario.clone());
-    let mut bank = InProcess::new(&scenario, ControllerKind::Paper).unwrap();
+    let mut bank = InProcess::new(&scenario, ControllerKind::Paper, FloatType::F64).unwrap();
     let n = allocations(|| {
         for _ in 0..3_000 {
             sim.tick(&mut bank).unwrap();

@@ -2,7 +2,7 @@
 //! is NaN, and the sanity bounds of SPEC §7 hold. Bounds are SPEC's statements with a margin,
 //! not values tuned to this implementation.
 
-use sim_host::agents::ControllerKind;
+use sim_host::agents::{ControllerKind, FloatType};
 use sim_host::check;
 use sim_host::metrics::Checkpoint;
 use sim_host::scenario::Scenario;
@@ -10,7 +10,7 @@ use sim_host::sim::{simulate_in_process, Ending, Outcome};
 
 fn run(mut scenario: Scenario, duration: f64, kind: ControllerKind) -> Outcome {
     scenario.duration = duration;
-    simulate_in_process(&scenario, kind).expect("the scenario builds")
+    simulate_in_process(&scenario, kind, FloatType::F64).expect("the scenario builds")
 }
 
 fn at(o: &Outcome, t: f64) -> &Checkpoint {
@@ -202,4 +202,31 @@ fn check_reports_the_clamped_delays_and_the_paper_gammas() {
         };
         assert!((e.gamma1 - g1).abs() < 1e-12 && (e.gamma2 - g2).abs() < 1e-12);
     }
+}
+
+/// Controllers in f32 (as on the Cortex-M4F, plants still f64) follow the f64 run closely over
+/// the whole paper scenario: measured 3.9e-7 m largest tool-tip deviation (docs/PORTING.md);
+/// asserted with margin.
+#[test]
+fn single_precision_controllers_track_the_double_precision_run() {
+    let mut s = Scenario::paper();
+    s.checkpoints = vec![20.0];
+    let f64_run = simulate_in_process(&s, ControllerKind::Paper, FloatType::F64).unwrap();
+    let f32_run = simulate_in_process(&s, ControllerKind::Paper, FloatType::F32).unwrap();
+    assert_eq!(f32_run.ending, Ending::Complete);
+    let mut worst: f64 = 0.0;
+    for (a, b) in f64_run.series.agents.iter().zip(&f32_run.series.agents) {
+        for (x, y) in a.x.iter().zip(&b.x) {
+            worst = worst.max((x[0] - y[0]).abs()).max((x[1] - y[1]).abs());
+        }
+    }
+    assert!(worst < 1e-5, "largest tool-tip deviation {worst:e} m");
+    let (e64, e32) = (
+        at(&f64_run, 20.0).errors.tracking.max,
+        at(&f32_run, 20.0).errors.tracking.max,
+    );
+    assert!(
+        (e32 - e64).abs() < 1e-2 * e64,
+        "tracking at 20 s: f32 {e32}, f64 {e64}"
+    );
 }

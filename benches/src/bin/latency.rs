@@ -16,7 +16,7 @@ use benches::timing::{calibrate, stamp, timer_overhead, Recorder, TailReport};
 use clap::{Parser, Subcommand, ValueEnum};
 use controller::Real;
 use serde::Serialize;
-use sim_host::agents::ControllerKind;
+use sim_host::agents::{ControllerKind, FloatType};
 use sim_host::hil::clock::{make_realtime, now_ns, sleep_until, Tail};
 use sim_host::hil::host::{Hil, HilOptions};
 use sim_host::hil::HilMode;
@@ -315,6 +315,7 @@ fn run_hil(s: &Scenario, file: Option<PathBuf>, exe: PathBuf, ticks: u64) -> Res
         rt: false,
         scenario_file: file,
         controller: ControllerKind::Paper,
+        float: FloatType::F64,
         agent_exe: exe,
         injections: Vec::new(),
     };
@@ -359,14 +360,15 @@ fn scale(agents: &[usize], chords: usize, seconds: f64) -> Result<Vec<ScaleRow>,
         let (_, s) = sim_host::generate::generate(&g)?;
         let ticks = s.ticks() + 1;
         let mut sim = Simulation::new(s.clone());
-        let mut bank = InProcess::new(&s, ControllerKind::Paper)?;
+        let mut bank = InProcess::new(&s, ControllerKind::Paper, FloatType::F64)?;
         let t0 = Instant::now();
         for _ in 0..ticks {
             sim.tick(&mut bank).map_err(|e| e.to_string())?;
             sim.integrate();
         }
         let bare = t0.elapsed().as_secs_f64();
-        let recorded = sim_host::sim::simulate_in_process(&s, ControllerKind::Paper)?.wall_s;
+        let recorded =
+            sim_host::sim::simulate_in_process(&s, ControllerKind::Paper, FloatType::F64)?.wall_s;
         let row = ScaleRow {
             agents: n,
             edges: s.edges().count(),

@@ -126,6 +126,10 @@ fn main() -> ! {
     ));
     print(format_args!("stack of one step: {} bytes", stack));
     print(format_args!(
+        "controller state: {} bytes (Agent<f32, Masses, Circle, P = 2, N = 3>)",
+        core::mem::size_of::<onboard::Core<f32>>()
+    ));
+    print(format_args!(
         "instructions per step: {} (SysTick x {} over {} steps); calibration loop: {} instructions for {} x 2",
         counts * INSTRUCTIONS_PER_COUNT / (TICKS - 1),
         INSTRUCTIONS_PER_COUNT,

@@ -4,7 +4,7 @@
 use super::clock::{now_ns, sleep_until};
 use super::link::{self, AgentPorts, Input, Output, HOST_NODE};
 use super::HilMode;
-use crate::agents::{self, AgentStep, ControllerKind};
+use crate::agents::{self, AgentStep, ControllerKind, FloatType};
 use crate::scenario::Scenario;
 use shared::{fault, AgentId, AgentStatus, StepOutput};
 use std::time::Duration;
@@ -23,6 +23,8 @@ pub struct AgentArgs {
     pub scenario: Scenario,
     /// Paper or baseline γ's.
     pub controller: ControllerKind,
+    /// The float type of the core.
+    pub float: FloatType,
     /// Lockstep or real time.
     pub mode: HilMode,
     /// Real-time period, ns.
@@ -69,7 +71,13 @@ impl Controller {
         if self.core.is_none() && m.agent == self.args.agent && m.x.iter().all(|v| v.is_finite()) {
             // x̂(0) = the first measured x (SPEC §6); built once, before the first step.
             let spec = &self.args.scenario.agents[self.args.agent.index()];
-            match agents::build(&self.args.scenario, spec, m.x, self.args.controller) {
+            match agents::build(
+                &self.args.scenario,
+                spec,
+                m.x,
+                self.args.controller,
+                self.args.float,
+            ) {
                 Ok(core) => self.core = Some(core),
                 Err(e) => eprintln!(
                     "agent {}: cannot build the controller: {e}",
@@ -286,6 +294,7 @@ mod tests {
             agent: AgentId::from_index(1),
             scenario,
             controller: ControllerKind::Paper,
+            float: FloatType::F64,
             mode: HilMode::Lockstep,
             period_ns: 1_000_000,
             restarted: false,

@@ -7,7 +7,7 @@
 use super::clock::{make_realtime, now_ns, sleep_until, Tail};
 use super::link::{self, HostPorts, Input, Ipc, Output};
 use super::HilMode;
-use crate::agents::ControllerKind;
+use crate::agents::{ControllerKind, FloatType};
 use crate::sim::{ControllerBank, TickError};
 use iceoryx2::prelude::{Config, Node};
 use serde::Serialize;
@@ -67,6 +67,8 @@ pub struct HilOptions {
     pub scenario_file: Option<PathBuf>,
     /// Paper or baseline controller.
     pub controller: ControllerKind,
+    /// The agents' float type.
+    pub float: FloatType,
     /// The executable whose `agent` subcommand runs one agent (this `sim-host`).
     pub agent_exe: PathBuf,
     /// Test hooks.
@@ -258,6 +260,10 @@ impl Hil {
         cmd.arg("--controller").arg(match self.opts.controller {
             ControllerKind::Paper => "paper",
             ControllerKind::Baseline => "baseline",
+        });
+        cmd.arg("--float").arg(match self.opts.float {
+            FloatType::F64 => "f64",
+            FloatType::F32 => "f32",
         });
         if let Some(f) = &self.opts.scenario_file {
             cmd.arg("--scenario").arg(f);
