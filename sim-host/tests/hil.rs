@@ -73,6 +73,18 @@ fn processes_with(needle: &str) -> Vec<u32> {
         .collect()
 }
 
+/// Waits until the six agent processes of run `run_name` exist.
+fn wait_for_agents(run_name: &str) {
+    let started = Instant::now();
+    while processes_with(&format!("--run {run_name}")).len() < 6 {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "agents did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 fn shm_files_of(run: &str) -> Vec<String> {
     std::fs::read_dir("/dev/shm")
         .map(|d| {
@@ -325,14 +337,7 @@ fn a_killed_host_stops_every_agent_within_a_second() {
         .spawn()
         .unwrap();
     // Wait until the agents are up and ticking.
-    let started = Instant::now();
-    while processes_with(&format!("--run {run_name}")).len() < 6 {
-        assert!(
-            started.elapsed() < Duration::from_secs(20),
-            "agents did not start"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_agents(&run_name);
     std::thread::sleep(Duration::from_millis(500));
     let mut stderr = host.stderr.take().unwrap();
     host.kill().unwrap();
@@ -370,14 +375,7 @@ fn ctrl_c_keeps_a_complete_csv_marks_the_summary_partial_and_cleans_up() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let started = Instant::now();
-    while processes_with(&format!("--run {run_name}")).len() < 6 {
-        assert!(
-            started.elapsed() < Duration::from_secs(20),
-            "agents did not start"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_agents(&run_name);
     std::thread::sleep(Duration::from_millis(700));
     // SAFETY: sending SIGINT to our own child process.
     assert_eq!(unsafe { libc::kill(host.id() as i32, libc::SIGINT) }, 0);

@@ -184,6 +184,15 @@ pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, String> {
     }
 }
 
+/// The next waiting input, if any (copied out of shared memory at once).
+fn next_input(ports: &AgentPorts) -> Result<Option<Input>, String> {
+    let sample = ports
+        .input
+        .receive()
+        .map_err(|e| format!("receiving input: {e:?}"))?;
+    Ok(sample.map(|s| *s.payload()))
+}
+
 /// Wakes on the host's event, answers every input in order.
 fn lockstep(
     ports: &AgentPorts,
@@ -196,13 +205,7 @@ fn lockstep(
             .timed_wait(|_| {}, HOST_CHECK)
             .map_err(|e| format!("waiting for input: {e:?}"))?;
         let mut got = false;
-        while let Some(sample) = ports
-            .input
-            .receive()
-            .map_err(|e| format!("receiving input: {e:?}"))?
-        {
-            let input = *sample.payload();
-            drop(sample);
+        while let Some(input) = next_input(ports)? {
             got = true;
             if input.stop != 0 {
                 return Ok(Exit::Stopped);
@@ -235,13 +238,7 @@ fn realtime(
         sleep_until(deadline);
         let woke = now_ns();
         let mut newest: Option<Input> = None;
-        while let Some(sample) = ports
-            .input
-            .receive()
-            .map_err(|e| format!("receiving input: {e:?}"))?
-        {
-            let input = *sample.payload();
-            drop(sample);
+        while let Some(input) = next_input(ports)? {
             if input.stop != 0 {
                 return Ok(Exit::Stopped);
             }

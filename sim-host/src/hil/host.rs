@@ -312,9 +312,30 @@ impl Hil {
         }
     }
 
-    /// Declares agent `i` lost at tick `k`; kills what is left of it, cleans its resources and,
-    /// when asked to, starts it again.
-    fn lose(&mut self, i: usize, k: u64, reason: String) -> Result<(), String> {
+    /// Declares agent `i` lost at tick `k` (measurement `m`): "process exited" if it did, else
+    /// `silent`, the mode's reason. Kills what is left of it, cleans its resources and, when asked
+    /// to, starts it again.
+    fn lose(
+        &mut self,
+        i: usize,
+        k: u64,
+        m: &Measurement<f64>,
+        silent: String,
+    ) -> Result<(), TickError> {
+        let reason = if self.process_exited(i) {
+            "process exited".to_string()
+        } else {
+            silent
+        };
+        self.lose_for(i, k, reason).map_err(|e| TickError {
+            tick: k,
+            t: m.t,
+            agent: m.agent,
+            message: e,
+        })
+    }
+
+    fn lose_for(&mut self, i: usize, k: u64, reason: String) -> Result<(), String> {
         eprintln!("agent {} lost at tick {k}: {reason}", i + 1);
         if let Some(mut c) = self.children[i].take() {
             let _ = c.kill();
@@ -474,17 +495,8 @@ impl Hil {
                 }
                 _ => {
                     if !self.lost[i] && !interrupted {
-                        let reason = if self.process_exited(i) {
-                            "process exited".to_string()
-                        } else {
-                            format!("no answer within {:?}", self.opts.timeout)
-                        };
-                        self.lose(i, k, reason).map_err(|e| TickError {
-                            tick: k,
-                            t: m.t,
-                            agent: m.agent,
-                            message: e,
-                        })?;
+                        let silent = format!("no answer within {:?}", self.opts.timeout);
+                        self.lose(i, k, m, silent)?;
                     }
                     outputs[i] = brake_output(self.held[i], m);
                     faults[i] = fault::LOST;
@@ -546,17 +558,8 @@ impl Hil {
                     outputs[i] = held;
                     faults[i] = fault::LATE;
                     if self.late[i] >= self.opts.lost_after || self.process_exited(i) {
-                        let reason = if self.process_exited(i) {
-                            "process exited".to_string()
-                        } else {
-                            format!("{} consecutive ticks late", self.late[i])
-                        };
-                        self.lose(i, k, reason).map_err(|e| TickError {
-                            tick: k,
-                            t: m.t,
-                            agent: m.agent,
-                            message: e,
-                        })?;
+                        let late = format!("{} consecutive ticks late", self.late[i]);
+                        self.lose(i, k, m, late)?;
                         if self.lost[i] {
                             outputs[i] = brake_output(self.held[i], m);
                             faults[i] = fault::LOST;
