@@ -159,12 +159,13 @@ impl fmt::Display for StepError {
     }
 }
 
-/// A link with the one piece of history it needs: the previous sample's send time, from which
-/// ḋ is estimated as 1 − Δs / h (the rate at which the delivered send time advances).
+/// A link with the one piece of history it needs: the previous sample's send tick, from which
+/// ḋ is estimated as 1 − Δm (Δm: how many periods the delivered send time advanced). Ticks are
+/// integers, so the estimate is exact in f32 as in f64, with no division.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct LinkState<F> {
     link: Link<F>,
-    last_sent_t: Option<F>,
+    last_sent_tick: Option<i64>,
 }
 
 /// One agent's controller with at most `N` neighbours and `P` dynamic parameters.
@@ -229,7 +230,7 @@ where
             // Cannot fail: links.len() <= N was checked above.
             let _ = checked.push(LinkState {
                 link: *l,
-                last_sent_t: None,
+                last_sent_tick: None,
             });
         }
         let s = &initial;
@@ -282,7 +283,7 @@ where
         st.theta_k += ev.theta_k_dot * h;
         st.theta_d += ev.theta_d_dot * h;
         for (l, s) in self.links.iter_mut().zip(delivered) {
-            l.last_sent_t = Some(s.sent_t);
+            l.last_sent_tick = Some(s.sent_tick);
         }
         Ok(StepOutput {
             command: Command {
@@ -342,9 +343,11 @@ where
             if !(finite(&s.dxh) && finite(&s.dxh_dot) && finite(&[s.sent_t])) {
                 return Err(StepError::NonFinite("delivered neighbour sample"));
             }
-            // ḋ only enters the chain-rule form; the literal form skips its division.
-            let d_dot = match (cfg.form, l.last_sent_t) {
-                (Form::ChainRule, Some(prev)) => F::one() - (s.sent_t - prev) / cfg.period,
+            // ḋ only enters the chain-rule form.
+            let d_dot = match (cfg.form, l.last_sent_tick) {
+                (Form::ChainRule, Some(prev)) => {
+                    F::one() - crate::lit::<F>((s.sent_tick - prev) as f64)
+                }
                 _ => F::zero(),
             };
             // Cannot fail: one coupling per link and links.len() <= N.

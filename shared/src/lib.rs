@@ -216,6 +216,9 @@ pub mod fault {
     /// Real-time mode: no output by the collection deadline; the previous torque is held and no
     /// sample is sent this tick.
     pub const LATE: u32 = 1 << 6;
+    /// The agent has no controller: it could not be built from the scenario and its first
+    /// measurement (a configuration error); zero torque is held.
+    pub const NO_CONTROLLER: u32 = 1 << 7;
 }
 
 /// What the host sends one agent per tick: the measurement and the delivered samples.

@@ -185,6 +185,13 @@ pub fn check(scenario: &Scenario) -> Findings {
     if amplitude_rule {
         warnings.push("some d_bar differ from the delay-rate bound A*omega of eq. 13 (the paper's printed gammas use d_bar = A)".into());
     }
+    if scenario.form == controller::Form::Literal
+        && edge_findings.iter().any(|f| f.rate_bound > 0.0)
+    {
+        warnings.push(
+            "form = literal: (15) as printed omits the (1 - d_dot) factor of the delayed term, so q_r'' is not the derivative of q_r' while delays vary; form = chain-rule includes it (SPEC §8)".into(),
+        );
+    }
     if scenario.period > 1.5e-3 {
         warnings.push(format!(
             "controller period h = {} s: with the paper's gains the loop is only about 2x inside its stability limit at h = 1 ms; near 2 ms it no longer converges (SPEC §7)",

@@ -265,17 +265,34 @@ fn run(args: RunArgs) -> ExitCode {
         Err(e) => return fail_input(&e.to_string()),
     };
     if let Some(d) = args.duration {
-        if !(d.is_finite() && d >= scenario.period) {
+        let ticks = d / scenario.period;
+        if !(d.is_finite() && d >= scenario.period && (ticks - ticks.round()).abs() <= 1e-9 * ticks)
+        {
             return fail_input(&format!(
-                "--duration: must be at least one period ({} s), got {d}",
+                "--duration: must be a whole number of periods ({} s), got {d}",
                 scenario.period
             ));
         }
         scenario.duration = d;
     }
-    match execute(&scenario, &args) {
+    let hil = match args.mode {
+        Mode::InProcess => None,
+        Mode::Lockstep | Mode::Realtime => match hil_options(&scenario, &args) {
+            Ok(o) => Some(o),
+            Err(e) => return fail_input(&e),
+        },
+    };
+    match execute(&scenario, &args, hil) {
         Ok(summary) if summary.complete => {
             eprintln!("{}", report::table(&summary));
+            if summary.faulted {
+                for f in summary.faults.iter().filter(|f| f.ticks > 0) {
+                    eprintln!(
+                        "warning: agent {} faulted on {} ticks (flags {:#x}, first at tick {:?}); see summary.json `faults`",
+                        f.agent, f.ticks, f.flags, f.first_tick
+                    );
+                }
+            }
             eprintln!("wrote {}", args.out.display());
             ExitCode::SUCCESS
         }
@@ -378,20 +395,19 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<HilOptions, String
 
 /// Runs `scenario` as `args` say and writes every output; a failed tick still writes the
 /// outputs (marked partial) and is reported in the summary.
-fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
+fn execute(
+    scenario: &Scenario,
+    args: &RunArgs,
+    hil: Option<HilOptions>,
+) -> Result<Summary, String> {
     let out = &args.out;
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
-    let csv_path = out.join("timeseries.csv");
-    let csv =
-        std::fs::File::create(&csv_path).map_err(|e| format!("{}: {e}", csv_path.display()))?;
     // A second handler cannot be installed (tests run several runs in one process): keep the first.
     let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
     // Declared before the bank, so dropped after it: removes the run's files once all is gone.
     let mut run_files = None;
-    let mut bank = match args.mode {
-        Mode::InProcess => Bank::InProcess(InProcess::new(scenario, args.controller, args.float)?),
-        Mode::Lockstep | Mode::Realtime => {
-            let opts = hil_options(scenario, args)?;
+    let mut bank = match hil {
+        None => Bank::InProcess(InProcess::new(scenario, args.controller, args.float)?),
+        Some(opts) => {
             run_files = Some(RunFiles::new(&opts.run)?);
             Bank::Hil(Box::new(Hil::start(
                 opts,
@@ -400,6 +416,16 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
             )?))
         }
     };
+    // Only now, with the controllers running, are the outputs touched: a previous run's
+    // summary, report and figures are removed so that nothing stale passes for this run's.
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+    for stale in ["summary.json", "report.md"] {
+        let _ = std::fs::remove_file(out.join(stale));
+    }
+    let _ = std::fs::remove_dir_all(out.join("figures"));
+    let csv_path = out.join("timeseries.csv");
+    let csv =
+        std::fs::File::create(&csv_path).map_err(|e| format!("{}: {e}", csv_path.display()))?;
     let last = scenario.ticks();
     let bar = indicatif::ProgressBar::new(last + 1);
     bar.set_style(
@@ -487,6 +513,7 @@ fn execute(scenario: &Scenario, args: &RunArgs) -> Result<Summary, String> {
         final_estimates,
         graph: check::check(scenario),
         network: outcome.edge_stats.clone(),
+        faulted: outcome.faults.iter().any(|f| f.ticks > 0),
         faults: outcome.faults.clone(),
         hil,
         wall_time_s: wall,

@@ -78,7 +78,12 @@ pub struct Network {
 impl Network {
     /// The network of a scenario; `xh0[j]` is agent j's initial observer state.
     pub fn new(scenario: &Scenario, xh0: Vec<[f64; 2]>) -> Self {
-        let capacity = (scenario.max_delay() / scenario.period).ceil() as usize + 2;
+        // Nothing older than the run itself can be delivered (older is prehistory), which bounds
+        // the history even for an absurd delay.
+        let delay_ticks = (scenario.max_delay() / scenario.period)
+            .ceil()
+            .min((scenario.ticks() + 1) as f64);
+        let capacity = delay_ticks as usize + 2;
         let mut omegas: Vec<f64> = Vec::new();
         let routes = scenario
             .agents
@@ -140,8 +145,12 @@ impl Network {
     /// Fills `out` with what `receiver` gets at tick `k`, one sample per link in link order.
     ///
     /// # Panics
-    /// If `out` is shorter than the receiver's links.
+    /// If `out` is shorter than the receiver's links (a host bug: the buffers are sized once).
     pub fn deliver(&mut self, k: u64, receiver: AgentId, out: &mut [NeighbourSample<f64>]) {
+        assert!(
+            out.len() >= self.routes[receiver.index()].len(),
+            "delivery buffer shorter than the links"
+        );
         let t = k as f64 * self.period;
         if self.sines_tick != Some(k) {
             for (s, w) in self.sines.iter_mut().zip(&self.omegas) {

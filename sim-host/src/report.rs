@@ -56,6 +56,9 @@ pub struct Summary {
     pub graph: Findings,
     /// What the network delivered per edge.
     pub network: Vec<EdgeStats>,
+    /// Whether any agent had a fault during the run (a complete run may still be faulted: in
+    /// the HIL modes a lost or refusing agent is recorded and the run goes on).
+    pub faulted: bool,
     /// Per agent, the ticks with fault bits.
     pub faults: Vec<FaultLog>,
     /// Timing and faults of a hardware-in-the-loop run.
@@ -112,6 +115,12 @@ pub fn markdown(s: &Summary, figures: &[String]) -> String {
             "**PARTIAL RUN ({}):** {}\n",
             s.ending,
             s.error.as_deref().unwrap_or("stopped")
+        );
+    }
+    if s.faulted {
+        let _ = writeln!(
+            m,
+            "**FAULTS:** agents faulted during the run; see the Faults table below.\n"
         );
     }
     let _ = writeln!(

@@ -372,6 +372,14 @@ impl Validator<'_> {
         if period > duration {
             return self.err(raw.period.span(), "period", "is longer than the duration");
         }
+        let ticks = duration / period;
+        if (ticks - ticks.round()).abs() > 1e-9 * ticks.max(1.0) {
+            return self.err(
+                raw.duration.span(),
+                "duration",
+                format!("{duration} s is not a whole number of periods of {period} s"),
+            );
+        }
         let substeps = self.count(&raw.substeps, "substeps")?;
         let record_every = self.count(&raw.record_every, "record_every")?;
         let checkpoints = raw.checkpoints.get_ref().clone();
@@ -464,6 +472,13 @@ impl Validator<'_> {
         let n = raw.agents.len();
         if n == 0 {
             return self.err(0..0, "agents", "at least one agent is needed");
+        }
+        if n >= usize::from(u16::MAX) {
+            return self.err(
+                0..0,
+                "agents",
+                format!("{n} agents: at most {} are supported", u16::MAX - 1),
+            );
         }
         let n_theta = raw.parameterization.len(plant.g);
         let mut agents = Vec::with_capacity(n);
@@ -734,6 +749,39 @@ mod tests {
             "parameterization = \"standard\"",
         ));
         assert_eq!(e.field, "agents[0].theta_d0");
+    }
+
+    #[test]
+    fn gamma_rules_and_explicit_dbar_set_the_coupling_gains() {
+        let s = Scenario::parse(
+            &paper_with("gamma_rule = \"amplitude\"", "gamma_rule = \"rate-bound\""),
+            "t.toml",
+        )
+        .unwrap();
+        // Edge (1,2) is class x: A = 0.5, ω = 0.5, so d̄ = A ω = 0.25.
+        assert_eq!(s.agents[0].neighbours[0].gammas(), (0.875, 0.75));
+        let text = paper_with(
+            "{ from = 2, weight = 0.5, delay = \"x\" }",
+            "{ from = 2, weight = 0.5, delay = \"x\", dbar = 0.1 }",
+        );
+        let s = Scenario::parse(&text, "t.toml").unwrap();
+        assert_eq!(s.agents[0].neighbours[0].gammas(), (0.95, 0.9));
+        let (g1, g2) = s.agents[0].neighbours[1].gammas();
+        assert!(
+            (g1 - 0.65).abs() < 1e-15 && (g2 - 0.3).abs() < 1e-15,
+            "other edges keep the rule"
+        );
+        let e = error_of(&paper_with(
+            "{ from = 2, weight = 0.5, delay = \"x\" }",
+            "{ from = 2, weight = 0.5, delay = \"x\", dbar = 1.5 }",
+        ));
+        assert_eq!(e.field, "agents[0].neighbours[0].dbar");
+    }
+
+    #[test]
+    fn a_duration_that_is_not_a_whole_number_of_periods_is_rejected() {
+        let e = error_of(&paper_with("duration = 20.0 ", "duration = 20.0005 "));
+        assert_eq!(e.field, "duration");
     }
 
     #[test]

@@ -319,6 +319,75 @@ fn non_finite_and_misaddressed_measurements_are_refused_with_a_held_torque() {
 }
 
 #[test]
+fn a_controller_that_refuses_every_tick_completes_the_run_marked_faulted() {
+    let d = temp_dir("singular");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper.toml"),
+    )
+    .unwrap();
+    let file = d.join("s.toml");
+    std::fs::write(
+        &file,
+        text.replacen(
+            "theta_k0 = [2.0236432494005134, 2.9009273926518704]",
+            "theta_k0 = [0.0, 0.0]",
+            1,
+        ),
+    )
+    .unwrap();
+    let out = d.join("out");
+    let o = run_ok(&[
+        "run",
+        "--duration",
+        "0.5",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("warning: agent 1 faulted on 501 ticks"));
+    let s = summary(&out);
+    assert_eq!(
+        (s["complete"].as_bool(), s["faulted"].as_bool()),
+        (Some(true), Some(true))
+    );
+    assert_eq!(
+        s["faults"][0]["flags"], 8,
+        "SINGULAR_JACOBIAN on every tick"
+    );
+    assert!(std::fs::read_to_string(out.join("report.md"))
+        .unwrap()
+        .contains("**FAULTS:**"));
+}
+
+#[test]
+fn bad_hil_flags_are_rejected_before_any_output_is_touched() {
+    let d = temp_dir("badflags");
+    let out = d.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("summary.json"), "{\"complete\": true}").unwrap();
+    for flags in [
+        ["--rate", "0"],
+        ["--run-name", "a/b"],
+        ["--inject", "boom:1@2"],
+    ] {
+        let o = run(&["run", flags[0], flags[1], "--out", out.to_str().unwrap()]);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{flags:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(flags[0]),
+            "{flags:?}"
+        );
+    }
+    assert!(!out.join("timeseries.csv").exists());
+}
+
+#[test]
 fn a_killed_host_stops_every_agent_within_a_second() {
     let d = temp_dir("hostkill");
     let run_name = format!("hostkill-{}", std::process::id());

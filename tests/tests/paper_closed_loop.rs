@@ -230,3 +230,55 @@ fn single_precision_controllers_track_the_double_precision_run() {
         "tracking at 20 s: f32 {e32}, f64 {e64}"
     );
 }
+
+fn shipped(name: &str) -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name);
+    Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The two variants SPEC §2–3 also require: `standard` parameters and the `chain-rule` form
+/// (which also exercises the agents' own ḋ estimate from delivered send ticks).
+#[test]
+fn standard_parameterization_and_chain_rule_form_converge_too() {
+    for name in ["paper-standard.toml", "paper-chain-rule.toml"] {
+        let mut s = shipped(name);
+        s.checkpoints = vec![0.001, 5.0, 20.0];
+        let o = simulate_in_process(&s, ControllerKind::Paper, FloatType::F64).unwrap();
+        assert_eq!(o.ending, Ending::Complete, "{name}");
+        assert_eq!(o.metrics.first_non_finite(), None, "{name}");
+        let (start, mid, end) = (
+            at(&o, 0.001).errors,
+            at(&o, 5.0).errors,
+            at(&o, 20.0).errors,
+        );
+        assert!(
+            end.tracking.max < mid.tracking.max && mid.tracking.max < start.tracking.max,
+            "{name}: tracking"
+        );
+        assert!(
+            end.tracking.max < 2e-2,
+            "{name}: max |dx| at 20 s = {}",
+            end.tracking.max
+        );
+        assert!(end.theta_d.max < start.theta_d.max, "{name}: theta_d");
+        assert!(
+            end.synchronization.max < mid.synchronization.max,
+            "{name}: sync"
+        );
+    }
+}
+
+/// `chain-rule` differs from `literal` (the factor acts), but only slightly on this scenario.
+#[test]
+fn chain_rule_changes_the_run_but_not_its_outcome() {
+    let a = run(Scenario::paper(), 5.0, ControllerKind::Paper);
+    let b = run(shipped("paper-chain-rule.toml"), 5.0, ControllerKind::Paper);
+    let (ea, eb) = (
+        a.metrics.latest().tracking.max,
+        b.metrics.latest().tracking.max,
+    );
+    assert_ne!(ea, eb);
+    assert!((ea - eb).abs() < 0.05 * ea, "literal {ea}, chain-rule {eb}");
+}

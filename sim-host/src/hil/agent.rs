@@ -86,11 +86,10 @@ impl Controller {
             }
         }
         let result = match self.core.as_mut() {
-            Some(core) => core.step(m, input.samples()),
-            None => Err(controller::StepError::WrongAgent {
-                expected: self.args.agent,
-                got: m.agent,
-            }),
+            Some(core) => core.step(m, input.samples()).map_err(|e| refusal_bits(&e)),
+            None if m.agent != self.args.agent => Err(fault::WRONG_AGENT),
+            None if !m.x.iter().all(|v| v.is_finite()) => Err(fault::NON_FINITE_MEASUREMENT),
+            None => Err(fault::NO_CONTROLLER),
         };
         let step_ns = now_ns() - started;
         self.status.sequence += 1;
@@ -107,8 +106,8 @@ impl Controller {
                     .get_or_insert_with(self.allocations);
                 o
             }
-            Err(e) => {
-                self.status.faults = refusal_bits(&e);
+            Err(bits) => {
+                self.status.faults = bits;
                 self.status.refused += 1;
                 let mut held = self
                     .last

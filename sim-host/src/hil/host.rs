@@ -655,3 +655,32 @@ impl Drop for RunFiles {
         link::remove_run_files(&self.config, &self.run);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lost_agent_gets_the_brake_and_keeps_its_last_telemetry() {
+        let id = AgentId::from_index(2);
+        let m = Measurement {
+            tick: 7,
+            t: 0.007,
+            q: [0.1, 0.2],
+            q_dot: [1.5, -0.25],
+            x: [0.6, 0.5],
+            agent: id,
+        };
+        let mut held = crate::sim::idle_output(id);
+        held.telemetry.xh = [0.3, 0.4];
+        let o = brake_output(Some(held), &m);
+        assert_eq!(
+            o.command.tau,
+            [-2.0 * 1.5, 2.0 * 0.25],
+            "tau = -D q_dot with D = 2 N m s/rad"
+        );
+        assert_eq!(o.command.tick, 7);
+        assert_eq!(o.telemetry.xh, [0.3, 0.4]);
+        assert_eq!(brake_output(None, &m).command.tau, [-3.0, 0.5]);
+    }
+}
