@@ -59,63 +59,62 @@ pub fn components(scenario: &Scenario) -> Vec<Vec<u16>> {
     for (to, e) in scenario.edges() {
         out_arcs[e.from.index()].push(to.index());
     }
-    struct Tarjan<'a> {
-        arcs: &'a [Vec<usize>],
-        index: Vec<Option<usize>>,
-        low: Vec<usize>,
-        on_stack: Vec<bool>,
-        stack: Vec<usize>,
-        next: usize,
-        found: Vec<Vec<u16>>,
-    }
-    impl Tarjan<'_> {
-        fn visit(&mut self, v: usize) {
-            self.index[v] = Some(self.next);
-            self.low[v] = self.next;
-            self.next += 1;
-            self.stack.push(v);
-            self.on_stack[v] = true;
-            for k in 0..self.arcs[v].len() {
-                let w = self.arcs[v][k];
-                match self.index[w] {
+    // Tarjan's algorithm with an explicit call stack (vertex, next arc), so a long ring of
+    // generated agents cannot overflow the thread's stack.
+    let mut index: Vec<Option<usize>> = vec![None; n];
+    let mut low = vec![0usize; n];
+    let mut on_stack = vec![false; n];
+    let mut stack: Vec<usize> = Vec::new();
+    let mut found: Vec<Vec<u16>> = Vec::new();
+    let mut next = 0usize;
+    for root in 0..n {
+        if index[root].is_some() {
+            continue;
+        }
+        let mut calls: Vec<(usize, usize)> = vec![(root, 0)];
+        index[root] = Some(next);
+        low[root] = next;
+        next += 1;
+        stack.push(root);
+        on_stack[root] = true;
+        while let Some(top) = calls.last_mut() {
+            let v = top.0;
+            if let Some(&w) = out_arcs[v].get(top.1) {
+                top.1 += 1;
+                match index[w] {
                     None => {
-                        self.visit(w);
-                        self.low[v] = self.low[v].min(self.low[w]);
+                        index[w] = Some(next);
+                        low[w] = next;
+                        next += 1;
+                        stack.push(w);
+                        on_stack[w] = true;
+                        calls.push((w, 0));
                     }
-                    Some(iw) if self.on_stack[w] => self.low[v] = self.low[v].min(iw),
+                    Some(iw) if on_stack[w] => low[v] = low[v].min(iw),
                     Some(_) => {}
                 }
+                continue;
             }
-            if Some(self.low[v]) == self.index[v] {
+            calls.pop();
+            if let Some(&(parent, _)) = calls.last() {
+                low[parent] = low[parent].min(low[v]);
+            }
+            if Some(low[v]) == index[v] {
                 let mut c = Vec::new();
-                while let Some(w) = self.stack.pop() {
-                    self.on_stack[w] = false;
+                while let Some(w) = stack.pop() {
+                    on_stack[w] = false;
                     c.push(AgentId::from_index(w).get());
                     if w == v {
                         break;
                     }
                 }
                 c.sort_unstable();
-                self.found.push(c);
+                found.push(c);
             }
         }
     }
-    let mut t = Tarjan {
-        arcs: &out_arcs,
-        index: vec![None; n],
-        low: vec![0; n],
-        on_stack: vec![false; n],
-        stack: Vec::new(),
-        next: 0,
-        found: Vec::new(),
-    };
-    for v in 0..n {
-        if t.index[v].is_none() {
-            t.visit(v);
-        }
-    }
-    t.found.sort_by(|a, b| b.len().cmp(&a.len()).then(a.cmp(b)));
-    t.found
+    found.sort_by(|a, b| b.len().cmp(&a.len()).then(a.cmp(b)));
+    found
 }
 
 /// Analyses a scenario.
@@ -239,5 +238,24 @@ impl Findings {
             }
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_long_generated_ring_is_one_component_without_deep_recursion() {
+        let g = crate::generate::Generate {
+            agents: 20_000,
+            chords: 0,
+            seed: 3,
+            duration: 0.01,
+        };
+        let (_, s) = crate::generate::generate(&g).unwrap();
+        let c = components(&s);
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].len(), 20_000);
     }
 }
