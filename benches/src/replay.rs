@@ -1,9 +1,8 @@
 //! Realistic, changing inputs for the controller step: one agent's measurements and delivered
 //! neighbour samples recorded from the paper scenario's closed loop, and that agent's core.
 
-use controller::agent::State;
-use controller::nalgebra::{convert, SVector, Vector2};
-use controller::{Agent, AgentConfig, Circle, Gains, Link, Masses, Real, TwoLink};
+use controller::nalgebra::convert;
+use controller::{Agent, Circle, Masses, Real};
 use shared::{Measurement, NeighbourSample};
 use sim_host::agents::{ControllerKind, FloatType};
 use sim_host::scenario::Scenario;
@@ -69,59 +68,7 @@ pub fn record<F: Real>(i: usize, ticks: u64) -> Vec<Tick<F>> {
 /// Agent `i` of the paper scenario as a bare core in float type `F`, at its initial state.
 pub fn core<F: Real>(i: usize) -> Core<F> {
     let s = Scenario::paper();
-    let spec = &s.agents[i];
-    let p = &s.plant;
-    let arm = TwoLink {
-        l1: cast(p.l1),
-        l2: cast(p.l2),
-        lc1: cast(p.lc1),
-        lc2: cast(p.lc2),
-        g: cast(p.g),
-    };
-    let g = &s.gains;
-    let gains = Gains {
-        k1: cast(g.k1),
-        k2: cast(g.k2),
-        k3: cast(g.k3),
-        gamma_d: cast(g.gamma_d),
-        gamma_k: cast(g.gamma_k),
-        alpha: cast(g.alpha),
-        beta: cast(g.beta),
-    };
-    let tr = &s.trajectory;
-    let trajectory = Circle {
-        centre: cast2(tr.centre),
-        radius: cast(tr.radius),
-        phase: cast(tr.phase),
-        omega: cast(tr.omega),
-    };
-    let config = AgentConfig {
-        id: spec.id,
-        model: Masses::new(arm),
-        trajectory,
-        gains,
-        form: s.form,
-        period: cast(s.period),
-        min_det: cast(sim_host::agents::MIN_DET),
-    };
-    let links: Vec<Link<F>> = spec
-        .neighbours
-        .iter()
-        .map(|e| {
-            let (g1, g2) = e.gammas();
-            Link {
-                from: e.from,
-                w: cast(e.weight),
-                gamma1: cast(g1),
-                gamma2: cast(g2),
-            }
-        })
-        .collect();
     let x0 = initial_tips(&s)[i];
-    let state = State {
-        xh: Vector2::new(cast(x0[0]), cast(x0[1])),
-        theta_k: Vector2::new(cast(spec.theta_k0[0]), cast(spec.theta_k0[1])),
-        theta_d: SVector::from([cast(spec.theta_d0[0]), cast(spec.theta_d0[1])]),
-    };
-    Agent::new(config, &links, state).expect("paper agent is valid")
+    sim_host::agents::core(Masses::new, &s, &s.agents[i], x0, ControllerKind::Paper)
+        .expect("paper agent is valid")
 }

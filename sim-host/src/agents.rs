@@ -105,13 +105,17 @@ pub fn build(
     }
 }
 
-fn build_in<F: Real + Send>(
+/// Agent `spec`'s core in float type `F`, with the parameterization `model` makes of the known
+/// geometry, `P` dynamic parameters and neighbour capacity `N`: the one place a scenario becomes
+/// an [`Agent`] (the host's banks, the agent processes and the benchmarks all build through it).
+pub fn core<F: Real, M: ArmModel<F, P>, const P: usize, const N: usize>(
+    model: impl FnOnce(TwoLink<F>) -> M,
     scenario: &Scenario,
     spec: &AgentSpec,
     xh0: [f64; 2],
     kind: ControllerKind,
-) -> Result<Box<dyn AgentStep>, ConfigError> {
-    let p = &scenario.plant;
+) -> Result<Agent<F, M, Circle<F>, P, N>, ConfigError> {
+    let (p, g, tr) = (&scenario.plant, &scenario.gains, &scenario.trajectory);
     // The controller knows the geometry used by the dynamics (SPEC §2), not θk nor the masses.
     let arm = TwoLink {
         l1: narrow(p.l1),
@@ -136,50 +140,63 @@ fn build_in<F: Real + Send>(
             }
         })
         .collect();
-    fn boxed<F: Real + Send, M: ArmModel<F, P> + Send + 'static, const P: usize>(
-        model: M,
-        scenario: &Scenario,
-        links: &[Link<F>],
-        spec: &AgentSpec,
-        xh0: [f64; 2],
-    ) -> Result<Box<dyn AgentStep>, ConfigError> {
-        let (g, tr) = (&scenario.gains, &scenario.trajectory);
-        let config = AgentConfig {
-            id: spec.id,
-            model,
-            trajectory: Circle {
-                centre: tr.centre.map(narrow),
-                radius: narrow(tr.radius),
-                phase: narrow(tr.phase),
-                omega: narrow(tr.omega),
-            },
-            gains: Gains {
-                k1: narrow(g.k1),
-                k2: narrow(g.k2),
-                k3: narrow(g.k3),
-                gamma_d: narrow(g.gamma_d),
-                gamma_k: narrow(g.gamma_k),
-                alpha: narrow(g.alpha),
-                beta: narrow(g.beta),
-            },
-            form: scenario.form,
-            period: narrow(scenario.period),
-            min_det: narrow(MIN_DET),
-        };
-        let state = State {
-            xh: Vector2::from(xh0.map(narrow)),
-            theta_k: Vector2::from(spec.theta_k0.map(narrow)),
-            theta_d: SVector::<F, P>::from_iterator(spec.theta_d0.iter().map(|&v| narrow(v))),
-        };
-        Ok(Box::new(Agent::<F, _, _, P, MAX_NEIGHBOURS>::new(
-            config, links, state,
-        )?))
-    }
-    match (scenario.parameterization, scenario.n_theta_d()) {
-        (Parameterization::Masses, _) => boxed(Masses::new(arm), scenario, &links, spec, xh0),
-        (Parameterization::Standard, 5) => boxed(Standard::new(arm), scenario, &links, spec, xh0),
-        (Parameterization::Standard, _) => {
-            boxed(StandardNoGravity::new(arm), scenario, &links, spec, xh0)
-        }
-    }
+    let config = AgentConfig {
+        id: spec.id,
+        model: model(arm),
+        trajectory: Circle {
+            centre: tr.centre.map(narrow),
+            radius: narrow(tr.radius),
+            phase: narrow(tr.phase),
+            omega: narrow(tr.omega),
+        },
+        gains: Gains {
+            k1: narrow(g.k1),
+            k2: narrow(g.k2),
+            k3: narrow(g.k3),
+            gamma_d: narrow(g.gamma_d),
+            gamma_k: narrow(g.gamma_k),
+            alpha: narrow(g.alpha),
+            beta: narrow(g.beta),
+        },
+        form: scenario.form,
+        period: narrow(scenario.period),
+        min_det: narrow(MIN_DET),
+    };
+    let state = State {
+        xh: Vector2::from(xh0.map(narrow)),
+        theta_k: Vector2::from(spec.theta_k0.map(narrow)),
+        theta_d: SVector::<F, P>::from_iterator(spec.theta_d0.iter().map(|&v| narrow(v))),
+    };
+    Agent::new(config, &links, state)
+}
+
+fn build_in<F: Real + Send>(
+    scenario: &Scenario,
+    spec: &AgentSpec,
+    xh0: [f64; 2],
+    kind: ControllerKind,
+) -> Result<Box<dyn AgentStep>, ConfigError> {
+    Ok(match (scenario.parameterization, scenario.n_theta_d()) {
+        (Parameterization::Masses, _) => Box::new(core::<F, _, 2, MAX_NEIGHBOURS>(
+            Masses::new,
+            scenario,
+            spec,
+            xh0,
+            kind,
+        )?),
+        (Parameterization::Standard, 5) => Box::new(core::<F, _, 5, MAX_NEIGHBOURS>(
+            Standard::new,
+            scenario,
+            spec,
+            xh0,
+            kind,
+        )?),
+        (Parameterization::Standard, _) => Box::new(core::<F, _, 3, MAX_NEIGHBOURS>(
+            StandardNoGravity::new,
+            scenario,
+            spec,
+            xh0,
+            kind,
+        )?),
+    })
 }
