@@ -195,7 +195,7 @@ pub fn markdown(s: &Summary, figures: &[String]) -> String {
         }
         let _ = writeln!(
             m,
-            "\nHost stalls (wake-ups > 10 periods late, counted apart): {} ({:.3} s). Overruns: {}. Lost agents: {}. Allocations in the agents' loops: {:?} (inside iceoryx2's publish: {:?}).",
+            "\nRealtime host stalls (wake-ups > 10 periods late, counted apart): {} ({:.3} s). Realtime overruns: {}. Lost agents: {}. Allocations in the agents' own loop code after start-up: {:?}; inside iceoryx2 (one per published sample, and the host-liveness checks): {:?}.",
             h.host_stalls, h.host_stall_s, h.overruns, h.lost.len(), h.agent_allocations, h.agent_transport_allocations
         );
         for l in &h.lost {
