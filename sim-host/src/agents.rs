@@ -64,30 +64,17 @@ where
         delivered: &[NeighbourSample<f64>],
     ) -> Result<StepOutput<f64>, StepError> {
         // For f64 the conversions are exact copies; for f32 they round like a board's ADC path.
-        let mut samples = [delivered
-            .first()
-            .map_or_else(|| idle_sample(m.agent), |s| s.map(narrow)); N];
-        if delivered.len() > N {
-            return Err(StepError::NeighbourCount {
-                expected: N,
-                got: delivered.len(),
-            });
+        let mut samples: heapless::Vec<NeighbourSample<F>, N> = heapless::Vec::new();
+        for s in delivered {
+            samples
+                .push(s.map(narrow))
+                .map_err(|_| StepError::NeighbourCount {
+                    expected: N,
+                    got: delivered.len(),
+                })?;
         }
-        for (o, s) in samples.iter_mut().zip(delivered) {
-            *o = s.map(narrow);
-        }
-        let out = Agent::step(self, &m.map(narrow), &samples[..delivered.len()])?;
+        let out = Agent::step(self, &m.map(narrow), &samples)?;
         Ok(out.map(widen))
-    }
-}
-
-fn idle_sample<F: Real>(agent: shared::AgentId) -> NeighbourSample<F> {
-    NeighbourSample {
-        sent_tick: 0,
-        sent_t: F::zero(),
-        dxh: [F::zero(); 2],
-        dxh_dot: [F::zero(); 2],
-        from: agent,
     }
 }
 
