@@ -147,9 +147,8 @@ impl Metrics {
                 .sum::<f64>()
                 .sqrt()
         };
-        let sync_tick = k % self.sync_every == 0
-            || k == self.last_run_tick
-            || self.checkpoint_ticks.contains(&k);
+        let checkpoint = self.checkpoint_ticks.contains(&k);
+        let sync_tick = k % self.sync_every == 0 || k == self.last_run_tick || checkpoint;
         let synchronization = if sync_tick {
             let pairs = agents
                 .iter()
@@ -190,7 +189,7 @@ impl Metrics {
         }
         self.last_tick = Some(k);
         self.last_errors = e;
-        if self.checkpoint_ticks.contains(&k) {
+        if checkpoint {
             self.push_checkpoint(k);
         }
     }

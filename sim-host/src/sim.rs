@@ -118,7 +118,6 @@ pub struct Simulation {
     outputs: Vec<StepOutput<f64>>,
     faults: Vec<u32>,
     fault_log: Vec<FaultLog>,
-    theta_d: Vec<[f64; MAX_DYN_PARAMS]>,
     next_tick: u64,
 }
 
@@ -201,7 +200,6 @@ impl Simulation {
                     ..FaultLog::default()
                 })
                 .collect(),
-            theta_d: vec![[0.0; MAX_DYN_PARAMS]; n],
             plants,
             network,
             scenario,
@@ -290,9 +288,6 @@ impl Simulation {
                 log.last_tick = Some(k);
             }
         }
-        for (buf, o) in self.theta_d.iter_mut().zip(&self.outputs) {
-            *buf = o.telemetry.theta_d;
-        }
         self.next_tick = k + 1;
         Ok(&self.outputs)
     }
@@ -307,17 +302,18 @@ impl Simulation {
 
     /// The last tick's quantities per agent, for metrics and recording.
     pub fn agent_ticks(&self) -> Vec<AgentTick<'_>> {
+        // The scenario's parameter count, not the telemetry's: an agent that never answered has
+        // idle telemetry, and every CSV row keeps its columns.
         let p = self.scenario.n_theta_d();
         self.plants
             .iter()
             .zip(&self.outputs)
-            .zip(&self.theta_d)
-            .map(|((pl, o), th)| AgentTick {
+            .map(|(pl, o)| AgentTick {
                 x: pl.tip(),
                 v: pl.tip_velocity(),
                 xh: o.telemetry.xh,
                 theta_k: o.telemetry.theta_k,
-                theta_d: &th[..p],
+                theta_d: &o.telemetry.theta_d[..p],
                 tau: o.command.tau,
             })
             .collect()

@@ -1,26 +1,10 @@
 //! The `sim-host` binary on good and bad input: exit codes, messages, outputs.
 
+mod common;
+
+use common::{paper_text, run as sim_host, summary, temp_dir};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn sim_host(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sim-host"))
-        .args(args)
-        .output()
-        .expect("sim-host runs")
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sim-host-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn paper_text() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper.toml"))
-        .unwrap()
-}
+use std::process::Output;
 
 /// Runs `sim-host run` (in-process) on the paper scenario with one text replacement; returns
 /// the output and the directory it was told to write into.
@@ -150,8 +134,7 @@ fn short_run_writes_the_spec_csv_summary_and_report() {
     assert!(rows
         .iter()
         .all(|r| r.len() == header.len() && r.iter().all(|v| v.is_finite())));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = summary(&out);
     assert_eq!(summary["complete"], true);
     assert_eq!(summary["graph"]["strongly_connected"], false);
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
@@ -187,8 +170,7 @@ fn a_failing_tick_keeps_what_was_recorded_and_marks_the_summary_partial() {
     );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("agent 1") && err.contains("singular"), "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = summary(&out);
     assert_eq!(summary["complete"], false);
     assert_eq!(summary["ending"], "failed");
     let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();

@@ -1,42 +1,13 @@
 //! Hardware-in-the-loop over iceoryx2: the controller processes, the two modes and the faults.
 //! Runs are kept to a few simulated seconds.
 
+mod common;
+
+use common::{exe, paper_text, run, run_ok, summary, temp_dir};
 use std::io::Read;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn exe() -> &'static str {
-    env!("CARGO_BIN_EXE_sim-host")
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sim-host-hil-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    Command::new(exe())
-        .args(args)
-        .output()
-        .expect("sim-host runs")
-}
-
-fn run_ok(args: &[&str]) -> Output {
-    let o = run(args);
-    assert!(
-        o.status.success(),
-        "sim-host {args:?} failed:\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-fn summary(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
 
 fn csv_rows(dir: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let text = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
@@ -231,8 +202,7 @@ fn a_killed_controller_is_braked_recorded_and_its_neighbours_hold_its_last_sampl
         );
     }
     let (h, rows) = csv_rows(&out);
-    let (fault, tau, qd) = (column(&h, "fault3"), column(&h, "tau3_1"), column(&h, "t"));
-    let _ = qd;
+    let (fault, tau) = (column(&h, "fault3"), column(&h, "tau3_1"));
     for r in &rows {
         let t: f64 = r[0].parse().unwrap();
         let flag: u32 = r[fault].parse().unwrap();
@@ -321,10 +291,7 @@ fn non_finite_and_misaddressed_measurements_are_refused_with_a_held_torque() {
 #[test]
 fn a_controller_that_refuses_every_tick_completes_the_run_marked_faulted() {
     let d = temp_dir("singular");
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper.toml"),
-    )
-    .unwrap();
+    let text = paper_text();
     let file = d.join("s.toml");
     std::fs::write(
         &file,

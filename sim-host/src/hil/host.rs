@@ -119,7 +119,7 @@ pub struct HilSummary {
     pub lost: Vec<LostEvent>,
     /// Per agent, the allocations its own loop code reported after start-up (expected 0).
     pub agent_allocations: Vec<u64>,
-    /// Per agent, the allocations inside iceoryx2's publish calls after start-up.
+    /// Per agent, the allocations inside iceoryx2 after start-up (publishing, liveness checks).
     pub agent_transport_allocations: Vec<u64>,
 }
 
@@ -154,9 +154,16 @@ struct Samples {
     agent_lateness: Vec<u64>,
 }
 
-fn brake_output(held: Option<StepOutput<f64>>, m: &Measurement<f64>) -> StepOutput<f64> {
+/// The last output an agent sent (zero before its first), stamped for the tick of `m`.
+fn held_output(held: Option<StepOutput<f64>>, m: &Measurement<f64>) -> StepOutput<f64> {
     let mut o = held.unwrap_or_else(|| crate::sim::idle_output(m.agent));
     o.command.tick = m.tick;
+    o
+}
+
+/// The held output with the brake torque: what a lost agent's plant gets.
+fn brake_output(held: Option<StepOutput<f64>>, m: &Measurement<f64>) -> StepOutput<f64> {
+    let mut o = held_output(held, m);
     o.command.tau = super::brake(m.q_dot);
     o
 }
@@ -392,16 +399,21 @@ impl Hil {
     }
 
     fn kill_hooks(&mut self, k: u64) {
-        for inj in self.opts.injections.clone() {
-            if let Injection::Kill { agent, tick } = inj {
-                if tick == k {
-                    if let Some(c) = self.children[agent.index()].as_mut() {
-                        eprintln!("test hook: SIGKILL agent {agent} at tick {k}");
-                        let _ = c.kill();
-                    }
+        for inj in &self.opts.injections {
+            if let Injection::Kill { agent, tick } = *inj {
+                if let (true, Some(c)) = (tick == k, self.children[agent.index()].as_mut()) {
+                    eprintln!("test hook: SIGKILL agent {agent} at tick {k}");
+                    let _ = c.kill();
                 }
             }
         }
+    }
+
+    /// Takes agent `i`'s answer for this tick; it becomes the output held if the next is missing.
+    fn accept(&mut self, i: usize, o: Output, outputs: &mut [StepOutput<f64>], faults: &mut [u32]) {
+        outputs[i] = o.output;
+        faults[i] = o.status.faults;
+        self.held[i] = Some(o.output);
     }
 
     fn send_inputs(
@@ -488,11 +500,7 @@ impl Hil {
         for i in 0..outputs.len() {
             let m = &measurements[i];
             match self.fresh[i] {
-                Some(o) if !self.lost[i] => {
-                    outputs[i] = o.output;
-                    faults[i] = o.status.faults;
-                    self.held[i] = Some(o.output);
-                }
+                Some(o) if !self.lost[i] => self.accept(i, o, outputs, faults),
                 _ => {
                     if !self.lost[i] && !interrupted {
                         let silent = format!("no answer within {:?}", self.opts.timeout);
@@ -543,9 +551,7 @@ impl Hil {
             }
             match self.fresh[i] {
                 Some(o) => {
-                    outputs[i] = o.output;
-                    faults[i] = o.status.faults;
-                    self.held[i] = Some(o.output);
+                    self.accept(i, o, outputs, faults);
                     self.late[i] = 0;
                 }
                 None => {
@@ -553,9 +559,7 @@ impl Hil {
                         self.summary.overruns += 1;
                         self.late[i] += 1;
                     }
-                    let mut held = self.held[i].unwrap_or_else(|| crate::sim::idle_output(m.agent));
-                    held.command.tick = k;
-                    outputs[i] = held;
+                    outputs[i] = held_output(self.held[i], m);
                     faults[i] = fault::LATE;
                     if self.late[i] >= self.opts.lost_after || self.process_exited(i) {
                         let late = format!("{} consecutive ticks late", self.late[i]);
