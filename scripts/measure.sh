@@ -3,7 +3,8 @@
 # "Numbers" list (also written to results/numbers.md). Copy them into README.md (and the docs
 # that repeat them) after any change that can move them; never edit a figure by hand.
 #
-#   bash scripts/measure.sh            everything (about 3 minutes; the realtime run alone is 21 s)
+#   bash scripts/measure.sh            everything (about 6 minutes; the realtime run alone is 21 s,
+#                                      the processor-in-the-loop runs about 2.5 minutes)
 #
 # What each figure measures is printed beside it. Needs `bash scripts/setup.sh --tests` for the
 # firmware figures and valgrind for instruction counts (skipped, and said so, when missing).
@@ -64,7 +65,24 @@ hil6=$(json "$out/ipc.json" "'%.0f' % d['hil_lockstep_6_agents']['p50_us']")
 rtf=$(json "$out/scale.json" "'%.1f' % d[0]['real_time_factor']")
 
 if command -v qemu-system-arm >/dev/null; then
-    fw=$(bash controller/firmware/size-report.sh 2>/dev/null | grep -E "instructions per step|stack|state" | tr '\n' ';')
+    report=$(bash controller/firmware/size-report.sh 2>/dev/null)
+    fig() { echo "$report" | grep -E "^$1" | grep "$2" | sed -E "s/.*$2 ([0-9]+).*/\1/" | head -1; }
+    lit=$(fig "literal:" "instructions per step"); chain=$(fig "chain-rule:" "instructions per step")
+    stack=$(fig "literal:" "stack of one step"); state=$(fig "controller state:" "controller state:")
+    flash=$(echo "$report" | grep "total: step code" | awk '{print $1}')
+    fwimg=${CARGO_TARGET_DIR:-controller/firmware/target}/thumbv7em-none-eabihf/release/pil
+    pil1=$(elapsed "$bin/sim-host" run --float f32 --firmware 1 --firmware-image "$fwimg" --no-figures --out "$out/pil1")
+    "$bin/sim-host" run --float f32 --firmware all --firmware-image "$fwimg" --duration 2 --no-figures --out "$out/pil6" >/dev/null 2>&1
+    complete "$out/pil1"; complete "$out/pil6"
+    f1="$out/pil1/summary.json"
+    link1=$(json "$f1" "'%.1f ms p50, %.1f ms p99' % (d['hil']['firmware'][0]['link_round_trip']['p50_us'] / 1e3, d['hil']['firmware'][0]['link_round_trip']['p99_us'] / 1e3)")
+    ins1=$(json "$f1" "d['hil']['firmware'][0]['step_instructions']['p50']")
+    bytes1=$(json "$f1" "d['hil']['firmware'][0]['bytes_per_tick']['p50']")
+    link6=$(json "$out/pil6/summary.json" "'%.1f' % (max(f['link_round_trip']['p50_us'] for f in d['hil']['firmware']) / 1e3)")
+    fw="${lit} instructions per literal-form f32 step (${chain} chain-rule), ${stack} bytes of stack, ${state} bytes of
+  controller state, ${flash} bytes of flash for the step and its math (self-test, QEMU instruction count).
+  Processor in the loop (\`--float f32 --firmware 1\`, lockstep, 20 s): ${pil1} s; link round trip ${link1},
+  ${bytes1} bytes per tick, the step ${ins1} instructions (p50); all six agents on firmware: link p50 up to ${link6} ms"
 else
     fw="(qemu-system-arm not installed: run bash scripts/setup.sh --tests)"
 fi
@@ -82,5 +100,5 @@ echo "  over ${calls} timed calls; ${ir} instructions per step (valgrind)."
 echo "- HIL lockstep tick, 6 agents: p50 ${hil6} µs (raw iceoryx2 event round trip p50 ${raw} µs); in the 20 s run ${ticklock} µs."
 echo "- Realtime 20 s run: host wake-up lateness p99 ${lateness} µs, ${stalls} VM stalls counted apart."
 echo "- 1,024 generated agents in process, bare loop: ${rtf}× real time."
-echo "- Cortex-M4F under QEMU (firmware rehearsal): ${fw}"
+echo "- Cortex-M4F under QEMU: ${fw}"
 } | tee results/numbers.md

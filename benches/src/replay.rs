@@ -2,14 +2,14 @@
 //! neighbour samples recorded from the paper scenario's closed loop, and that agent's core.
 
 use controller::nalgebra::convert;
-use controller::{Agent, Circle, Masses, Real};
+use controller::{Agent, Masses, Real, Ticked};
 use scenario::Scenario;
 use shared::{AgentId, Measurement, NeighbourSample};
 use sim::bank::initial_tips;
 use sim::{ControllerKind, FloatType, InProcess, Simulation};
 
 /// The core as benchmarked: `masses`, up to 8 neighbours.
-pub type Core<F> = Agent<F, Masses<F>, Circle<F>, 2, 8>;
+pub type Core<F> = Agent<F, Masses<F>, Ticked<F>, 2, 8>;
 
 /// One tick's inputs of one agent.
 #[derive(Clone, Debug)]

@@ -1,9 +1,21 @@
-//! Puts `memory.x` where cortex-m-rt's `link.x` finds it.
+//! Puts the board's memory map where cortex-m-rt's `link.x` finds it. The MPS2 board has no
+//! device crate: the firmware defines its interrupt vectors itself (`src/board/mps2_an386.rs`)
+//! and `device.x`, which cortex-m-rt's `device` feature includes, is empty; the STM32F407's
+//! device crate brings its own.
 use std::{env, fs, path::PathBuf};
 
 fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
-    fs::copy("memory.x", out.join("memory.x")).expect("memory.x copies");
+    let board = if env::var_os("CARGO_FEATURE_STM32F407").is_some() {
+        "stm32f407"
+    } else {
+        "mps2-an386"
+    };
+    let memory = format!("memory/{board}.x");
+    fs::copy(&memory, out.join("memory.x")).expect("the board's memory map copies");
+    if board == "mps2-an386" {
+        fs::write(out.join("device.x"), "").expect("device.x writes");
+    }
     println!("cargo:rustc-link-search={}", out.display());
-    println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-changed={memory}");
 }

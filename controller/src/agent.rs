@@ -15,6 +15,7 @@ use shared::{
 /// A directed edge (i, j): agent i receives j's samples with weight w_ij and coupling gains
 /// γ_ij,1, γ_ij,2 (eq. 14). Invariant (checked at construction): w > 0, 0 ≤ γ2 ≤ γ1, finite.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Link<F> {
     /// The sender j.
     pub from: AgentId,
@@ -58,6 +59,7 @@ pub struct AgentConfig<F, M, T> {
 /// neighbour's estimate, and the tick is refused ([`StepError::Implausible`]) before it can turn
 /// the estimates into NaN. Invariant (checked at construction): both bounds positive.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Plausible<F> {
     /// Largest |component| of a measured position x and of a neighbour's Δx̂, m.
     pub position: F,
@@ -75,8 +77,10 @@ impl<F: Real> Plausible<F> {
     }
 
     /// Whether every component of `v` lies within ±`bound`.
+    #[inline]
     pub fn holds(bound: F, v: &[F]) -> bool {
-        v.iter().all(|x| x.abs() <= bound)
+        // Without early exits: a branch per value costs more than the comparisons.
+        v.iter().fold(true, |ok, x| ok & (x.abs() <= bound))
     }
 }
 
@@ -97,6 +101,7 @@ impl Plausible<f64> {
 /// [`lo`]: KinematicBox::lo
 /// [`hi`]: KinematicBox::hi
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct KinematicBox<F> {
     /// Lower bounds.
     pub lo: [F; 2],
@@ -319,8 +324,11 @@ pub struct Agent<F: Real, M, T, const P: usize, const N: usize> {
     state: State<F, P>,
 }
 
+/// Whether every value of `v` is finite: x·0 is ±0 for a finite x and NaN otherwise, so one
+/// comparison of the sum checks them all (two FPU instructions a value, no branch).
+#[inline]
 fn finite<F: Real>(v: &[F]) -> bool {
-    v.iter().all(|x| x.is_finite())
+    v.iter().fold(F::zero(), |acc, &x| acc + x * F::zero()) == F::zero()
 }
 
 impl<F, M, T, const P: usize, const N: usize> Agent<F, M, T, P, N>
@@ -418,6 +426,11 @@ where
         &self.config
     }
 
+    /// The links, in the order [`Agent::step`] expects their samples.
+    pub fn links(&self) -> impl Iterator<Item = &Link<F>> + '_ {
+        self.links.iter().map(|l| &l.link)
+    }
+
     /// The senders, in the order [`Agent::step`] expects their samples.
     pub fn neighbours(&self) -> impl Iterator<Item = AgentId> + '_ {
         self.links.iter().map(|l| l.link.from)
@@ -447,13 +460,13 @@ where
         }
         // Inputs within bounds can still overflow with absurd parameters: nothing non-finite
         // leaves the core or enters its state.
-        if !(finite(ev.tau.as_slice())
-            && finite(ev.dxh.as_slice())
-            && finite(ev.dxh_dot.as_slice())
-            && finite(next.xh.as_slice())
-            && finite(next.theta_k.as_slice())
-            && finite(next.theta_d.as_slice()))
-        {
+        let ok = finite(ev.tau.as_slice())
+            & finite(ev.dxh.as_slice())
+            & finite(ev.dxh_dot.as_slice())
+            & finite(next.xh.as_slice())
+            & finite(next.theta_k.as_slice())
+            & finite(next.theta_d.as_slice());
+        if !ok {
             return Err(StepError::Diverged);
         }
         self.state = next;
@@ -491,14 +504,18 @@ where
                 got: m.agent,
             });
         }
-        if !finite(&[m.t]) {
-            return Err(StepError::NonFinite(Quantity::Time));
-        }
-        if !finite(&m.q) || !finite(&m.q_dot) {
-            return Err(StepError::NonFinite(Quantity::Joints));
-        }
-        if !finite(&m.x) {
-            return Err(StepError::NonFinite(Quantity::TaskPosition));
+        // One check of every value on the fast path; which quantity failed only when one did.
+        let [q0, q1] = m.q;
+        let [qd0, qd1] = m.q_dot;
+        let [x0, x1] = m.x;
+        if !finite(&[m.t, q0, q1, qd0, qd1, x0, x1]) {
+            return Err(StepError::NonFinite(if !finite(&[m.t]) {
+                Quantity::Time
+            } else if !finite(&[q0, q1, qd0, qd1]) {
+                Quantity::Joints
+            } else {
+                Quantity::TaskPosition
+            }));
         }
         let bound = &cfg.plausible;
         if !Plausible::holds(bound.rate, &m.q_dot) {
@@ -513,6 +530,7 @@ where
                 got: delivered.len(),
             });
         }
+        let now = m.tick as i64;
         let mut couplings: heapless::Vec<Coupling<F>, N> = heapless::Vec::new();
         for (slot, (l, s)) in self.links.iter().zip(delivered).enumerate() {
             if s.from != l.link.from {
@@ -522,25 +540,32 @@ where
                     got: s.from,
                 });
             }
-            if !(finite(&s.dxh) && finite(&s.dxh_dot) && finite(&[s.sent_t])) {
+            let [e0, e1] = s.dxh;
+            let [r0, r1] = s.dxh_dot;
+            if !finite(&[e0, e1, r0, r1, s.sent_t]) {
                 return Err(StepError::NonFinite(Quantity::NeighbourSample));
             }
+            // A sample cannot come from the future, nor from before the link's previous one (nor
+            // so far from it that the difference overflows).
+            // Wrapping: with prev ≤ sent the difference is negative only when it overflowed.
+            let prev = l.last_sent_tick.unwrap_or(s.sent_tick);
+            let advance = s.sent_tick.wrapping_sub(prev);
             if !(Plausible::holds(bound.position, &s.dxh)
-                && Plausible::holds(bound.rate, &s.dxh_dot))
+                && Plausible::holds(bound.rate, &s.dxh_dot)
+                && prev <= s.sent_tick
+                && advance >= 0
+                && s.sent_tick <= now)
             {
                 return Err(StepError::Implausible(Quantity::NeighbourSample));
             }
-            // A sample cannot come from the future, nor from before the link's previous one.
-            let advance = match l.last_sent_tick {
-                Some(prev) => s.sent_tick.checked_sub(prev),
-                None => Some(0),
-            };
-            let (Some(advance), true) = (advance, s.sent_tick <= m.tick as i64) else {
-                return Err(StepError::Implausible(Quantity::NeighbourSample));
-            };
-            // ḋ only enters the chain-rule form.
+            // ḋ only enters the chain-rule form: ḋ̂ = 1 − (ticks the sender advanced). An
+            // integer, kept in i32 (an i64 would need a library call on an f32 FPU); an advance
+            // beyond 2^30 ticks (12 days at 1 kHz) is absurd either way and is clamped there.
             let d_dot = match (cfg.form, l.last_sent_tick) {
-                (Form::ChainRule, Some(_)) => F::one() - crate::lit::<F>(advance as f64),
+                (Form::ChainRule, Some(_)) => {
+                    let advance = advance.min(1 << 30) as i32;
+                    <F as Real>::from_i32(1 - advance)
+                }
                 _ => F::zero(),
             };
             // Cannot fail: one coupling per link and links.len() <= N.
@@ -557,7 +582,7 @@ where
             q: m.q.into(),
             q_dot: m.q_dot.into(),
             x: m.x.into(),
-            reference: cfg.trajectory.at(m.t),
+            reference: cfg.trajectory.at_tick(m.tick),
             xh: self.state.xh,
             theta_k: self.state.theta_k,
             theta_d: self.state.theta_d,
@@ -592,19 +617,19 @@ where
 mod tests {
     use super::*;
     use crate::fixtures;
-    use crate::{Circle, Masses};
+    use crate::{Masses, Ticked};
 
-    type TestAgent = Agent<f64, Masses<f64>, Circle<f64>, 2, 2>;
+    type TestAgent = Agent<f64, Masses<f64>, Ticked<f64>, 2, 2>;
 
     fn id(n: u16) -> AgentId {
         AgentId::new(n).unwrap()
     }
 
-    fn config(form: Form) -> AgentConfig<f64, Masses<f64>, Circle<f64>> {
+    fn config(form: Form) -> AgentConfig<f64, Masses<f64>, Ticked<f64>> {
         AgentConfig {
             id: id(1),
             model: Masses::new(fixtures::arm()),
-            trajectory: fixtures::circle(),
+            trajectory: fixtures::circle().ticked_as(1e-3),
             gains: fixtures::gains(),
             form,
             period: 1e-3,
@@ -860,6 +885,16 @@ mod tests {
             StepError::Implausible(Quantity::NeighbourSample),
             "overflow"
         );
+    }
+
+    #[test]
+    fn a_sample_older_than_its_link_s_previous_one_is_refused() {
+        let mut a = TestAgent::new(config(Form::Literal), &[link(2)], state()).unwrap();
+        a.step(&measurement(5), &[sample(2, 3)]).unwrap();
+        let e = a.step(&measurement(6), &[sample(2, 2)]).unwrap_err();
+        assert_eq!(e, StepError::Implausible(Quantity::NeighbourSample));
+        // The same sample again is what a held link delivers: fine.
+        a.step(&measurement(6), &[sample(2, 3)]).unwrap();
     }
 
     #[test]

@@ -232,7 +232,7 @@ fn invert<F: Real>(j: &Matrix2<F>, min_det: F) -> Result<Matrix2<F>, SingularJac
 
 /// All derivatives of docs/SPEC.md §3 at one tick, in the order the equations feed each other:
 /// errors → Ĵ, Y_k → (23), (11) → (14), (15) → Ĵ̇ → q̇_r, q̈_r → (16) → Y_d → (20), (22).
-#[inline]
+#[inline(always)]
 pub fn evaluate<F: Real, M: ArmModel<F, P>, const P: usize>(
     model: &M,
     g: &Gains<F>,

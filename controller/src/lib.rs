@@ -35,23 +35,39 @@ pub use law::Form;
 pub use model::{ArmModel, Masses, Standard, StandardNoGravity, TwoLink};
 pub use nalgebra;
 pub use shared;
-pub use trajectory::{Circle, Reference, Trajectory};
+pub use trajectory::{Circle, Reference, Ticked, Trajectory};
 
 /// The float types the core runs on: `f32` and `f64`.
 ///
-/// The core's only transcendental function is [`Real::sincos`], taken from `libm` on every
-/// target. nalgebra's own `sin_cos` would switch to the platform's libm whenever any crate in the
-/// build enables `num-traits/std`, so host and microcontroller would round differently; with
-/// `libm` the same float type gives the same bits on both.
+/// The core's only transcendental function is sin/cos, and it is the core's own choice per
+/// type: nalgebra's `sin_cos` would switch to the platform's libm whenever any crate in the
+/// build enables `num-traits/std`, so host and microcontroller would round differently. Here
+/// the same float type gives the same bits on every target.
 pub trait Real: nalgebra::RealField + Copy {
-    /// (sin x, cos x) from `libm`.
+    /// (sin x, cos x): `libm` in f64, the project's pure-f32 [`trig::sincos`] in f32.
     fn sincos(self) -> (Self, Self);
+    /// (sin, cos) of the circle's angle φ + ω·k·h at tick `tick` ([`Ticked`]).
+    fn sincos_at(circle: &Ticked<Self>, tick: u64) -> (Self, Self);
+    /// The integer `x` as a float (exact for |x| ≤ 2^24; one FPU instruction on an f32 FPU).
+    fn from_i32(x: i32) -> Self;
 }
 
 impl Real for f32 {
     #[inline]
     fn sincos(self) -> (f32, f32) {
-        libm::sincosf(self)
+        trig::sincos(self)
+    }
+
+    /// From the fixed-point turn: exact for any tick, where an f32 time would stop resolving a
+    /// 1 ms tick after 16,384 s.
+    #[inline]
+    fn sincos_at(c: &Ticked<f32>, tick: u64) -> (f32, f32) {
+        trig::sincos_turn(c.turn_at(tick))
+    }
+
+    #[inline]
+    fn from_i32(x: i32) -> f32 {
+        x as f32
     }
 }
 
@@ -59,6 +75,18 @@ impl Real for f64 {
     #[inline]
     fn sincos(self) -> (f64, f64) {
         libm::sincos(self)
+    }
+
+    /// In float time t = k·h: after a day of 1 ms ticks the angle is still good to 1e-10 rad.
+    #[inline]
+    fn sincos_at(c: &Ticked<f64>, tick: u64) -> (f64, f64) {
+        let t = tick as f64 * c.period;
+        (c.circle.phase + c.circle.omega * t).sincos()
+    }
+
+    #[inline]
+    fn from_i32(x: i32) -> f64 {
+        f64::from(x)
     }
 }
 

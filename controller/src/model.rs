@@ -41,6 +41,7 @@ pub trait ArmModel<F: Real, const P: usize> {
 /// The geometry of a planar two-link arm with rod links (I = m l²/12 about the centre of
 /// mass) and gravity along −Y. The tool's length only enters the kinematic parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct TwoLink<F> {
     /// Link 1 length l1, m.
     pub l1: F,
@@ -229,6 +230,11 @@ pub struct Masses<F> {
 }
 
 impl<F: Real> Masses<F> {
+    /// The geometry it was built on.
+    pub fn arm(&self) -> &TwoLink<F> {
+        &self.arm
+    }
+
     /// `masses` on the given geometry.
     pub fn new(arm: TwoLink<F>) -> Self {
         Self {

@@ -4,7 +4,7 @@
 use controller::law::{self, Coupling, Evaluation, Form, Input};
 use controller::nalgebra::{SVector, Vector2};
 use controller::shared::{AgentId, Measurement, NeighbourSample};
-use controller::{Agent, AgentConfig, ArmModel, Circle, Gains, Masses, Real, Standard, Trajectory};
+use controller::{Agent, AgentConfig, ArmModel, Gains, Masses, Real, Standard, Ticked};
 use serde_json::Value;
 
 const GOLDEN: &str = include_str!("data/golden-step.json");
@@ -211,10 +211,17 @@ fn run_case<F: Real, M: ArmModel<F, P> + Copy, const P: usize>(
             gamma2: n.gamma2,
         })
         .collect();
+    // The agent evaluates x_d by tick: the case's time t becomes the circle's phase at tick 0.
+    let paper = scenario::Scenario::paper().trajectory;
+    let (t64, h64) = (inp["t"].as_f64().unwrap(), inp["h"].as_f64().unwrap());
+    let at_t = controller::Circle {
+        phase: paper.phase + paper.omega * t64,
+        ..paper
+    };
     let config = AgentConfig {
         id: AgentId::from_index(0),
         model,
-        trajectory,
+        trajectory: at_t.ticked_as::<F>(h64),
         gains,
         form: form(case),
         period: h,
@@ -227,7 +234,7 @@ fn run_case<F: Real, M: ArmModel<F, P> + Copy, const P: usize>(
         theta_k: input.theta_k,
         theta_d,
     };
-    let mut agent: Agent<F, M, Circle<F>, P, 4> = Agent::new(config, &links, state).unwrap();
+    let mut agent: Agent<F, M, Ticked<F>, P, 4> = Agent::new(config, &links, state).unwrap();
     let sample = |k: usize, n: &Coupling<F>, sent_t: F| NeighbourSample {
         sent_tick: 0,
         sent_t,

@@ -1,12 +1,14 @@
 //! The controller process: one agent's core behind iceoryx2. Set-up (scenario, node, ports)
 //! happens once; the loop then only waits, receives, steps, sends.
 
+use crate::firmware::{self, Firmware, FirmwareError};
 use crate::link::{self, ctx, AgentPorts, Input, LinkError, Output, HOST_NODE};
 use crate::HilMode;
 use scenario::Scenario;
 use shared::{AgentId, AgentStatus, Faults, StepOutput};
 use sim::agents::{self, AgentStep};
 use sim::{ControllerKind, FloatType};
+use std::path::PathBuf;
 use std::time::Duration;
 use timing::{now_ns, sleep_until, Schedule};
 
@@ -33,6 +35,28 @@ pub struct AgentArgs {
     /// The session it belongs to (the run's token, its incarnation: > 0 for a process that
     /// replaces a lost one, whose first output then carries `RESTARTED`).
     pub session: shared::Session,
+    /// The controller is this firmware image under QEMU, not the core in this process.
+    pub firmware_image: Option<PathBuf>,
+}
+
+/// Why an agent process stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// The transport to the host.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The user's private folder, where the firmware's link socket goes.
+    #[error("the private run folder")]
+    Private(#[source] crate::private::PrivateError),
+    /// The firmware or its link.
+    #[error("agent {agent}: the firmware")]
+    Firmware {
+        /// The agent.
+        agent: AgentId,
+        /// What failed.
+        #[source]
+        cause: FirmwareError,
+    },
 }
 
 /// Why the loop ended.
@@ -51,6 +75,8 @@ enum Core {
     Waiting,
     /// Stepping.
     Running(Box<dyn AgentStep>),
+    /// Stepping on the firmware.
+    Firmware(Box<Firmware>),
     /// The scenario does not make a valid controller (said once, on stderr).
     Unbuildable,
 }
@@ -58,6 +84,8 @@ enum Core {
 struct Controller {
     args: AgentArgs,
     core: Core,
+    /// The booted firmware, until the first good measurement sets it up.
+    firmware: Option<Box<Firmware>>,
     last: Option<StepOutput<f64>>,
     status: AgentStatus,
     allocations: fn() -> u64,
@@ -67,11 +95,12 @@ struct Controller {
 }
 
 impl Controller {
-    fn new(args: AgentArgs, allocations: fn() -> u64) -> Self {
+    fn new(args: AgentArgs, allocations: fn() -> u64, firmware: Option<Box<Firmware>>) -> Self {
         let session = args.session;
         Self {
             args,
             core: Core::Waiting,
+            firmware,
             last: None,
             status: AgentStatus {
                 session,
@@ -86,7 +115,8 @@ impl Controller {
     }
 
     /// The output for `input`: the core's, or on a refused tick the held torque and last sample.
-    fn handle(&mut self, input: &Input) -> Output {
+    /// Fails only when the firmware is gone.
+    fn handle(&mut self, input: &Input) -> Result<Output, AgentError> {
         let m = &input.measurement;
         let started = now_ns();
         let finite = m.x.iter().all(|v| v.is_finite());
@@ -95,18 +125,26 @@ impl Controller {
         let usable = m.agent == self.args.agent && finite && plausible;
         if matches!(self.core, Core::Waiting) && usable {
             // x̂(0) = the first measured x (docs/SPEC.md §6); built once, before the first step.
-            let spec = &self.args.scenario.agents[self.args.agent.index()];
-            let (s, a) = (&self.args.scenario, &self.args);
-            self.core = match agents::build(s, spec, m.x, a.controller, a.float) {
-                Ok(core) => Core::Running(core),
-                Err(e) => {
-                    report::say!("{}", report::error_chain(&e));
-                    Core::Unbuildable
-                }
-            };
+            self.core = self.build(m.x)?;
         }
         let result = match &mut self.core {
             Core::Running(core) => core.step(m, input.samples()).map_err(|e| e.fault()),
+            Core::Firmware(fw) => {
+                #[cfg(feature = "fault-injection")]
+                if let Some(f) =
+                    crate::inject::link_fault(&self.injections, self.args.agent, m.tick)
+                {
+                    fw.inject(f);
+                }
+                let r = fw
+                    .step(m, input.samples())
+                    .map_err(|cause| AgentError::Firmware {
+                        agent: self.args.agent,
+                        cause,
+                    })?;
+                self.status.firmware = fw.status();
+                r
+            }
             Core::Unbuildable => Err(Faults::NO_CONTROLLER),
             Core::Waiting if m.agent != self.args.agent => Err(Faults::WRONG_AGENT),
             Core::Waiting if finite => Err(Faults::IMPLAUSIBLE_MEASUREMENT),
@@ -146,9 +184,61 @@ impl Controller {
             crate::inject::tamper(&self.injections, self.args.agent, m.tick, &mut output);
             output
         };
-        Output {
+        Ok(Output {
             output,
             status: self.status,
+        })
+    }
+
+    /// The controller, with x̂(0) = `xh0`: the core in this process, or the firmware set up
+    /// with the same f32 configuration.
+    fn build(&mut self, xh0: [f64; 2]) -> Result<Core, AgentError> {
+        let spec = &self.args.scenario.agents[self.args.agent.index()];
+        let (s, a) = (&self.args.scenario, &self.args);
+        let Some(mut fw) = self.firmware.take() else {
+            return Ok(match agents::build(s, spec, xh0, a.controller, a.float) {
+                Ok(core) => Core::Running(core),
+                Err(e) => {
+                    report::say!("{}", report::error_chain(&e));
+                    Core::Unbuildable
+                }
+            });
+        };
+        let fail = |cause| AgentError::Firmware {
+            agent: spec.id,
+            cause,
+        };
+        match firmware::setup_of(s, spec, xh0, a.controller).map_err(fail)? {
+            Ok(setup) => {
+                fw.setup(setup).map_err(fail)?;
+                Ok(Core::Firmware(fw))
+            }
+            Err(e) => {
+                report::say!(
+                    "{}",
+                    report::error_chain(&sim::agents::BuildError {
+                        agent: spec.id,
+                        cause: e
+                    })
+                );
+                Ok(Core::Unbuildable)
+            }
+        }
+    }
+
+    /// Before exiting for a vanished host: the firmware's own reaction to the silent link.
+    fn firmware_goes_safe(&mut self) {
+        if let Core::Firmware(fw) = &mut self.core {
+            match fw.await_safe(Duration::from_secs(1)) {
+                Some(ticks) => report::say!(
+                    "agent {}: the firmware went to its safe state (zero torque) after {ticks} silent ticks",
+                    self.args.agent
+                ),
+                None => report::say!(
+                    "agent {}: the firmware did not report its safe state within 1 s",
+                    self.args.agent
+                ),
+            }
         }
     }
 
@@ -183,7 +273,13 @@ impl Controller {
 
 /// Runs agent `args.agent` until the host stops the run or dies. `allocations` reads the
 /// process's allocation counter (the loop reports how many it made after its first step).
-pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, LinkError> {
+/// With a firmware image, QEMU boots first: an image that does not answer fails the process
+/// before it connects.
+pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError> {
+    let firmware = match &args.firmware_image {
+        Some(image) => Some(Box::new(boot(&args, image)?)),
+        None => None,
+    };
     let config = link::config(&args.run)?;
     let node = link::node(&config, &link::agent_node(args.agent))?;
     // An agent started before its host creates the run's first files: private from the start.
@@ -194,11 +290,32 @@ pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, LinkError>
     let ports = AgentPorts::open(&node, args.agent, args.scenario.agents.len(), args.session)?;
     let mode = args.mode;
     let period_ns = args.period_ns;
-    let mut c = Controller::new(args, allocations);
-    match mode {
+    let mut c = Controller::new(args, allocations, firmware);
+    let exit = match mode {
         HilMode::Lockstep => lockstep(&ports, &config, &mut c),
         HilMode::Realtime => realtime(&ports, &config, &mut c, period_ns),
+    };
+    if let Ok(Exit::HostGone) = exit {
+        c.firmware_goes_safe();
     }
+    exit
+}
+
+/// Boots agent `args.agent`'s firmware, its UART on a socket in the user's private folder.
+fn boot(args: &AgentArgs, image: &std::path::Path) -> Result<Firmware, AgentError> {
+    let fail = |cause| AgentError::Firmware {
+        agent: args.agent,
+        cause,
+    };
+    let folder = crate::private::folder();
+    crate::private::ensure(&folder).map_err(AgentError::Private)?;
+    let socket = folder.join(format!(
+        "{}-fw{}-{}.sock",
+        args.run, args.agent, args.session.incarnation
+    ));
+    // The firmware agents' QEMUs are spread over the CPUs, one CPU each.
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    Firmware::boot(image, socket, Some(args.agent.index() % cpus)).map_err(fail)
 }
 
 /// The next waiting input of this process's session, if any (copied out of shared memory at
@@ -220,7 +337,7 @@ fn lockstep(
     ports: &AgentPorts,
     config: &iceoryx2::prelude::Config,
     c: &mut Controller,
-) -> Result<Exit, LinkError> {
+) -> Result<Exit, AgentError> {
     loop {
         let woken = ctx(
             ports.listener.timed_wait(|_| {}, HOST_CHECK),
@@ -232,7 +349,7 @@ fn lockstep(
             if input.stop != 0 {
                 return Ok(Exit::Stopped);
             }
-            let out = c.handle(&input);
+            let out = c.handle(&input)?;
             c.send(ports, out, input.sent_ns)?;
         }
         // Only a real time-out (no notification at all) makes the agent look for the host: a
@@ -252,7 +369,7 @@ fn realtime(
     config: &iceoryx2::prelude::Config,
     c: &mut Controller,
     period_ns: u64,
-) -> Result<Exit, LinkError> {
+) -> Result<Exit, AgentError> {
     let mut last_tick: Option<u64> = None;
     let mut deadline = now_ns() + period_ns;
     let mut last_input_ns = now_ns();
@@ -273,7 +390,7 @@ fn realtime(
                 last_input_ns = woke;
                 let tick = input.measurement.tick;
                 last_tick = Some(tick);
-                let mut out = c.handle(&input);
+                let mut out = c.handle(&input)?;
                 // The agent's own schedule: half a period after the host's, on the host's epoch
                 // (which the host moves past its stalls).
                 let schedule = Schedule::new(input.epoch_ns + period_ns / 2, period_ns);
@@ -319,8 +436,9 @@ mod tests {
             mode: HilMode::Lockstep,
             period_ns: 1_000_000,
             session: shared::Session::default(),
+            firmware_image: None,
         };
-        Controller::new(args, no_count)
+        Controller::new(args, no_count, None)
     }
 
     fn input(c: &Controller, tick: u64) -> Input {
@@ -358,11 +476,11 @@ mod tests {
     #[test]
     fn a_non_finite_measurement_is_refused_the_torque_held_and_the_estimates_kept() {
         let mut c = controller();
-        let good = c.handle(&input(&c, 0));
+        let good = c.handle(&input(&c, 0)).unwrap();
         assert_eq!(good.status.faults, Faults::empty());
         let mut bad = input(&c, 1);
         bad.measurement.q_dot[0] = f64::NAN;
-        let refused = c.handle(&bad);
+        let refused = c.handle(&bad).unwrap();
         assert_eq!(refused.status.faults, Faults::NON_FINITE_MEASUREMENT);
         assert_eq!(refused.status.refused, 1);
         assert_eq!(
@@ -375,7 +493,7 @@ mod tests {
             "estimates unchanged"
         );
         // The next good tick goes on from the state the refused tick left untouched.
-        let next = c.handle(&input(&c, 1));
+        let next = c.handle(&input(&c, 1)).unwrap();
         assert_eq!(next.status.faults, Faults::empty());
         assert!(next.output.telemetry.xh.iter().all(|v| v.is_finite()));
     }
@@ -383,10 +501,10 @@ mod tests {
     #[test]
     fn a_measurement_for_another_agent_is_refused() {
         let mut c = controller();
-        c.handle(&input(&c, 0));
+        c.handle(&input(&c, 0)).unwrap();
         let mut bad = input(&c, 1);
         bad.measurement.agent = AgentId::new(999).unwrap();
-        assert_eq!(c.handle(&bad).status.faults, Faults::WRONG_AGENT);
+        assert_eq!(c.handle(&bad).unwrap().status.faults, Faults::WRONG_AGENT);
     }
 
     #[test]
@@ -394,7 +512,7 @@ mod tests {
         let mut c = controller();
         let mut bad = input(&c, 0);
         bad.measurement.x[0] = f64::INFINITY;
-        let o = c.handle(&bad);
+        let o = c.handle(&bad).unwrap();
         assert_ne!(o.status.faults, Faults::empty());
         assert_eq!(o.output.command.tau, [0.0; 2]);
     }
@@ -404,11 +522,11 @@ mod tests {
         let mut c = controller();
         let mut bad = input(&c, 0);
         bad.measurement.x[0] = 1e300;
-        let o = c.handle(&bad);
+        let o = c.handle(&bad).unwrap();
         assert_eq!(o.status.faults, Faults::IMPLAUSIBLE_MEASUREMENT);
         // The next, plausible measurement builds the core: x̂(0) is that x, not 1e300.
         let good = input(&c, 1);
-        let o = c.handle(&good);
+        let o = c.handle(&good).unwrap();
         assert_eq!(o.status.faults, Faults::empty());
         assert!(
             o.output.telemetry.xh.iter().all(|v| v.abs() < 10.0),

@@ -120,6 +120,35 @@ struct Timings {
     agent_lateness: Histogram,
 }
 
+/// What a firmware agent reported (its histograms are made at start-up, so recording never
+/// allocates).
+#[derive(Default)]
+struct FirmwareFigures {
+    instructions: Histogram,
+    link: Histogram,
+    bytes: Histogram,
+    last: shared::FirmwareStatus,
+}
+
+impl FirmwareFigures {
+    fn record(&mut self, st: &shared::FirmwareStatus) {
+        self.instructions.record(u64::from(st.step_instructions));
+        self.link.record(st.link_ns);
+        self.bytes.record(u64::from(st.bytes));
+        self.last = *st;
+    }
+
+    fn summary(&self, agent: AgentId) -> report::FirmwareSummary {
+        report::FirmwareSummary {
+            agent,
+            step_instructions: self.instructions.spread(),
+            link_round_trip: self.link.tail(),
+            bytes_per_tick: self.bytes.spread(),
+            counters: self.last.counters,
+        }
+    }
+}
+
 /// The lockstep or real-time controller bank.
 pub struct Hil {
     opts: HilOptions,
@@ -134,6 +163,8 @@ pub struct Hil {
     schedule: Schedule,
     interrupted: &'static AtomicBool,
     timings: Timings,
+    /// Per agent: `Some` for the firmware agents.
+    firmware: Vec<Option<FirmwareFigures>>,
     summary: HilSummary,
     #[cfg(feature = "fault-injection")]
     injections: Vec<crate::inject::Injection>,
@@ -193,6 +224,14 @@ impl Hil {
         for n in &rt {
             report::say!("--rt: {n}");
         }
+        let firmware = AgentId::all(agents)
+            .map(|id| {
+                opts.agents
+                    .firmware
+                    .contains(&id)
+                    .then(FirmwareFigures::default)
+            })
+            .collect();
         let mut hil = Self {
             summary: HilSummary {
                 run,
@@ -213,6 +252,7 @@ impl Hil {
             bounds: scenario.plausible,
             interrupted,
             timings: Timings::default(),
+            firmware,
             #[cfg(feature = "fault-injection")]
             injections,
             _node: node,
@@ -454,6 +494,9 @@ impl Hil {
                         *allocs = (*allocs).max(st.allocations);
                         let transport = &mut self.summary.agent_transport_allocations[i];
                         *transport = (*transport).max(st.transport_allocations);
+                        if let (Some(f), 1) = (&mut self.firmware[i], st.firmware.present) {
+                            f.record(&st.firmware);
+                        }
                     }
                     Err(reason) => record_rejection(&mut self.summary, m, reason),
                 }
@@ -561,6 +604,10 @@ impl Hil {
             input_to_output: t.input_to_output.tail(),
             step: t.step.tail(),
             agent_lateness: t.agent_lateness.tail(),
+            firmware: AgentId::all(self.firmware.len())
+                .zip(&self.firmware)
+                .filter_map(|(id, f)| f.as_ref().map(|f| f.summary(id)))
+                .collect(),
             ..self.summary.clone()
         }
     }

@@ -53,12 +53,20 @@ pub enum Kind {
     NanTorque,
     /// Agent side: the output's sample has Δx̂ = 10³⁰⁰ m (finite, absurd).
     HugeOutput,
+    /// Firmware agent: QEMU is killed before the tick's step is sent.
+    FirmwareKill,
+    /// Firmware agent: a byte of the tick's step frame is flipped on the serial link.
+    FirmwareCorrupt,
+    /// Firmware agent: the tick's step frame is sent twice.
+    FirmwareDuplicate,
+    /// Firmware agent: from this tick on, nothing is sent to the firmware.
+    FirmwareSilent,
 }
 
 /// An injection that does not parse.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
-    "{ENV}: `{0}`: expected nan|badid|kill|huge|hugesample|impersonate|from999|negtick|nantau|hugeout:AGENT@TICK[-TICK][,...]"
+    "{ENV}: `{0}`: expected nan|badid|kill|huge|hugesample|impersonate|from999|negtick|nantau|hugeout|fwkill|fwcorrupt|fwdup|fwsilent:AGENT@TICK[-TICK][,...]"
 )]
 pub struct InjectError(pub String);
 
@@ -89,6 +97,10 @@ pub fn parse(s: &str) -> Result<Injection, InjectError> {
         "negtick" => Kind::NegativeTick,
         "nantau" => Kind::NanTorque,
         "hugeout" => Kind::HugeOutput,
+        "fwkill" => Kind::FirmwareKill,
+        "fwcorrupt" => Kind::FirmwareCorrupt,
+        "fwdup" => Kind::FirmwareDuplicate,
+        "fwsilent" => Kind::FirmwareSilent,
         _ => return Err(bad()),
     };
     Ok(Injection {
@@ -122,9 +134,28 @@ pub fn tamper(injections: &[Injection], agent: AgentId, tick: u64, out: &mut Ste
             Kind::NegativeTick => out.sample.sent_tick = -5,
             Kind::NanTorque => out.command.tau[0] = f64::NAN,
             Kind::HugeOutput => out.sample.dxh[0] = 1e300,
-            Kind::Nan | Kind::BadId | Kind::Kill | Kind::Huge | Kind::HugeSample => {}
+            _ => {}
         }
     }
+}
+
+/// Firmware agent side: the fault the link of agent `agent` suffers at tick `tick`, if any.
+pub fn link_fault(
+    injections: &[Injection],
+    agent: AgentId,
+    tick: u64,
+) -> Option<crate::firmware::LinkFault> {
+    use crate::firmware::LinkFault;
+    injections
+        .iter()
+        .filter(|i| i.hits(agent, tick))
+        .find_map(|i| match i.kind {
+            Kind::FirmwareKill => Some(LinkFault::Kill),
+            Kind::FirmwareCorrupt => Some(LinkFault::Corrupt),
+            Kind::FirmwareDuplicate => Some(LinkFault::Duplicate),
+            Kind::FirmwareSilent => Some(LinkFault::Silent),
+            _ => None,
+        })
 }
 
 #[cfg(test)]

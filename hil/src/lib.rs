@@ -3,7 +3,8 @@
 //!
 //! - [`link`]: the iceoryx2 set-up both sides share (per-run prefix, services, ports): done once,
 //!   before the loop, as in iceoryx2's own examples.
-//! - [`agent`]: the controller process's loop.
+//! - [`agent`]: the controller process's loop; its controller is the core, or [`firmware`]: the
+//!   firmware image under QEMU behind a serial link (processor in the loop).
 //! - [`host`]: the host's [`sim::ControllerBank`] for `lockstep` and `realtime`, built from
 //!   [`health`] (one state machine per agent: healthy, late, lost, restarted) and
 //!   [`supervisor`] (the agent processes).
@@ -11,6 +12,7 @@
 #![warn(missing_docs)]
 
 pub mod agent;
+pub mod firmware;
 pub mod health;
 pub mod host;
 #[cfg(feature = "fault-injection")]

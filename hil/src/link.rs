@@ -550,6 +550,22 @@ mod tests {
                     incarnation: 4,
                     reserved: 0,
                 },
+                firmware: shared::FirmwareStatus {
+                    present: 1,
+                    step_instructions: 1080,
+                    link_ns: u64::MAX,
+                    bytes: 207,
+                    counters: shared::LinkCounters {
+                        overruns: 1,
+                        target_frame_errors: 2,
+                        host_frame_errors: 3,
+                        duplicates: 4,
+                        gaps: 5,
+                        stale_replies: 6,
+                        retransmissions: 7,
+                        safe_entries: 8,
+                    },
+                },
             },
         };
         let ins = input_service(&node, id).unwrap();

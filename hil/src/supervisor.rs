@@ -33,6 +33,10 @@ pub struct AgentCommand {
     pub rt: bool,
     /// The run's session token ([`shared::Session`]).
     pub token: u64,
+    /// The agents whose controller is the firmware image under QEMU.
+    pub firmware: Vec<AgentId>,
+    /// The firmware image those agents boot.
+    pub firmware_image: PathBuf,
 }
 
 impl AgentCommand {
@@ -66,6 +70,12 @@ impl AgentCommand {
         }
         if self.rt {
             args.push("--rt".into());
+        }
+        if self.firmware.iter().any(|id| id.to_string() == agent) {
+            args.extend([
+                OsString::from("--firmware-image"),
+                (&self.firmware_image).into(),
+            ]);
         }
         args
     }

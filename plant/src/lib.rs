@@ -8,8 +8,8 @@
 
 use core::ops::{Add, Div, Mul, Neg, Sub};
 
-/// The float types the plant runs on (`f32`, `f64`); trigonometry from `libm`, so the host and
-/// a microcontroller round alike.
+/// The float types the plant runs on (`f32`, `f64`); trigonometry from `libm` in f64 and from the
+/// project's pure-f32 `trig` in f32, so the host and a microcontroller round alike.
 pub trait Float:
     Copy
     + PartialOrd
@@ -32,10 +32,10 @@ impl Float for f32 {
         x as f32
     }
     fn sincos(self) -> (f32, f32) {
-        libm::sincosf(self)
+        trig::sincos(self)
     }
     fn sin(self) -> f32 {
-        libm::sinf(self)
+        trig::sincos(self).0
     }
 }
 

@@ -3,7 +3,7 @@
 use serde::Serialize;
 use shared::AgentId;
 use std::fmt;
-use timing::Tail;
+use timing::{Spread, Tail};
 
 /// Why the host declared an agent lost.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -83,6 +83,26 @@ pub struct HilSummary {
     pub agent_allocations: Vec<u64>,
     /// Per agent, the allocations inside iceoryx2 after start-up (publishing, liveness checks).
     pub agent_transport_allocations: Vec<u64>,
+    /// The agents whose controller was firmware under QEMU (`--firmware`), in agent order.
+    pub firmware: Vec<FirmwareSummary>,
+}
+
+/// What one firmware agent's link and target reported (counters of its last boot).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FirmwareSummary {
+    /// The agent.
+    pub agent: AgentId,
+    /// Instructions of the firmware's step per tick (its SysTick estimate under QEMU's
+    /// instruction-counting clock).
+    pub step_instructions: Spread,
+    /// Serial link round trip per tick: step frame written → reply read, including the wait for
+    /// the firmware's next 1 kHz timer tick.
+    pub link_round_trip: Tail,
+    /// Bytes on the line per tick (step and reply frames).
+    pub bytes_per_tick: Spread,
+    /// The link's and the target's counters (of its last boot).
+    #[serde(flatten)]
+    pub counters: shared::LinkCounters,
 }
 
 /// A process that announced itself as an agent of the run and was not admitted.

@@ -8,7 +8,8 @@ mod hil;
 mod markdown;
 
 pub use hil::{
-    BadOutput, Field, HilSummary, LostEvent, LostReason, RefusedBecause, RefusedProcess, Rejection,
+    BadOutput, Field, FirmwareSummary, HilSummary, LostEvent, LostReason, RefusedBecause,
+    RefusedProcess, Rejection,
 };
 pub use markdown::{markdown, table};
 

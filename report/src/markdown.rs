@@ -193,6 +193,43 @@ fn hil(m: &mut String, s: &Summary, h: &HilSummary) {
     for n in &h.rt {
         let _ = writeln!(m, "- --rt: {n}");
     }
+    firmware(m, &h.firmware);
+}
+
+/// The processor-in-the-loop agents: what their firmware and serial link reported.
+fn firmware(m: &mut String, fw: &[crate::FirmwareSummary]) {
+    if fw.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        m,
+        "\n## Firmware in the loop (Cortex-M4F under QEMU, serial link)\n"
+    );
+    let _ = writeln!(m, "| agent | step instructions p50 / p99 / max | ≈ µs at 168 MHz (p50, 1 instr/cycle) | link round trip p50 / p99 [µs] | bytes per tick | overruns | frame errors (target / host) | duplicates | gaps | stale replies | retransmissions | safe entries |\n|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for f in fw {
+        let (i, l) = (&f.step_instructions, &f.link_round_trip);
+        let _ = writeln!(
+            m,
+            "| {} | {} / {} / {} | {:.1} | {:.0} / {:.0} | {} | {} | {} / {} | {} | {} | {} | {} | {} |",
+            f.agent,
+            i.p50,
+            i.p99,
+            i.max,
+            i.p50 as f64 / 168.0,
+            l.p50_us,
+            l.p99_us,
+            f.bytes_per_tick.p50,
+            f.counters.overruns,
+            f.counters.target_frame_errors,
+            f.counters.host_frame_errors,
+            f.counters.duplicates,
+            f.counters.gaps,
+            f.counters.stale_replies,
+            f.counters.retransmissions,
+            f.counters.safe_entries
+        );
+    }
+    let _ = writeln!(m, "\nInstructions are the firmware's own SysTick estimate under QEMU's instruction-counting clock (`-icount shift=0`); the µs column assumes one instruction per cycle, which a board's DWT cycle counter would confirm or correct. The link round trip includes the wait for the firmware's next 1 kHz timer tick.");
 }
 
 fn figures(m: &mut String, files: &[String]) {

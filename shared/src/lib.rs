@@ -27,9 +27,39 @@ pub const MAX_NEIGHBOURS: usize = 16;
 /// Invariant: the value is at least 1. [`AgentId::new`] enforces it; use [`AgentId::index`] for
 /// 0-based indexing into per-agent arrays.
 #[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize), serde(transparent))]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(into = "u16", try_from = "u16")
+)]
 #[repr(transparent)]
 pub struct AgentId(u16);
+
+/// Agent number 0 does not exist: what reading one from a file or a link says.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ZeroAgentId;
+
+impl fmt::Display for ZeroAgentId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("agent numbers start at 1")
+    }
+}
+
+impl core::error::Error for ZeroAgentId {}
+
+impl TryFrom<u16> for AgentId {
+    type Error = ZeroAgentId;
+
+    fn try_from(n: u16) -> Result<Self, ZeroAgentId> {
+        Self::new(n).ok_or(ZeroAgentId)
+    }
+}
+
+impl From<AgentId> for u16 {
+    fn from(a: AgentId) -> u16 {
+        a.0
+    }
+}
 
 impl AgentId {
     /// The agent numbered `n` (1-based); `None` for 0.
@@ -84,6 +114,7 @@ impl fmt::Display for AgentId {
 
 /// What an agent reads from its arm at tick `tick` (time `t = tick · h`).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 pub struct Measurement<F> {
     /// Controller tick number k (t = k h).
@@ -103,6 +134,7 @@ pub struct Measurement<F> {
 /// What agent `from` publishes every tick for its neighbours (docs/SPEC.md §4), and what the network
 /// later delivers to them, delayed.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 pub struct NeighbourSample<F> {
     /// The tick at which the sample was sent; negative for the virtual samples of the
@@ -120,6 +152,7 @@ pub struct NeighbourSample<F> {
 
 /// The torque an agent commands for the tick starting at `tick` (held over one period).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 pub struct Command<F> {
     /// The tick this torque belongs to.
@@ -133,6 +166,7 @@ pub struct Command<F> {
 /// The controller's internal quantities at a tick, before that tick's state update: what the
 /// host records beside the plant's own state.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 pub struct Telemetry<F> {
     /// Observer state x̂, m.
@@ -208,6 +242,7 @@ impl<F: Copy> StepOutput<F> {
 
 /// Everything one controller tick produces: the single way out of the core's `step`.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 pub struct StepOutput<F> {
     /// Torque for the plant.
@@ -260,6 +295,20 @@ bitflags::bitflags! {
 impl serde::Serialize for Faults {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_u32(self.bits())
+    }
+}
+
+/// Read back from the number; a bit no flag has is refused, not dropped.
+#[cfg(feature = "serde")]
+impl<'de> serde::Deserialize<'de> for Faults {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let bits = <u32 as serde::Deserialize>::deserialize(d)?;
+        Self::from_bits(bits).ok_or_else(|| {
+            serde::de::Error::invalid_value(
+                serde::de::Unexpected::Unsigned(bits.into()),
+                &"fault flags",
+            )
+        })
     }
 }
 
@@ -360,6 +409,50 @@ pub struct AgentStatus {
     pub sent_ns: u64,
     /// The session of the agent process (echoed from its command line).
     pub session: Session,
+    /// The firmware's figures when the agent's controller runs on a (simulated)
+    /// microcontroller; all zero for a controller process.
+    pub firmware: FirmwareStatus,
+}
+
+/// What an agent whose controller is firmware behind a serial link reports with each output.
+/// Counters are totals since the firmware booted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct FirmwareStatus {
+    /// 1 when the controller is firmware, else 0.
+    pub present: u32,
+    /// Instructions the firmware's step took for this tick (its own SysTick estimate).
+    pub step_instructions: u32,
+    /// Serial link round trip of this tick: from writing the step's frame to holding its
+    /// reply, ns.
+    pub link_ns: u64,
+    /// Bytes of this tick's two frames on the line.
+    pub bytes: u32,
+    /// What went wrong on the link and on the target so far.
+    pub counters: LinkCounters,
+}
+
+/// The counters of a firmware agent's serial link and target, totals since it booted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[repr(C)]
+pub struct LinkCounters {
+    /// Timer ticks whose interrupt came before the previous tick's work was done.
+    pub overruns: u32,
+    /// Frames the firmware received and refused (CRC, COBS, decoding, length).
+    pub target_frame_errors: u32,
+    /// Frames the agent process received from the firmware and refused.
+    pub host_frame_errors: u32,
+    /// Steps the firmware saw twice (not applied).
+    pub duplicates: u32,
+    /// Steps after a gap in the sequence numbers.
+    pub gaps: u32,
+    /// Replies with a sequence number other than the step's (not applied).
+    pub stale_replies: u32,
+    /// Steps the agent process sent again because no reply came in time.
+    pub retransmissions: u32,
+    /// Times the firmware went safe (zero torque) after a silent link.
+    pub safe_entries: u32,
 }
 
 /// What an agent sends back per tick.

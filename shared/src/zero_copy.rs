@@ -10,6 +10,8 @@ use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 // parameters are required to be `ZeroCopySend` themselves.
 unsafe impl ZeroCopySend for AgentId {}
 unsafe impl ZeroCopySend for AgentStatus {}
+unsafe impl ZeroCopySend for FirmwareStatus {}
+unsafe impl ZeroCopySend for LinkCounters {}
 unsafe impl ZeroCopySend for Faults {}
 unsafe impl ZeroCopySend for Session {}
 unsafe impl ZeroCopySend for Announce {}

@@ -48,6 +48,7 @@ pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
             incarnation: cli.incarnation,
             reserved: 0,
         },
+        firmware_image: cli.firmware_image,
     };
     match hil::agent::run(args, allocations) {
         Ok(Exit::Stopped) => ExitCode::SUCCESS,

@@ -82,6 +82,14 @@ pub struct RunArgs {
     /// Realtime: the wall-clock rate in Hz (default: 1 / the scenario's period).
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Agents whose controller is the firmware image on a Cortex-M4F under QEMU, one QEMU each,
+    /// over a serial link (processor in the loop): agent numbers separated by commas, or `all`.
+    #[arg(long, value_name = "AGENTS")]
+    pub firmware: Option<String>,
+    /// The image `--firmware` agents boot (default: the `pil` image of
+    /// `cd controller/firmware && cargo build --release`).
+    #[arg(long, value_name = "PATH")]
+    pub firmware_image: Option<PathBuf>,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -127,6 +135,10 @@ pub struct AgentArgs {
     /// Ask for SCHED_FIFO and mlockall.
     #[arg(long)]
     pub rt: bool,
+    /// The controller is this firmware image under QEMU (processor in the loop), not the core
+    /// in this process.
+    #[arg(long, value_name = "PATH")]
+    pub firmware_image: Option<PathBuf>,
 }
 
 /// `sim-host generate`.

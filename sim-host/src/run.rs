@@ -8,6 +8,7 @@ use hil::supervisor::AgentCommand;
 use hil::{Hil, HilError, HilMode, HilOptions, RunFiles};
 use report::{RunSetup, Summary};
 use scenario::Scenario;
+use shared::AgentId;
 use sim::agents::BuildError;
 use sim::{ControllerBank, InProcess, Outcome};
 use std::path::{Path, PathBuf};
@@ -78,8 +79,10 @@ fn scenario(args: &RunArgs) -> Result<Scenario, InputError> {
 }
 
 /// The flags that only a HIL mode uses, and whether each was given.
-fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 8] {
+fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 10] {
     [
+        ("--firmware", args.firmware.is_some()),
+        ("--firmware-image", args.firmware_image.is_some()),
         ("--attach", args.attach),
         ("--run-name", args.run_name.is_some()),
         ("--token", args.token.is_some()),
@@ -167,13 +170,31 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
         .map(|(flag, _)| (flag, "only applies to --mode realtime")),
         HilMode::Realtime => args
             .agent_timeout_ms
-            .map(|_| ("--agent-timeout-ms", "only applies to --mode lockstep")),
+            .map(|_| ("--agent-timeout-ms", "only applies to --mode lockstep"))
+            .or_else(|| {
+                args.firmware.as_ref().map(|_| {
+                    (
+                        "--firmware",
+                        "runs in lockstep only: the serial link under QEMU takes about 3 ms per tick, longer than the period (docs/PORTING.md)",
+                    )
+                })
+            }),
     }
     .or_else(|| {
         (args.attach && args.restart_faulted).then_some((
             "--restart-faulted",
             "cannot restart agents started by hand (--attach)",
         ))
+    })
+    .or_else(|| {
+        (args.attach && args.firmware.is_some()).then_some((
+            "--firmware",
+            "boots QEMU from the agent processes the host spawns, not with --attach",
+        ))
+    })
+    .or_else(|| {
+        (args.firmware_image.is_some() && args.firmware.is_none())
+            .then_some(("--firmware-image", "only applies with --firmware AGENTS"))
     });
     if let Some((flag, why)) = conflict {
         return Err(InputError::flag(flag, why));
@@ -218,6 +239,28 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
         path: PathBuf::from("(sim-host executable)"),
         cause,
     })?;
+    let firmware = match &args.firmware {
+        Some(list) => firmware_agents(scenario, list)?,
+        None => Vec::new(),
+    };
+    if !firmware.is_empty() && args.float != sim::FloatType::F32 {
+        report::say!(
+            "note: --firmware agents compute in f32 (the Cortex-M4F's FPU), whatever --float says"
+        );
+    }
+    let firmware_image = args
+        .firmware_image
+        .clone()
+        .unwrap_or_else(hil::firmware::default_image);
+    if !firmware.is_empty() && !firmware_image.is_file() {
+        return Err(InputError::flag(
+            "--firmware-image",
+            format!(
+                "{}: no such file; build the firmware (cd controller/firmware && cargo build --release) or give its path",
+                firmware_image.display()
+            ),
+        ));
+    }
     let scenario_file = match &args.scenario {
         Some(p) => Some(std::fs::canonicalize(p).map_err(|cause| InputError::File {
             path: p.clone(),
@@ -235,6 +278,8 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
             float: args.float,
             scenario_file,
             rt: args.rt,
+            firmware,
+            firmware_image,
             token: match args.token {
                 Some(t) => t,
                 None => hil::host::new_token().map_err(|cause| InputError::File {
@@ -248,6 +293,47 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
         timeout: Duration::from_millis(timeout_ms),
         lost_after,
     }))
+}
+
+/// The agents `--firmware` names: numbers separated by commas, or `all`; each once, each an
+/// agent of the scenario, whose parameterization the firmware must have.
+fn firmware_agents(scenario: &Scenario, list: &str) -> Result<Vec<AgentId>, InputError> {
+    let flag = "--firmware";
+    if scenario.parameterization != scenario::Parameterization::Masses {
+        return Err(InputError::flag(
+            flag,
+            "the firmware runs the `masses` parameterization only; this scenario uses `standard`",
+        ));
+    }
+    let n = scenario.agents.len();
+    if list.trim() == "all" {
+        return Ok(AgentId::all(n).collect());
+    }
+    let mut agents = Vec::new();
+    for item in list.split(',').map(str::trim) {
+        let id = item
+            .parse::<u16>()
+            .ok()
+            .and_then(AgentId::new)
+            .filter(|a| a.index() < n)
+            .ok_or_else(|| {
+                InputError::flag(
+                    flag,
+                    format!(
+                        "`{item}`: expected agent numbers 1..={n} separated by commas, or `all`"
+                    ),
+                )
+            })?;
+        if agents.contains(&id) {
+            return Err(InputError::flag(
+                flag,
+                format!("agent {id} is listed twice"),
+            ));
+        }
+        agents.push(id);
+    }
+    agents.sort();
+    Ok(agents)
 }
 
 /// The controllers of a run, in this process or behind iceoryx2.

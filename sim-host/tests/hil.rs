@@ -17,17 +17,7 @@ fn injected(
     duration: &str,
     extra: &[&str],
 ) -> (std::path::PathBuf, serde_json::Value) {
-    let out = temp_dir(name).join("out");
-    let mut args = vec![
-        "run",
-        "--duration",
-        duration,
-        "--no-figures",
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    run_injected_ok(inject, &args);
+    let out = common::run_for(name, inject, duration, extra);
     let s = summary(&out);
     (out, s)
 }

@@ -4,8 +4,8 @@
 use controller::agent::State;
 use controller::nalgebra::{convert, try_convert, SVector, Vector2};
 use controller::{
-    Agent, AgentConfig, ArmModel, Circle, ConfigError, Link, Masses, Real, Standard,
-    StandardNoGravity, StepError, TwoLink,
+    Agent, AgentConfig, ArmModel, ConfigError, Link, Masses, Real, Standard, StandardNoGravity,
+    StepError, Ticked, TwoLink,
 };
 use scenario::{AgentSpec, Parameterization, Scenario};
 use shared::{AgentId, Measurement, NeighbourSample, StepOutput, MAX_NEIGHBOURS};
@@ -54,7 +54,7 @@ fn widen<F: Real>(x: F) -> f64 {
     try_convert(x).unwrap_or(f64::NAN)
 }
 
-impl<F, M, const P: usize, const N: usize> AgentStep for Agent<F, M, Circle<F>, P, N>
+impl<F, M, const P: usize, const N: usize> AgentStep for Agent<F, M, Ticked<F>, P, N>
 where
     F: Real + Send,
     M: ArmModel<F, P> + Send,
@@ -118,7 +118,7 @@ pub fn core<F: Real, M: ArmModel<F, P>, const P: usize, const N: usize>(
     spec: &AgentSpec,
     xh0: [f64; 2],
     kind: ControllerKind,
-) -> Result<Agent<F, M, Circle<F>, P, N>, ConfigError> {
+) -> Result<Agent<F, M, Ticked<F>, P, N>, ConfigError> {
     let links: Vec<Link<F>> = spec
         .neighbours
         .iter()
@@ -140,7 +140,7 @@ pub fn core<F: Real, M: ArmModel<F, P>, const P: usize, const N: usize>(
         // The controller knows the geometry the dynamics use (docs/SPEC.md §2), not θk nor the
         // masses.
         model: model(scenario.known_geometry().cast()),
-        trajectory: scenario.trajectory.cast(),
+        trajectory: scenario.trajectory.ticked_as(scenario.period),
         gains: scenario.gains.cast(),
         form: scenario.form,
         period: narrow(scenario.period),

@@ -2,7 +2,7 @@
 //! delivery of the newest sample sent at or before t − d, never the current tick's, and a
 //! virtual prehistory in which each sender rests at its initial state.
 
-use controller::{Circle, Trajectory};
+use controller::Circle;
 use scenario::{Delay, Scenario};
 use shared::{AgentId, NeighbourSample};
 

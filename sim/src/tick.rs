@@ -7,7 +7,6 @@ use crate::metrics::{AgentTick, Metrics};
 use crate::network::{EdgeStats, Network};
 use crate::record::{Recorder, Series};
 use crate::Plant;
-use controller::Trajectory;
 use scenario::Scenario;
 use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput};
 use std::io::Write;

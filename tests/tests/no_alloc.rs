@@ -59,7 +59,7 @@ fn step_allocations<F: controller::Real>() -> u64 {
     let config = AgentConfig {
         id: id(1),
         model: Masses::new(paper.known_geometry().cast::<F>()),
-        trajectory: paper.trajectory.cast::<F>(),
+        trajectory: paper.trajectory.ticked_as::<F>(paper.period),
         gains: paper.gains.cast::<F>(),
         form: Form::ChainRule,
         period: c(paper.period),

@@ -7,7 +7,7 @@
 
 use controller::law::{evaluate, Coupling, Evaluation, Form, Input};
 use controller::nalgebra::{SVector, Vector2};
-use controller::{Masses, Trajectory};
+use controller::Masses;
 
 type V = Vector2<f64>;
 

@@ -115,6 +115,19 @@ pub struct Tail {
     pub max_us: f64,
 }
 
+/// Percentiles of a set of counts (instructions, bytes), as the reports give them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Spread {
+    /// Samples.
+    pub count: u64,
+    /// Median.
+    pub p50: u64,
+    /// 99th percentile.
+    pub p99: u64,
+    /// Largest.
+    pub max: u64,
+}
+
 /// Durations in ns, 1 ns to 100 s at 3 significant digits: fixed memory, recording never
 /// allocates. Values outside the range are clamped to it.
 #[derive(Clone, Debug)]
@@ -162,6 +175,19 @@ impl Histogram {
     /// The largest value, ns (within 0.1 %).
     pub fn max(&self) -> u64 {
         self.0.max()
+    }
+
+    /// The recorded values as plain counts (within 0.1 %).
+    pub fn spread(&self) -> Spread {
+        if self.is_empty() {
+            return Spread::default();
+        }
+        Spread {
+            count: self.len(),
+            p50: self.quantile(0.5),
+            p99: self.quantile(0.99),
+            max: self.max(),
+        }
     }
 
     /// The report's percentiles.

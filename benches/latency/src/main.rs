@@ -328,6 +328,8 @@ fn run_hil(s: &Scenario, file: Option<PathBuf>, exe: PathBuf, ticks: u64) -> Res
             scenario_file: file,
             rt: false,
             token: hil::host::new_token()?,
+            firmware: Vec::new(),
+            firmware_image: PathBuf::new(),
         },
         attach: false,
         restart_faulted: false,

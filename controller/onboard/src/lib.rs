@@ -14,7 +14,7 @@
 
 use controller::agent::State;
 use controller::nalgebra::{convert, SVector, Vector2};
-use controller::{Agent, AgentConfig, Circle, Link, Masses, Real, Trajectory, TwoLink};
+use controller::{Agent, AgentConfig, Link, Masses, Real, Ticked, Trajectory, TwoLink};
 use plant::{Float, Plant};
 use shared::{AgentId, Measurement, NeighbourSample, StepOutput};
 
@@ -78,7 +78,7 @@ pub trait Num: Real + Float {}
 impl<F: Real + Float> Num for F {}
 
 /// The core of agent 1.
-pub type Core<F> = Agent<F, Masses<F>, Circle<F>, 2, 3>;
+pub type Core<F> = Agent<F, Masses<F>, Ticked<F>, 2, 3>;
 
 /// Agent 1 and its arm.
 pub struct Rehearsal<F: Num> {
@@ -127,6 +127,11 @@ pub fn bits<F: Num>(x: F) -> u64 {
 impl<F: Num> Rehearsal<F> {
     /// Agent 1 of the paper at t = 0, its arm at rest at q(0), x̂(0) = x(0).
     pub fn paper_agent1() -> Self {
+        Self::paper_agent1_in(paper::FORM)
+    }
+
+    /// Agent 1 of the paper with (15) in form `form`.
+    pub fn paper_agent1_in(form: controller::Form) -> Self {
         let p = paper::ARM;
         let plant = Plant::new(p, c2(Q0));
         let arm = TwoLink {
@@ -140,9 +145,9 @@ impl<F: Num> Rehearsal<F> {
         let config = AgentConfig {
             id: AgentId::from_index(0),
             model: Masses::new(arm),
-            trajectory: paper::CIRCLE.cast(),
+            trajectory: paper::CIRCLE.ticked_as(PERIOD),
             gains: paper::GAINS.cast(),
-            form: paper::FORM,
+            form,
             period: c(PERIOD),
             min_det: c(MIN_DET),
             // The rehearsal feeds its own arm's state: no input to doubt.
@@ -176,7 +181,7 @@ impl<F: Num> Rehearsal<F> {
     pub fn inputs(&self) -> (Measurement<F>, [NeighbourSample<F>; 3]) {
         let k = self.tick;
         let s = self.plant.state();
-        let t: F = c(k as f64 * PERIOD);
+        let t = Self::time(k as i64);
         let m = Measurement {
             tick: k,
             t,
@@ -188,12 +193,18 @@ impl<F: Num> Rehearsal<F> {
         let sent = k as i64 - 1;
         let samples = LINKS.map(|(from, ..)| NeighbourSample {
             sent_tick: sent,
-            sent_t: c(sent as f64 * PERIOD),
+            sent_t: Self::time(sent),
             dxh: [F::zero(); 2],
             dxh_dot: [F::zero(); 2],
             from: AgentId::new(from).expect("non-zero id"),
         });
         (m, samples)
+    }
+
+    /// t = k·h computed as the host computes the t it sends (in f64, rounded): the core only
+    /// carries t along, it evaluates x_d by tick.
+    fn time(k: i64) -> F {
+        c(k as f64 * PERIOD)
     }
 
     /// The core, for a caller that times its step.
@@ -210,22 +221,28 @@ impl<F: Num> Rehearsal<F> {
 
     /// ‖x − x_d‖ now.
     pub fn tracking_error(&self) -> F {
-        let r = paper::CIRCLE.cast::<F>().at(c(self.tick as f64 * PERIOD));
+        let r = self.core.config().trajectory.at_tick(self.tick);
         let x = self.plant.tip();
         let (dx, dy) = (x[0] - r.x.x, x[1] - r.x.y);
         (dx * dx + dy * dy).sqrt()
     }
 
-    /// Runs `ticks` ticks, calling `timed(step)` around each core step (the firmware passes a
-    /// cycle counter; the host passes a plain call).
-    pub fn run(&mut self, ticks: u64, mut timed: impl FnMut(&mut dyn FnMut())) -> Report<F> {
+    /// Runs `ticks` ticks; `step` runs the core's step on the tick's inputs (the firmware
+    /// times it; the host calls it plainly).
+    pub fn run(
+        &mut self,
+        ticks: u64,
+        mut step: impl FnMut(
+            &mut Core<F>,
+            &Measurement<F>,
+            &[NeighbourSample<F>],
+        ) -> Result<StepOutput<F>, controller::StepError>,
+    ) -> Report<F> {
         let first = self.tracking_error();
         let (mut peak, mut digest, mut finite) = (F::zero(), 0u64, true);
         for _ in 0..ticks {
             let (m, s) = self.inputs();
-            let mut out = None;
-            timed(&mut || out = Some(self.core.step(&m, &s)));
-            match out.expect("timed() runs the step") {
+            match step(&mut self.core, &m, &s) {
                 Ok(o) => {
                     for tau in o.command.tau {
                         peak = if tau.abs() > peak { tau.abs() } else { peak };
@@ -294,9 +311,9 @@ mod tests {
 
     #[test]
     fn the_rehearsal_converges_in_f64_and_f32() {
-        let r64 = Rehearsal::<f64>::paper_agent1().run(3000, |f| f());
+        let r64 = Rehearsal::<f64>::paper_agent1().run(3000, |c, m, s| c.step(m, s));
         assert!(r64.passed(), "{r64:?}");
-        let r32 = Rehearsal::<f32>::paper_agent1().run(3000, |f| f());
+        let r32 = Rehearsal::<f32>::paper_agent1().run(3000, |c, m, s| c.step(m, s));
         assert!(r32.passed(), "{r32:?}");
         assert!((r32.tracking_error[1] as f64 - r64.tracking_error[1]).abs() < 1e-3);
     }

@@ -46,6 +46,28 @@ fn check_ok(args: &[&str], o: Output) -> Output {
     o
 }
 
+/// A run of `duration` seconds with the injections `inject` (may be empty) and the flags `extra`
+/// into a fresh folder for test `name`, asserting success; the output folder.
+pub fn run_for(name: &str, inject: &str, duration: &str, extra: &[&str]) -> PathBuf {
+    let out = temp_dir(name).join("out");
+    let mut args = vec![
+        "run",
+        "--duration",
+        duration,
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    run_injected_ok(inject, &args);
+    out
+}
+
+/// The firmware's crate (its own workspace).
+pub fn firmware_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../controller/firmware")
+}
+
 /// A fresh, empty directory for test `name`, unique to this process.
 pub fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("sim-host-test-{}-{name}", std::process::id()));
@@ -63,4 +85,45 @@ pub fn paper_text() -> String {
 /// `dir/summary.json`, parsed.
 pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// Builds the firmware (`controller/firmware`, its own workspace) with the extra cargo
+/// arguments `extra` (a board's features, a target folder) and returns its images by name
+/// (`rehearsal`, `pil`), as cargo reports them: wherever `CARGO_TARGET_DIR` or a config puts
+/// them.
+pub fn build_firmware(extra: &[&std::ffi::OsStr]) -> std::collections::HashMap<String, PathBuf> {
+    let dir = firmware_dir();
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let build = Command::new(cargo)
+        .current_dir(&dir)
+        .args([
+            "build",
+            "--release",
+            "--message-format=json-render-diagnostics",
+        ])
+        .args(extra)
+        .output()
+        .expect("cargo runs");
+    assert!(
+        build.status.success(),
+        "firmware build failed:\n{}",
+        String::from_utf8_lossy(&build.stderr)
+    );
+    let images: std::collections::HashMap<String, PathBuf> = String::from_utf8_lossy(&build.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|m| m["reason"] == "compiler-artifact")
+        .filter_map(|m| {
+            let name = m["target"]["name"].as_str()?.to_owned();
+            Some((name, PathBuf::from(m["executable"].as_str()?)))
+        })
+        .collect();
+    for name in ["rehearsal", "pil"] {
+        assert!(
+            images.contains_key(name),
+            "cargo reported no `{name}` image:\n{}",
+            String::from_utf8_lossy(&build.stderr)
+        );
+    }
+    images
 }

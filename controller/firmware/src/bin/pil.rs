@@ -1,0 +1,60 @@
+//! The processor-in-the-loop controller: one agent's core at 1 kHz, driven over the UART by a
+//! `sim-host run --firmware` (the protocol of the `pil` crate, docs/PORTING.md). Frames are
+//! decoded as their bytes arrive; a step waits for the next timer tick, runs, and its reply goes
+//! out at once. A link silent for 100 ticks makes the controller command zero torque until the
+//! next step. Nothing allocates; semihosting is not used.
+#![no_std]
+#![no_main]
+
+use cortex_m_rt::entry;
+use firmware::{board, clock};
+use pil::{Decoder, FromTarget, Target, ToTarget, MAX_FRAME};
+use shared::MAX_NEIGHBOURS;
+
+/// Encodes and sends one frame.
+fn send(msg: &FromTarget) {
+    let mut frame = [0u8; MAX_FRAME];
+    // Every target message fits a frame (`pil`'s tests); an encoding error would send nothing,
+    // and the host's time-out would report the agent lost.
+    if let Ok(n) = pil::encode(msg, &mut frame) {
+        board::send(&frame[..n]);
+    }
+}
+
+#[entry]
+fn main() -> ! {
+    let cp = cortex_m::Peripherals::take().expect("peripherals are taken once");
+    board::init();
+    clock::start(cp.SYST);
+    let mut target = Target::<MAX_NEIGHBOURS>::default();
+    let mut decoder = Decoder::default();
+    let mut seen = clock::ticks();
+    loop {
+        while let Some(b) = board::receive() {
+            if let Some(frame) = decoder.push::<ToTarget>(b) {
+                if let Some(answer) = target.receive(frame) {
+                    send(&answer);
+                }
+            }
+        }
+        let now = clock::ticks();
+        if now == seen {
+            // Asleep until the next byte or tick. (Polling for the rest of a frame instead was
+            // measured slower under QEMU: the spinning CPU thread competes with QEMU's I/O
+            // thread, which delivers the bytes.)
+            cortex_m::asm::wfi();
+            continue;
+        }
+        // Ticks missed since the last one: the previous tick's work overran.
+        for _ in 1..now.wrapping_sub(seen) {
+            target.overran();
+        }
+        seen = now;
+        if let Some(out) = target.tick(|step| clock::instructions(step)) {
+            send(&out);
+        }
+        // A board would write `target.torque()` to its motor drive here: the step's torque, or
+        // zero once the link went silent.
+        let _ = target.torque();
+    }
+}

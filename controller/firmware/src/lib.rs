@@ -1,0 +1,176 @@
+//! The controller core on a Cortex-M4F at a fixed 1 kHz rate: what the two programs share.
+//!
+//! - [`board`]: the UART (received bytes queued by its interrupt), the clock, how to end.
+//! - [`clock`]: SysTick interrupts at 1 kHz counted as the integer tick; a counter read for the
+//!   instructions of a piece of code; overruns.
+//! - [`stack`]: the stack one call uses, painted from the real stack pointer.
+//! - [`Line`]: text lines on the UART (works without a debugger attached).
+//!
+//! `rehearsal` (the default `cargo run`) runs agent 1 against its on-board arm and prints its
+//! figures; `pil` is the processor-in-the-loop controller a `sim-host run --firmware` drives.
+#![no_std]
+
+pub mod board;
+
+use core::fmt::Write;
+
+/// SysTick at 1 kHz and the tick count its interrupt keeps.
+pub mod clock {
+    use crate::board::CLOCK_HZ;
+    use core::sync::atomic::{compiler_fence, AtomicU32, Ordering};
+    use cortex_m::peripheral::{syst::SystClkSource, SYST};
+    use cortex_m_rt::exception;
+
+    /// Control ticks per second.
+    pub const RATE_HZ: u32 = 1_000;
+    /// SysTick counts per tick.
+    const RELOAD: u32 = CLOCK_HZ / RATE_HZ;
+
+    static TICKS: AtomicU32 = AtomicU32::new(0);
+
+    /// Starts SysTick: an interrupt every 1 ms.
+    pub fn start(mut syst: SYST) {
+        syst.set_clock_source(SystClkSource::Core);
+        syst.set_reload(RELOAD - 1);
+        syst.clear_current();
+        syst.enable_interrupt();
+        syst.enable_counter();
+    }
+
+    #[exception]
+    fn SysTick() {
+        TICKS.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Ticks since [`start`] (wraps after 49 days; callers take differences).
+    pub fn ticks() -> u32 {
+        TICKS.load(Ordering::Relaxed)
+    }
+
+    /// Waits (asleep) for the next tick after `seen`; returns it.
+    pub fn wait_after(seen: u32) -> u32 {
+        loop {
+            let now = ticks();
+            if now != seen {
+                return now;
+            }
+            cortex_m::asm::wfi();
+        }
+    }
+
+    /// What `f` returns and the SysTick counts it took (the counter runs down; one tick is far
+    /// longer than any step). Fenced, and the result forced to memory before the second read, so
+    /// that the compiler moves nothing of `f` out of the window.
+    #[inline(always)]
+    pub fn counts<R>(f: impl FnOnce() -> R) -> (R, u32) {
+        compiler_fence(Ordering::SeqCst);
+        let a = SYST::get_current();
+        compiler_fence(Ordering::SeqCst);
+        let r = f();
+        core::hint::black_box(&r);
+        compiler_fence(Ordering::SeqCst);
+        let b = SYST::get_current();
+        compiler_fence(Ordering::SeqCst);
+        // The counter reloads from RELOAD - 1 down to 0: a wrap adds RELOAD counts.
+        let n = if a >= b { a - b } else { a + RELOAD - b };
+        (r, n)
+    }
+
+    /// What `f` returns and the instructions it took, estimated from [`counts`].
+    #[inline(always)]
+    pub fn instructions<R>(f: impl FnOnce() -> R) -> (R, u32) {
+        let (r, n) = counts(f);
+        (r, n * crate::board::INSTRUCTIONS_PER_COUNT)
+    }
+}
+
+/// The stack depth of one call, from a pattern painted below the real stack pointer.
+pub mod stack {
+    /// Bytes painted: more than any step needs.
+    const PAINT: usize = 8 * 1024;
+    const PATTERN: u32 = 0xDEAD_BEEF;
+
+    /// Runs `f` and returns the bytes of stack it used below the caller's stack pointer.
+    #[inline(always)]
+    pub fn used_by(f: impl FnOnce()) -> usize {
+        let sp: usize;
+        // SAFETY: reads the stack pointer.
+        unsafe { core::arch::asm!("mov {}, sp", out(reg) sp, options(nomem, nostack)) };
+        let bottom = sp - PAINT;
+        // SAFETY: [bottom, sp) lies below the live stack and above .bss (the boards have far
+        // more RAM than this program): nothing lives there until the stack grows into it. The
+        // loop uses registers only, so painting does not move the stack pointer.
+        unsafe {
+            core::arch::asm!(
+                "1:",
+                "str {pat}, [{p}], #4",
+                "cmp {p}, {end}",
+                "blo 1b",
+                p = inout(reg) bottom => _,
+                end = in(reg) sp,
+                pat = in(reg) PATTERN,
+                options(nostack)
+            )
+        };
+        f();
+        let first_touched = (bottom..sp).step_by(4).find(|&a| {
+            // SAFETY: the painted region.
+            unsafe { core::ptr::read_volatile(a as *const u32) != PATTERN }
+        });
+        first_touched.map_or(0, |a| sp - a)
+    }
+}
+
+/// A line of text for the UART, sent whole by [`Line::flush`] (longer lines are cut).
+pub struct Line {
+    buf: [u8; 256],
+    len: usize,
+}
+
+impl Default for Line {
+    fn default() -> Self {
+        Self {
+            buf: [0; 256],
+            len: 0,
+        }
+    }
+}
+
+impl Line {
+    /// Formats `args` and sends it as one line.
+    pub fn send(args: core::fmt::Arguments) {
+        let mut l = Line::default();
+        let _ = l.write_fmt(args);
+        l.flush();
+    }
+
+    /// Sends the line and its end.
+    pub fn flush(self) {
+        board::send(&self.buf[..self.len]);
+        board::send(b"\r\n");
+    }
+}
+
+impl Write for Line {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        let b = s.as_bytes();
+        let end = (self.len + b.len()).min(self.buf.len());
+        self.buf[self.len..end].copy_from_slice(&b[..end - self.len]);
+        self.len = end;
+        Ok(())
+    }
+}
+
+/// `println!` on the UART.
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => { $crate::Line::send(format_args!($($arg)*)) };
+}
+
+/// A panic says where on the UART (the channel a board without a debugger has) and ends the
+/// program: QEMU exits with failure, a board stops.
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    say!("panic: {info}");
+    board::exit(false)
+}

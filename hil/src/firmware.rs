@@ -1,0 +1,522 @@
+//! An agent whose controller is the firmware image running under QEMU (processor in the loop):
+//! the agent process boots one QEMU, speaks the `pil` protocol to it over a Unix socket wired to
+//! the board's UART, and hands the host what the firmware answers, as any agent process does.
+//!
+//! QEMU runs with `-icount shift=0` (1 ns of virtual time per instruction, so the firmware's
+//! SysTick estimate counts instructions) and idles in real time, so the firmware's 1 kHz timer
+//! runs at 1 kHz of wall time; a step waits for the firmware's next tick.
+
+use controller::Masses;
+use pil::{Decoder, FrameError, FromTarget, Refusal, Reply, Setup, Step, ToTarget, MAX_FRAME};
+use scenario::{AgentSpec, Parameterization, Scenario};
+use shared::{
+    AgentId, Faults, FirmwareStatus, Measurement, NeighbourSample, StepOutput, MAX_NEIGHBOURS,
+};
+use sim::ControllerKind;
+use std::io::{Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The emulator.
+pub const QEMU: &str = "qemu-system-arm";
+/// How long QEMU may take to start and the firmware to answer its hello.
+pub const BOOT: Duration = Duration::from_secs(10);
+/// How long a reply may take in all: many firmware ticks, plus this VM's pauses of 100–200 ms.
+pub const REPLY: Duration = Duration::from_secs(2);
+/// How long before a step is sent again: its frame (3 ms on the line) or its reply was lost.
+/// Well inside the firmware's 100 ms before it goes safe.
+pub const RETRY: Duration = Duration::from_millis(25);
+
+/// Where `cd controller/firmware && cargo build --release` puts the processor-in-the-loop
+/// image: under `$CARGO_TARGET_DIR` when it is set (now, or when this program was built), else
+/// in the firmware's own `target/`.
+pub fn default_image() -> PathBuf {
+    const IMAGE: &str = "thumbv7em-none-eabihf/release/pil";
+    let candidates = [
+        std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from),
+        option_env!("CARGO_TARGET_DIR").map(PathBuf::from),
+        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("../controller/firmware/target")),
+    ];
+    let images: Vec<PathBuf> = candidates
+        .into_iter()
+        .flatten()
+        .map(|d| d.join(IMAGE))
+        .collect();
+    images
+        .iter()
+        .find(|p| p.is_file())
+        .unwrap_or(
+            images
+                .last()
+                .expect("the firmware's own target is a candidate"),
+        )
+        .clone()
+}
+
+/// Why the firmware cannot be used (the agent process then exits: the host loses the agent).
+#[derive(Debug, thiserror::Error)]
+pub enum FirmwareError {
+    /// The image does not exist or is not a file.
+    #[error("firmware image {}: not found (build it: cd controller/firmware && cargo build --release; or pass --firmware-image)", .0.display())]
+    NoImage(PathBuf),
+    /// The scenario needs a controller the firmware does not have.
+    #[error("agent {agent}: the firmware runs the `masses` parameterization only, the scenario asks for `standard`")]
+    Parameterization {
+        /// The agent.
+        agent: AgentId,
+    },
+    /// QEMU could not be started or the socket not made.
+    #[error("starting {what}")]
+    Start {
+        /// What was being done.
+        what: String,
+        /// What the OS said.
+        #[source]
+        cause: std::io::Error,
+    },
+    /// QEMU exited.
+    #[error("QEMU exited ({0})")]
+    Exited(std::process::ExitStatus),
+    /// The link failed.
+    #[error("the serial link to the firmware: {what}")]
+    Link {
+        /// What was being done.
+        what: &'static str,
+        /// What the OS said.
+        #[source]
+        cause: std::io::Error,
+    },
+    /// No answer in time.
+    #[error("no {what} from the firmware within {limit:?}")]
+    Silent {
+        /// The awaited answer.
+        what: &'static str,
+        /// The time allowed.
+        limit: Duration,
+    },
+    /// The firmware refused.
+    #[error("the firmware refused: {0:?}")]
+    Refused(Refusal),
+    /// The firmware answered out of turn.
+    #[error("the firmware answered {got} when {expected} was due")]
+    Unexpected {
+        /// What was due.
+        expected: &'static str,
+        /// What came (its kind).
+        got: &'static str,
+    },
+    /// A message could not be framed (a bug: every message fits).
+    #[error("framing a message")]
+    Frame(#[source] FrameError),
+}
+
+fn kind_of(m: &FromTarget) -> &'static str {
+    match m {
+        FromTarget::Hello { .. } => "a hello",
+        FromTarget::Ready => "ready",
+        FromTarget::Refused(_) => "a refusal",
+        FromTarget::Reply(_) => "a reply",
+        FromTarget::Safe { .. } => "a safe-state notice",
+    }
+}
+
+/// The firmware of one agent under QEMU, and the link to it.
+pub struct Firmware {
+    qemu: Child,
+    link: UnixStream,
+    socket: PathBuf,
+    decoder: Decoder,
+    /// Bytes read from the link and not yet decoded: `buf[at..len]`.
+    buf: [u8; 256],
+    at: usize,
+    len: usize,
+    seq: u32,
+    status: FirmwareStatus,
+    /// A fault to inject into the next step's link traffic (tests only).
+    #[cfg(feature = "fault-injection")]
+    fault: Option<LinkFault>,
+}
+
+/// A fault on the serial link, injected for the tests.
+#[cfg(feature = "fault-injection")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinkFault {
+    /// QEMU is killed before the step is sent.
+    Kill,
+    /// One byte of the step's frame is flipped on the way.
+    Corrupt,
+    /// The step's frame is sent twice.
+    Duplicate,
+    /// Nothing more is sent: the link goes silent.
+    Silent,
+}
+
+impl Firmware {
+    /// Boots `image` and exchanges hellos; `socket` is the Unix socket path the board's UART is
+    /// wired to (created here, removed on drop). `cpu`: the CPU QEMU's threads share. Each byte
+    /// the host sends wakes QEMU's I/O thread and then its CPU thread (the board's UART holds one
+    /// byte); on one CPU those wake-ups cost a third of what they cost across CPUs on this VM
+    /// (measured: 3.2 vs 10.5 ms per tick).
+    pub fn boot(image: &Path, socket: PathBuf, cpu: Option<usize>) -> Result<Self, FirmwareError> {
+        if !image.is_file() {
+            return Err(FirmwareError::NoImage(image.to_path_buf()));
+        }
+        let _ = std::fs::remove_file(&socket);
+        let start = |what: &str| {
+            let what = what.to_owned();
+            move |cause| FirmwareError::Start { what, cause }
+        };
+        let listener = UnixListener::bind(&socket).map_err(start("the link socket"))?;
+        listener
+            .set_nonblocking(true)
+            .map_err(start("the link socket"))?;
+        let mut cmd = Command::new(QEMU);
+        cmd.args(["-cpu", "cortex-m4", "-machine", "mps2-an386", "-nodefaults"])
+            .args(["-display", "none", "-monitor", "none", "-nic", "none"])
+            .arg("-chardev")
+            .arg(format!("socket,id=link,path={}", socket.display()))
+            .args(["-serial", "chardev:link"])
+            .args(["-semihosting-config", "enable=on,target=native"])
+            .args(["-icount", "shift=0", "-kernel"])
+            .arg(image)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
+        let cpu = cpu.map(|c| {
+            let mut set = nix::sched::CpuSet::new();
+            // A CPU number beyond the set's size is refused by the kernel: fall back to none.
+            set.set(c).ok().map(|()| set)
+        });
+        // SAFETY: prctl and sched_setaffinity are async-signal-safe system calls. The first has
+        // the kernel kill QEMU when this process dies, however it dies, so no emulator outlives
+        // its agent; the second keeps QEMU's threads on one CPU (see `boot`).
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                if let Some(Some(set)) = &cpu {
+                    // Best effort: a CPU the process may not use leaves QEMU unpinned.
+                    let _ = nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), set);
+                }
+                Ok(())
+            });
+        }
+        let qemu = cmd.spawn().map_err(start(QEMU))?;
+        let mut fw = Self {
+            qemu,
+            // Replaced as soon as QEMU connects; a pair keeps the type simple until then.
+            link: UnixStream::pair().map_err(start("the link socket"))?.0,
+            socket,
+            decoder: Decoder::default(),
+            buf: [0; 256],
+            at: 0,
+            len: 0,
+            seq: 0,
+            #[cfg(feature = "fault-injection")]
+            fault: None,
+            status: FirmwareStatus {
+                present: 1,
+                ..FirmwareStatus::default()
+            },
+        };
+        fw.link = fw.accept(&listener)?;
+        fw.send(&ToTarget::Hello {
+            version: pil::VERSION,
+        })?;
+        match fw.receive("a hello", BOOT)? {
+            FromTarget::Hello { version, capacity }
+                if version == pil::VERSION && usize::from(capacity) >= MAX_NEIGHBOURS =>
+            {
+                Ok(fw)
+            }
+            FromTarget::Refused(r) => Err(FirmwareError::Refused(r)),
+            other => Err(FirmwareError::Unexpected {
+                expected: "a hello of this version",
+                got: kind_of(&other),
+            }),
+        }
+    }
+
+    fn accept(&mut self, listener: &UnixListener) -> Result<UnixStream, FirmwareError> {
+        let until = Instant::now() + BOOT;
+        loop {
+            match listener.accept() {
+                Ok((s, _)) => {
+                    s.set_nonblocking(false)
+                        .and_then(|()| s.set_read_timeout(Some(Duration::from_millis(20))))
+                        .map_err(|cause| FirmwareError::Link {
+                            what: "configuring the socket",
+                            cause,
+                        })?;
+                    return Ok(s);
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+                Err(cause) => {
+                    return Err(FirmwareError::Link {
+                        what: "accepting QEMU's connection",
+                        cause,
+                    })
+                }
+            }
+            self.check_alive()?;
+            if Instant::now() > until {
+                return Err(FirmwareError::Silent {
+                    what: "connection",
+                    limit: BOOT,
+                });
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    fn check_alive(&mut self) -> Result<(), FirmwareError> {
+        match self.qemu.try_wait() {
+            Ok(Some(status)) => Err(FirmwareError::Exited(status)),
+            _ => Ok(()),
+        }
+    }
+
+    /// Frames and writes `msg`; returns the bytes written.
+    fn send(&mut self, msg: &ToTarget) -> Result<usize, FirmwareError> {
+        let mut frame = [0u8; MAX_FRAME];
+        let n = pil::encode(msg, &mut frame).map_err(FirmwareError::Frame)?;
+        self.write(&frame[..n])?;
+        Ok(n)
+    }
+
+    fn write(&mut self, frame: &[u8]) -> Result<(), FirmwareError> {
+        self.link
+            .write_all(frame)
+            .map_err(|cause| FirmwareError::Link {
+                what: "writing a frame",
+                cause,
+            })
+    }
+
+    /// Writes a step's frame, through the injected fault if there is one.
+    fn send_step(&mut self, frame: &[u8]) -> Result<(), FirmwareError> {
+        #[cfg(feature = "fault-injection")]
+        match self.fault.take() {
+            Some(LinkFault::Kill) => {
+                let _ = self.qemu.kill();
+                let _ = self.qemu.wait();
+            }
+            Some(LinkFault::Corrupt) => {
+                let mut bad = frame.to_vec();
+                bad[frame.len() / 2] ^= 0x40;
+                return self.write(&bad);
+            }
+            Some(LinkFault::Duplicate) => self.write(frame)?,
+            Some(LinkFault::Silent) => {
+                self.fault = Some(LinkFault::Silent);
+                return Ok(());
+            }
+            None => {}
+        }
+        self.write(frame)
+    }
+
+    /// Makes the next step's traffic suffer `fault` (tests only).
+    #[cfg(feature = "fault-injection")]
+    pub fn inject(&mut self, fault: LinkFault) {
+        self.fault = Some(fault);
+    }
+
+    /// The next good message within `limit`, safe-state notices aside; corrupt frames are
+    /// counted and skipped.
+    fn receive(
+        &mut self,
+        what: &'static str,
+        limit: Duration,
+    ) -> Result<FromTarget, FirmwareError> {
+        let until = Instant::now() + limit;
+        loop {
+            while self.at < self.len {
+                let b = self.buf[self.at];
+                self.at += 1;
+                self.status.bytes += 1;
+                match self.decoder.push::<FromTarget>(b) {
+                    Some(Ok(FromTarget::Safe { .. })) => {}
+                    Some(Ok(msg)) => return Ok(msg),
+                    Some(Err(_)) => self.status.counters.host_frame_errors += 1,
+                    None => {}
+                }
+            }
+            self.fill()?;
+            if self.at == self.len {
+                self.check_alive()?;
+                if Instant::now() > until {
+                    return Err(FirmwareError::Silent { what, limit });
+                }
+            }
+        }
+    }
+
+    /// Reads what the link has (waiting up to the socket's 20 ms read time-out).
+    fn fill(&mut self) -> Result<(), FirmwareError> {
+        match self.link.read(&mut self.buf) {
+            Ok(0) => {
+                // QEMU closed the link: it is exiting, or gone.
+                std::thread::sleep(Duration::from_millis(50));
+                self.check_alive()?;
+                Err(FirmwareError::Link {
+                    what: "reading (QEMU closed the link)",
+                    cause: std::io::ErrorKind::UnexpectedEof.into(),
+                })
+            }
+            Ok(n) => {
+                (self.at, self.len) = (0, n);
+                Ok(())
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock
+                        | std::io::ErrorKind::TimedOut
+                        | std::io::ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(())
+            }
+            Err(cause) => Err(FirmwareError::Link {
+                what: "reading",
+                cause,
+            }),
+        }
+    }
+
+    /// Sends the agent's configuration and initial state; the firmware builds its controller.
+    pub fn setup(&mut self, setup: Setup) -> Result<(), FirmwareError> {
+        self.send(&ToTarget::Setup(setup))?;
+        match self.receive("ready", REPLY)? {
+            FromTarget::Ready => Ok(()),
+            FromTarget::Refused(r) => Err(FirmwareError::Refused(r)),
+            other => Err(FirmwareError::Unexpected {
+                expected: "ready",
+                got: kind_of(&other),
+            }),
+        }
+    }
+
+    /// One tick on the firmware: the f64 inputs rounded to f32 (as the host's own f32 cores
+    /// round them), the reply widened back; `Err(faults)` for a tick the firmware refused.
+    pub fn step(
+        &mut self,
+        m: &Measurement<f64>,
+        delivered: &[NeighbourSample<f64>],
+    ) -> Result<Result<StepOutput<f64>, Faults>, FirmwareError> {
+        self.seq += 1;
+        let step = Step {
+            seq: self.seq,
+            measurement: m.map(|x| x as f32),
+            // At most MAX_NEIGHBOURS: the host's input carries no more.
+            samples: delivered
+                .iter()
+                .map(|s| s.map(|x| x as f32))
+                .take(MAX_NEIGHBOURS)
+                .collect(),
+        };
+        let mut frame = [0u8; MAX_FRAME];
+        let n = pil::encode(&ToTarget::Step(step), &mut frame).map_err(FirmwareError::Frame)?;
+        let started = Instant::now();
+        self.status.bytes = n as u32;
+        self.send_step(&frame[..n])?;
+        loop {
+            let msg = match self.receive("reply", RETRY) {
+                Err(FirmwareError::Silent { .. }) if started.elapsed() < REPLY => {
+                    // The frame or its reply was lost: the same step again (the firmware never
+                    // applies a step twice, and answers a repeated one with its reply).
+                    self.status.counters.retransmissions += 1;
+                    self.status.bytes += n as u32;
+                    self.send_step(&frame[..n])?;
+                    continue;
+                }
+                Err(FirmwareError::Silent { what, .. }) => {
+                    return Err(FirmwareError::Silent { what, limit: REPLY })
+                }
+                other => other?,
+            };
+            let FromTarget::Reply(Reply {
+                seq,
+                result,
+                status,
+            }) = msg
+            else {
+                return Err(FirmwareError::Unexpected {
+                    expected: "a reply",
+                    got: kind_of(&msg),
+                });
+            };
+            if seq != self.seq {
+                // A reply to an earlier step (sent again for a repeated frame): never applied.
+                self.status.counters.stale_replies += 1;
+                continue;
+            }
+            self.status.link_ns = started.elapsed().as_nanos() as u64;
+            self.status.step_instructions = status.step_instructions;
+            let c = &mut self.status.counters;
+            c.overruns = status.overruns;
+            c.target_frame_errors = status.frame_errors;
+            c.duplicates = status.duplicates;
+            c.gaps = status.gaps;
+            c.safe_entries = status.safe_entries;
+            return Ok(result.map(|o| o.map(f64::from)));
+        }
+    }
+
+    /// The link's figures of the last tick and the totals.
+    pub fn status(&self) -> FirmwareStatus {
+        self.status
+    }
+
+    /// Stops stepping and waits up to `limit` for the firmware to report its safe state (what it
+    /// does when its link goes silent); returns the silent ticks it counted, if it did.
+    pub fn await_safe(&mut self, limit: Duration) -> Option<u32> {
+        let until = Instant::now() + limit;
+        while Instant::now() < until {
+            while self.at < self.len {
+                let b = self.buf[self.at];
+                self.at += 1;
+                if let Some(Ok(FromTarget::Safe { silent_ticks, .. })) =
+                    self.decoder.push::<FromTarget>(b)
+                {
+                    return Some(silent_ticks);
+                }
+            }
+            self.fill().ok()?;
+        }
+        None
+    }
+}
+
+impl Drop for Firmware {
+    fn drop(&mut self) {
+        let _ = self.qemu.kill();
+        let _ = self.qemu.wait();
+        let _ = std::fs::remove_file(&self.socket);
+    }
+}
+
+/// The set-up of agent `spec`: its f32 controller built exactly as the host builds its own f32
+/// controllers (so the firmware computes the same bits), with x̂(0) = `xh0`.
+pub fn setup_of(
+    scenario: &Scenario,
+    spec: &AgentSpec,
+    xh0: [f64; 2],
+    kind: ControllerKind,
+) -> Result<Result<Setup, controller::ConfigError>, FirmwareError> {
+    if scenario.parameterization != Parameterization::Masses {
+        return Err(FirmwareError::Parameterization { agent: spec.id });
+    }
+    Ok(sim::agents::core::<f32, Masses<f32>, 2, MAX_NEIGHBOURS>(
+        Masses::new,
+        scenario,
+        spec,
+        xh0,
+        kind,
+    )
+    .map(|core| Setup::of(&core)))
+}

@@ -1,0 +1,452 @@
+//! The firmware (controller/firmware) on a Cortex-M4F under QEMU (mps2-an386): its self-test at
+//! a fixed 1 kHz rate (the same bits as the host's f32 computation, the figures of
+//! docs/PORTING.md), and processor-in-the-loop runs where its image controls agents of a
+//! `sim-host run` over the board's UART.
+
+mod common;
+
+use common::{build_firmware, exe, firmware_dir, run_for, summary, temp_dir};
+use hil::firmware::Firmware;
+use onboard::Rehearsal;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The firmware's images, built once per test process.
+fn image(name: &str) -> PathBuf {
+    static IMAGES: OnceLock<std::collections::HashMap<String, PathBuf>> = OnceLock::new();
+    IMAGES.get_or_init(|| build_firmware(&[]))[name].clone()
+}
+
+/// Runs the self-test under QEMU; its UART output and whether it exited 0. A QEMU that fails
+/// shows its own stderr.
+fn run_rehearsal() -> (String, bool) {
+    let mut qemu = Command::new(hil::firmware::QEMU)
+        .args([
+            "-cpu",
+            "cortex-m4",
+            "-machine",
+            "mps2-an386",
+            "-nographic",
+            "-nic",
+            "none",
+        ])
+        .args(["-semihosting-config", "enable=on,target=native"])
+        .args(["-icount", "shift=0", "-kernel"])
+        .arg(image("rehearsal"))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("qemu-system-arm is installed (bash scripts/setup.sh --tests)");
+    let started = Instant::now();
+    while qemu.try_wait().unwrap().is_none() {
+        if started.elapsed() > Duration::from_secs(120) {
+            let _ = qemu.kill();
+            let out = qemu.wait_with_output().unwrap();
+            panic!(
+                "the firmware did not finish within 120 s; QEMU's stderr:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = qemu.wait_with_output().unwrap();
+    // The UART ends its lines with CR LF.
+    let stdout = String::from_utf8_lossy(&out.stdout).replace('\r', "");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    (
+        format!("{stdout}\nQEMU ({}) stderr:\n{stderr}", out.status),
+        out.status.success(),
+    )
+}
+
+/// The self-test's literal-form sequence on the host: the first step alone (the firmware
+/// measures its stack on it), then the remaining 2,999 ticks.
+fn host_bits() -> String {
+    let mut r = Rehearsal::<f32>::paper_agent1();
+    let (m, s) = r.inputs();
+    let first = r.core_mut().step(&m, &s).unwrap();
+    r.apply(&first);
+    let report = r.run(2999, |c, m, s| c.step(m, s));
+    assert!(report.passed());
+    let mut text = String::new();
+    report.write_bits(&mut text).unwrap();
+    text
+}
+
+/// The number after `key` in the line of `out` that starts with `line`.
+fn figure(out: &str, line: &str, key: &str) -> u64 {
+    out.lines()
+        .filter(|l| l.starts_with(line))
+        .find_map(|l| l.split_once(key))
+        .and_then(|(_, rest)| rest.trim().split([' ', ',']).next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no `{line}` … `{key}` figure in:\n{out}"))
+}
+
+/// The figures docs/PORTING.md documents (its `firmware-figures` table): name → value.
+fn documented() -> std::collections::HashMap<String, u64> {
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/PORTING.md"))
+            .unwrap();
+    let table = doc
+        .split_once("<!-- firmware-figures")
+        .expect("docs/PORTING.md has the firmware-figures table")
+        .1;
+    table
+        .lines()
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+            let value = cells.get(2)?.replace(',', "").parse().ok()?;
+            Some((cells[1].to_owned(), value))
+        })
+        .collect()
+}
+
+#[test]
+fn the_self_test_converges_matches_the_host_bit_for_bit_and_its_figures_are_documented() {
+    let (out, ok) = run_rehearsal();
+    assert!(ok, "the firmware reported failure:\n{out}");
+    assert!(out.lines().any(|l| l == "PASS"), "{out}");
+    let target = out
+        .lines()
+        .find(|l| l.starts_with("bits "))
+        .unwrap_or_else(|| panic!("no bits line in:\n{out}"));
+    assert_eq!(target, host_bits(), "target and host f32 runs differ");
+    for form in ["literal", "chain-rule"] {
+        assert_eq!(figure(&out, form, "overruns"), 0, "{out}");
+    }
+    let doc = documented();
+    let measured = [
+        (
+            "literal step, instructions",
+            figure(&out, "literal:", "instructions per step"),
+        ),
+        (
+            "chain-rule step, instructions",
+            figure(&out, "chain-rule:", "instructions per step"),
+        ),
+        (
+            "stack of one step, bytes",
+            figure(&out, "literal:", "stack of one step"),
+        ),
+        (
+            "controller state, bytes",
+            figure(&out, "controller state:", "controller state:"),
+        ),
+    ];
+    for (name, value) in measured {
+        let want = *doc
+            .get(name)
+            .unwrap_or_else(|| panic!("docs/PORTING.md documents no `{name}`: {doc:?}"));
+        // 3 %: the instruction estimate moves by a SysTick count (40 instructions) at most;
+        // more means the code changed and the documented figure is stale.
+        let band = want.div_ceil(33);
+        assert!(
+            value.abs_diff(want) <= band,
+            "{name}: measured {value}, docs/PORTING.md says {want} (±{band}): re-measure with \
+             controller/firmware/size-report.sh and update the table"
+        );
+    }
+}
+
+/// A lockstep run of the paper scenario for `duration` s with the agents `firmware` as firmware,
+/// the injections `inject` and the flags `extra`; the output folder.
+fn firmware_run(
+    name: &str,
+    firmware: &str,
+    duration: &str,
+    inject: &str,
+    extra: &[&str],
+) -> PathBuf {
+    let pil = image("pil");
+    let mut args = vec![
+        "--float",
+        "f32",
+        "--firmware",
+        firmware,
+        "--firmware-image",
+        pil.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    run_for(name, inject, duration, &args)
+}
+
+/// The in-process f32 run of `duration` s: its CSV.
+fn in_process_f32(name: &str, duration: &str) -> Vec<u8> {
+    csv(&run_for(
+        name,
+        "",
+        duration,
+        &["--float", "f32", "--mode", "in-process"],
+    ))
+}
+
+fn csv(out: &Path) -> Vec<u8> {
+    std::fs::read(out.join("timeseries.csv")).unwrap()
+}
+
+/// The summary's figures of firmware agent `i` (0-based among them).
+fn firmware_summary(out: &Path, i: usize) -> serde_json::Value {
+    summary(out)["hil"]["firmware"][i].clone()
+}
+
+#[test]
+fn the_paper_run_with_agent_1_as_firmware_equals_the_in_process_f32_run_byte_for_byte() {
+    let out = firmware_run("pil1", "1", "20", "", &[]);
+    assert!(
+        csv(&out) == in_process_f32("pil1-ref", "20"),
+        "the firmware run's timeseries.csv differs from the in-process f32 run's"
+    );
+    let f = firmware_summary(&out, 0);
+    assert_eq!(f["agent"], 1);
+    assert_eq!(f["step_instructions"]["count"], 20_001);
+    for clean in [
+        "overruns",
+        "target_frame_errors",
+        "host_frame_errors",
+        "gaps",
+    ] {
+        assert_eq!(f[clean], 0, "{clean}: {f}");
+    }
+    // A reply later than the retry time (a VM pause) makes the step go again: the firmware
+    // counts it as a duplicate and does not apply it; nothing was corrupted, so every
+    // retransmission arrived as one.
+    assert_eq!(f["duplicates"], f["retransmissions"], "{f}");
+    assert!(
+        f["stale_replies"].as_u64() <= f["duplicates"].as_u64(),
+        "{f}"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## Firmware in the loop"), "{report}");
+}
+
+#[test]
+fn the_paper_run_with_every_agent_as_firmware_equals_the_in_process_f32_run() {
+    let out = firmware_run("pil6", "all", "20", "", &[]);
+    assert!(
+        csv(&out) == in_process_f32("pil6-ref", "20"),
+        "the six-firmware run's timeseries.csv differs from the in-process f32 run's"
+    );
+    let fw = summary(&out)["hil"]["firmware"].as_array().unwrap().clone();
+    assert_eq!(fw.len(), 6);
+}
+
+#[test]
+fn corrupted_and_repeated_frames_are_counted_and_never_applied() {
+    let out = firmware_run("pilframes", "2", "1", "fwcorrupt:2@100,fwdup:2@300", &[]);
+    // A corrupted step is sent again, a repeated one is not applied twice: the run is the same.
+    assert!(
+        csv(&out) == in_process_f32("pilframes-ref", "1"),
+        "a damaged frame changed the run"
+    );
+    let f = firmware_summary(&out, 0);
+    assert_eq!(f["target_frame_errors"], 1, "{f}");
+    assert_eq!(f["retransmissions"], 1, "{f}");
+    assert_eq!(f["duplicates"], 1, "{f}");
+    assert_eq!(f["stale_replies"], 1, "{f}");
+}
+
+/// The run's CSV rows as fields.
+fn csv_rows(out: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    (
+        header,
+        lines
+            .map(|l| l.split(',').map(String::from).collect())
+            .collect(),
+    )
+}
+
+#[test]
+fn a_killed_qemu_is_lost_braked_and_recorded_and_restart_boots_it_again() {
+    let out = firmware_run("pilkill", "3", "0.6", "fwkill:3@200", &[]);
+    let s = summary(&out);
+    let lost = &s["hil"]["lost"];
+    assert_eq!(lost.as_array().unwrap().len(), 1, "{lost}");
+    assert_eq!(lost[0]["agent"], 3);
+    assert_eq!(lost[0]["tick"], 200);
+    assert_eq!(lost[0]["reason"]["kind"], "process-exited");
+    // Braked from t = 0.2 s on: the LOST flag in every row from then (rows every 10 ms).
+    let (header, rows) = csv_rows(&out);
+    let fault = header.iter().position(|h| h == "fault3").unwrap();
+    let lost_bit = shared::Faults::LOST.bits();
+    for r in &rows {
+        let (t, flag): (f64, u32) = (r[0].parse().unwrap(), r[fault].parse().unwrap());
+        assert_eq!(flag & lost_bit != 0, t >= 0.2, "t = {t}: fault3 = {flag}");
+    }
+
+    let out = firmware_run(
+        "pilrestart",
+        "3",
+        "1",
+        "fwkill:3@200",
+        &["--restart-faulted"],
+    );
+    let s = summary(&out);
+    assert_eq!(s["hil"]["lost"][0]["restarted"], true, "{}", s["hil"]);
+    let (header, rows) = csv_rows(&out);
+    let fault = header.iter().position(|h| h == "fault3").unwrap();
+    assert_eq!(
+        rows.last().unwrap()[fault],
+        "0",
+        "the rebooted firmware controls again by the end"
+    );
+}
+
+#[test]
+fn a_silent_link_loses_the_agent() {
+    let out = firmware_run("pilsilent", "4", "2", "fwsilent:4@200", &[]);
+    let lost = &summary(&out)["hil"]["lost"];
+    assert_eq!(lost[0]["agent"], 4, "{lost}");
+    assert_eq!(lost[0]["tick"], 200, "{lost}");
+}
+
+#[test]
+fn the_firmware_goes_safe_when_its_link_falls_silent() {
+    // The firmware itself, driven from here: set up as agent 1 of the paper, stepped, then left.
+    let scenario = scenario::Scenario::paper();
+    let spec = &scenario.agents[0];
+    let x0 = sim::bank::initial_tips(&scenario)[0];
+    let socket = temp_dir("pilsafe").join("uart.sock");
+    let mut fw = Firmware::boot(&image("pil"), socket, None).expect("the firmware boots");
+    let setup = hil::firmware::setup_of(&scenario, spec, x0, sim::ControllerKind::Paper)
+        .unwrap()
+        .unwrap();
+    fw.setup(setup).unwrap();
+    let m = shared::Measurement {
+        tick: 0,
+        t: 0.0,
+        q: spec.q0,
+        q_dot: [0.0; 2],
+        x: x0,
+        agent: spec.id,
+    };
+    let samples: Vec<_> = spec
+        .neighbours
+        .iter()
+        .map(|e| shared::NeighbourSample {
+            sent_tick: 0,
+            sent_t: 0.0,
+            dxh: [0.0; 2],
+            dxh_dot: [0.0; 2],
+            from: e.from,
+        })
+        .collect();
+    let out = fw.step(&m, &samples).unwrap().expect("a valid first tick");
+    assert_ne!(out.command.tau, [0.0; 2]);
+    // 100 ticks of 1 ms of the firmware's own clock; the wall clock allows for the VM.
+    assert_eq!(
+        fw.await_safe(Duration::from_secs(2)),
+        Some(pil::SAFE_AFTER_TICKS),
+        "the firmware did not report its safe state"
+    );
+}
+
+#[test]
+fn a_killed_host_leaves_the_firmware_to_go_safe_and_stops_its_agent() {
+    let d = temp_dir("pilhostkill");
+    let pil = image("pil");
+    let mut host = Command::new(exe())
+        .args([
+            "run",
+            "--float",
+            "f32",
+            "--firmware",
+            "1",
+            "--firmware-image",
+        ])
+        .arg(&pil)
+        .args(["--duration", "600", "--no-figures", "--out"])
+        .arg(d.join("out"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Let it tick for a while (QEMU boots in well under this).
+    std::thread::sleep(Duration::from_secs(3));
+    let mut stderr = host.stderr.take().unwrap();
+    host.kill().unwrap();
+    host.wait().unwrap();
+    // The agents inherited the host's stderr: it closes when the last of them has exited.
+    let mut text = String::new();
+    stderr.read_to_string(&mut text).unwrap();
+    assert!(
+        text.contains(&format!(
+            "agent 1: the firmware went to its safe state (zero torque) after {} silent ticks",
+            pil::SAFE_AFTER_TICKS
+        )),
+        "{text}"
+    );
+}
+
+#[test]
+fn bad_firmware_flags_are_refused_naming_the_flag() {
+    let out = temp_dir("pilflags").join("out");
+    let out = out.to_str().unwrap();
+    for (args, says) in [
+        (vec!["--firmware", "7"], "--firmware"),
+        (vec!["--firmware", "1,1"], "listed twice"),
+        (vec!["--firmware", "x"], "--firmware"),
+        (vec!["--firmware", "0"], "--firmware"),
+        (
+            vec!["--firmware-image", "/nonexistent"],
+            "only applies with --firmware",
+        ),
+        (
+            vec!["--firmware", "1", "--mode", "in-process"],
+            "--firmware",
+        ),
+        (vec!["--firmware", "1", "--attach"], "--attach"),
+        (
+            vec!["--firmware", "1", "--mode", "realtime"],
+            "lockstep only",
+        ),
+        (
+            vec!["--firmware", "1", "--firmware-image", "/nonexistent/pil"],
+            "/nonexistent/pil",
+        ),
+    ] {
+        let mut all = vec!["run", "--out", out];
+        all.extend(&args);
+        let o = common::run(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+    assert!(!Path::new(out).exists(), "nothing was written");
+}
+
+#[test]
+fn the_firmware_builds_and_links_for_the_stm32f407_board() {
+    // Its own target folder: the board's images share the QEMU images' names.
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map_or_else(|| firmware_dir().join("target"), PathBuf::from)
+        .join("stm32f407");
+    let images = build_firmware(&[
+        "--no-default-features".as_ref(),
+        "--features".as_ref(),
+        "stm32f407".as_ref(),
+        "--target-dir".as_ref(),
+        target.as_os_str(),
+    ]);
+    for (name, elf) in images {
+        let sections = Command::new("arm-none-eabi-readelf")
+            .arg("-S")
+            .arg(&elf)
+            .output()
+            .expect("arm-none-eabi-readelf is installed (bash scripts/setup.sh --tests)");
+        let text = String::from_utf8_lossy(&sections.stdout);
+        // Linked for the STM32F407's flash: the vector table at 0x0800_0000.
+        assert!(
+            text.lines()
+                .any(|l| l.contains(".vector_table") && l.contains("08000000")),
+            "{name}: not linked at the board's flash:\n{text}"
+        );
+    }
+}
