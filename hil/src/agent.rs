@@ -35,8 +35,17 @@ pub struct AgentArgs {
     /// The session it belongs to (the run's token, its incarnation: > 0 for a process that
     /// replaces a lost one, whose first output then carries `RESTARTED`).
     pub session: shared::Session,
-    /// The controller is this firmware image under QEMU, not the core in this process.
-    pub firmware_image: Option<PathBuf>,
+    /// The controller is firmware (under QEMU or on a board), not the core in this process.
+    pub firmware: Option<FirmwareAt>,
+}
+
+/// Where an agent's firmware runs.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum FirmwareAt {
+    /// This image, booted under QEMU by the agent process.
+    Qemu(PathBuf),
+    /// A board behind this serial port.
+    Serial(PathBuf),
 }
 
 /// Why an agent process stopped with an error.
@@ -273,11 +282,19 @@ impl Controller {
 
 /// Runs agent `args.agent` until the host stops the run or dies. `allocations` reads the
 /// process's allocation counter (the loop reports how many it made after its first step).
-/// With a firmware image, QEMU boots first: an image that does not answer fails the process
-/// before it connects.
+/// With firmware, QEMU boots (or the board's port opens) first: firmware that does not answer
+/// fails the process before it connects.
 pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError> {
-    let firmware = match &args.firmware_image {
-        Some(image) => Some(Box::new(boot(&args, image)?)),
+    let firmware = match &args.firmware {
+        Some(FirmwareAt::Qemu(image)) => Some(Box::new(boot(&args, image)?)),
+        Some(FirmwareAt::Serial(port)) => {
+            Some(Box::new(Firmware::open_serial(port).map_err(|cause| {
+                AgentError::Firmware {
+                    agent: args.agent,
+                    cause,
+                }
+            })?))
+        }
         None => None,
     };
     let config = link::config(&args.run)?;
@@ -436,7 +453,7 @@ mod tests {
             mode: HilMode::Lockstep,
             period_ns: 1_000_000,
             session: shared::Session::default(),
-            firmware_image: None,
+            firmware: None,
         };
         Controller::new(args, no_count, None)
     }

@@ -1,6 +1,7 @@
-//! An agent whose controller is the firmware image running under QEMU (processor in the loop):
-//! the agent process boots one QEMU, speaks the `pil` protocol to it over a Unix socket wired to
-//! the board's UART, and hands the host what the firmware answers, as any agent process does.
+//! An agent whose controller is the firmware (processor in the loop): the agent process boots
+//! one QEMU and speaks the `pil` protocol to it over a Unix socket wired to the emulated board's
+//! UART, or speaks it to a real board over a serial port, and hands the host what the firmware
+//! answers, as any agent process does.
 //!
 //! QEMU runs with `-icount shift=0` (1 ns of virtual time per instruction, so the firmware's
 //! SysTick estimate counts instructions) and idles in real time, so the firmware's 1 kHz timer
@@ -14,6 +15,8 @@ use shared::{
 };
 use sim::ControllerKind;
 use std::io::{Read, Write};
+use std::os::fd::{AsFd, BorrowedFd};
+use std::os::unix::fs::OpenOptionsExt;
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -29,6 +32,21 @@ pub const REPLY: Duration = Duration::from_secs(2);
 /// How long before a step is sent again: its frame (3 ms on the line) or its reply was lost.
 /// Well inside the firmware's 100 ms before it goes safe.
 pub const RETRY: Duration = Duration::from_millis(25);
+
+/// QEMU's MPS2 AN386 (Cortex-M4F) booting `image`, its UART0 wired as `uart` says (QEMU's
+/// `-serial`/`-chardev` arguments), no other devices' back ends, semihosting on (the self-test
+/// ends through it), and the instruction-counting clock: 1 ns of virtual time per executed
+/// instruction, real time while the CPU sleeps.
+pub fn qemu(image: &Path, uart: &[&str]) -> Command {
+    let mut cmd = Command::new(QEMU);
+    cmd.args(["-cpu", "cortex-m4", "-machine", "mps2-an386", "-nodefaults"])
+        .args(["-display", "none", "-monitor", "none"])
+        .args(uart)
+        .args(["-semihosting-config", "enable=on,target=native"])
+        .args(["-icount", "shift=0", "-kernel"])
+        .arg(image);
+    cmd
+}
 
 /// Where `cd controller/firmware && cargo build --release` puts the processor-in-the-loop
 /// image: under `$CARGO_TARGET_DIR` when it is set (now, or when this program was built), else
@@ -123,11 +141,42 @@ fn kind_of(m: &FromTarget) -> &'static str {
     }
 }
 
-/// The firmware of one agent under QEMU, and the link to it.
+/// The line to the firmware: QEMU's UART socket, or a board's serial port.
+enum Line {
+    Socket(UnixStream),
+    Serial(std::fs::File),
+}
+
+impl Line {
+    fn fd(&self) -> BorrowedFd<'_> {
+        match self {
+            Self::Socket(s) => s.as_fd(),
+            Self::Serial(f) => f.as_fd(),
+        }
+    }
+
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        match self {
+            Self::Socket(s) => s.read(buf),
+            Self::Serial(f) => f.read(buf),
+        }
+    }
+
+    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        match self {
+            Self::Socket(s) => s.write_all(buf),
+            Self::Serial(f) => f.write_all(buf),
+        }
+    }
+}
+
+/// The firmware of one agent (under QEMU or on a board), and the line to it.
 pub struct Firmware {
-    qemu: Child,
-    link: UnixStream,
-    socket: PathBuf,
+    /// The emulator, when the firmware runs under QEMU.
+    qemu: Option<Child>,
+    link: Line,
+    /// QEMU's UART socket, removed on drop.
+    socket: Option<PathBuf>,
     decoder: Decoder,
     /// Bytes read from the link and not yet decoded: `buf[at..len]`.
     buf: [u8; 256],
@@ -173,17 +222,9 @@ impl Firmware {
         listener
             .set_nonblocking(true)
             .map_err(start("the link socket"))?;
-        let mut cmd = Command::new(QEMU);
-        cmd.args(["-cpu", "cortex-m4", "-machine", "mps2-an386", "-nodefaults"])
-            .args(["-display", "none", "-monitor", "none", "-nic", "none"])
-            .arg("-chardev")
-            .arg(format!("socket,id=link,path={}", socket.display()))
-            .args(["-serial", "chardev:link"])
-            .args(["-semihosting-config", "enable=on,target=native"])
-            .args(["-icount", "shift=0", "-kernel"])
-            .arg(image)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null());
+        let chardev = format!("socket,id=link,path={}", socket.display());
+        let mut cmd = qemu(image, &["-chardev", &chardev, "-serial", "chardev:link"]);
+        cmd.stdin(Stdio::null()).stdout(Stdio::null());
         let cpu = cpu.map(|c| {
             let mut set = nix::sched::CpuSet::new();
             // A CPU number beyond the set's size is refused by the kernel: fall back to none.
@@ -205,10 +246,38 @@ impl Firmware {
             });
         }
         let qemu = cmd.spawn().map_err(start(QEMU))?;
-        let mut fw = Self {
+        // Replaced as soon as QEMU connects; a pair keeps the type simple until then.
+        let pending = UnixStream::pair().map_err(start("the link socket"))?.0;
+        let mut fw = Self::on(Line::Socket(pending), Some(qemu), Some(socket));
+        fw.link = Line::Socket(fw.accept(&listener)?);
+        fw.hello()?;
+        Ok(fw)
+    }
+
+    /// The firmware on a board behind the serial port `port` (8N1 at [`pil::BAUD`], raw, no flow
+    /// control); exchanges hellos, which start a new session on the board.
+    pub fn open_serial(port: &Path) -> Result<Self, FirmwareError> {
+        let what = format!("the serial port {}", port.display());
+        let fail = |cause| FirmwareError::Start {
+            what: what.clone(),
+            cause,
+        };
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .custom_flags(libc::O_NOCTTY)
+            .open(port)
+            .map_err(fail)?;
+        configure_serial(&file).map_err(|e| fail(std::io::Error::from(e)))?;
+        let mut fw = Self::on(Line::Serial(file), None, None);
+        fw.hello()?;
+        Ok(fw)
+    }
+
+    fn on(link: Line, qemu: Option<Child>, socket: Option<PathBuf>) -> Self {
+        Self {
             qemu,
-            // Replaced as soon as QEMU connects; a pair keeps the type simple until then.
-            link: UnixStream::pair().map_err(start("the link socket"))?.0,
+            link,
             socket,
             decoder: Decoder::default(),
             buf: [0; 256],
@@ -221,16 +290,18 @@ impl Firmware {
                 present: 1,
                 ..FirmwareStatus::default()
             },
-        };
-        fw.link = fw.accept(&listener)?;
-        fw.send(&ToTarget::Hello {
+        }
+    }
+
+    fn hello(&mut self) -> Result<(), FirmwareError> {
+        self.send(&ToTarget::Hello {
             version: pil::VERSION,
         })?;
-        match fw.receive("a hello", BOOT)? {
+        match self.receive("a hello", BOOT)? {
             FromTarget::Hello { version, capacity }
                 if version == pil::VERSION && usize::from(capacity) >= MAX_NEIGHBOURS =>
             {
-                Ok(fw)
+                Ok(())
             }
             FromTarget::Refused(r) => Err(FirmwareError::Refused(r)),
             other => Err(FirmwareError::Unexpected {
@@ -246,7 +317,6 @@ impl Firmware {
             match listener.accept() {
                 Ok((s, _)) => {
                     s.set_nonblocking(false)
-                        .and_then(|()| s.set_read_timeout(Some(Duration::from_millis(20))))
                         .map_err(|cause| FirmwareError::Link {
                             what: "configuring the socket",
                             cause,
@@ -273,8 +343,8 @@ impl Firmware {
     }
 
     fn check_alive(&mut self) -> Result<(), FirmwareError> {
-        match self.qemu.try_wait() {
-            Ok(Some(status)) => Err(FirmwareError::Exited(status)),
+        match self.qemu.as_mut().map(Child::try_wait) {
+            Some(Ok(Some(status))) => Err(FirmwareError::Exited(status)),
             _ => Ok(()),
         }
     }
@@ -301,8 +371,10 @@ impl Firmware {
         #[cfg(feature = "fault-injection")]
         match self.fault.take() {
             Some(LinkFault::Kill) => {
-                let _ = self.qemu.kill();
-                let _ = self.qemu.wait();
+                if let Some(q) = self.qemu.as_mut() {
+                    let _ = q.kill();
+                    let _ = q.wait();
+                }
             }
             Some(LinkFault::Corrupt) => {
                 let mut bad = frame.to_vec();
@@ -355,11 +427,26 @@ impl Firmware {
         }
     }
 
-    /// Reads what the link has (waiting up to the socket's 20 ms read time-out).
+    /// Reads what the link has, waiting up to 20 ms for it.
     fn fill(&mut self) -> Result<(), FirmwareError> {
+        let mut fds = [nix::poll::PollFd::new(
+            self.link.fd(),
+            nix::poll::PollFlags::POLLIN,
+        )];
+        match nix::poll::poll(&mut fds, 20u8) {
+            Ok(0) => return Ok(()),
+            Ok(_) => {}
+            Err(nix::errno::Errno::EINTR) => return Ok(()),
+            Err(e) => {
+                return Err(FirmwareError::Link {
+                    what: "waiting for bytes",
+                    cause: e.into(),
+                })
+            }
+        }
         match self.link.read(&mut self.buf) {
             Ok(0) => {
-                // QEMU closed the link: it is exiting, or gone.
+                // The other end closed the line: QEMU is exiting or gone, or the port hung up.
                 std::thread::sleep(Duration::from_millis(50));
                 self.check_alive()?;
                 Err(FirmwareError::Link {
@@ -494,10 +581,28 @@ impl Firmware {
 
 impl Drop for Firmware {
     fn drop(&mut self) {
-        let _ = self.qemu.kill();
-        let _ = self.qemu.wait();
-        let _ = std::fs::remove_file(&self.socket);
+        if let Some(q) = self.qemu.as_mut() {
+            let _ = q.kill();
+            let _ = q.wait();
+        }
+        if let Some(s) = &self.socket {
+            let _ = std::fs::remove_file(s);
+        }
     }
+}
+
+/// Raw 8N1 at [`pil::BAUD`], no flow control, nothing buffered from before.
+fn configure_serial(port: &std::fs::File) -> nix::Result<()> {
+    use nix::sys::termios::{self, BaudRate, FlushArg, SetArg};
+    const _: () = assert!(
+        pil::BAUD == 921_600,
+        "the serial port's rate below is pil::BAUD"
+    );
+    let mut t = termios::tcgetattr(port)?;
+    termios::cfmakeraw(&mut t);
+    termios::cfsetspeed(&mut t, BaudRate::B921600)?;
+    termios::tcsetattr(port, SetArg::TCSANOW, &t)?;
+    termios::tcflush(port, FlushArg::TCIOFLUSH)
 }
 
 /// The set-up of agent `spec`: its f32 controller built exactly as the host builds its own f32

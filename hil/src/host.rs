@@ -225,12 +225,7 @@ impl Hil {
             report::say!("--rt: {n}");
         }
         let firmware = AgentId::all(agents)
-            .map(|id| {
-                opts.agents
-                    .firmware
-                    .contains(&id)
-                    .then(FirmwareFigures::default)
-            })
+            .map(|id| opts.agents.is_firmware(id).then(FirmwareFigures::default))
             .collect();
         let mut hil = Self {
             summary: HilSummary {

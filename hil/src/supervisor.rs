@@ -37,6 +37,15 @@ pub struct AgentCommand {
     pub firmware: Vec<AgentId>,
     /// The firmware image those agents boot.
     pub firmware_image: PathBuf,
+    /// The agents whose controller is the firmware on a board, and the board's serial port.
+    pub firmware_serial: Vec<(AgentId, PathBuf)>,
+}
+
+impl AgentCommand {
+    /// Whether agent `id`'s controller is firmware (under QEMU or on a board).
+    pub fn is_firmware(&self, id: AgentId) -> bool {
+        self.firmware.contains(&id) || self.firmware_serial.iter().any(|(a, _)| *a == id)
+    }
 }
 
 impl AgentCommand {
@@ -76,6 +85,13 @@ impl AgentCommand {
                 OsString::from("--firmware-image"),
                 (&self.firmware_image).into(),
             ]);
+        }
+        if let Some((_, port)) = self
+            .firmware_serial
+            .iter()
+            .find(|(id, _)| id.to_string() == agent)
+        {
+            args.extend([OsString::from("--firmware-serial"), port.into()]);
         }
         args
     }

@@ -5,7 +5,8 @@
 //! encoded and ended by a zero byte, so a receiver that loses bytes finds the next frame at the
 //! next zero. Nothing allocates: frames are encoded into and decoded from fixed buffers of
 //! [`MAX_FRAME`] bytes. The conversation (docs/PORTING.md):
-//! 1. host → [`ToTarget::Hello`], target → [`FromTarget::Hello`] (versions must match);
+//! 1. host → [`ToTarget::Hello`], target → [`FromTarget::Hello`] (versions must match; a hello
+//!    starts a new session);
 //! 2. host → [`ToTarget::Setup`] (the agent's configuration and initial state, in f32), target →
 //!    [`FromTarget::Ready`] or [`FromTarget::Refused`];
 //! 3. per tick: host → [`ToTarget::Step`] (sequence number, measurement, delivered samples),
@@ -31,6 +32,10 @@ use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput, MAX_NEIG
 
 /// The protocol's version: both ends must speak the same.
 pub const VERSION: u16 = 1;
+
+/// The line rate of a board's UART, baud (8N1, no flow control): the board's firmware and the
+/// host's serial port are both set to it.
+pub const BAUD: u32 = 921_600;
 
 /// Largest frame on the line, delimiter included (a step with [`MAX_NEIGHBOURS`] samples is
 /// about 540 bytes).

@@ -53,7 +53,13 @@ impl<const N: usize> Target<N> {
         self.silent_ticks = 0;
         match msg {
             ToTarget::Hello { version } if version == VERSION => {
-                self.hello = true;
+                // A hello starts a new session (a host that restarted): the controller, the
+                // sequence and the counters go; the timer runs on.
+                *self = Self {
+                    hello: true,
+                    tick: self.tick,
+                    ..Self::default()
+                };
                 Some(FromTarget::Hello {
                     version: VERSION,
                     capacity: N.min(MAX_NEIGHBOURS) as u16,
@@ -160,7 +166,7 @@ impl<const N: usize> Target<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::Setup;
+    use crate::{Setup, TargetStatus};
     use controller::{Circle, Form, Gains, Link, Plausible, TwoLink};
     use shared::{AgentId, Measurement, NeighbourSample};
 
@@ -330,6 +336,31 @@ mod tests {
         assert_eq!(
             Target::<4>::default().receive(Ok(ToTarget::Hello { version: 99 })),
             Some(FromTarget::Refused(Refusal::Version(99)))
+        );
+    }
+
+    #[test]
+    fn a_hello_starts_a_new_session() {
+        let mut t = running();
+        t.receive(Ok(step(1, 0)));
+        reply(t.tick(counted));
+        t.receive(Ok(step(1, 0)));
+        assert_eq!(t.status().duplicates, 1);
+        t.receive(Ok(ToTarget::Hello { version: VERSION }));
+        assert_eq!(t.status(), TargetStatus::default());
+        assert_eq!(
+            t.receive(Ok(step(1, 0))),
+            Some(FromTarget::Refused(Refusal::OutOfOrder))
+        );
+        assert_eq!(
+            t.receive(Ok(ToTarget::Setup(setup()))),
+            Some(FromTarget::Ready)
+        );
+        t.receive(Ok(step(1, 0)));
+        assert_eq!(
+            reply(t.tick(counted)).seq,
+            1,
+            "sequence numbers start again"
         );
     }
 

@@ -48,7 +48,11 @@ pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
             incarnation: cli.incarnation,
             reserved: 0,
         },
-        firmware_image: cli.firmware_image,
+        firmware: match (cli.firmware_image, cli.firmware_serial) {
+            (Some(image), _) => Some(hil::agent::FirmwareAt::Qemu(image)),
+            (None, Some(port)) => Some(hil::agent::FirmwareAt::Serial(port)),
+            (None, None) => None,
+        },
     };
     match hil::agent::run(args, allocations) {
         Ok(Exit::Stopped) => ExitCode::SUCCESS,

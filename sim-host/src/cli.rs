@@ -90,6 +90,10 @@ pub struct RunArgs {
     /// `cd controller/firmware && cargo build --release`).
     #[arg(long, value_name = "PATH")]
     pub firmware_image: Option<PathBuf>,
+    /// An agent whose controller is the firmware on a board behind a serial port (921,600 baud,
+    /// 8N1), as AGENT=PORT (e.g. `1=/dev/ttyUSB0`); once per such agent.
+    #[arg(long, value_name = "AGENT=PORT")]
+    pub firmware_serial: Vec<String>,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -137,8 +141,11 @@ pub struct AgentArgs {
     pub rt: bool,
     /// The controller is this firmware image under QEMU (processor in the loop), not the core
     /// in this process.
-    #[arg(long, value_name = "PATH")]
+    #[arg(long, value_name = "PATH", conflicts_with = "firmware_serial")]
     pub firmware_image: Option<PathBuf>,
+    /// The controller is the firmware on a board behind this serial port (921,600 baud, 8N1).
+    #[arg(long, value_name = "PORT")]
+    pub firmware_serial: Option<PathBuf>,
 }
 
 /// `sim-host generate`.

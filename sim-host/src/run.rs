@@ -79,9 +79,10 @@ fn scenario(args: &RunArgs) -> Result<Scenario, InputError> {
 }
 
 /// The flags that only a HIL mode uses, and whether each was given.
-fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 10] {
+fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 11] {
     [
         ("--firmware", args.firmware.is_some()),
+        ("--firmware-serial", !args.firmware_serial.is_empty()),
         ("--firmware-image", args.firmware_image.is_some()),
         ("--attach", args.attach),
         ("--run-name", args.run_name.is_some()),
@@ -172,12 +173,15 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
             .agent_timeout_ms
             .map(|_| ("--agent-timeout-ms", "only applies to --mode lockstep"))
             .or_else(|| {
-                args.firmware.as_ref().map(|_| {
-                    (
-                        "--firmware",
-                        "runs in lockstep only: the serial link under QEMU takes about 3 ms per tick, longer than the period (docs/PORTING.md)",
-                    )
-                })
+                let flag = if args.firmware.is_some() {
+                    "--firmware"
+                } else {
+                    "--firmware-serial"
+                };
+                (args.firmware.is_some() || !args.firmware_serial.is_empty()).then_some((
+                    flag,
+                    "runs in lockstep only: the serial link takes about 3 ms per tick under QEMU, longer than the period (docs/PORTING.md)",
+                ))
             }),
     }
     .or_else(|| {
@@ -190,6 +194,12 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
         (args.attach && args.firmware.is_some()).then_some((
             "--firmware",
             "boots QEMU from the agent processes the host spawns, not with --attach",
+        ))
+    })
+    .or_else(|| {
+        (args.attach && !args.firmware_serial.is_empty()).then_some((
+            "--firmware-serial",
+            "is opened by the agent processes the host spawns, not with --attach",
         ))
     })
     .or_else(|| {
@@ -243,7 +253,8 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
         Some(list) => firmware_agents(scenario, list)?,
         None => Vec::new(),
     };
-    if !firmware.is_empty() && args.float != sim::FloatType::F32 {
+    let firmware_serial = serial_agents(scenario, &args.firmware_serial, &firmware)?;
+    if !(firmware.is_empty() && firmware_serial.is_empty()) && args.float != sim::FloatType::F32 {
         report::say!(
             "note: --firmware agents compute in f32 (the Cortex-M4F's FPU), whatever --float says"
         );
@@ -280,6 +291,7 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
             rt: args.rt,
             firmware,
             firmware_image,
+            firmware_serial,
             token: match args.token {
                 Some(t) => t,
                 None => hil::host::new_token().map_err(|cause| InputError::File {
@@ -295,35 +307,84 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
     }))
 }
 
+/// The firmware runs the `masses` parameterization only.
+fn firmware_runs(scenario: &Scenario, flag: &'static str) -> Result<(), InputError> {
+    if scenario.parameterization == scenario::Parameterization::Masses {
+        Ok(())
+    } else {
+        Err(InputError::flag(
+            flag,
+            "the firmware runs the `masses` parameterization only; this scenario uses `standard`",
+        ))
+    }
+}
+
+/// Agent number `item` of `flag`, one of the scenario's `n`.
+fn agent_of(flag: &'static str, item: &str, n: usize) -> Result<AgentId, InputError> {
+    item.parse::<u16>()
+        .ok()
+        .and_then(AgentId::new)
+        .filter(|a| a.index() < n)
+        .ok_or_else(|| {
+            InputError::flag(flag, format!("`{item}`: expected an agent number 1..={n}"))
+        })
+}
+
+/// The agents of `--firmware-serial AGENT=PORT` (each once, none also under `--firmware`), each
+/// port a character device (a serial port).
+fn serial_agents(
+    scenario: &Scenario,
+    items: &[String],
+    qemu: &[AgentId],
+) -> Result<Vec<(AgentId, PathBuf)>, InputError> {
+    use std::os::unix::fs::FileTypeExt;
+    let flag = "--firmware-serial";
+    if !items.is_empty() {
+        firmware_runs(scenario, flag)?;
+    }
+    let mut out: Vec<(AgentId, PathBuf)> = Vec::new();
+    for item in items {
+        let (agent, port) = item.split_once('=').ok_or_else(|| {
+            InputError::flag(
+                flag,
+                format!("`{item}`: expected AGENT=PORT, e.g. 1=/dev/ttyUSB0"),
+            )
+        })?;
+        let id = agent_of(flag, agent.trim(), scenario.agents.len())?;
+        if qemu.contains(&id) || out.iter().any(|(a, _)| *a == id) {
+            return Err(InputError::flag(
+                flag,
+                format!("agent {id} is given firmware twice"),
+            ));
+        }
+        let port = PathBuf::from(port);
+        match std::fs::metadata(&port) {
+            Ok(m) if m.file_type().is_char_device() => {}
+            Ok(_) => {
+                return Err(InputError::flag(
+                    flag,
+                    format!("{}: not a serial port (a character device)", port.display()),
+                ))
+            }
+            Err(cause) => return Err(InputError::File { path: port, cause }),
+        }
+        out.push((id, port));
+    }
+    Ok(out)
+}
+
 /// The agents `--firmware` names: numbers separated by commas, or `all`; each once, each an
 /// agent of the scenario, whose parameterization the firmware must have.
 fn firmware_agents(scenario: &Scenario, list: &str) -> Result<Vec<AgentId>, InputError> {
     let flag = "--firmware";
-    if scenario.parameterization != scenario::Parameterization::Masses {
-        return Err(InputError::flag(
-            flag,
-            "the firmware runs the `masses` parameterization only; this scenario uses `standard`",
-        ));
-    }
+    firmware_runs(scenario, flag)?;
     let n = scenario.agents.len();
     if list.trim() == "all" {
         return Ok(AgentId::all(n).collect());
     }
     let mut agents = Vec::new();
     for item in list.split(',').map(str::trim) {
-        let id = item
-            .parse::<u16>()
-            .ok()
-            .and_then(AgentId::new)
-            .filter(|a| a.index() < n)
-            .ok_or_else(|| {
-                InputError::flag(
-                    flag,
-                    format!(
-                        "`{item}`: expected agent numbers 1..={n} separated by commas, or `all`"
-                    ),
-                )
-            })?;
+        let id = agent_of(flag, item, n)?;
         if agents.contains(&id) {
             return Err(InputError::flag(
                 flag,

@@ -20,22 +20,11 @@ fn image(name: &str) -> PathBuf {
     IMAGES.get_or_init(|| build_firmware(&[]))[name].clone()
 }
 
-/// Runs the self-test under QEMU; its UART output and whether it exited 0. A QEMU that fails
+/// Runs the self-test under QEMU (the same machine as `cargo run --release`); its UART output
+/// and whether it exited 0. A QEMU that fails
 /// shows its own stderr.
 fn run_rehearsal() -> (String, bool) {
-    let mut qemu = Command::new(hil::firmware::QEMU)
-        .args([
-            "-cpu",
-            "cortex-m4",
-            "-machine",
-            "mps2-an386",
-            "-nographic",
-            "-nic",
-            "none",
-        ])
-        .args(["-semihosting-config", "enable=on,target=native"])
-        .args(["-icount", "shift=0", "-kernel"])
-        .arg(image("rehearsal"))
+    let mut qemu = hil::firmware::qemu(&image("rehearsal"), &["-serial", "stdio"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -449,4 +438,37 @@ fn the_firmware_builds_and_links_for_the_stm32f407_board() {
             "{name}: not linked at the board's flash:\n{text}"
         );
     }
+}
+
+#[test]
+fn a_board_behind_a_serial_port_runs_the_same_as_in_process() {
+    // QEMU's UART on a pseudo-terminal stands in for a board's USB-serial adapter: the agent
+    // process opens it as it would /dev/ttyUSB0.
+    let mut qemu = hil::firmware::qemu(&image("pil"), &["-serial", "pty"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("qemu-system-arm is installed (bash scripts/setup.sh --tests)");
+    let mut said = std::io::BufReader::new(qemu.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut said, &mut line).unwrap();
+    let port = line
+        .split_once("redirected to ")
+        .and_then(|(_, rest)| rest.split_whitespace().next())
+        .unwrap_or_else(|| panic!("QEMU named no pseudo-terminal: {line:?}"))
+        .to_owned();
+    let out = run_for(
+        "pilserial",
+        "",
+        "1",
+        &["--float", "f32", "--firmware-serial", &format!("1={port}")],
+    );
+    let _ = qemu.kill();
+    let _ = qemu.wait();
+    assert!(
+        csv(&out) == in_process_f32("pilserial-ref", "1"),
+        "the serial-port run differs from the in-process f32 run"
+    );
+    assert_eq!(firmware_summary(&out, 0)["agent"], 1);
 }

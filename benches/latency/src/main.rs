@@ -330,6 +330,7 @@ fn run_hil(s: &Scenario, file: Option<PathBuf>, exe: PathBuf, ticks: u64) -> Res
             token: hil::host::new_token()?,
             firmware: Vec::new(),
             firmware_image: PathBuf::new(),
+            firmware_serial: Vec::new(),
         },
         attach: false,
         restart_faulted: false,

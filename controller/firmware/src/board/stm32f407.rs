@@ -14,9 +14,9 @@ pub const CLOCK_HZ: u32 = 168_000_000;
 /// cycles (the Cortex-M4 retires at most one instruction per cycle).
 pub const INSTRUCTIONS_PER_COUNT: u32 = 1;
 
-/// The link's rate: a 1 kHz step frame and its reply (about 210 bytes, 2,100 bits) take 2.3 ms
-/// at this rate; see docs/PORTING.md for what a 1 kHz link needs.
-const BAUD: u32 = 921_600;
+/// The link's rate (`pil::BAUD`): a step frame and its reply (about 210 bytes, 2,100 bits) take
+/// 2.3 ms at 921,600 baud; see docs/PORTING.md for what a 1 kHz link needs.
+const BAUD: u32 = pil::BAUD;
 
 static RX: Mutex<RefCell<Option<Rx<pac::USART2>>>> = Mutex::new(RefCell::new(None));
 static TX: Mutex<RefCell<Option<Tx<pac::USART2>>>> = Mutex::new(RefCell::new(None));
