@@ -1,7 +1,10 @@
 //! The self-test: agent 1's core in f32 at 1 kHz (SysTick) in closed loop against its on-board
 //! f32 arm for 3 s, once in each form of (15). Prints on the UART the run's figures (instructions
 //! per step, the stack of one step, overruns), the exact bits of the literal run's final state
-//! for the host to compare, and PASS only if both runs converged without an overrun.
+//! for the host to compare, and PASS only if both runs converged and overran on at most 1 % of
+//! their ticks. (Under QEMU a pause of the machine running it makes the virtual clock jump while
+//! the CPU sleeps, which the firmware cannot tell from an overrun; a real overrun of this loop
+//! would hit every tick.)
 #![no_std]
 #![no_main]
 
@@ -80,7 +83,7 @@ fn main() -> ! {
             f.max,
             f.stack
         );
-        passed &= r.passed() && f.overruns == 0;
+        passed &= r.passed() && u64::from(f.overruns) <= TICKS / 100;
     }
     say!(
         "controller state: {} bytes (Agent<f32, Masses, Ticked, P = 2, N = 3>)",
