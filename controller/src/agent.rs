@@ -2,7 +2,7 @@
 //! [`Agent::step`] once per tick, allocation-free.
 
 use crate::gains::Gains;
-use crate::law::{self, Coupling, Evaluation, Form, Input};
+use crate::law::{self, Coupling, CouplingSums, Evaluation, Form, Input};
 use crate::model::ArmModel;
 use crate::trajectory::Trajectory;
 use crate::Real;
@@ -283,6 +283,12 @@ impl core::error::Error for StepError {
     }
 }
 
+impl From<law::SingularJacobian> for StepError {
+    fn from(s: law::SingularJacobian) -> Self {
+        Self::SingularJacobian(s)
+    }
+}
+
 impl StepError {
     /// The fault this refusal raises: what the host records for the tick.
     pub fn fault(&self) -> Faults {
@@ -322,6 +328,28 @@ pub struct Agent<F: Real, M, T, const P: usize, const N: usize> {
     config: AgentConfig<F, M, T>,
     links: heapless::Vec<LinkState<F>, N>,
     state: State<F, P>,
+    /// Both plausibility bounds are finite: a value within them is finite too (NaN fails every
+    /// comparison), so the bounded values need no separate finiteness check.
+    bounded: bool,
+}
+
+/// Why measurement `m` was refused, in the order the checks are stated: a non-finite time,
+/// joints or position first, then a value beyond the bounds.
+#[cold]
+fn measurement_fault<F: Real>(m: &Measurement<F>, bound: &Plausible<F>) -> StepError {
+    let [q0, q1] = m.q;
+    let [qd0, qd1] = m.q_dot;
+    if !finite(&[m.t]) {
+        StepError::NonFinite(Quantity::Time)
+    } else if !finite(&[q0, q1, qd0, qd1]) {
+        StepError::NonFinite(Quantity::Joints)
+    } else if !finite(&m.x) {
+        StepError::NonFinite(Quantity::TaskPosition)
+    } else if !Plausible::holds(bound.rate, &m.q_dot) {
+        StepError::Implausible(Quantity::Joints)
+    } else {
+        StepError::Implausible(Quantity::TaskPosition)
+    }
 }
 
 /// Whether every value of `v` is finite: x·0 is ±0 for a finite x and NaN otherwise, so one
@@ -405,6 +433,7 @@ where
             return Err(ConfigError::InitialState);
         }
         Ok(Self {
+            bounded: config.plausible.position.is_finite() && config.plausible.rate.is_finite(),
             config,
             links: checked,
             state: initial,
@@ -508,21 +537,11 @@ where
         let [q0, q1] = m.q;
         let [qd0, qd1] = m.q_dot;
         let [x0, x1] = m.x;
-        if !finite(&[m.t, q0, q1, qd0, qd1, x0, x1]) {
-            return Err(StepError::NonFinite(if !finite(&[m.t]) {
-                Quantity::Time
-            } else if !finite(&[q0, q1, qd0, qd1]) {
-                Quantity::Joints
-            } else {
-                Quantity::TaskPosition
-            }));
-        }
         let bound = &cfg.plausible;
-        if !Plausible::holds(bound.rate, &m.q_dot) {
-            return Err(StepError::Implausible(Quantity::Joints));
-        }
-        if !Plausible::holds(bound.position, &m.x) {
-            return Err(StepError::Implausible(Quantity::TaskPosition));
+        let within =
+            Plausible::holds(bound.rate, &m.q_dot) & Plausible::holds(bound.position, &m.x);
+        if !(finite(&[m.t, q0, q1]) && within && (self.bounded || finite(&[qd0, qd1, x0, x1]))) {
+            return Err(measurement_fault(m, bound));
         }
         if delivered.len() != self.links.len() {
             return Err(StepError::NeighbourCount {
@@ -531,53 +550,6 @@ where
             });
         }
         let now = m.tick as i64;
-        let mut couplings: heapless::Vec<Coupling<F>, N> = heapless::Vec::new();
-        for (slot, (l, s)) in self.links.iter().zip(delivered).enumerate() {
-            if s.from != l.link.from {
-                return Err(StepError::UnexpectedNeighbour {
-                    slot,
-                    expected: l.link.from,
-                    got: s.from,
-                });
-            }
-            let [e0, e1] = s.dxh;
-            let [r0, r1] = s.dxh_dot;
-            if !finite(&[e0, e1, r0, r1, s.sent_t]) {
-                return Err(StepError::NonFinite(Quantity::NeighbourSample));
-            }
-            // A sample cannot come from the future, nor from before the link's previous one (nor
-            // so far from it that the difference overflows).
-            // Wrapping: with prev ≤ sent the difference is negative only when it overflowed.
-            let prev = l.last_sent_tick.unwrap_or(s.sent_tick);
-            let advance = s.sent_tick.wrapping_sub(prev);
-            if !(Plausible::holds(bound.position, &s.dxh)
-                && Plausible::holds(bound.rate, &s.dxh_dot)
-                && prev <= s.sent_tick
-                && advance >= 0
-                && s.sent_tick <= now)
-            {
-                return Err(StepError::Implausible(Quantity::NeighbourSample));
-            }
-            // ḋ only enters the chain-rule form: ḋ̂ = 1 − (ticks the sender advanced). An
-            // integer, kept in i32 (an i64 would need a library call on an f32 FPU); an advance
-            // beyond 2^30 ticks (12 days at 1 kHz) is absurd either way and is clamped there.
-            let d_dot = match (cfg.form, l.last_sent_tick) {
-                (Form::ChainRule, Some(_)) => {
-                    let advance = advance.min(1 << 30) as i32;
-                    <F as Real>::from_i32(1 - advance)
-                }
-                _ => F::zero(),
-            };
-            // Cannot fail: one coupling per link and links.len() <= N.
-            let _ = couplings.push(Coupling {
-                w: l.link.w,
-                gamma1: l.link.gamma1,
-                gamma2: l.link.gamma2,
-                dxh: s.dxh.into(),
-                dxh_dot: s.dxh_dot.into(),
-                d_dot,
-            });
-        }
         let input = Input {
             q: m.q.into(),
             q_dot: m.q_dot.into(),
@@ -587,15 +559,64 @@ where
             theta_k: self.state.theta_k,
             theta_d: self.state.theta_d,
         };
-        law::evaluate(
-            &cfg.model,
-            &cfg.gains,
-            cfg.form,
-            cfg.min_det,
-            &input,
-            &couplings,
-        )
-        .map_err(StepError::SingularJacobian)
+        // Each delivered sample is checked and its terms of (14)–(15) added as it comes.
+        let couple = |dxh: &Vector2<F>, dxh_dot: &Vector2<F>| {
+            let mut sums = CouplingSums::zero();
+            for (slot, (l, s)) in self.links.iter().zip(delivered).enumerate() {
+                if s.from != l.link.from {
+                    return Err(StepError::UnexpectedNeighbour {
+                        slot,
+                        expected: l.link.from,
+                        got: s.from,
+                    });
+                }
+                let [e0, e1] = s.dxh;
+                let [r0, r1] = s.dxh_dot;
+                let finite_sample = || finite(&[e0, e1, r0, r1, s.sent_t]);
+                // A sample cannot come from the future, nor from before the link's previous one
+                // (nor so far from it that the difference overflows). Wrapping: with prev ≤ sent
+                // the difference is negative only when it overflowed.
+                let prev = l.last_sent_tick.unwrap_or(s.sent_tick);
+                let advance = s.sent_tick.wrapping_sub(prev);
+                let within = Plausible::holds(bound.position, &s.dxh)
+                    & Plausible::holds(bound.rate, &s.dxh_dot);
+                if !(within
+                    && finite(&[s.sent_t])
+                    && (self.bounded || finite_sample())
+                    && prev <= s.sent_tick
+                    && advance >= 0
+                    && s.sent_tick <= now)
+                {
+                    return Err(if finite_sample() {
+                        StepError::Implausible(Quantity::NeighbourSample)
+                    } else {
+                        StepError::NonFinite(Quantity::NeighbourSample)
+                    });
+                }
+                // ḋ only enters the chain-rule form: ḋ̂ = 1 − (ticks the sender advanced). An
+                // integer, kept in i32 (an i64 would need a library call on an f32 FPU); an
+                // advance beyond 2^30 ticks (12 days at 1 kHz) is absurd either way and is
+                // clamped there.
+                let d_dot = match (cfg.form, l.last_sent_tick) {
+                    (Form::ChainRule, Some(_)) => {
+                        let advance = advance.min(1 << 30) as i32;
+                        <F as Real>::from_i32(1 - advance)
+                    }
+                    _ => F::zero(),
+                };
+                let c = Coupling {
+                    w: l.link.w,
+                    gamma1: l.link.gamma1,
+                    gamma2: l.link.gamma2,
+                    dxh: s.dxh.into(),
+                    dxh_dot: s.dxh_dot.into(),
+                    d_dot,
+                };
+                sums.add(&c, cfg.form, dxh, dxh_dot);
+            }
+            Ok(sums)
+        };
+        law::evaluate_with(&cfg.model, &cfg.gains, cfg.min_det, &input, couple)
     }
 
     fn telemetry(&self, ev: &Evaluation<F, P>) -> Telemetry<F> {

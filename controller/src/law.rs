@@ -39,6 +39,65 @@ pub struct Coupling<F: Real> {
     pub d_dot: F,
 }
 
+impl<F: Real> Coupling<F> {
+    /// Its term of the sum in (14): w_ij [γ_ij,1 Δx̂_i − γ_ij,2 Δx̂_j(t − d_ij)].
+    #[inline]
+    pub fn velocity_term(&self, dxh: &Vector2<F>) -> Vector2<F> {
+        (dxh * self.gamma1 - self.dxh * self.gamma2) * self.w
+    }
+
+    /// Its term of the sum in (15): w_ij [γ_ij,1 Δx̂̇_i − γ_ij,2 D_j], D_j per [`Form`].
+    #[inline]
+    pub fn acceleration_term(&self, form: Form, dxh_dot: &Vector2<F>) -> Vector2<F> {
+        let delayed = match form {
+            Form::Literal => self.dxh_dot,
+            Form::ChainRule => self.dxh_dot * (F::one() - self.d_dot),
+        };
+        (dxh_dot * self.gamma1 - delayed * self.gamma2) * self.w
+    }
+}
+
+/// The coupling sums of (14) and (15) over an agent's neighbours, for its own Δx̂_i and Δx̂̇_i;
+/// added up term by term in link order (so a loop that adds as it goes gives the same bits).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CouplingSums<F: Real> {
+    /// Σ_j w_ij [γ_ij,1 Δx̂_i − γ_ij,2 Δx̂_j].
+    pub velocity: Vector2<F>,
+    /// Σ_j w_ij [γ_ij,1 Δx̂̇_i − γ_ij,2 D_j].
+    pub acceleration: Vector2<F>,
+}
+
+impl<F: Real> CouplingSums<F> {
+    /// No neighbour yet.
+    pub fn zero() -> Self {
+        Self {
+            velocity: Vector2::zeros(),
+            acceleration: Vector2::zeros(),
+        }
+    }
+
+    /// Adds neighbour `c`'s terms.
+    #[inline]
+    pub fn add(&mut self, c: &Coupling<F>, form: Form, dxh: &Vector2<F>, dxh_dot: &Vector2<F>) {
+        self.velocity += c.velocity_term(dxh);
+        self.acceleration += c.acceleration_term(form, dxh_dot);
+    }
+
+    /// The sums over `neighbours`.
+    pub fn of(
+        neighbours: &[Coupling<F>],
+        form: Form,
+        dxh: &Vector2<F>,
+        dxh_dot: &Vector2<F>,
+    ) -> Self {
+        let mut sums = Self::zero();
+        for c in neighbours {
+            sums.add(c, form, dxh, dxh_dot);
+        }
+        sums
+    }
+}
+
 /// What [`evaluate`] needs besides the model, gains and neighbours.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Input<F: Real, const P: usize> {
@@ -141,17 +200,15 @@ pub fn adapt_kinematics<F: Real>(
 }
 
 /// Reference task velocity, eq. 14:
-/// ẋ_r = ẋ_d − β Δx̂_i − Σ_j w_ij [γ_ij,1 Δx̂_i − γ_ij,2 Δx̂_j(t − d_ij)].
+/// ẋ_r = ẋ_d − β Δx̂_i − Σ_j w_ij [γ_ij,1 Δx̂_i − γ_ij,2 Δx̂_j(t − d_ij)], the sum given
+/// ([`CouplingSums::velocity`]).
 #[inline]
 pub fn reference_velocity<F: Real>(
     g: &Gains<F>,
     xd_dot: &Vector2<F>,
     dxh: &Vector2<F>,
-    neighbours: &[Coupling<F>],
+    coupling: &Vector2<F>,
 ) -> Vector2<F> {
-    let coupling = neighbours.iter().fold(Vector2::zeros(), |acc, n| {
-        acc + (dxh * n.gamma1 - n.dxh * n.gamma2) * n.w
-    });
     xd_dot - dxh * g.beta - coupling
 }
 
@@ -163,22 +220,15 @@ pub fn coupling_gains<F: Real>(dbar: F) -> (F, F) {
 }
 
 /// Reference task acceleration, eq. 15:
-/// ẍ_r = ẍ_d − β Δx̂̇_i − Σ_j w_ij [γ_ij,1 Δx̂̇_i − γ_ij,2 D_j], D_j per [`Form`].
+/// ẍ_r = ẍ_d − β Δx̂̇_i − Σ_j w_ij [γ_ij,1 Δx̂̇_i − γ_ij,2 D_j], D_j per [`Form`], the sum given
+/// ([`CouplingSums::acceleration`]).
 #[inline]
 pub fn reference_acceleration<F: Real>(
     g: &Gains<F>,
-    form: Form,
     xd_ddot: &Vector2<F>,
     dxh_dot: &Vector2<F>,
-    neighbours: &[Coupling<F>],
+    coupling: &Vector2<F>,
 ) -> Vector2<F> {
-    let coupling = neighbours.iter().fold(Vector2::zeros(), |acc, n| {
-        let delayed = match form {
-            Form::Literal => n.dxh_dot,
-            Form::ChainRule => n.dxh_dot * (F::one() - n.d_dot),
-        };
-        acc + (dxh_dot * n.gamma1 - delayed * n.gamma2) * n.w
-    });
     xd_ddot - dxh_dot * g.beta - coupling
 }
 
@@ -232,7 +282,6 @@ fn invert<F: Real>(j: &Matrix2<F>, min_det: F) -> Result<Matrix2<F>, SingularJac
 
 /// All derivatives of docs/SPEC.md §3 at one tick, in the order the equations feed each other:
 /// errors → Ĵ, Y_k → (23), (11) → (14), (15) → Ĵ̇ → q̇_r, q̈_r → (16) → Y_d → (20), (22).
-#[inline(always)]
 pub fn evaluate<F: Real, M: ArmModel<F, P>, const P: usize>(
     model: &M,
     g: &Gains<F>,
@@ -241,6 +290,22 @@ pub fn evaluate<F: Real, M: ArmModel<F, P>, const P: usize>(
     input: &Input<F, P>,
     neighbours: &[Coupling<F>],
 ) -> Result<Evaluation<F, P>, SingularJacobian> {
+    evaluate_with(model, g, min_det, input, |dxh, dxh_dot| {
+        Ok(CouplingSums::of(neighbours, form, dxh, dxh_dot))
+    })
+}
+
+/// [`evaluate`], with the coupling sums of (14)–(15) from `couple`, given the agent's own Δx̂_i
+/// and Δx̂̇_i: the agent adds its neighbours' terms up while it checks their samples, with no
+/// list of couplings in between.
+#[inline(always)]
+pub fn evaluate_with<F: Real, M: ArmModel<F, P>, const P: usize, E: From<SingularJacobian>>(
+    model: &M,
+    g: &Gains<F>,
+    min_det: F,
+    input: &Input<F, P>,
+    couple: impl FnOnce(&Vector2<F>, &Vector2<F>) -> Result<CouplingSums<F>, E>,
+) -> Result<Evaluation<F, P>, E> {
     let r = &input.reference;
     let dx = input.x - r.x;
     let obs_err = input.xh - input.x;
@@ -255,8 +320,9 @@ pub fn evaluate<F: Real, M: ArmModel<F, P>, const P: usize>(
     let xh_dot = observer(g, &(j_hat * input.q_dot), &obs_err, &r.v, &dx);
     let dxh_dot = xh_dot - r.v;
 
-    let xr_dot = reference_velocity(g, &r.v, &dxh, neighbours);
-    let xr_ddot = reference_acceleration(g, form, &r.a, &dxh_dot, neighbours);
+    let sums = couple(&dxh, &dxh_dot)?;
+    let xr_dot = reference_velocity(g, &r.v, &dxh, &sums.velocity);
+    let xr_ddot = reference_acceleration(g, &r.a, &dxh_dot, &sums.acceleration);
 
     let j_inv = invert(&j_hat, min_det)?;
     let j_hat_dot = model.jacobian_dot(&pose, &input.q_dot, &input.theta_k, &theta_k_dot);

@@ -12,6 +12,7 @@ fn onboard_data_is_the_paper_scenario() {
     assert_eq!(paper::CIRCLE, s.trajectory, "trajectory");
     assert_eq!((paper::PERIOD, paper::SUBSTEPS), (s.period, s.substeps));
     assert_eq!(paper::FORM, s.form, "form of (15)");
+    assert_eq!(paper::PLAUSIBLE, s.plausible, "input bounds");
     let a = &s.agents[0];
     assert_eq!(
         (paper::Q0, paper::THETA_K0, paper::THETA_D0.to_vec()),

@@ -78,45 +78,46 @@ pub fn sincos(x: f32) -> (f32, f32) {
     by_quadrant(r, q as u32)
 }
 
-/// 2^192 / 2π, truncated, most significant word first.
-const INV_TAU: [u64; 3] = [
-    0x28be_60db_9391_054a,
-    0x7f09_d5f4_7d4d_3770,
-    0x36d8_a566_4f10_e410,
+/// 2^192 / 2π, truncated, in 32-bit words, least significant first.
+const INV_TAU: [u32; 6] = [
+    0x4f10_e410,
+    0x36d8_a566,
+    0x7d4d_3770,
+    0x7f09_d5f4,
+    0x9391_054a,
+    0x28be_60db,
 ];
 
 /// sin and cos of an |x| beyond [`REDUCED_UP_TO`], NaN or infinity: x = m·2^e exactly, so
 /// x/2π in turns is m·(2^192/2π)·2^(e−192), of which the 64 bits below the point are kept.
+/// 32-bit words throughout: small code for a path no joint angle takes.
 #[cold]
+#[inline(never)]
 fn far(x: f32) -> (f32, f32) {
     if !x.is_finite() {
         return (f32::NAN, f32::NAN);
     }
     let bits = x.to_bits();
     // |x| > 6000 is normal: the implicit bit is there.
-    let m = u128::from((bits & 0x007f_ffff) | 0x0080_0000);
+    let m = u64::from((bits & 0x007f_ffff) | 0x0080_0000);
     let e = ((bits >> 23) & 0xff) as i32 - 150;
-    // m · INV_TAU as four 64-bit limbs, least significant first.
-    let mut limbs = [0u64; 4];
-    let mut carry = 0u128;
-    for (i, w) in INV_TAU.iter().rev().enumerate() {
-        let p = m * u128::from(*w) + carry;
-        limbs[i] = p as u64;
-        carry = p >> 64;
+    // m · INV_TAU, 7 words, least significant first.
+    let mut p = [0u32; 7];
+    let mut carry = 0u64;
+    for (w, out) in INV_TAU.iter().zip(&mut p) {
+        let v = m * u64::from(*w) + carry;
+        *out = v as u32;
+        carry = v >> 32;
     }
-    limbs[3] = carry as u64;
-    // The turn's 64 fractional bits start at bit 192 − e − 64 = 128 − e of the product
-    // (e ≥ −11 here, so the shift is at most 139 and the window lies inside the product).
-    let shift = (128 - e) as u32;
-    let (word, off) = ((shift / 64) as usize, shift % 64);
-    let lo = limbs[word] >> off;
-    let hi = if off == 0 || word == 3 {
-        0
-    } else {
-        limbs[word + 1] << (64 - off)
-    };
+    p[6] = carry as u32;
+    // The turn's 64 fractional bits start at bit 128 − e of the product (e ≥ −11 here: at most
+    // bit 139, so the window and the word above it lie inside the product).
+    let shift = (128 - e) as usize;
+    let (word, off) = (shift / 32, (shift % 32) as u32);
+    let at = |i: usize| u128::from(p.get(i).copied().unwrap_or(0));
+    let window = at(word) | at(word + 1) << 32 | at(word + 2) << 64 | at(word + 3) << 96;
+    let turn = (window >> off) as u64;
     // sin is odd, cos even: the turn of −x is the negated turn.
-    let turn = lo | hi;
     sincos_turn(if x < 0.0 { turn.wrapping_neg() } else { turn })
 }
 

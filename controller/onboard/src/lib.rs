@@ -67,6 +67,11 @@ pub mod paper {
     pub const SUBSTEPS: u32 = 4;
     /// The form of (15).
     pub const FORM: controller::Form = controller::Form::Literal;
+    /// The input bounds (the scenario's defaults: ten reaches of the arm, 1,000 rad/s or m/s).
+    pub const PLAUSIBLE: controller::Plausible<f64> = controller::Plausible {
+        position: 21.0,
+        rate: 1000.0,
+    };
 }
 
 use paper::{LINKS, PERIOD, Q0, THETA_D0, THETA_K0};
@@ -150,8 +155,8 @@ impl<F: Num> Rehearsal<F> {
             form,
             period: c(PERIOD),
             min_det: c(MIN_DET),
-            // The rehearsal feeds its own arm's state: no input to doubt.
-            plausible: controller::Plausible::unbounded(),
+            // The bounds a deployed controller checks its inputs against.
+            plausible: paper::PLAUSIBLE.cast(),
             theta_k_box: None,
         };
         let links = LINKS.map(|(from, w, dbar)| {
