@@ -6,6 +6,7 @@ use crate::law::{self, Coupling, CouplingSums, Evaluation, Form, Input};
 use crate::model::ArmModel;
 use crate::trajectory::Trajectory;
 use crate::Real;
+use core::cell::Cell;
 use core::fmt;
 use nalgebra::{SVector, Vector2};
 use shared::{
@@ -313,10 +314,15 @@ impl StepError {
 /// A link with the one piece of history it needs: the previous sample's send tick, from which
 /// ḋ is estimated as 1 − Δm (Δm: how many periods the delivered send time advanced). Ticks are
 /// integers, so the estimate is exact in f32 as in f64, with no division.
-#[derive(Clone, Copy, Debug, PartialEq)]
+///
+/// The send ticks are kept twice: `sent[epoch]` is the previous tick's, and a tick writes the
+/// one it is given into the other slot as it checks the sample; a step that succeeds flips the
+/// agent's epoch, one that is refused does not, so a refused tick changes nothing and no second
+/// pass over the links is needed (it cost 50 instructions and 1 KB of Cortex-M4F code).
+#[derive(Clone, Debug, PartialEq)]
 struct LinkState<F> {
     link: Link<F>,
-    last_sent_tick: Option<i64>,
+    sent: [Cell<Option<i64>>; 2],
 }
 
 /// One agent's controller with at most `N` neighbours and `P` dynamic parameters.
@@ -331,6 +337,8 @@ pub struct Agent<F: Real, M, T, const P: usize, const N: usize> {
     /// Both plausibility bounds are finite: a value within them is finite too (NaN fails every
     /// comparison), so the bounded values need no separate finiteness check.
     bounded: bool,
+    /// Which of each link's two send-tick slots holds the previous tick's ([`LinkState`]).
+    epoch: usize,
 }
 
 /// Why measurement `m` was refused, in the order the checks are stated: a non-finite time,
@@ -422,7 +430,7 @@ where
             // Cannot fail: links.len() <= N was checked above.
             let _ = checked.push(LinkState {
                 link: *l,
-                last_sent_tick: None,
+                sent: [Cell::new(None), Cell::new(None)],
             });
         }
         let s = &initial;
@@ -433,6 +441,7 @@ where
             return Err(ConfigError::InitialState);
         }
         Ok(Self {
+            epoch: 0,
             bounded: config.plausible.position.is_finite() && config.plausible.rate.is_finite(),
             config,
             links: checked,
@@ -499,9 +508,8 @@ where
             return Err(StepError::Diverged);
         }
         self.state = next;
-        for (l, s) in self.links.iter_mut().zip(delivered) {
-            l.last_sent_tick = Some(s.sent_tick);
-        }
+        // This tick's send ticks, written while the samples were checked, become the previous.
+        self.epoch ^= 1;
         Ok(StepOutput {
             command: Command {
                 tick: m.tick,
@@ -550,6 +558,7 @@ where
             });
         }
         let now = m.tick as i64;
+        let epoch = self.epoch;
         let input = Input {
             q: m.q.into(),
             q_dot: m.q_dot.into(),
@@ -576,7 +585,9 @@ where
                 // A sample cannot come from the future, nor from before the link's previous one
                 // (nor so far from it that the difference overflows). Wrapping: with prev ≤ sent
                 // the difference is negative only when it overflowed.
-                let prev = l.last_sent_tick.unwrap_or(s.sent_tick);
+                let last = l.sent[epoch].get();
+                l.sent[epoch ^ 1].set(Some(s.sent_tick));
+                let prev = last.unwrap_or(s.sent_tick);
                 let advance = s.sent_tick.wrapping_sub(prev);
                 let within = Plausible::holds(bound.position, &s.dxh)
                     & Plausible::holds(bound.rate, &s.dxh_dot);
@@ -597,7 +608,7 @@ where
                 // integer, kept in i32 (an i64 would need a library call on an f32 FPU); an
                 // advance beyond 2^30 ticks (12 days at 1 kHz) is absurd either way and is
                 // clamped there.
-                let d_dot = match (cfg.form, l.last_sent_tick) {
+                let d_dot = match (cfg.form, last) {
                     (Form::ChainRule, Some(_)) => {
                         let advance = advance.min(1 << 30) as i32;
                         <F as Real>::from_i32(1 - advance)
@@ -906,6 +917,21 @@ mod tests {
             StepError::Implausible(Quantity::NeighbourSample),
             "overflow"
         );
+    }
+
+    #[test]
+    fn a_refused_tick_leaves_the_links_send_ticks_as_they_were() {
+        let mut a = TestAgent::new(config(Form::ChainRule), &[link(2)], state()).unwrap();
+        let mut b = a.clone();
+        a.step(&measurement(5), &[sample(2, 3)]).unwrap();
+        b.step(&measurement(5), &[sample(2, 3)]).unwrap();
+        // Refused after its send tick 5 was read: had it stuck, tick 4 below would be "older".
+        let mut bad = sample(2, 5);
+        bad.dxh[0] = 1e300;
+        assert!(a.step(&measurement(6), &[bad]).is_err());
+        let after_refusal = a.step(&measurement(6), &[sample(2, 4)]).unwrap();
+        let straight = b.step(&measurement(6), &[sample(2, 4)]).unwrap();
+        assert_eq!(after_refusal, straight);
     }
 
     #[test]

@@ -96,6 +96,33 @@ fn documented() -> std::collections::HashMap<String, u64> {
         .collect()
 }
 
+/// The bytes of the step's code and its math in the self-test's image (where the step is a
+/// function of its own): the symbols of the core and `trig`, their error formatting aside, as
+/// `controller/firmware/size-report.sh` counts them.
+fn step_flash() -> u64 {
+    let nm = Command::new("arm-none-eabi-nm")
+        .args(["-S", "-C"])
+        .arg(image("rehearsal"))
+        .output()
+        .expect("arm-none-eabi-nm is installed (bash scripts/setup.sh --tests)");
+    String::from_utf8_lossy(&nm.stdout)
+        .lines()
+        .filter_map(|l| {
+            let mut parts = l.splitn(4, ' ');
+            let (_, size, kind, name) =
+                (parts.next()?, parts.next()?, parts.next()?, parts.next()?);
+            let core = name.starts_with("controller::")
+                || name.starts_with("<controller::")
+                || name.starts_with("trig::")
+                || name.contains("as controller::")
+                || name.contains("Ticked");
+            (kind.eq_ignore_ascii_case("t") && core && !name.contains("fmt"))
+                .then(|| u64::from_str_radix(size, 16).ok())
+                .flatten()
+        })
+        .sum()
+}
+
 #[test]
 fn the_self_test_converges_matches_the_host_bit_for_bit_and_its_figures_are_documented() {
     let (out, ok) = run_rehearsal();
@@ -129,6 +156,7 @@ fn the_self_test_converges_matches_the_host_bit_for_bit_and_its_figures_are_docu
             "controller state, bytes",
             figure(&out, "controller state:", "controller state:"),
         ),
+        ("step and its math, flash bytes", step_flash()),
     ];
     for (name, value) in measured {
         let want = *doc
