@@ -96,10 +96,11 @@ pub(crate) fn lit<F: Real>(x: f64) -> F {
     nalgebra::convert(x)
 }
 
-/// Values for the unit tests: a valid arm, gains and trajectory. The paper's own data lives in
-/// the scenario files; these only need to be plausible.
-#[cfg(test)]
-pub(crate) mod fixtures {
+/// Values for unit tests (this crate's, and those of crates that enable the `fixtures`
+/// feature): a valid arm, gains and trajectory. The paper's own data lives in the scenario
+/// files; these only need to be plausible.
+#[cfg(any(test, feature = "fixtures"))]
+pub mod fixtures {
     use crate::{Circle, Gains, TwoLink};
 
     /// Rod links of 1 m, centres of mass at 0.5 m, vertical plane.

@@ -397,22 +397,16 @@ impl Firmware {
         self.fault = Some(fault);
     }
 
-    /// The next good message within `limit`, safe-state notices aside; corrupt frames are
-    /// counted and skipped.
-    fn receive(
-        &mut self,
-        what: &'static str,
-        limit: Duration,
-    ) -> Result<FromTarget, FirmwareError> {
-        let until = Instant::now() + limit;
+    /// The next good message (of any kind) before `until`, `None` if none came; corrupt frames
+    /// are counted and skipped.
+    fn next_message(&mut self, until: Instant) -> Result<Option<FromTarget>, FirmwareError> {
         loop {
             while self.at < self.len {
                 let b = self.buf[self.at];
                 self.at += 1;
                 self.status.bytes += 1;
                 match self.decoder.push::<FromTarget>(b) {
-                    Some(Ok(FromTarget::Safe { .. })) => {}
-                    Some(Ok(msg)) => return Ok(msg),
+                    Some(Ok(msg)) => return Ok(Some(msg)),
                     Some(Err(_)) => self.status.counters.host_frame_errors += 1,
                     None => {}
                 }
@@ -421,8 +415,25 @@ impl Firmware {
             if self.at == self.len {
                 self.check_alive()?;
                 if Instant::now() > until {
-                    return Err(FirmwareError::Silent { what, limit });
+                    return Ok(None);
                 }
+            }
+        }
+    }
+
+    /// The next good message within `limit`, safe-state notices aside (the target's counters
+    /// say how often it went safe).
+    fn receive(
+        &mut self,
+        what: &'static str,
+        limit: Duration,
+    ) -> Result<FromTarget, FirmwareError> {
+        let until = Instant::now() + limit;
+        loop {
+            match self.next_message(until)? {
+                Some(FromTarget::Safe { .. }) => {}
+                Some(msg) => return Ok(msg),
+                None => return Err(FirmwareError::Silent { what, limit }),
             }
         }
     }
@@ -563,19 +574,11 @@ impl Firmware {
     /// does when its link goes silent); returns the silent ticks it counted, if it did.
     pub fn await_safe(&mut self, limit: Duration) -> Option<u32> {
         let until = Instant::now() + limit;
-        while Instant::now() < until {
-            while self.at < self.len {
-                let b = self.buf[self.at];
-                self.at += 1;
-                if let Some(Ok(FromTarget::Safe { silent_ticks, .. })) =
-                    self.decoder.push::<FromTarget>(b)
-                {
-                    return Some(silent_ticks);
-                }
+        loop {
+            if let FromTarget::Safe { silent_ticks, .. } = self.next_message(until).ok()?? {
+                return Some(silent_ticks);
             }
-            self.fill().ok()?;
         }
-        None
     }
 }
 

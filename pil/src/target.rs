@@ -167,36 +167,15 @@ impl<const N: usize> Target<N> {
 mod tests {
     use super::*;
     use crate::{Setup, TargetStatus};
-    use controller::{Circle, Form, Gains, Link, Plausible, TwoLink};
+    use controller::{fixtures, Form, Link, Plausible};
     use shared::{AgentId, Measurement, NeighbourSample};
 
     fn setup() -> Setup {
-        let arm = TwoLink {
-            l1: 1.0,
-            l2: 1.0,
-            lc1: 0.5,
-            lc2: 0.5,
-            g: 9.81,
-        };
-        let circle = Circle {
-            centre: [0.5, 0.5],
-            radius: 0.1,
-            phase: 0.5,
-            omega: 3.0,
-        };
         Setup {
             id: AgentId::from_index(0),
-            arm,
-            trajectory: circle.ticked_as(1e-3),
-            gains: Gains {
-                k1: 1.0,
-                k2: 1.0,
-                k3: 10.0,
-                gamma_d: 0.1,
-                gamma_k: 1.0,
-                alpha: 10.0,
-                beta: 5.0,
-            },
+            arm: fixtures::arm().cast(),
+            trajectory: fixtures::circle().ticked_as(1e-3),
+            gains: fixtures::gains().cast(),
             form: Form::Literal,
             period: 1e-3,
             min_det: 1e-6,

@@ -105,30 +105,31 @@ fn graph(m: &mut String, s: &Summary) {
     }
 }
 
-fn saturation(m: &mut String, s: &Summary) {
-    let (Some(limit), true) = (s.torque_limit, s.saturated_ticks.iter().any(|&n| n > 0)) else {
+/// A section with one count per agent, `column` its name; none when every count is 0.
+fn per_agent_counts(m: &mut String, heading: &str, column: &str, counts: &[u64]) {
+    if !counts.iter().any(|&n| n > 0) {
         return;
-    };
-    let _ = writeln!(
-        m,
-        "\n## Actuator saturation (|τ| ≤ {limit:?} N m)\n\n| agent | saturated ticks |\n|---|---|"
-    );
-    for (agent, n) in shared::AgentId::all(s.saturated_ticks.len()).zip(&s.saturated_ticks) {
+    }
+    let _ = writeln!(m, "\n## {heading}\n\n| agent | {column} |\n|---|---|");
+    for (agent, n) in shared::AgentId::all(counts.len()).zip(counts) {
         let _ = writeln!(m, "| {agent} | {n} |");
     }
 }
 
+fn saturation(m: &mut String, s: &Summary) {
+    if let Some(limit) = s.torque_limit {
+        let heading = format!("Actuator saturation (|τ| ≤ {limit:?} N m)");
+        per_agent_counts(m, &heading, "saturated ticks", &s.saturated_ticks);
+    }
+}
+
 fn projection(m: &mut String, s: &Summary) {
-    if !s.projected_ticks.iter().any(|&n| n > 0) {
-        return;
-    }
-    let _ = writeln!(
+    per_agent_counts(
         m,
-        "\n## θ̂k projected into its box\n\n| agent | projected ticks |\n|---|---|"
+        "θ̂k projected into its box",
+        "projected ticks",
+        &s.projected_ticks,
     );
-    for (agent, n) in shared::AgentId::all(s.projected_ticks.len()).zip(&s.projected_ticks) {
-        let _ = writeln!(m, "| {agent} | {n} |");
-    }
 }
 
 fn faults(m: &mut String, s: &Summary) {

@@ -22,6 +22,16 @@ fn line_containing(text: &str, needle: &str) -> usize {
         + 1
 }
 
+/// The paper scenario with `from` replaced by `to` is refused at `field`, on the line of `to`;
+/// the error, for more checks.
+fn refused_at(from: &str, to: &str, field: &str) -> ScenarioError {
+    let text = paper_with(from, to);
+    let e = error_of(&text);
+    assert_eq!(e.field, field, "{e}");
+    assert_eq!(e.line, Some(line_containing(&text, to.trim())), "{e}");
+    e
+}
+
 #[test]
 fn built_in_paper_scenario_is_the_spec_scenario() {
     let s = Scenario::paper();
@@ -53,10 +63,7 @@ fn missing_field_is_named() {
 
 #[test]
 fn non_positive_gain_names_the_field_and_line() {
-    let text = paper_with("k3 = 55.0", "k3 = -55.0");
-    let e = error_of(&text);
-    assert_eq!(e.field, "gains.k3");
-    assert_eq!(e.line, Some(line_containing(&text, "k3 = -55.0")));
+    refused_at("k3 = 55.0", "k3 = -55.0", "gains.k3");
 }
 
 #[test]
@@ -183,18 +190,12 @@ fn an_empty_agent_list_is_reported_at_its_own_line() {
 
 #[test]
 fn a_negative_mass_is_reported_at_its_own_line() {
-    let text = paper_with("m2 = 0.5", "m2 = -0.5");
-    let e = error_of(&text);
-    assert_eq!(e.field, "plant.m2");
-    assert_eq!(e.line, Some(line_containing(&text, "m2 = -0.5")), "{e}");
+    refused_at("m2 = 0.5", "m2 = -0.5", "plant.m2");
 }
 
 #[test]
 fn a_nan_phase_is_reported_at_its_own_line() {
-    let text = paper_with("phase = 0.54", "phase = nan");
-    let e = error_of(&text);
-    assert_eq!(e.field, "trajectory.phase");
-    assert_eq!(e.line, Some(line_containing(&text, "phase = nan")), "{e}");
+    refused_at("phase = 0.54", "phase = nan", "trajectory.phase");
 }
 
 /// A temporary folder holding `paper.toml` and an overlay of it.
@@ -337,10 +338,7 @@ fn limits_are_checked_up_front_with_their_places() {
             "delays.x",
         ),
     ] {
-        let text = paper_with(from, to);
-        let e = error_of(&text);
-        assert_eq!(e.field, field, "{e}");
-        assert_eq!(e.line, Some(line_containing(&text, to.trim())), "{e}");
+        refused_at(from, to, field);
     }
 }
 
@@ -363,11 +361,8 @@ fn a_pair_with_more_than_two_values_is_refused_not_truncated() {
             "trajectory.centre",
         ),
     ] {
-        let text = paper_with(from, to);
-        let e = error_of(&text);
-        assert_eq!(e.field, field, "{e}");
+        let e = refused_at(from, to, field);
         assert!(e.message.contains("exactly 2"), "{e}");
-        assert_eq!(e.line, Some(line_containing(&text, to)), "{e}");
     }
 }
 

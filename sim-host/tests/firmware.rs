@@ -195,14 +195,23 @@ fn firmware_run(
     run_for(name, inject, duration, &args)
 }
 
-/// The in-process f32 run of `duration` s: its CSV.
-fn in_process_f32(name: &str, duration: &str) -> Vec<u8> {
-    csv(&run_for(
-        name,
+/// Asserts that run `out` (of `duration` s) wrote the in-process f32 run's `timeseries.csv`,
+/// byte for byte; `what` names the run in the failure.
+fn assert_equals_in_process_f32(out: &Path, duration: &str, what: &str) {
+    let name = format!(
+        "{}-ref",
+        out.parent().unwrap().file_name().unwrap().to_string_lossy()
+    );
+    let reference = run_for(
+        &name,
         "",
         duration,
         &["--float", "f32", "--mode", "in-process"],
-    ))
+    );
+    assert!(
+        csv(out) == csv(&reference),
+        "{what}: timeseries.csv differs from the in-process f32 run's"
+    );
 }
 
 fn csv(out: &Path) -> Vec<u8> {
@@ -217,10 +226,7 @@ fn firmware_summary(out: &Path, i: usize) -> serde_json::Value {
 #[test]
 fn the_paper_run_with_agent_1_as_firmware_equals_the_in_process_f32_run_byte_for_byte() {
     let out = firmware_run("pil1", "1", "20", "", &[]);
-    assert!(
-        csv(&out) == in_process_f32("pil1-ref", "20"),
-        "the firmware run's timeseries.csv differs from the in-process f32 run's"
-    );
+    assert_equals_in_process_f32(&out, "20", "agent 1 on firmware");
     let f = firmware_summary(&out, 0);
     assert_eq!(f["agent"], 1);
     assert_eq!(f["step_instructions"]["count"], 20_001);
@@ -245,10 +251,7 @@ fn the_paper_run_with_agent_1_as_firmware_equals_the_in_process_f32_run_byte_for
 #[test]
 fn the_paper_run_with_every_agent_as_firmware_equals_the_in_process_f32_run() {
     let out = firmware_run("pil6", "all", "20", "", &[]);
-    assert!(
-        csv(&out) == in_process_f32("pil6-ref", "20"),
-        "the six-firmware run's timeseries.csv differs from the in-process f32 run's"
-    );
+    assert_equals_in_process_f32(&out, "20", "six agents on firmware");
     let fw = summary(&out)["hil"]["firmware"].as_array().unwrap().clone();
     assert_eq!(fw.len(), 6);
 }
@@ -257,10 +260,7 @@ fn the_paper_run_with_every_agent_as_firmware_equals_the_in_process_f32_run() {
 fn corrupted_and_repeated_frames_are_counted_and_never_applied() {
     let out = firmware_run("pilframes", "2", "1", "fwcorrupt:2@100,fwdup:2@300", &[]);
     // A corrupted step is sent again, a repeated one is not applied twice: the run is the same.
-    assert!(
-        csv(&out) == in_process_f32("pilframes-ref", "1"),
-        "a damaged frame changed the run"
-    );
+    assert_equals_in_process_f32(&out, "1", "a damaged frame changed the run");
     let f = firmware_summary(&out, 0);
     let n = |k: &str| f[k].as_u64().unwrap();
     assert_eq!(n("target_frame_errors"), 1, "{f}");
@@ -498,9 +498,6 @@ fn a_board_behind_a_serial_port_runs_the_same_as_in_process() {
     );
     let _ = qemu.kill();
     let _ = qemu.wait();
-    assert!(
-        csv(&out) == in_process_f32("pilserial-ref", "1"),
-        "the serial-port run differs from the in-process f32 run"
-    );
+    assert_equals_in_process_f32(&out, "1", "agent 1 behind a serial port");
     assert_eq!(firmware_summary(&out, 0)["agent"], 1);
 }

@@ -57,6 +57,20 @@ fn processes_with(needle: &str) -> Vec<u32> {
         .collect()
 }
 
+/// The six agents of run `run_name` started by hand, agent `i` with session token `token(i)`.
+fn agents_by_hand(run_name: &str, token: impl Fn(usize) -> &'static str) -> Vec<Child> {
+    (1..=6)
+        .map(|i| {
+            Command::new(exe())
+                .args(["agent", "--run", run_name, "--agent", &i.to_string()])
+                .args(["--token", token(i)])
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect()
+}
+
 /// Waits until the six agent processes of run `run_name` exist.
 fn wait_for_agents(run_name: &str) {
     let started = Instant::now();
@@ -122,16 +136,7 @@ fn lockstep_run_equals_the_in_process_run_byte_for_byte() {
 fn attached_agents_started_by_hand_give_the_same_run() {
     let d = temp_dir("attach");
     let run_name = format!("attach-{}", std::process::id());
-    let agents: Vec<Child> = (1..=6)
-        .map(|i| {
-            Command::new(exe())
-                .args(["agent", "--run", &run_name, "--agent", &i.to_string()])
-                .args(["--token", "42"])
-                .stderr(Stdio::null())
-                .spawn()
-                .unwrap()
-        })
-        .collect();
+    let agents = agents_by_hand(&run_name, |_| "42");
     let out = d.join("attached");
     run_ok(&[
         "run",
@@ -729,17 +734,7 @@ fn an_agent_of_another_session_is_never_believed() {
     let d = temp_dir("session");
     let run_name = format!("session-{}", std::process::id());
     // Agent 3 does not know the run's token (a stale process, or one started for another run).
-    let agents: Vec<Child> = (1..=6)
-        .map(|i| {
-            let token = if i == 3 { "43" } else { "42" };
-            Command::new(exe())
-                .args(["agent", "--run", &run_name, "--agent", &i.to_string()])
-                .args(["--token", token])
-                .stderr(Stdio::null())
-                .spawn()
-                .unwrap()
-        })
-        .collect();
+    let agents = agents_by_hand(&run_name, |i| if i == 3 { "43" } else { "42" });
     let out = d.join("out");
     run_ok(&[
         "run",

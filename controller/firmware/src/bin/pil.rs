@@ -6,10 +6,10 @@
 #![no_std]
 #![no_main]
 
+use controller::shared::MAX_NEIGHBOURS;
 use cortex_m_rt::entry;
 use firmware::{board, clock};
 use pil::{Decoder, FromTarget, Target, ToTarget, MAX_FRAME};
-use shared::MAX_NEIGHBOURS;
 
 /// Encodes and sends one frame.
 fn send(msg: &FromTarget) {
