@@ -4,6 +4,7 @@
 use crate::firmware::{self, Firmware, FirmwareError};
 use crate::link::{self, ctx, AgentPorts, Input, LinkError, Output, HOST_NODE};
 use crate::HilMode;
+use report::Trigger;
 use scenario::Scenario;
 use shared::{AgentId, AgentStatus, Faults, StepOutput};
 use sim::agents::{self, AgentStep};
@@ -32,6 +33,10 @@ pub struct AgentArgs {
     pub mode: HilMode,
     /// Real-time period, ns.
     pub period_ns: u64,
+    /// How it waits for its input and wakes the host.
+    pub wait: report::Wait,
+    /// Realtime: what makes it step.
+    pub trigger: report::Trigger,
     /// The session it belongs to (the run's token, its incarnation: > 0 for a process that
     /// replaces a lost one, whose first output then carries `RESTARTED`).
     pub session: shared::Session,
@@ -271,8 +276,8 @@ impl Controller {
         out.status.input_sent_ns = input_sent_ns;
         out.status.sent_ns = now_ns();
         let before = (self.allocations)();
-        ctx(ports.output.send_copy(out), "sending output")?;
-        ctx(ports.host.notify(), "waking the host")?;
+        ports.output.put(out);
+        ports.host.ring()?;
         if self.allocations_at_start.is_some() {
             self.status.transport_allocations += (self.allocations)() - before;
         }
@@ -304,13 +309,20 @@ pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError
         link::make_run_files_private(&args.run),
         "making the run's shared-memory files private",
     )?;
-    let ports = AgentPorts::open(&node, args.agent, args.scenario.agents.len(), args.session)?;
-    let mode = args.mode;
-    let period_ns = args.period_ns;
+    let agents = args.scenario.agents.len();
+    let waking = link::Waking {
+        wait: args.wait,
+        cores: crate::wake::Cores::for_run(agents),
+    };
+    let mut ports = AgentPorts::open(&node, &args.run, args.agent, agents, args.session, waking)?;
+    let (mode, trigger, period_ns) = (args.mode, args.trigger, args.period_ns);
     let mut c = Controller::new(args, allocations, firmware);
-    let exit = match mode {
-        HilMode::Lockstep => lockstep(&ports, &config, &mut c),
-        HilMode::Realtime => realtime(&ports, &config, &mut c, period_ns),
+    let exit = match (mode, trigger) {
+        (HilMode::Lockstep, _) => on_input(&mut ports, &config, &mut c, None),
+        (HilMode::Realtime, Trigger::Event) => {
+            on_input(&mut ports, &config, &mut c, Some(period_ns))
+        }
+        (HilMode::Realtime, Trigger::Time) => realtime(&mut ports, &config, &mut c, period_ns),
     };
     if let Ok(Exit::HostGone) = exit {
         c.firmware_goes_safe();
@@ -335,43 +347,37 @@ fn boot(args: &AgentArgs, image: &std::path::Path) -> Result<Firmware, AgentErro
     Firmware::boot(image, socket, Some(args.agent.index() % cpus)).map_err(fail)
 }
 
-/// The next waiting input of this process's session, if any (copied out of shared memory at
-/// once); an input of another session (a host that does not know this process) is dropped.
-fn next_input(ports: &AgentPorts, session: shared::Session) -> Result<Option<Input>, LinkError> {
-    loop {
-        let Some(sample) = ctx(ports.input.receive(), "receiving input")? else {
-            return Ok(None);
-        };
-        let input = *sample.payload();
-        if input.session == session {
-            return Ok(Some(input));
-        }
-    }
+/// The input written since the last look, if it is of this process's session (an input of
+/// another session, from a host that does not know this process, is dropped).
+fn next_input(ports: &mut AgentPorts, session: shared::Session) -> Option<Input> {
+    ports.input.take().filter(|i| i.session == session)
 }
 
-/// Wakes on the host's event, answers every input in order.
-fn lockstep(
-    ports: &AgentPorts,
+/// Steps on every input as soon as it arrives: lockstep, and realtime with `--trigger event`
+/// (`period_ns` given: the lateness it reports is against the host's deadline for the tick).
+fn on_input(
+    ports: &mut AgentPorts,
     config: &iceoryx2::prelude::Config,
     c: &mut Controller,
+    period_ns: Option<u64>,
 ) -> Result<Exit, AgentError> {
     loop {
-        let woken = ctx(
-            ports.listener.timed_wait(|_| {}, HOST_CHECK),
-            "waiting for input",
-        )?;
-        let mut got = false;
-        while let Some(input) = next_input(ports, c.args.session)? {
-            got = true;
+        let woken = ports.waiter.wait(HOST_CHECK)?;
+        let input = next_input(ports, c.args.session);
+        if let Some(input) = input {
             if input.stop != 0 {
                 return Ok(Exit::Stopped);
             }
-            let out = c.handle(&input)?;
+            let mut out = c.handle(&input)?;
+            if let Some(p) = period_ns {
+                let deadline = Schedule::new(input.epoch_ns, p).deadline(input.measurement.tick);
+                out.status.lateness_ns = now_ns().saturating_sub(deadline);
+            }
             c.send(ports, out, input.sent_ns)?;
         }
-        // Only a real time-out (no notification at all) makes the agent look for the host: a
-        // wake-up for an input already taken in the previous round is normal.
-        if woken == 0 && !got && !c.host_alive(config) {
+        // Only a real time-out (no wake-up at all) makes the agent look for the host: a wake-up
+        // for an input already taken in the previous round is normal.
+        if !woken && input.is_none() && !c.host_alive(config) {
             return Ok(Exit::HostGone);
         }
     }
@@ -382,7 +388,7 @@ fn lockstep(
 /// host: a late answer is simply late. The schedule follows the host's epoch, which the host
 /// moves past its own stalls.
 fn realtime(
-    ports: &AgentPorts,
+    ports: &mut AgentPorts,
     config: &iceoryx2::prelude::Config,
     c: &mut Controller,
     period_ns: u64,
@@ -393,14 +399,9 @@ fn realtime(
     loop {
         sleep_until(deadline);
         let woke = now_ns();
-        let mut newest: Option<Input> = None;
-        while let Some(input) = next_input(ports, c.args.session)? {
-            if input.stop != 0 {
-                return Ok(Exit::Stopped);
-            }
-            if newest.is_none_or(|n| input.measurement.tick >= n.measurement.tick) {
-                newest = Some(input);
-            }
+        let newest = next_input(ports, c.args.session);
+        if newest.is_some_and(|i| i.stop != 0) {
+            return Ok(Exit::Stopped);
         }
         match newest {
             Some(input) if last_tick.is_none_or(|t| input.measurement.tick > t) => {
@@ -452,6 +453,8 @@ mod tests {
             float: FloatType::F64,
             mode: HilMode::Lockstep,
             period_ns: 1_000_000,
+            wait: report::Wait::default(),
+            trigger: Trigger::default(),
             session: shared::Session::default(),
             firmware: None,
         };

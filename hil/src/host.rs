@@ -42,6 +42,8 @@ pub struct HilOptions {
     pub timeout: Duration,
     /// Real time: consecutive late ticks after which an agent is lost (≥ 1).
     pub lost_after: u32,
+    /// Reads the process's allocation counter (the host's loop reports what it allocated).
+    pub allocations: fn() -> u64,
 }
 
 /// Most restarts of one agent's process in a run (`--restart-faulted`).
@@ -169,7 +171,7 @@ pub struct Hil {
     #[cfg(feature = "fault-injection")]
     injections: Vec<crate::inject::Injection>,
     // Dropped after the ports (fields drop in order), then the run's lock.
-    _node: Node<Ipc>,
+    node: Node<Ipc>,
     _lock: private::RunLock,
 }
 
@@ -215,7 +217,18 @@ impl Hil {
         }
         let node = link::node(&config, link::HOST_NODE)?;
         link::make_run_files_private(&run)?;
-        let ports = HostPorts::open(&node, agents)?;
+        let waking = link::Waking {
+            wait: opts.agents.wait,
+            cores: crate::wake::Cores::for_run(agents),
+        };
+        if waking.wait == report::Wait::Busy && waking.cores.oversubscribed() {
+            report::say!(
+                "--wait busy: {} processes on {} CPUs, so the spinners share CPUs and yield them between polls; with fewer CPUs than processes, spin-then-wait is the better choice (docs/HIL.md)",
+                waking.cores.processes,
+                waking.cores.available
+            );
+        }
+        let ports = HostPorts::open(&node, &run, agents, waking)?;
         let rt = if opts.agents.rt {
             make_realtime(timing::HOST_PRIORITY, Some(timing::HOST_CPU))
         } else {
@@ -232,6 +245,10 @@ impl Hil {
                 run,
                 attached: opts.attach,
                 rt,
+                wait: waking.wait,
+                trigger: (opts.agents.mode == HilMode::Realtime).then_some(opts.agents.trigger),
+                cores: waking.cores.available,
+                processes: waking.cores.processes,
                 agent_allocations: vec![0; agents],
                 rejected_outputs: vec![0; agents],
                 agent_transport_allocations: vec![0; agents],
@@ -250,7 +267,7 @@ impl Hil {
             firmware,
             #[cfg(feature = "fault-injection")]
             injections,
-            _node: node,
+            node,
             _lock: lock,
         };
         let wait = if hil.opts.attach {
@@ -323,7 +340,9 @@ impl Hil {
         self.slots[id.index()].lose();
         if restart {
             self.slots[id.index()].restart();
-            self.spawn(id, self.slots[id.index()].incarnation())?;
+            let incarnation = self.slots[id.index()].incarnation();
+            self.ports.agents[id.index()].renew(&self.node, id, incarnation)?;
+            self.spawn(id, incarnation)?;
             self.wait_connected(id, CONNECT_SPAWNED)?;
         }
         Ok(())
@@ -395,15 +414,8 @@ impl Hil {
             let mut input = self.input(m, d);
             input.sent_ns = sent;
             let ports = &self.ports.agents[i];
-            // The error's text is built only when there is an error: no allocation per tick.
-            if let Err(e) = ports.input.send_copy(input) {
-                let what = format!("agent {}: sending input", m.agent);
-                return Err(transport(k, m, link::failed(e, what)));
-            }
-            if let Err(e) = ports.wake.notify() {
-                let what = format!("agent {}: waking", m.agent);
-                return Err(transport(k, m, link::failed(e, what)));
-            }
+            ports.input.put(input);
+            ports.wake.ring().map_err(|e| transport(k, m, e))?;
         }
         Ok(sent)
     }
@@ -452,14 +464,10 @@ impl Hil {
     /// `measurements`), checked, in its slot.
     fn drain(&mut self, k: u64, measurements: &[Measurement<f64>]) {
         self.hear_announcements(k);
-        for (i, ports) in self.ports.agents.iter().enumerate() {
-            let sub = &ports.output;
-            while let Ok(Some(sample)) = sub.receive() {
-                let o = *sample.payload();
-                drop(sample);
-                if o.output.command.tick != k {
-                    continue;
-                }
+        for (i, ports) in self.ports.agents.iter_mut().enumerate() {
+            // The board holds the agent's newest output: an answer to an older tick (a late one)
+            // is not this tick's.
+            if let Some(o) = ports.output.take().filter(|o| o.output.command.tick == k) {
                 let m = &measurements[i];
                 let expected = Expected {
                     agent: m.agent,
@@ -521,7 +529,7 @@ impl Hil {
                 break;
             }
             let slice = Duration::from_nanos((until - now).min(10_000_000));
-            let _ = self.ports.listener.timed_wait(|_| {}, slice);
+            let _ = self.ports.waiter.wait(slice);
         }
         let interrupted = self.interrupted.load(Ordering::Relaxed);
         for (i, m) in measurements.iter().enumerate() {
@@ -651,10 +659,16 @@ impl ControllerBank for Hil {
         outputs: &mut [StepOutput<f64>],
         faults: &mut [Faults],
     ) -> Result<(), TickError> {
-        match self.opts.agents.mode {
+        let before = (self.opts.allocations)();
+        let r = match self.opts.agents.mode {
             HilMode::Lockstep => self.lockstep(k, measurements, delivered, outputs, faults),
             HilMode::Realtime => self.realtime(k, measurements, delivered, outputs, faults),
+        };
+        // The first tick is start-up (iceoryx2 connects its ports at first use).
+        if k > 0 {
+            self.summary.host_allocations += (self.opts.allocations)() - before;
         }
+        r
     }
 }
 
@@ -672,8 +686,8 @@ impl Drop for Hil {
             };
             let mut stop = self.input(&m, &[]);
             stop.stop = 1;
-            let _ = self.ports.agents[i].input.send_copy(stop);
-            let _ = self.ports.agents[i].wake.notify();
+            self.ports.agents[i].input.put(stop);
+            let _ = self.ports.agents[i].wake.ring();
         }
         self.supervisor.reap(Duration::from_secs(1));
     }

@@ -1,8 +1,9 @@
 //! Hardware-in-the-loop over iceoryx2 shared memory: each agent's controller runs as its own
 //! process (`sim-host agent`) and talks to the host only through the `shared` messages.
 //!
-//! - [`link`]: the iceoryx2 set-up both sides share (per-run prefix, services, ports): done once,
-//!   before the loop, as in iceoryx2's own examples.
+//! - [`link`]: the iceoryx2 set-up both sides share (per-run prefix, blackboards, ports): done
+//!   once, before the loop, as in iceoryx2's own examples; [`wake`]: how the processes wait for
+//!   and wake each other (iceoryx2 events, or doorbells in shared memory: futex, spin, busy).
 //! - [`agent`]: the controller process's loop; its controller is the core, or [`firmware`]: the
 //!   firmware image under QEMU behind a serial link (processor in the loop).
 //! - [`host`]: the host's [`sim::ControllerBank`] for `lockstep` and `realtime`, built from
@@ -21,6 +22,7 @@ pub mod inspect;
 pub mod link;
 pub mod private;
 pub mod supervisor;
+pub mod wake;
 
 pub use host::{Hil, HilError, HilOptions, RunFiles};
 

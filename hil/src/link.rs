@@ -1,15 +1,20 @@
 //! The iceoryx2 set-up both sides share, built once before any loop: a per-run prefix (so two
-//! runs on one machine never cross), one node per process, one publish-subscribe service per
-//! agent and direction, and event services for wake-ups. Both sides create every service
-//! through the functions here, so their settings always agree.
+//! runs on one machine never cross), one node per process, one blackboard per agent and
+//! direction holding the latest value (sample and hold, as the signals are), and the wake-ups
+//! of [`crate::wake`]. Both sides open every service through the functions here, so their
+//! settings always agree. A blackboard's update and read are copies into and out of shared
+//! memory: unlike a publish-subscribe sample (iceoryx2 0.10 allocates a reference-counted state
+//! per loan), nothing in the loop allocates.
 
+use crate::wake::{Cores, Doorbells, Ringer, Wait, Waiter};
 use iceoryx2::node::NodeView;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::writer::{EntryHandleMut, Writer};
 use iceoryx2::prelude::*;
 use shared::{AgentId, AgentInput, AgentOutput};
+use std::rc::Rc;
 
 /// Host → agent, once per tick.
 pub type Input = AgentInput<f64>;
@@ -25,11 +30,6 @@ pub const HOST_NODE: &str = "host";
 pub fn agent_node(id: AgentId) -> String {
     format!("agent{id}")
 }
-
-/// Inputs a subscriber keeps (the agent takes the newest; older ones are overwritten).
-pub const INPUT_BUFFER: usize = 4;
-/// Outputs the host's subscriber keeps per agent.
-pub const OUTPUT_BUFFER: usize = 8;
 
 /// The prefix of every file this user's runs create in `/dev/shm`.
 pub fn user_prefix() -> String {
@@ -216,43 +216,121 @@ fn service_name(s: &str) -> Result<ServiceName, LinkError> {
     ctx(ServiceName::new(s), format!("service name `{s}`"))
 }
 
-/// A publish-subscribe port factory of payload `T`.
-pub type Service<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>;
+/// A blackboard of the run: one entry ([`ENTRY`]) holding the latest value of one signal.
+pub type Board = iceoryx2::service::port_factory::blackboard::PortFactory<Ipc, u8>;
 
-/// Agent `id`'s input service (host publishes, agent subscribes). One publisher and one
-/// subscriber, here and on the output service: the host admits one process per agent, and a
-/// second one (a duplicate started by hand, a stale process) cannot open its ports. A restarted
-/// process joins once the lost one is killed and its resources are cleaned.
-pub fn input_service(node: &Node<Ipc>, id: AgentId) -> Result<Service<Input>, LinkError> {
-    agent_service(node, id, "input", INPUT_BUFFER)
+/// The key of a board's one entry.
+pub const ENTRY: u8 = 0;
+
+/// How long an agent started before its host waits for the host's boards to appear.
+pub const HOST_WAIT: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// The name of board `what` of agent `id`'s process `incarnation` (`agent3/input/0`, …).
+fn board_name(id: AgentId, incarnation: u32, what: &str) -> String {
+    format!("{}/{what}/{incarnation}", agent_node(id))
 }
 
-/// Agent `id`'s output service (agent publishes, host subscribes).
-pub fn output_service(node: &Node<Ipc>, id: AgentId) -> Result<Service<Output>, LinkError> {
-    agent_service(node, id, "output", OUTPUT_BUFFER)
-}
-
-fn agent_service<T>(
+/// Creates agent `id`'s board `what`, holding `initial` (the host creates every board of a run
+/// before any agent connects). One writer (iceoryx2's limit for a blackboard) and one reader: a
+/// second process for an agent (a duplicate started by hand, a stale one) cannot open its
+/// port. A restarted process joins once the lost one is killed and its resources cleaned.
+fn create_board<T>(
     node: &Node<Ipc>,
     id: AgentId,
+    incarnation: u32,
     what: &str,
-    buffer: usize,
-) -> Result<Service<T>, LinkError>
+    initial: T,
+) -> Result<Board, LinkError>
 where
-    T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static,
+    T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
 {
-    let name = format!("{}/{what}", agent_node(id));
+    let name = board_name(id, incarnation, what);
     ctx(
         node.service_builder(&service_name(&name)?)
-            .publish_subscribe::<T>()
-            .max_publishers(1)
-            .max_subscribers(1)
-            .subscriber_max_buffer_size(buffer)
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create(),
-        format!("service `{name}`"),
+            .blackboard_creator::<u8>()
+            .max_readers(1)
+            .add::<T>(ENTRY, initial)
+            .create(),
+        format!("creating board `{name}`"),
     )
+}
+
+/// Opens board `what` of agent `id`'s process `incarnation`; `None` while its host has not
+/// created it yet.
+fn open_board(
+    node: &Node<Ipc>,
+    id: AgentId,
+    incarnation: u32,
+    what: &str,
+) -> Result<Option<Board>, LinkError> {
+    use iceoryx2::service::builder::blackboard::BlackboardOpenError;
+    let name = board_name(id, incarnation, what);
+    match node
+        .service_builder(&service_name(&name)?)
+        .blackboard_opener::<u8>()
+        .max_readers(1)
+        .open()
+    {
+        Ok(b) => Ok(Some(b)),
+        Err(BlackboardOpenError::DoesNotExist | BlackboardOpenError::IsMarkedForDestruction) => {
+            Ok(None)
+        }
+        Err(e) => Err(failed(e, format!("opening board `{name}`"))),
+    }
+}
+
+/// The latest value of a board's entry, taken once: [`Inbox::take`] answers only what was
+/// written since it last looked. Reading copies the value out; it never allocates.
+pub struct Inbox<T: Copy + 'static> {
+    entry: EntryHandle<Ipc, u8, T>,
+    seen: BlackboardValue<T>,
+    _reader: Reader<Ipc, u8>,
+}
+
+impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
+    fn open(board: &Board, what: &str) -> Result<Self, LinkError> {
+        let reader = ctx(board.reader_builder().create(), format!("{what} reader"))?;
+        let entry = ctx(reader.entry::<T>(&ENTRY), format!("{what} entry"))?;
+        // What the board held before this reader came (its initial value) is not news.
+        let seen = entry.get();
+        Ok(Self {
+            entry,
+            seen,
+            _reader: reader,
+        })
+    }
+
+    /// The value written since the last take, if any (only the newest: a board holds one).
+    pub fn take(&mut self) -> Option<T> {
+        if self.entry.is_up_to_date(&self.seen) {
+            return None;
+        }
+        self.seen = self.entry.get();
+        Some(*self.seen)
+    }
+}
+
+/// The writing end of a board's entry: [`Outbox::put`] replaces the value (a copy into shared
+/// memory, never an allocation).
+pub struct Outbox<T: Copy + 'static> {
+    entry: EntryHandleMut<Ipc, u8, T>,
+    _writer: Writer<Ipc, u8>,
+}
+
+impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Outbox<T> {
+    fn open(board: &Board, what: &str) -> Result<Self, LinkError> {
+        let writer = ctx(board.writer_builder().create(), format!("{what} writer"))?;
+        let entry = ctx(writer.entry::<T>(&ENTRY), format!("{what} entry"))?;
+        Ok(Self {
+            entry,
+            _writer: writer,
+        })
+    }
+
+    /// Publishes `value`.
+    pub fn put(&self, value: T) {
+        self.entry.update_with_copy(value);
+    }
 }
 
 /// The event that wakes agent `id` (its input is there).
@@ -315,24 +393,91 @@ pub fn host_wake(
     )
 }
 
-/// The host's ports to one agent, and that agent's two services (to see whether it is there).
+/// The boards' value before anything was written (never taken: see [`Inbox`]).
+fn blank_input(id: AgentId) -> Input {
+    let sample = sim::bank::idle_output(id).sample;
+    Input {
+        measurement: shared::Measurement {
+            tick: 0,
+            t: 0.0,
+            q: [0.0; 2],
+            q_dot: [0.0; 2],
+            x: [0.0; 2],
+            agent: id,
+        },
+        samples: [sample; shared::MAX_NEIGHBOURS],
+        n_samples: 0,
+        stop: 0,
+        sent_ns: 0,
+        epoch_ns: 0,
+        session: shared::Session::default(),
+    }
+}
+
+fn blank_output(id: AgentId) -> Output {
+    Output {
+        output: sim::bank::idle_output(id),
+        status: shared::AgentStatus::default(),
+    }
+}
+
+/// How a run's processes wait and wake each other ([`crate::wake`]), and the cores they share.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Waking {
+    /// The strategy.
+    pub wait: Wait,
+    /// The machine's CPUs and the run's processes.
+    pub cores: Cores,
+}
+
+/// The host's ports to one agent, and that agent's two boards (to see whether it is there).
 pub struct HostAgentPorts {
     /// Inputs out.
-    pub input: Publisher<Ipc, Input, ()>,
+    pub input: Outbox<Input>,
     /// Outputs in.
-    pub output: Subscriber<Ipc, Output, ()>,
+    pub output: Inbox<Output>,
     /// Its wake-up.
-    pub wake: Notifier<Ipc>,
-    input_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Input, ()>,
-    output_service:
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Output, ()>,
+    pub wake: Ringer,
+    input_board: Board,
+    output_board: Board,
+}
+
+/// The boards of agent `id`'s process `incarnation`, made by the host, and the host's ends.
+fn host_boards(
+    node: &Node<Ipc>,
+    id: AgentId,
+    incarnation: u32,
+) -> Result<(Outbox<Input>, Inbox<Output>, Board, Board), LinkError> {
+    let input_board = create_board(node, id, incarnation, "input", blank_input(id))?;
+    let output_board = create_board(node, id, incarnation, "output", blank_output(id))?;
+    Ok((
+        Outbox::open(&input_board, &format!("agent {id} input"))?,
+        Inbox::open(&output_board, &format!("agent {id} output"))?,
+        input_board,
+        output_board,
+    ))
 }
 
 impl HostAgentPorts {
-    /// Whether the agent is connected: it subscribes to its input and publishes output.
+    /// Makes the boards of agent `id`'s process `incarnation` (a restart) and moves the host's
+    /// ends to them. New names, because a killed writer's entry stays taken in iceoryx2 0.10
+    /// (its handle is never returned, dead-node clean-up or not); the old boards go with their
+    /// last handle. Outside the loop: a restart allocates.
+    pub fn renew(
+        &mut self,
+        node: &Node<Ipc>,
+        id: AgentId,
+        incarnation: u32,
+    ) -> Result<(), LinkError> {
+        (self.input, self.output, self.input_board, self.output_board) =
+            host_boards(node, id, incarnation)?;
+        Ok(())
+    }
+
+    /// Whether the agent is connected: it reads its input and writes its output.
     pub fn connected(&self) -> bool {
-        self.input_service.dynamic_config().number_of_subscribers() >= 1
-            && self.output_service.dynamic_config().number_of_publishers() >= 1
+        self.input_board.dynamic_config().number_of_readers() >= 1
+            && self.output_board.dynamic_config().number_of_writers() >= 1
     }
 }
 
@@ -341,18 +486,33 @@ pub struct HostPorts {
     /// Per agent, in agent order.
     pub agents: Vec<HostAgentPorts>,
     /// The host's wake-up.
-    pub listener: Listener<Ipc>,
+    pub waiter: Waiter,
     /// The agents' announcements.
     pub announcements: Subscriber<Ipc, shared::Announce, ()>,
 }
 
 impl HostPorts {
-    /// Opens every service of `agents` agents and the host's ports on them.
-    pub fn open(node: &Node<Ipc>, agents: usize) -> Result<Self, LinkError> {
-        let listener = ctx(
-            host_wake(node, agents)?.listener_builder().create(),
-            "host listener",
-        )?;
+    /// Creates every board and wake-up of run `run`'s `agents` agents, and the host's ports.
+    pub fn open(
+        node: &Node<Ipc>,
+        run: &str,
+        agents: usize,
+        waking: Waking,
+    ) -> Result<Self, LinkError> {
+        let bells = match waking.wait {
+            Wait::Event => None,
+            _ => Some(Rc::new(ctx(
+                Doorbells::create(run, agents),
+                "the doorbells",
+            )?)),
+        };
+        let waiter = match &bells {
+            None => Waiter::Event(Box::new(ctx(
+                host_wake(node, agents)?.listener_builder().create(),
+                "host listener",
+            )?)),
+            Some(b) => Waiter::bell(b.clone(), b.host(), waking.wait, waking.cores),
+        };
         let announcements = ctx(
             announce_service(node, agents)?
                 .subscriber_builder()
@@ -362,32 +522,29 @@ impl HostPorts {
         )?;
         let agents = AgentId::all(agents)
             .map(|id| {
-                let input_service = input_service(node, id)?;
-                let output_service = output_service(node, id)?;
-                Ok(HostAgentPorts {
-                    input: ctx(
-                        input_service.publisher_builder().create(),
-                        format!("agent {id} input publisher"),
-                    )?,
-                    output: ctx(
-                        output_service
-                            .subscriber_builder()
-                            .buffer_size(OUTPUT_BUFFER)
-                            .create(),
-                        format!("agent {id} output subscriber"),
-                    )?,
-                    wake: ctx(
+                let (input, output, input_board, output_board) = host_boards(node, id, 0)?;
+                let wake = match &bells {
+                    None => Ringer::Event(Box::new(ctx(
                         agent_wake(node, id)?.notifier_builder().create(),
                         format!("agent {id} wake notifier"),
-                    )?,
-                    input_service,
-                    output_service,
+                    )?)),
+                    Some(b) => Ringer::Bell {
+                        bells: b.clone(),
+                        line: id.index(),
+                    },
+                };
+                Ok(HostAgentPorts {
+                    input,
+                    output,
+                    wake,
+                    input_board,
+                    output_board,
                 })
             })
             .collect::<Result<_, LinkError>>()?;
         Ok(Self {
             agents,
-            listener,
+            waiter,
             announcements,
         })
     }
@@ -403,23 +560,59 @@ pub struct AgentPorts {
     /// Its announcement (kept open while it runs).
     _announce: Publisher<Ipc, shared::Announce, ()>,
     /// Its inputs.
-    pub input: Subscriber<Ipc, Input, ()>,
+    pub input: Inbox<Input>,
     /// Its outputs.
-    pub output: Publisher<Ipc, Output, ()>,
+    pub output: Outbox<Output>,
     /// Its wake-up.
-    pub listener: Listener<Ipc>,
+    pub waiter: Waiter,
     /// The host's wake-up.
-    pub host: Notifier<Ipc>,
+    pub host: Ringer,
+}
+
+/// The two boards of agent `id`'s process `incarnation`, once its host has made them (waits
+/// up to [`HOST_WAIT`] for a host that has not started yet).
+fn await_boards(
+    node: &Node<Ipc>,
+    run: &str,
+    id: AgentId,
+    incarnation: u32,
+) -> Result<(Board, Board), LinkError> {
+    let until = std::time::Instant::now() + HOST_WAIT;
+    loop {
+        if let (Some(i), Some(o)) = (
+            open_board(node, id, incarnation, "input")?,
+            open_board(node, id, incarnation, "output")?,
+        ) {
+            return Ok((i, o));
+        }
+        if std::time::Instant::now() > until {
+            return Err(failed(
+                NoHost { waited: HOST_WAIT },
+                format!("run `{run}`, agent {id}"),
+            ));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
+/// No host made the run's boards in time.
+#[derive(Debug, thiserror::Error)]
+#[error("no host of this run created the agent's boards within {waited:?} (is the host running, under this run name?)")]
+pub struct NoHost {
+    /// How long the agent waited.
+    pub waited: std::time::Duration,
 }
 
 impl AgentPorts {
-    /// Announces agent `id` of `session`, then opens its services (of a run of `agents` agents)
-    /// and its ports on them.
+    /// Announces agent `id` of `session`, then opens its boards and wake-ups (of run `run` of
+    /// `agents` agents), waiting for the host to have made them.
     pub fn open(
         node: &Node<Ipc>,
+        run: &str,
         id: AgentId,
         agents: usize,
         session: shared::Session,
+        waking: Waking,
     ) -> Result<Self, LinkError> {
         let announce = ctx(
             announce_service(node, agents)?.publisher_builder().create(),
@@ -433,34 +626,42 @@ impl AgentPorts {
         };
         ctx(announce.send_copy(me), "announcing")?;
         let ports = (|| {
+            let (input_board, output_board) = await_boards(node, run, id, session.incarnation)?;
+            let (waiter, host) = match waking.wait {
+                Wait::Event => (
+                    Waiter::Event(Box::new(ctx(
+                        agent_wake(node, id)?.listener_builder().create(),
+                        "wake listener",
+                    )?)),
+                    Ringer::Event(Box::new(ctx(
+                        host_wake(node, agents)?.notifier_builder().create(),
+                        "host notifier",
+                    )?)),
+                ),
+                _ => {
+                    let b = Rc::new(ctx(Doorbells::open(run, agents), "the doorbells")?);
+                    (
+                        Waiter::bell(b.clone(), id.index(), waking.wait, waking.cores),
+                        Ringer::Bell {
+                            line: b.host(),
+                            bells: b,
+                        },
+                    )
+                }
+            };
             Ok::<_, LinkError>((
-                ctx(
-                    input_service(node, id)?
-                        .subscriber_builder()
-                        .buffer_size(INPUT_BUFFER)
-                        .create(),
-                    "input subscriber",
-                )?,
-                ctx(
-                    output_service(node, id)?.publisher_builder().create(),
-                    "output publisher",
-                )?,
-                ctx(
-                    agent_wake(node, id)?.listener_builder().create(),
-                    "wake listener",
-                )?,
-                ctx(
-                    host_wake(node, agents)?.notifier_builder().create(),
-                    "host notifier",
-                )?,
+                Inbox::open(&input_board, "input")?,
+                Outbox::open(&output_board, "output")?,
+                waiter,
+                host,
             ))
         })();
         match ports {
-            Ok((input, output, listener, host)) => Ok(Self {
+            Ok((input, output, waiter, host)) => Ok(Self {
                 _announce: announce,
                 input,
                 output,
-                listener,
+                waiter,
                 host,
             }),
             Err(e) => {
@@ -568,20 +769,28 @@ mod tests {
                 },
             },
         };
-        let ins = input_service(&node, id).unwrap();
-        let (tx, rx) = (
-            ins.publisher_builder().create().unwrap(),
-            ins.subscriber_builder().create().unwrap(),
+        let ins = create_board(&node, id, 0, "input", blank_input(id)).unwrap();
+        let (tx, mut rx) = (
+            Outbox::<Input>::open(&ins, "input").unwrap(),
+            Inbox::<Input>::open(&ins, "input").unwrap(),
         );
-        tx.send_copy(input).unwrap();
-        let got = *rx.receive().unwrap().expect("input delivered").payload();
-        let outs = output_service(&node, id).unwrap();
-        let (otx, orx) = (
-            outs.publisher_builder().create().unwrap(),
-            outs.subscriber_builder().create().unwrap(),
+        assert_eq!(rx.take(), None, "the board's initial value is not news");
+        tx.put(input);
+        let got = rx.take().expect("input delivered");
+        assert_eq!(rx.take(), None, "a value is taken once");
+        let outs = create_board(&node, id, 0, "output", blank_output(id)).unwrap();
+        let (otx, mut orx) = (
+            Outbox::<Output>::open(&outs, "output").unwrap(),
+            Inbox::<Output>::open(&outs, "output").unwrap(),
         );
-        otx.send_copy(output).unwrap();
-        let got_out = *orx.receive().unwrap().expect("output delivered").payload();
+        otx.put(output);
+        otx.put(output);
+        let got_out = orx.take().expect("output delivered");
+        assert_eq!(
+            orx.take(),
+            None,
+            "two writes before a read: the newest, once"
+        );
         assert_eq!(got, input);
         assert_eq!(got_out, output);
         assert_eq!(got.samples().len(), MAX_NEIGHBOURS);

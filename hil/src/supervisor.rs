@@ -23,6 +23,10 @@ pub struct AgentCommand {
     pub mode: HilMode,
     /// Real-time period, ns.
     pub period_ns: u64,
+    /// How the processes wait for each other.
+    pub wait: report::Wait,
+    /// Realtime: what makes the agents step.
+    pub trigger: report::Trigger,
     /// Paper or baseline.
     pub controller: ControllerKind,
     /// The cores' float type.
@@ -62,6 +66,10 @@ impl AgentCommand {
             &flag_value(&self.mode),
             "--period-ns",
             &self.period_ns.to_string(),
+            "--wait",
+            &flag_value(&self.wait),
+            "--trigger",
+            &flag_value(&self.trigger),
             "--controller",
             &flag_value(&self.controller),
             "--float",

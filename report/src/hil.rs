@@ -55,6 +55,17 @@ pub struct HilSummary {
     pub attached: bool,
     /// What `--rt` achieved (host).
     pub rt: Vec<String>,
+    /// How the processes waited for each other.
+    pub wait: crate::Wait,
+    /// Realtime: what made the agents step (`None` in lockstep).
+    pub trigger: Option<crate::Trigger>,
+    /// CPUs available to the run, and its processes (host and agents).
+    pub cores: usize,
+    /// The run's processes: the host and one per agent.
+    pub processes: usize,
+    /// Allocations in the host's part of the loop (sending, waiting, receiving, checking) from
+    /// its second tick on (expected 0).
+    pub host_allocations: u64,
     /// Real time: host wake-up lateness against its deadline, stalls excluded.
     pub host_lateness: Tail,
     /// Real time: ticks whose wake-up was more than [`timing::STALL_PERIODS`] periods late.
@@ -81,7 +92,8 @@ pub struct HilSummary {
     pub refused_processes: Vec<RefusedProcess>,
     /// Per agent, the allocations its own loop code reported after start-up (expected 0).
     pub agent_allocations: Vec<u64>,
-    /// Per agent, the allocations inside iceoryx2 after start-up (publishing, liveness checks).
+    /// Per agent, the allocations inside iceoryx2 after start-up (publishing, waking, liveness
+    /// checks; expected 0).
     pub agent_transport_allocations: Vec<u64>,
     /// The agents whose controller was firmware under QEMU (`--firmware`), in agent order.
     pub firmware: Vec<FirmwareSummary>,

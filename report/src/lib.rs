@@ -36,6 +36,37 @@ pub enum Mode {
     Realtime,
 }
 
+/// How the processes of a HIL run wait for each other (`--wait`; the mechanisms are in
+/// `hil::wake`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Wait {
+    /// iceoryx2's event service: every wake-up is a datagram on a Unix socket.
+    Event,
+    /// A doorbell in shared memory; the waiter sleeps on it (futex) at once.
+    Futex,
+    /// A doorbell the waiter polls for a budget of microseconds, then sleeps on (futex).
+    #[default]
+    SpinThenWait,
+    /// A doorbell the waiter polls without sleeping: right with a core per process.
+    Busy,
+}
+
+/// What makes a realtime agent step (`--trigger`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Trigger {
+    /// Its own clock: it wakes half a period after the host's deadline and steps on the newest
+    /// input (a sampled-data controller of its own rate).
+    #[default]
+    Time,
+    /// The input: it steps as soon as the host's input arrives, so input → output is the
+    /// transport's latency.
+    Event,
+}
+
 /// How a run ended, as the summary names it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]

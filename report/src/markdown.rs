@@ -176,10 +176,13 @@ fn hil(m: &mut String, s: &Summary, h: &HilSummary) {
             t.count, t.p50_us, t.p99_us, t.p999_us, t.max_us
         );
     }
+    let trigger = h.trigger.map_or(String::new(), |t| {
+        format!(", agents triggered by {t:?}").to_lowercase()
+    });
     let _ = writeln!(
         m,
-        "\nRealtime host stalls (wake-ups > {} periods late, counted apart): {} ({:.3} s). Realtime overruns: {}. Lost agents: {}. Allocations in the agents' own loop code after start-up: {:?}; inside iceoryx2 (one per published sample, and the host-liveness checks): {:?}.",
-        timing::STALL_PERIODS, h.host_stalls, h.host_stall_s, h.overruns, h.lost.len(), h.agent_allocations, h.agent_transport_allocations
+        "\nWaiting: {:?}{trigger}; {} processes on {} CPUs. Realtime host stalls (wake-ups > {} periods late, counted apart): {} ({:.3} s). Realtime overruns: {}. Lost agents: {}. Allocations after start-up: host loop {}; the agents' own loop code {:?}; inside iceoryx2 in the agents {:?}.",
+        h.wait, h.processes, h.cores, timing::STALL_PERIODS, h.host_stalls, h.host_stall_s, h.overruns, h.lost.len(), h.host_allocations, h.agent_allocations, h.agent_transport_allocations
     );
     for l in &h.lost {
         let _ = writeln!(

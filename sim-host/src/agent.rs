@@ -43,6 +43,8 @@ pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
         float: cli.float,
         mode: cli.mode,
         period_ns: cli.period_ns,
+        wait: cli.wait,
+        trigger: cli.trigger,
         session: shared::Session {
             token: cli.token,
             incarnation: cli.incarnation,

@@ -3,7 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use hil::HilMode;
-use report::{error_chain, Mode};
+use report::{error_chain, Mode, Trigger, Wait};
 use scenario::{Scenario, ScenarioError};
 use sim::{ControllerKind, FloatType};
 use std::path::{Path, PathBuf};
@@ -82,6 +82,13 @@ pub struct RunArgs {
     /// Realtime: the wall-clock rate in Hz (default: 1 / the scenario's period).
     #[arg(long)]
     pub rate: Option<f64>,
+    /// How host and agents wait for each other (default spin-then-wait; docs/HIL.md compares
+    /// them).
+    #[arg(long, value_enum)]
+    pub wait: Option<Wait>,
+    /// Realtime: what makes an agent step: its own clock (default) or the input's arrival.
+    #[arg(long, value_enum)]
+    pub trigger: Option<Trigger>,
     /// Agents whose controller is the firmware image on a Cortex-M4F under QEMU, one QEMU each,
     /// over a serial link (processor in the loop): agent numbers separated by commas, or `all`.
     #[arg(long, value_name = "AGENTS")]
@@ -130,6 +137,12 @@ pub struct AgentArgs {
     /// Real-time period in ns (must match the host).
     #[arg(long, default_value_t = 1_000_000)]
     pub period_ns: u64,
+    /// How it waits for input and wakes the host (must match the host).
+    #[arg(long, value_enum, default_value_t = Wait::default())]
+    pub wait: Wait,
+    /// Realtime: what makes it step (as the host says).
+    #[arg(long, value_enum, default_value_t = Trigger::default())]
+    pub trigger: Trigger,
     /// The run's session token, as the host prints it (`--token` on the host).
     #[arg(long)]
     pub token: u64,
@@ -271,7 +284,7 @@ pub fn main(allocations: fn() -> u64) -> ExitCode {
     let cli = Cli::parse();
     let done = match cli.command {
         Command::Agent(a) => return crate::agent::main(a, allocations),
-        Command::Run(args) => return crate::run::main(args),
+        Command::Run(args) => return crate::run::main(args, allocations),
         Command::Generate(g) => generate(g),
         Command::Check { scenario, json } => check(scenario.as_deref(), json),
     };

@@ -79,8 +79,10 @@ fn scenario(args: &RunArgs) -> Result<Scenario, InputError> {
 }
 
 /// The flags that only a HIL mode uses, and whether each was given.
-fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 11] {
+fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 13] {
     [
+        ("--wait", args.wait.is_some()),
+        ("--trigger", args.trigger.is_some()),
         ("--firmware", args.firmware.is_some()),
         ("--firmware-serial", !args.firmware_serial.is_empty()),
         ("--firmware-image", args.firmware_image.is_some()),
@@ -150,7 +152,11 @@ pub(crate) fn check_run_name(flag: &'static str, run: &str) -> Result<(), InputE
 }
 
 /// The HIL set-up the flags ask for (`None` in process).
-fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>, InputError> {
+fn hil_options(
+    scenario: &Scenario,
+    args: &RunArgs,
+    allocations: fn() -> u64,
+) -> Result<Option<HilOptions>, InputError> {
     let Ok(mode) = HilMode::try_from(args.mode) else {
         if let Some((flag, _)) = hil_flags(args).into_iter().find(|(_, given)| *given) {
             return Err(InputError::flag(
@@ -165,6 +171,7 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
         HilMode::Lockstep => [
             ("--rate", args.rate.is_some()),
             ("--lost-after", args.lost_after.is_some()),
+            ("--trigger", args.trigger.is_some()),
         ]
         .into_iter()
         .find(|(_, given)| *given)
@@ -285,6 +292,8 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
             run,
             mode,
             period_ns,
+            wait: args.wait.unwrap_or_default(),
+            trigger: args.trigger.unwrap_or_default(),
             controller: args.controller,
             float: args.float,
             scenario_file,
@@ -304,6 +313,7 @@ fn hil_options(scenario: &Scenario, args: &RunArgs) -> Result<Option<HilOptions>
         restart_faulted: args.restart_faulted,
         timeout: Duration::from_millis(timeout_ms),
         lost_after,
+        allocations,
     }))
 }
 
@@ -541,9 +551,10 @@ fn conclude(summary: &Summary, out: &Path) -> ExitCode {
 
 /// `sim-host run`: exit 0 for a complete run, 1 for one that failed after starting, 2 for bad
 /// input.
-pub fn main(args: RunArgs) -> ExitCode {
+/// `allocations` reads the process's allocation counter.
+pub fn main(args: RunArgs, allocations: fn() -> u64) -> ExitCode {
     let checked = scenario(&args)
-        .and_then(|s| hil_options(&s, &args).map(|h| (s, h)))
+        .and_then(|s| hil_options(&s, &args, allocations).map(|h| (s, h)))
         .and_then(|c| {
             crate::outputs::check(&args.out, args.force)?;
             Ok(c)

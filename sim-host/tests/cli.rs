@@ -408,6 +408,12 @@ fn out_of_range_and_conflicting_flags_are_bad_input_before_anything_starts() {
             vec!["run", "--mode", "in-process", "--attach", "--out", o],
             "--attach",
         ),
+        (
+            vec!["run", "--mode", "in-process", "--wait", "busy", "--out", o],
+            "--wait",
+        ),
+        (vec!["run", "--trigger", "event", "--out", o], "--trigger"),
+        (vec!["run", "--wait", "sometimes", "--out", o], "--wait"),
     ] {
         let r = sim_host(&args);
         let err = String::from_utf8_lossy(&r.stderr);

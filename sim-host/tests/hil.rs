@@ -127,8 +127,41 @@ fn lockstep_run_equals_the_in_process_run_byte_for_byte() {
     let s = summary(&b);
     assert_eq!(s["mode"], "lockstep");
     assert_eq!(s["hil"]["tick_round_trip"]["count"], 2001);
-    for v in s["hil"]["agent_allocations"].as_array().unwrap() {
-        assert_eq!(v, 0, "the agents' loops allocate nothing after start-up");
+    assert_eq!(s["hil"]["wait"], "spin-then-wait", "the default");
+    assert_no_allocations_after_start_up(&s);
+    // Every other way of waiting gives the same run, and allocates nothing either.
+    for wait in ["event", "futex", "busy"] {
+        let c = d.join(wait);
+        run_ok(&[
+            "run",
+            "--wait",
+            wait,
+            "--duration",
+            "2",
+            "--no-figures",
+            "--out",
+            c.to_str().unwrap(),
+        ]);
+        let z = std::fs::read(c.join("timeseries.csv")).unwrap();
+        assert!(
+            x == z,
+            "--wait {wait}: lockstep CSV differs from in-process"
+        );
+        let s = summary(&c);
+        assert_eq!(s["hil"]["wait"], wait);
+        assert_no_allocations_after_start_up(&s);
+    }
+}
+
+/// The host's loop, every agent's own loop code and iceoryx2 inside every agent allocated
+/// nothing after start-up; one count per agent.
+fn assert_no_allocations_after_start_up(s: &serde_json::Value) {
+    let h = &s["hil"];
+    assert_eq!(h["host_allocations"], 0, "the host's loop: {h}");
+    for key in ["agent_allocations", "agent_transport_allocations"] {
+        let v = h[key].as_array().unwrap();
+        assert_eq!(v.len(), 6, "{key}");
+        assert!(v.iter().all(|a| a == 0), "{key}: {v:?}");
     }
 }
 
@@ -554,6 +587,38 @@ fn realtime_run_reports_its_timing_with_stalls_counted_apart() {
         s["wall_time_s"].as_f64().unwrap() >= 0.99,
         "realtime runs at the wall-clock rate"
     );
+    assert_eq!(h["trigger"], "time", "the default");
+    assert_no_allocations_after_start_up(&s);
+}
+
+/// Event-triggered agents answer as soon as their input is there: within the period, not half
+/// a period after the host's deadline as time-triggered ones do (their lateness against the
+/// host's deadline is the transport's; VM pauses can only make a few ticks late).
+#[test]
+fn event_triggered_realtime_agents_answer_within_the_tick_they_were_asked() {
+    let out = temp_dir("realtime-event").join("out");
+    run_ok(&[
+        "run",
+        "--mode",
+        "realtime",
+        "--trigger",
+        "event",
+        "--duration",
+        "1",
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let s = summary(&out);
+    let h = &s["hil"];
+    assert_eq!(h["trigger"], "event");
+    assert_no_allocations_after_start_up(&s);
+    // Time-triggered agents wake half a period (500 µs) after the host's deadline, so their
+    // median input → output is ≥ 400 µs; event-triggered ones answer on arrival.
+    let p50 = h["input_to_output"]["p50_us"].as_f64().unwrap();
+    assert!(p50 < 400.0, "input → output p50 {p50} µs");
+    let lateness = h["agent_lateness"]["p50_us"].as_f64().unwrap();
+    assert!(lateness < 400.0, "agent lateness p50 {lateness} µs");
 }
 
 #[test]

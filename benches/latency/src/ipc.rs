@@ -1,18 +1,18 @@
-//! The raw iceoryx2 ping-pong baseline: the host's `AgentInput` out, an `AgentOutput`-sized
-//! answer back, the same payloads as the hardware-in-the-loop path, through the same
-//! `hil::link` services; woken by events or by busy polling.
+//! The raw transport ping-pong baseline: the host's `AgentInput` out, an `AgentOutput` back,
+//! the same payloads, boards and wake-ups (`hil::link`, `hil::wake`) as the hardware-in-the-loop
+//! path, without a controller or a plant: what the transport alone costs with each `--wait`.
 
 use benches::timing::{stamp, Recorder, TailReport};
-use hil::link::{self, AgentPorts, HostPorts, Input, Output};
+use hil::link::{self, AgentPorts, HostPorts, Input, Output, Waking};
+use hil::wake::{Cores, Wait};
 use shared::AgentId;
+use std::time::Duration;
 
-/// How the two sides wait for each other.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-pub enum Wake {
-    /// Listener wait on an event (as the HIL path does).
-    Event,
-    /// Spin on `receive()` (both sides burn a core).
-    BusyPoll,
+fn waking(wait: Wait) -> Waking {
+    Waking {
+        wait,
+        cores: Cores::for_run(1),
+    }
 }
 
 fn zero_input() -> Input {
@@ -22,7 +22,7 @@ fn zero_input() -> Input {
         q: [0.0; 2],
         q_dot: [0.0; 2],
         x: [0.0; 2],
-        agent: shared::AgentId::from_index(0),
+        agent: AgentId::from_index(0),
     };
     let mut i: Input = Input {
         measurement: m,
@@ -38,32 +38,25 @@ fn zero_input() -> Input {
 }
 
 /// The answering side: echoes every input as an output until told to stop.
-pub fn pong(run: &str, wake: Wake) -> Result<(), Box<dyn std::error::Error>> {
+pub fn pong(run: &str, wait: Wait) -> Result<(), Box<dyn std::error::Error>> {
     let config = link::config(run)?;
     let node = link::node(&config, "pong")?;
     let id = AgentId::from_index(0);
-    let ports = AgentPorts::open(&node, id, 1, shared::Session::default())?;
+    let session = shared::Session::default();
+    let mut ports = AgentPorts::open(&node, run, id, 1, session, waking(wait))?;
     let mut out = Output {
         output: sim::bank::idle_output(id),
         status: shared::AgentStatus::default(),
     };
     loop {
-        if wake == Wake::Event {
-            ports
-                .listener
-                .timed_wait(|_| {}, std::time::Duration::from_millis(100))?;
-        }
-        while let Some(s) = ports.input.receive()? {
-            let input = *s.payload();
-            drop(s);
+        ports.waiter.wait(Duration::from_millis(100))?;
+        if let Some(input) = ports.input.take() {
             if input.stop != 0 {
                 return Ok(());
             }
             out.output.command.tick = input.measurement.tick;
-            ports.output.send_copy(out)?;
-            if wake == Wake::Event {
-                ports.host.notify()?;
-            }
+            ports.output.put(out);
+            ports.host.ring()?;
         }
     }
 }
@@ -71,46 +64,125 @@ pub fn pong(run: &str, wake: Wake) -> Result<(), Box<dyn std::error::Error>> {
 /// The asking side: `iterations` round trips against a `pong` process on run `run`.
 pub fn ping(
     run: &str,
-    wake: Wake,
+    wait: Wait,
     iterations: u64,
     per_ns: f64,
 ) -> Result<TailReport, Box<dyn std::error::Error>> {
     let config = link::config(run)?;
     let node = link::node(&config, "ping")?;
-    let ports = HostPorts::open(&node, 1)?;
+    let mut ports = HostPorts::open(&node, run, 1, waking(wait))?;
     let t0 = std::time::Instant::now();
     while !ports.agent(AgentId::from_index(0)).connected() {
         if t0.elapsed().as_secs() > 20 {
             return Err("pong did not connect".into());
         }
-        std::thread::sleep(std::time::Duration::from_millis(2));
+        std::thread::sleep(Duration::from_millis(2));
     }
     let mut input = zero_input();
     let mut rec = Recorder::new(per_ns, 50_000_000.0);
-    for k in 0..iterations {
+    for k in 1..=iterations {
         input.measurement.tick = k;
         let start = stamp();
-        ports.agents[0].input.send_copy(input)?;
-        if wake == Wake::Event {
-            ports.agents[0].wake.notify()?;
-        }
-        'wait: loop {
-            if wake == Wake::Event {
-                let _ = ports
-                    .listener
-                    .timed_wait(|_| {}, std::time::Duration::from_millis(100));
+        ports.agents[0].input.put(input);
+        ports.agents[0].wake.ring()?;
+        loop {
+            if ports.agents[0]
+                .output
+                .take()
+                .is_some_and(|o| o.output.command.tick == k)
+            {
+                break;
             }
-            while let Some(s) = ports.agents[0].output.receive()? {
-                if s.payload().output.command.tick == k {
-                    break 'wait;
-                }
-            }
+            ports.waiter.wait(Duration::from_millis(100))?;
         }
         rec.add(start, stamp());
     }
     let mut stop = zero_input();
     stop.stop = 1;
-    let _ = ports.agents[0].input.send_copy(stop);
-    let _ = ports.agents[0].wake.notify();
+    ports.agents[0].input.put(stop);
+    let _ = ports.agents[0].wake.ring();
+    Ok(rec.finish(0.0))
+}
+
+/// An iceoryx2 node of service type `S` for run `run`.
+fn event_node<S: iceoryx2::service::Service>(
+    run: &str,
+    name: &str,
+) -> Result<iceoryx2::prelude::Node<S>, Box<dyn std::error::Error>> {
+    use iceoryx2::prelude::*;
+    Ok(NodeBuilder::new()
+        .name(&NodeName::new(name)?)
+        .config(&link::config(run)?)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<S>()?)
+}
+
+/// The event service `name` of `node`.
+fn event_service<S: iceoryx2::service::Service>(
+    node: &iceoryx2::prelude::Node<S>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, Box<dyn std::error::Error>> {
+    use iceoryx2::prelude::*;
+    Ok(node
+        .service_builder(&ServiceName::new(name)?)
+        .event()
+        .open_or_create()?)
+}
+
+/// Answers `count` wake-ups of `event_ping` on service type `S`, then exits.
+pub fn event_pong<S: iceoryx2::service::Service>(
+    run: &str,
+    count: u64,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let node = event_node::<S>(run, "pong")?;
+    let listener = event_service(&node, "bench/ping")?
+        .listener_builder()
+        .create()?;
+    let notifier = event_service(&node, "bench/pong")?
+        .notifier_builder()
+        .create()?;
+    let mut answered = 0;
+    while answered < count {
+        let got = listener.timed_wait(|_| {}, Duration::from_secs(5))?;
+        if got == 0 {
+            return Err("event_ping stopped ringing".into());
+        }
+        for _ in 0..got {
+            notifier.notify()?;
+        }
+        answered += got;
+    }
+    Ok(())
+}
+
+/// Wake-up round trips (notify → the other side wakes and notifies back → woken) over
+/// iceoryx2's event service of type `S` against an `event_pong` process; no data.
+pub fn event_ping<S: iceoryx2::service::Service>(
+    run: &str,
+    iterations: u64,
+    per_ns: f64,
+) -> Result<TailReport, Box<dyn std::error::Error>> {
+    use iceoryx2::service::port_factory::PortFactory;
+    let node = event_node::<S>(run, "ping")?;
+    let ping = event_service(&node, "bench/ping")?;
+    let pong = event_service(&node, "bench/pong")?;
+    let notifier = ping.notifier_builder().create()?;
+    let listener = pong.listener_builder().create()?;
+    let t0 = std::time::Instant::now();
+    while ping.dynamic_config().number_of_listeners() < 1
+        || pong.dynamic_config().number_of_notifiers() < 1
+    {
+        if t0.elapsed().as_secs() > 20 {
+            return Err("event_pong did not connect".into());
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let mut rec = Recorder::new(per_ns, 50_000_000.0);
+    for _ in 0..iterations {
+        let start = stamp();
+        notifier.notify()?;
+        while listener.timed_wait(|_| {}, Duration::from_secs(5))? == 0 {}
+        rec.add(start, stamp());
+    }
     Ok(rec.finish(0.0))
 }

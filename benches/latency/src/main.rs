@@ -4,21 +4,25 @@
 //!   timed (fenced TSC), into an HdrHistogram; p50 … p99.99, max; stalls counted apart.
 //! - `count`: the same steps without timing, for `valgrind --tool=callgrind` (instructions).
 //! - `jitter`: a fixed-rate loop sleeping to absolute deadlines; wake-up lateness.
-//! - `ipc`: the HIL lockstep tick over iceoryx2 against a raw iceoryx2 ping-pong of the same
-//!   payloads, measured in the same run; event and busy-poll wake-ups.
+//! - `ipc`: with each wait strategy (`--wait`), the raw transport ping-pong of the HIL payloads,
+//!   the HIL lockstep tick for 1 and 6 agents, and the realtime input → output latency of six
+//!   event-triggered agents (and of time-triggered ones), all in one run; allocations per
+//!   process after start-up.
 //! - `scale`: the in-process tick cost against the number of agents (generated scenarios).
 //!
 //! Every subcommand prints a markdown table and writes its figures as JSON (`--json`).
 
 mod ipc;
+mod semaphore;
 
 use benches::replay::{self, Core, Tick};
 use benches::timing::{calibrate, stamp, timer_overhead, Recorder, TailReport};
 use clap::{Parser, Subcommand, ValueEnum};
 use controller::Real;
 use hil::supervisor::AgentCommand;
+use hil::wake::{Cores, Wait};
 use hil::{Hil, HilMode, HilOptions};
-use ipc::Wake;
+use report::Trigger;
 use scenario::Scenario;
 use serde::Serialize;
 use sim::{ControllerKind, FloatType, InProcess, Simulation};
@@ -26,7 +30,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
-use timing::{make_realtime, now_ns, Histogram, Schedule, Tail};
+use timing::{make_realtime, now_ns, CountingAllocator, Histogram, Schedule, Tail};
+
+/// Counts allocations: the HIL host's loop reports how many it made after start-up.
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 #[derive(Parser)]
 #[command(
@@ -88,11 +96,14 @@ enum Cmd {
         #[arg(long)]
         rt: bool,
     },
-    /// HIL lockstep tick against raw iceoryx2 ping-pong.
+    /// Raw transport ping-pong, HIL lockstep ticks and realtime latency, per wait strategy.
     Ipc {
-        /// Round trips / ticks per measurement.
+        /// Round trips / lockstep ticks per measurement.
         #[arg(long, default_value_t = 20_000)]
         iterations: u64,
+        /// Seconds of each realtime run.
+        #[arg(long, default_value_t = 5.0)]
+        realtime_seconds: f64,
     },
     /// Answers `ipc`'s pings (started by `ipc`).
     #[command(hide = true)]
@@ -100,7 +111,17 @@ enum Cmd {
         #[arg(long)]
         run: String,
         #[arg(long, value_enum)]
-        wake: Wake,
+        wait: Wait,
+    },
+    /// Answers `ipc`'s event wake-ups (started by `ipc`).
+    #[command(hide = true)]
+    EventPong {
+        #[arg(long)]
+        run: String,
+        #[arg(long, value_enum)]
+        backend: EventBackend,
+        #[arg(long)]
+        count: u64,
     },
     /// In-process tick cost against the number of agents.
     Scale {
@@ -114,6 +135,16 @@ enum Cmd {
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
     },
+}
+
+/// iceoryx2's event backends (the service type's `Event`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+enum EventBackend {
+    /// `ipc::Service`'s: a Unix datagram per wake-up (what `--wait event` uses).
+    UnixDatagram,
+    /// `SemaphoreShmCountingBitSet`: a POSIX semaphore in shared memory.
+    Semaphore,
 }
 
 /// Whatever stops a measurement, with its causes.
@@ -246,37 +277,125 @@ fn jitter(seconds: f64, rate: f64, rt: bool) -> JitterFigures {
     }
 }
 
+/// What one HIL run of `ipc` measured.
+#[derive(Serialize)]
+struct HilFigures {
+    /// Lockstep: inputs published → every output held.
+    tick_round_trip: Tail,
+    /// Host publishes input → agent publishes output.
+    input_to_output: Tail,
+    /// Realtime: outputs missing at the collection deadline.
+    overruns: u64,
+    host_allocations: u64,
+    agent_allocations: Vec<u64>,
+    agent_transport_allocations: Vec<u64>,
+}
+
+impl From<report::HilSummary> for HilFigures {
+    fn from(h: report::HilSummary) -> Self {
+        Self {
+            tick_round_trip: h.tick_round_trip,
+            input_to_output: h.input_to_output,
+            overruns: h.overruns,
+            host_allocations: h.host_allocations,
+            agent_allocations: h.agent_allocations,
+            agent_transport_allocations: h.agent_transport_allocations,
+        }
+    }
+}
+
+/// One wait strategy's figures.
+#[derive(Serialize)]
+struct WaitRow {
+    wait: Wait,
+    /// Transport only: input out, output back, one pong process.
+    raw_round_trip: TailReport,
+    lockstep_1_agent: HilFigures,
+    lockstep_6_agents: HilFigures,
+    /// Six agents stepping as their input arrives, 1 kHz.
+    realtime_event_triggered_6_agents: HilFigures,
+}
+
+/// A wake-up round trip over one of iceoryx2's event backends, no data.
+#[derive(Serialize)]
+struct WakeupRow {
+    backend: EventBackend,
+    round_trip: TailReport,
+}
+
 #[derive(Serialize)]
 struct IpcFigures {
     iterations: u64,
-    raw_event: TailReport,
-    raw_busy_poll: TailReport,
-    hil_lockstep_1_agent: Tail,
-    hil_lockstep_6_agents: Tail,
-    /// HIL 1-agent tick p50 / raw event round trip p50.
-    ratio_1_agent_p50: f64,
+    realtime_seconds: f64,
+    /// CPUs, and the processes of a 6-agent run.
+    cores: Cores,
+    /// iceoryx2's event backends alone.
+    event_wakeups: Vec<WakeupRow>,
+    rows: Vec<WaitRow>,
+    /// Six agents on their own clocks (half a period after the host), default wait.
+    realtime_time_triggered_6_agents: HilFigures,
 }
 
-fn raw(wake: Wake, iterations: u64, per_ns: f64) -> Result<TailReport, Error> {
+fn raw(wait: Wait, iterations: u64, per_ns: f64) -> Result<TailReport, Error> {
     let run = format!("bench-raw-{}-{}", std::process::id(), now_ns() % 1_000_000);
     let exe = std::env::current_exe()?;
-    let w = match wake {
-        Wake::Event => "event",
-        Wake::BusyPoll => "busy-poll",
-    };
     let mut child = std::process::Command::new(exe)
-        .args(["pong", "--run", &run, "--wake", w])
+        .args(["pong", "--run", &run, "--wait", &hil::flag_value(&wait)])
         .spawn()
         .map_err(file_error(std::path::Path::new("pong (this executable)")))?;
-    let r = ipc::ping(&run, wake, iterations, per_ns);
+    let r = ipc::ping(&run, wait, iterations, per_ns);
     let _ = child.wait();
     let config = hil::link::config(&run)?;
     hil::link::remove_run_files(&config, &run);
     r
 }
 
-/// The HIL lockstep tick round trip for the paper's 6 agents, or for agent 1 alone.
-fn hil_tick(agents: usize, ticks: u64) -> Result<Tail, Error> {
+fn event_wakeup(backend: EventBackend, iterations: u64, per_ns: f64) -> Result<TailReport, Error> {
+    let run = format!(
+        "bench-event-{}-{}",
+        std::process::id(),
+        now_ns() % 1_000_000
+    );
+    let exe = std::env::current_exe()?;
+    let mut child = std::process::Command::new(exe)
+        .args([
+            "event-pong",
+            "--run",
+            &run,
+            "--count",
+            &iterations.to_string(),
+        ])
+        .args(["--backend", &hil::flag_value(&backend)])
+        .spawn()
+        .map_err(file_error(std::path::Path::new(
+            "event-pong (this executable)",
+        )))?;
+    let r = match backend {
+        EventBackend::UnixDatagram => {
+            ipc::event_ping::<iceoryx2::service::ipc::Service>(&run, iterations, per_ns)
+        }
+        EventBackend::Semaphore => {
+            ipc::event_ping::<semaphore::SemaphoreIpc>(&run, iterations, per_ns)
+        }
+    };
+    let _ = child.wait();
+    let config = hil::link::config(&run)?;
+    hil::link::remove_run_files(&config, &run);
+    r
+}
+
+/// How one HIL run of `ipc` is made.
+#[derive(Clone, Copy)]
+struct HilRun {
+    agents: usize,
+    mode: HilMode,
+    wait: Wait,
+    trigger: Trigger,
+    ticks: u64,
+}
+
+/// A HIL run for the paper's 6 agents, or for agent 1 alone.
+fn hil_run(r: HilRun) -> Result<HilFigures, Error> {
     let exe = std::env::current_exe()?.with_file_name("sim-host");
     if !exe.exists() {
         return Err(format!(
@@ -285,23 +404,24 @@ fn hil_tick(agents: usize, ticks: u64) -> Result<Tail, Error> {
         )
         .into());
     }
-    match agents {
+    match r.agents {
         6 => {
             let mut s = Scenario::paper();
-            s.duration = ticks as f64 * s.period;
-            run_hil(&s, None, exe, ticks)
+            s.duration = r.ticks as f64 * s.period;
+            run_hil(&s, None, exe, r)
         }
         1 => {
             // The agent processes load the scenario from a file: write the reduced one.
             let path =
                 std::env::temp_dir().join(format!("bench-one-agent-{}.toml", std::process::id()));
             std::fs::write(&path, one_agent_toml()).map_err(file_error(&path))?;
-            let s = Scenario::load(&path)?;
-            let r = run_hil(&s, Some(path.clone()), exe, ticks);
+            let mut s = Scenario::load(&path)?;
+            s.duration = r.ticks as f64 * s.period;
+            let out = run_hil(&s, Some(path.clone()), exe, r);
             let _ = std::fs::remove_file(path);
-            r
+            out
         }
-        n => Err(format!("HIL ticks are measured for 1 or 6 agents, not {n}").into()),
+        n => Err(format!("HIL runs are measured for 1 or 6 agents, not {n}").into()),
     }
 }
 
@@ -314,15 +434,22 @@ fn one_agent_toml() -> String {
     toml::to_string(&file).expect("a scenario file serializes")
 }
 
-fn run_hil(s: &Scenario, file: Option<PathBuf>, exe: PathBuf, ticks: u64) -> Result<Tail, Error> {
+fn run_hil(
+    s: &Scenario,
+    file: Option<PathBuf>,
+    exe: PathBuf,
+    r: HilRun,
+) -> Result<HilFigures, Error> {
     static STOP: AtomicBool = AtomicBool::new(false);
     let run = format!("bench-hil-{}-{}", std::process::id(), now_ns() % 1_000_000);
     let opts = HilOptions {
         agents: AgentCommand {
             exe,
             run: run.clone(),
-            mode: HilMode::Lockstep,
+            mode: r.mode,
             period_ns: 1_000_000,
+            wait: r.wait,
+            trigger: r.trigger,
             controller: ControllerKind::Paper,
             float: FloatType::F64,
             scenario_file: file,
@@ -336,11 +463,12 @@ fn run_hil(s: &Scenario, file: Option<PathBuf>, exe: PathBuf, ticks: u64) -> Res
         restart_faulted: false,
         timeout: Duration::from_secs(2),
         lost_after: 100,
+        allocations: CountingAllocator::count,
     };
     let summary = {
         let mut hil = Hil::start(opts, s, &STOP)?;
         let mut sim = Simulation::new(s.clone());
-        for _ in 0..ticks {
+        for _ in 0..r.ticks {
             sim.tick(&mut hil)?;
             sim.integrate();
         }
@@ -348,7 +476,116 @@ fn run_hil(s: &Scenario, file: Option<PathBuf>, exe: PathBuf, ticks: u64) -> Res
     };
     let config = hil::link::config(&run)?;
     hil::link::remove_run_files(&config, &run);
-    Ok(summary.tick_round_trip)
+    Ok(summary.into())
+}
+
+/// `latency ipc`: every measurement, one after the other, on this machine.
+fn ipc_figures(iterations: u64, realtime_seconds: f64) -> Result<IpcFigures, Error> {
+    let per_ns = calibrate(200);
+    let lockstep = |agents, wait| HilRun {
+        agents,
+        mode: HilMode::Lockstep,
+        wait,
+        trigger: Trigger::Event,
+        ticks: iterations,
+    };
+    let realtime = |wait, trigger| HilRun {
+        agents: 6,
+        mode: HilMode::Realtime,
+        wait,
+        trigger,
+        ticks: (realtime_seconds * 1000.0) as u64,
+    };
+    let mut event_wakeups = Vec::new();
+    for backend in [EventBackend::UnixDatagram, EventBackend::Semaphore] {
+        event_wakeups.push(WakeupRow {
+            backend,
+            round_trip: event_wakeup(backend, iterations, per_ns)?,
+        });
+    }
+    let mut rows = Vec::new();
+    for wait in [Wait::Event, Wait::Futex, Wait::SpinThenWait, Wait::Busy] {
+        rows.push(WaitRow {
+            wait,
+            raw_round_trip: raw(wait, iterations, per_ns)?,
+            lockstep_1_agent: hil_run(lockstep(1, wait))?,
+            lockstep_6_agents: hil_run(lockstep(6, wait))?,
+            realtime_event_triggered_6_agents: hil_run(realtime(wait, Trigger::Event))?,
+        });
+    }
+    Ok(IpcFigures {
+        iterations,
+        realtime_seconds,
+        cores: Cores::for_run(6),
+        event_wakeups,
+        rows,
+        realtime_time_triggered_6_agents: hil_run(realtime(Wait::default(), Trigger::Time))?,
+    })
+}
+
+fn print_ipc(f: &IpcFigures) {
+    println!(
+        "{} CPUs; a 6-agent run has {} processes.\n",
+        f.cores.available, f.cores.processes
+    );
+    println!("| wait | path | n | p50 µs | p99 µs | p99.9 µs | max µs | allocations after start-up (host; agents' loops; agents' iceoryx2) |\n|---|---|---|---|---|---|---|---|");
+    let hil = |wait: Wait, name: &str, t: &Tail, h: &HilFigures| {
+        println!(
+            "| {wait:?} | {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {}; {:?}; {:?} |",
+            t.count,
+            t.p50_us,
+            t.p99_us,
+            t.p999_us,
+            t.max_us,
+            h.host_allocations,
+            h.agent_allocations,
+            h.agent_transport_allocations
+        );
+    };
+    let raw = |wait: &str, name: &str, t: &TailReport| {
+        println!(
+            "| {wait} | {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | |",
+            t.counted,
+            t.p50_ns / 1e3,
+            t.p99_ns / 1e3,
+            t.p999_ns / 1e3,
+            t.max_ns / 1e3
+        );
+    };
+    for w in &f.event_wakeups {
+        let name = format!(
+            "iceoryx2 event wake-up round trip, {:?} backend, no data",
+            w.backend
+        );
+        raw("—", &name, &w.round_trip);
+    }
+    for r in &f.rows {
+        raw(
+            &format!("{:?}", r.wait),
+            "raw transport round trip, 1 pong process",
+            &r.raw_round_trip,
+        );
+        let (one, six, rt) = (
+            &r.lockstep_1_agent,
+            &r.lockstep_6_agents,
+            &r.realtime_event_triggered_6_agents,
+        );
+        hil(r.wait, "lockstep tick, 1 agent", &one.tick_round_trip, one);
+        hil(r.wait, "lockstep tick, 6 agents", &six.tick_round_trip, six);
+        hil(
+            r.wait,
+            "realtime input → output, 6 agents, event-triggered",
+            &rt.input_to_output,
+            rt,
+        );
+    }
+    let tt = &f.realtime_time_triggered_6_agents;
+    hil(
+        Wait::default(),
+        "realtime input → output, 6 agents, time-triggered",
+        &tt.input_to_output,
+        tt,
+    );
 }
 
 #[derive(Serialize)]
@@ -477,52 +714,24 @@ fn main() -> ExitCode {
                 &f,
             )
         }
-        Cmd::Ipc { iterations } => (|| {
-            let per_ns = calibrate(200);
-            let raw_event = raw(Wake::Event, iterations, per_ns)?;
-            let raw_busy_poll = raw(Wake::BusyPoll, iterations, per_ns)?;
-            let one = hil_tick(1, iterations)?;
-            let six = hil_tick(6, iterations)?;
-            let f = IpcFigures {
-                iterations,
-                ratio_1_agent_p50: one.p50_us * 1e3 / raw_event.p50_ns,
-                raw_event,
-                raw_busy_poll,
-                hil_lockstep_1_agent: one,
-                hil_lockstep_6_agents: six,
-            };
-            println!(
-                "| path | n | p50 µs | p99 µs | p99.9 µs | max µs |\n|---|---|---|---|---|---|"
-            );
-            for (name, t) in [
-                ("raw iceoryx2 ping-pong, event", &f.raw_event),
-                ("raw iceoryx2 ping-pong, busy poll", &f.raw_busy_poll),
-            ] {
-                println!(
-                    "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
-                    t.counted,
-                    t.p50_ns / 1e3,
-                    t.p99_ns / 1e3,
-                    t.p999_ns / 1e3,
-                    t.max_ns / 1e3
-                );
-            }
-            for (name, t) in [
-                ("HIL lockstep tick, 1 agent", &f.hil_lockstep_1_agent),
-                ("HIL lockstep tick, 6 agents", &f.hil_lockstep_6_agents),
-            ] {
-                println!(
-                    "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
-                    t.count, t.p50_us, t.p99_us, t.p999_us, t.max_us
-                );
-            }
-            println!(
-                "HIL 1-agent tick / raw event round trip (p50): {:.2}",
-                f.ratio_1_agent_p50
-            );
+        Cmd::Ipc {
+            iterations,
+            realtime_seconds,
+        } => ipc_figures(iterations, realtime_seconds).and_then(|f| {
+            print_ipc(&f);
             write_json(&cli.json, "ipc.json", &f)
-        })(),
-        Cmd::Pong { run, wake } => ipc::pong(&run, wake),
+        }),
+        Cmd::Pong { run, wait } => ipc::pong(&run, wait),
+        Cmd::EventPong {
+            run,
+            backend,
+            count,
+        } => match backend {
+            EventBackend::UnixDatagram => {
+                ipc::event_pong::<iceoryx2::service::ipc::Service>(&run, count)
+            }
+            EventBackend::Semaphore => ipc::event_pong::<semaphore::SemaphoreIpc>(&run, count),
+        },
         Cmd::Scale {
             agents,
             chords,

@@ -1,0 +1,441 @@
+//! How a process of a run waits for the other side and wakes it: iceoryx2's event service (a
+//! Unix datagram per wake-up), or a doorbell in shared memory — a counter the ringer bumps and
+//! the waiter watches, spinning for a budget and then sleeping on it with a futex, which the
+//! ringer calls only when the waiter said it sleeps. The data itself always travels on the
+//! run's blackboards ([`crate::link`]); a doorbell only says "look".
+//!
+//! One waiter per doorbell (an agent on its own, the host on its one), any number of ringers.
+//! Nothing here allocates after [`Doorbells::create`] / [`Doorbells::open`].
+
+use crate::link::{self, Ipc, LinkError};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
+use std::path::PathBuf;
+use std::rc::Rc;
+use std::sync::atomic::{fence, AtomicU32, Ordering};
+use std::time::Duration;
+use timing::now_ns;
+
+pub use report::Wait;
+
+/// How long a `spin-then-wait` waiter polls before it sleeps: longer than one lockstep round
+/// of the paper's six agents, so that in a running loop the next input is caught while polling.
+pub const SPIN_BUDGET: Duration = Duration::from_micros(50);
+
+/// How long a waiter with strategy `wait` polls before it sleeps (0 for iceoryx2's events,
+/// which are not polled).
+fn spin_ns(wait: Wait) -> u64 {
+    match wait {
+        Wait::Event | Wait::Futex => 0,
+        Wait::SpinThenWait => SPIN_BUDGET.as_nanos() as u64,
+        Wait::Busy => u64::MAX,
+    }
+}
+
+/// The machine's CPUs and a run's processes: whether each spinning process can have a core.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Cores {
+    /// CPUs this process may run on.
+    pub available: usize,
+    /// The run's processes (the host and one per agent).
+    pub processes: usize,
+}
+
+impl Cores {
+    /// The CPUs available here for a run of `agents` agents.
+    pub fn for_run(agents: usize) -> Self {
+        Self {
+            available: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            processes: agents + 1,
+        }
+    }
+
+    /// More processes than CPUs: a spinner holds a CPU that another process needs, so spinners
+    /// yield it between polls.
+    pub fn oversubscribed(self) -> bool {
+        self.processes > self.available
+    }
+}
+
+/// One cache line per doorbell, so that ringing one never disturbs another's waiter.
+#[repr(C, align(64))]
+struct Line {
+    /// Bumped by every ring.
+    count: AtomicU32,
+    /// 1 while the waiter sleeps (or is about to) on `count`.
+    sleeping: AtomicU32,
+}
+
+/// A doorbell file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum DoorbellError {
+    /// The OS refused.
+    #[error("{}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        #[source]
+        cause: std::io::Error,
+    },
+    /// Not the file the host of this run made: another owner, or another size.
+    #[error("{}: not this run's doorbells (owner uid {owner}, {size} bytes; expected ours, {expected} bytes)", path.display())]
+    Foreign {
+        /// The file.
+        path: PathBuf,
+        /// Its owner.
+        owner: u32,
+        /// Its size.
+        size: u64,
+        /// The size the run's agent count gives.
+        expected: u64,
+    },
+}
+
+/// The doorbells of a run: one per agent (index = agent index) and the host's (the last), in a
+/// shared-memory file named with the run's prefix, so that the run's clean-up removes it.
+pub struct Doorbells {
+    lines: *const Line,
+    count: usize,
+}
+
+impl Doorbells {
+    /// The file of run `run`'s doorbells.
+    pub fn path(run: &str) -> PathBuf {
+        PathBuf::from(format!("/dev/shm/{}doorbells", link::run_prefix(run)))
+    }
+
+    fn bytes(agents: usize) -> u64 {
+        ((agents + 1) * core::mem::size_of::<Line>()) as u64
+    }
+
+    /// Makes run `run`'s doorbells for `agents` agents (the host, which holds the run's lock:
+    /// a file left by a killed host of the same name is replaced).
+    pub fn create(run: &str, agents: usize) -> Result<Self, DoorbellError> {
+        let path = Self::path(run);
+        let io = |cause| DoorbellError::Io {
+            path: path.clone(),
+            cause,
+        };
+        match std::fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(e)),
+            _ => {}
+        }
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(&path)
+            .map_err(io)?;
+        file.set_len(Self::bytes(agents)).map_err(io)?;
+        Self::map(&file, agents).map_err(io)
+    }
+
+    /// Opens run `run`'s doorbells (an agent): the file must be this user's and of the size
+    /// `agents` agents give.
+    pub fn open(run: &str, agents: usize) -> Result<Self, DoorbellError> {
+        let path = Self::path(run);
+        let io = |cause| DoorbellError::Io {
+            path: path.clone(),
+            cause,
+        };
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(&path)
+            .map_err(io)?;
+        let meta = file.metadata().map_err(io)?;
+        let expected = Self::bytes(agents);
+        if meta.uid() != nix::unistd::getuid().as_raw() || meta.len() != expected || !meta.is_file()
+        {
+            return Err(DoorbellError::Foreign {
+                path,
+                owner: meta.uid(),
+                size: meta.len(),
+                expected,
+            });
+        }
+        Self::map(&file, agents).map_err(io)
+    }
+
+    fn map(file: &std::fs::File, agents: usize) -> std::io::Result<Self> {
+        use std::os::fd::AsRawFd;
+        let len = Self::bytes(agents) as usize;
+        // SAFETY: a fresh shared mapping of the whole file, which outlives no one: unmapped on drop.
+        let p = unsafe {
+            libc::mmap(
+                core::ptr::null_mut(),
+                len,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                file.as_raw_fd(),
+                0,
+            )
+        };
+        if p == libc::MAP_FAILED {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(Self {
+            lines: p.cast(),
+            count: agents + 1,
+        })
+    }
+
+    fn line(&self, i: usize) -> &Line {
+        assert!(i < self.count, "doorbell {i} of {}", self.count);
+        // SAFETY: `i` is in the mapping, page-aligned and sized in whole lines; `Line` is two
+        // atomics, valid for any bytes another process may have written.
+        unsafe { &*self.lines.add(i) }
+    }
+
+    /// The host's doorbell.
+    pub fn host(&self) -> usize {
+        self.count - 1
+    }
+
+    /// Rings doorbell `i`: the count moves on, and a sleeping waiter is woken.
+    pub fn ring(&self, i: usize) {
+        let l = self.line(i);
+        l.count.fetch_add(1, Ordering::SeqCst);
+        // Pairs with the waiter's fence: either it sees the new count, or this sees it asleep.
+        fence(Ordering::SeqCst);
+        if l.sleeping.load(Ordering::SeqCst) != 0 {
+            futex_wake(&l.count);
+        }
+    }
+
+    /// Waits on doorbell `i` until its count differs from `*seen` (updated), for at most
+    /// `timeout`: polls for `spin_ns`, yielding the CPU between polls when `yield_cpu`, then
+    /// sleeps. Whether it rang.
+    fn wait(
+        &self,
+        i: usize,
+        seen: &mut u32,
+        spin_ns: u64,
+        yield_cpu: bool,
+        timeout: Duration,
+    ) -> bool {
+        let l = self.line(i);
+        let start = now_ns();
+        let timeout_ns = timeout.as_nanos() as u64;
+        let spin_until = start.saturating_add(spin_ns.min(timeout_ns));
+        let rang = |seen: &mut u32| {
+            let c = l.count.load(Ordering::Acquire);
+            (c != *seen).then(|| *seen = c).is_some()
+        };
+        let mut polls = 0u32;
+        loop {
+            if rang(seen) {
+                return true;
+            }
+            polls = polls.wrapping_add(1);
+            if polls % 32 == 0 && now_ns() >= spin_until {
+                break;
+            }
+            if yield_cpu {
+                std::thread::yield_now();
+            } else {
+                core::hint::spin_loop();
+            }
+        }
+        let until = start + timeout_ns;
+        loop {
+            let now = now_ns();
+            if now >= until {
+                return rang(seen);
+            }
+            l.sleeping.store(1, Ordering::SeqCst);
+            fence(Ordering::SeqCst);
+            let c = l.count.load(Ordering::SeqCst);
+            if c == *seen {
+                futex_wait(&l.count, c, Duration::from_nanos(until - now));
+            }
+            l.sleeping.store(0, Ordering::SeqCst);
+            if rang(seen) {
+                return true;
+            }
+        }
+    }
+}
+
+// SAFETY: the mapping holds only atomics, shared on purpose (with other processes, too); the
+// pointer is never written through except by atomic operations.
+unsafe impl Send for Doorbells {}
+// SAFETY: as for `Send`.
+unsafe impl Sync for Doorbells {}
+
+impl Drop for Doorbells {
+    fn drop(&mut self) {
+        // SAFETY: the mapping `map` made, of this length; nothing refers to it after drop.
+        unsafe { libc::munmap(self.lines as *mut _, Self::bytes(self.count - 1) as usize) };
+    }
+}
+
+fn futex_wait(word: &AtomicU32, expected: u32, timeout: Duration) {
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: FUTEX_WAIT on a live, aligned u32 with a relative timeout; a shared (not
+    // process-private) futex, since the word is in memory another process maps.
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAIT,
+            expected,
+            &ts as *const libc::timespec,
+        )
+    };
+}
+
+fn futex_wake(word: &AtomicU32) {
+    // SAFETY: FUTEX_WAKE of one waiter on a live, aligned u32.
+    unsafe { libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAKE, 1) };
+}
+
+/// What a process waits on.
+pub enum Waiter {
+    /// iceoryx2's listener.
+    Event(Box<Listener<Ipc>>),
+    /// A doorbell.
+    Bell {
+        /// The run's doorbells.
+        bells: Rc<Doorbells>,
+        /// Which one is ours.
+        line: usize,
+        /// Its count when last looked at.
+        seen: u32,
+        /// Poll for this long before sleeping.
+        spin_ns: u64,
+        /// Yield the CPU between polls.
+        yield_cpu: bool,
+    },
+}
+
+impl Waiter {
+    /// A waiter on doorbell `line` of `bells` with strategy `wait` (not `Event`).
+    pub fn bell(bells: Rc<Doorbells>, line: usize, wait: Wait, cores: Cores) -> Self {
+        let seen = bells.line(line).count.load(Ordering::Acquire);
+        Self::Bell {
+            bells,
+            line,
+            seen,
+            spin_ns: spin_ns(wait),
+            yield_cpu: cores.oversubscribed(),
+        }
+    }
+
+    /// Waits for a wake-up for at most `timeout`; whether one came.
+    pub fn wait(&mut self, timeout: Duration) -> Result<bool, LinkError> {
+        match self {
+            Self::Event(l) => Ok(link::ctx(l.timed_wait(|_| {}, timeout), "waiting")? > 0),
+            Self::Bell {
+                bells,
+                line,
+                seen,
+                spin_ns,
+                yield_cpu,
+            } => Ok(bells.wait(*line, seen, *spin_ns, *yield_cpu, timeout)),
+        }
+    }
+}
+
+/// What a process rings to wake another.
+pub enum Ringer {
+    /// iceoryx2's notifier.
+    Event(Box<Notifier<Ipc>>),
+    /// A doorbell.
+    Bell {
+        /// The run's doorbells.
+        bells: Rc<Doorbells>,
+        /// Which one.
+        line: usize,
+    },
+}
+
+impl Ringer {
+    /// Wakes the other side.
+    pub fn ring(&self) -> Result<(), LinkError> {
+        match self {
+            // The error's text is built only when there is an error: no allocation per tick.
+            Self::Event(n) => n.notify().map(drop).map_err(|e| link::failed(e, "waking")),
+            Self::Bell { bells, line } => {
+                bells.ring(*line);
+                Ok(())
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(name: &str) -> String {
+        format!("unit-bell-{name}-{}", std::process::id())
+    }
+
+    /// A ring before the wait, and a ring from another thread during a sleep, both wake the
+    /// waiter; no ring times out.
+    #[test]
+    fn a_ring_wakes_the_waiter_whether_it_spins_or_sleeps() {
+        let r = run("wake");
+        let bells = Rc::new(Doorbells::create(&r, 2).unwrap());
+        let cores = Cores::for_run(2);
+        for wait in [Wait::Futex, Wait::SpinThenWait, Wait::Busy] {
+            let mut w = Waiter::bell(bells.clone(), 1, wait, cores);
+            assert!(
+                !w.wait(Duration::from_millis(5)).unwrap(),
+                "{wait:?}: no ring"
+            );
+            bells.ring(1);
+            assert!(
+                w.wait(Duration::from_millis(5)).unwrap(),
+                "{wait:?}: rung before"
+            );
+            assert!(
+                !w.wait(Duration::from_millis(5)).unwrap(),
+                "{wait:?}: one ring, one wake"
+            );
+            // Another process's view of the same file rings while this one sleeps.
+            let other = Doorbells::open(&r, 2).unwrap();
+            let t0 = now_ns();
+            std::thread::scope(|s| {
+                s.spawn(|| {
+                    std::thread::sleep(Duration::from_millis(20));
+                    other.ring(1);
+                });
+                assert!(
+                    w.wait(Duration::from_secs(5)).unwrap(),
+                    "{wait:?}: rung while waiting"
+                );
+            });
+            assert!(
+                now_ns() - t0 < 4_000_000_000,
+                "{wait:?}: woken, not timed out"
+            );
+        }
+        drop(bells);
+        std::fs::remove_file(Doorbells::path(&r)).unwrap();
+    }
+
+    #[test]
+    fn a_doorbell_file_of_another_size_is_refused() {
+        let r = run("size");
+        let _bells = Doorbells::create(&r, 3).unwrap();
+        assert!(matches!(
+            Doorbells::open(&r, 6),
+            Err(DoorbellError::Foreign {
+                size: 256,
+                expected: 448,
+                ..
+            })
+        ));
+        std::fs::remove_file(Doorbells::path(&r)).unwrap();
+    }
+}
