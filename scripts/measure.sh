@@ -3,8 +3,9 @@
 # "Numbers" list (also written to results/numbers.md). Copy them into README.md (and the docs
 # that repeat them) after any change that can move them; never edit a figure by hand.
 #
-#   bash scripts/measure.sh            everything (about 6 minutes; the realtime run alone is 21 s,
-#                                      the processor-in-the-loop runs about 2.5 minutes)
+#   bash scripts/measure.sh            everything (about 7 minutes; the realtime run alone is 21 s,
+#                                      latency ipc 40 s, the processor-in-the-loop runs about
+#                                      2.5 minutes); it also rewrites docs/HIL.md's wait table
 #
 # What each figure measures is printed beside it. Needs `bash scripts/setup.sh --tests` for the
 # firmware figures and valgrind for instruction counts (skipped, and said so, when missing).
@@ -57,9 +58,36 @@ else
     ir="(valgrind not installed: not measured)"
 fi
 
-"$bin/latency" ipc --json "$out/ipc.json" >/dev/null
-raw=$(json "$out/ipc.json" "'%.0f' % (d['raw_event']['p50_ns'] / 1e3)")
-hil6=$(json "$out/ipc.json" "'%.0f' % d['hil_lockstep_6_agents']['p50_us']")
+"$bin/latency" ipc --json "$out/ipc.json" >/dev/null 2>&1
+row() { echo "[r for r in d['rows'] if r['wait'] == '$1'][0]"; }
+hil6=$(json "$out/ipc.json" "'%.1f' % $(row spin-then-wait)['lockstep_6_agents']['tick_round_trip']['p50_us']")
+hil6event=$(json "$out/ipc.json" "'%.0f' % $(row event)['lockstep_6_agents']['tick_round_trip']['p50_us']")
+hil1=$(json "$out/ipc.json" "'%.1f' % $(row spin-then-wait)['lockstep_1_agent']['tick_round_trip']['p50_us']")
+rawbusy=$(json "$out/ipc.json" "'%.1f' % ($(row busy)['raw_round_trip']['p50_ns'] / 1e3)")
+rtevent=$(json "$out/ipc.json" "'%.0f' % $(row spin-then-wait)['realtime_event_triggered_6_agents']['input_to_output']['p50_us']")
+rttime=$(json "$out/ipc.json" "'%.0f' % d['realtime_time_triggered_6_agents']['input_to_output']['p50_us']")
+allocs=$(json "$out/ipc.json" "sum(h['host_allocations'] + sum(h['agent_allocations']) + sum(h['agent_transport_allocations']) for r in d['rows'] for h in [r['lockstep_1_agent'], r['lockstep_6_agents'], r['realtime_event_triggered_6_agents']])")
+# docs/HIL.md's table of every wait strategy, rewritten from this run.
+python3 - "$out/ipc.json" docs/HIL.md <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+raw = lambda t: [t['p50_ns'] / 1e3, t['p99_ns'] / 1e3, t['p999_ns'] / 1e3]
+tail = lambda t: [t['p50_us'], t['p99_us'], t['p999_us']]
+rows = ["| wait | path | p50 | p99 | p99.9 |", "|---|---|---|---|---|"]
+for w, name in zip(d['event_wakeups'], ["Unix-datagram backend (no data)", "semaphore backend (a poll)"]):
+    rows.append("| — | iceoryx2 event wake-up round trip, %s | %.1f | %.1f | %.1f |" % (name, *raw(w['round_trip'])))
+for r in d['rows']:
+    rows.append("| %s | raw transport round trip (boards, one pong process) | %.1f | %.1f | %.1f |" % (r['wait'], *raw(r['raw_round_trip'])))
+    one, six = tail(r['lockstep_1_agent']['tick_round_trip']), tail(r['lockstep_6_agents']['tick_round_trip'])
+    rows.append("| %s | lockstep tick, 1 agent / 6 agents | " % r['wait'] + " | ".join("%.1f / %.1f" % p for p in zip(one, six)) + " |")
+    rows.append("| %s | realtime input → output, 6 agents, event-triggered | %.1f | %.1f | %.1f |" % (r['wait'], *tail(r['realtime_event_triggered_6_agents']['input_to_output'])))
+rows.append("| spin-then-wait | realtime input → output, 6 agents, time-triggered | %.1f | %.1f | %.1f |" % tuple(tail(d['realtime_time_triggered_6_agents']['input_to_output'])))
+text = open(sys.argv[2]).read().split("\n")
+start = next(i for i, l in enumerate(text) if l.startswith("<!-- ipc-table"))
+end = next(i for i in range(start + 1, len(text)) if text[i] == "")
+text[start + 1:end] = rows
+open(sys.argv[2], "w").write("\n".join(text))
+PY
 
 "$bin/latency" scale --agents 1024 --seconds 2 --json "$out/scale.json" >/dev/null
 rtf=$(json "$out/scale.json" "'%.1f' % d[0]['real_time_factor']")
@@ -97,7 +125,10 @@ echo "  The tick loop alone (summary.json \`wall_time_s\`, recording included): 
 echo "- Paper run: largest tracking error ${track20} m at 20 s; below 1e-3 m from ${below} s (60 s run)."
 echo "- One controller step (f64, 3 neighbours, bare core on recorded inputs): p50 ${p50} ns, p99 ${p99} ns"
 echo "  over ${calls} timed calls; ${ir} instructions per step (valgrind)."
-echo "- HIL lockstep tick, 6 agents: p50 ${hil6} µs (raw iceoryx2 event round trip p50 ${raw} µs); in the 20 s run ${ticklock} µs."
+echo "- HIL lockstep tick, 6 agents (\\`latency ipc\\`, default \\`--wait spin-then-wait\\`): p50 ${hil6} µs (\\`--wait event\\`:"
+echo "  ${hil6event} µs); in the 20 s run ${ticklock} µs. One agent: ${hil1} µs against a raw busy transport round trip of ${rawbusy} µs."
+echo "  Realtime, six agents at 1 kHz, input → output p50: ${rtevent} µs event-triggered, ${rttime} µs time-triggered."
+echo "  Allocations after start-up in every HIL process, transport included: ${allocs}."
 echo "- Realtime 20 s run: host wake-up lateness p99 ${lateness} µs, ${stalls} VM stalls counted apart."
 echo "- 1,024 generated agents in process, bare loop: ${rtf}× real time."
 echo "- Cortex-M4F under QEMU: ${fw}"

@@ -16,6 +16,11 @@ use timing::{now_ns, sleep_until, Schedule};
 /// How long an agent waits for input before it checks that the host is alive.
 pub const HOST_CHECK: Duration = Duration::from_millis(100);
 
+/// Realtime, event-triggered: how long before the host's next deadline the agent starts to
+/// wait for its input (the host's own wake-up is late by tens of µs on this VM, so the input
+/// comes after the deadline; the margin covers the agent's wake-up being late too).
+pub const ANTICIPATE: Duration = Duration::from_micros(20);
+
 /// What the process was told.
 #[derive(Clone, Debug)]
 pub struct AgentArgs {
@@ -353,15 +358,22 @@ fn next_input(ports: &mut AgentPorts, session: shared::Session) -> Option<Input>
     ports.input.take().filter(|i| i.session == session)
 }
 
-/// Steps on every input as soon as it arrives: lockstep, and realtime with `--trigger event`
-/// (`period_ns` given: the lateness it reports is against the host's deadline for the tick).
+/// Steps on every input as soon as it arrives: lockstep, and realtime with `--trigger event`.
+/// In realtime (`period_ns` given) the next input cannot come before the host's next deadline,
+/// so the agent sleeps until [`ANTICIPATE`] before it and then waits (a spinning strategy
+/// catches the input while it spins instead of paying a wake-up); the lateness it reports is
+/// against the host's deadline for the tick.
 fn on_input(
     ports: &mut AgentPorts,
     config: &iceoryx2::prelude::Config,
     c: &mut Controller,
     period_ns: Option<u64>,
 ) -> Result<Exit, AgentError> {
+    let mut next_due: Option<u64> = None;
     loop {
+        if let Some(due) = next_due {
+            sleep_until(due.saturating_sub(ANTICIPATE.as_nanos() as u64));
+        }
         let woken = ports.waiter.wait(HOST_CHECK)?;
         let input = next_input(ports, c.args.session);
         if let Some(input) = input {
@@ -370,8 +382,10 @@ fn on_input(
             }
             let mut out = c.handle(&input)?;
             if let Some(p) = period_ns {
-                let deadline = Schedule::new(input.epoch_ns, p).deadline(input.measurement.tick);
-                out.status.lateness_ns = now_ns().saturating_sub(deadline);
+                let schedule = Schedule::new(input.epoch_ns, p);
+                let tick = input.measurement.tick;
+                out.status.lateness_ns = now_ns().saturating_sub(schedule.deadline(tick));
+                next_due = Some(schedule.deadline(tick + 1));
             }
             c.send(ports, out, input.sent_ns)?;
         }

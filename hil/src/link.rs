@@ -595,6 +595,16 @@ fn await_boards(
     }
 }
 
+/// An agent started with another `--wait` than its host's.
+#[derive(Debug, thiserror::Error)]
+#[error("this agent was told --wait {}, but the host {}: start the agent with the host's --wait", crate::flag_value(agent), if *host_rings_doorbells { "rings doorbells (--wait futex, spin-then-wait or busy)" } else { "wakes agents with iceoryx2 events (--wait event)" })]
+pub struct WaitMismatch {
+    /// The agent's strategy.
+    pub agent: Wait,
+    /// Whether the host made doorbells (every strategy but `event`).
+    pub host_rings_doorbells: bool,
+}
+
 /// No host made the run's boards in time.
 #[derive(Debug, thiserror::Error)]
 #[error("no host of this run created the agent's boards within {waited:?} (is the host running, under this run name?)")]
@@ -627,6 +637,19 @@ impl AgentPorts {
         ctx(announce.send_copy(me), "announcing")?;
         let ports = (|| {
             let (input_board, output_board) = await_boards(node, run, id, session.incarnation)?;
+            // The host makes its doorbells before its boards: by now they are there if it
+            // uses them. An agent told another way of waiting than its host's would miss every
+            // wake-up and answer only at its time-outs: refused here, said plainly.
+            let host_rings_doorbells = Doorbells::path(run).exists();
+            if host_rings_doorbells == (waking.wait == Wait::Event) {
+                return Err(failed(
+                    WaitMismatch {
+                        agent: waking.wait,
+                        host_rings_doorbells,
+                    },
+                    format!("run `{run}`, agent {id}"),
+                ));
+            }
             let (waiter, host) = match waking.wait {
                 Wait::Event => (
                     Waiter::Event(Box::new(ctx(

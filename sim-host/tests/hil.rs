@@ -213,6 +213,49 @@ fn attached_agents_started_by_hand_give_the_same_run() {
     );
 }
 
+/// An agent started by hand with another `--wait` than its host's would miss every wake-up:
+/// it is refused at once, the flag named, and the host is unharmed (it goes on waiting).
+#[test]
+fn an_attached_agent_told_another_wait_than_its_host_is_refused_naming_the_flag() {
+    let d = temp_dir("waitmismatch");
+    let run_name = format!("waitmismatch-{}", std::process::id());
+    let mut host = Command::new(exe())
+        .args(["run", "--attach", "--token", "42", "--run-name", &run_name])
+        .args(["--no-figures", "--out"])
+        .arg(d.join("out"))
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The host waits with doorbells (the default); the agent is told iceoryx2 events.
+    let o = Command::new(exe())
+        .args(["agent", "--run", &run_name, "--agent", "1", "--token", "42"])
+        .args(["--wait", "event"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("--wait event")
+            && err.contains("rings doorbells")
+            && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(
+        host.try_wait().unwrap().is_none(),
+        "the host still waits for its agents"
+    );
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(host.id() as i32),
+        nix::sys::signal::Signal::SIGINT,
+    )
+    .unwrap();
+    assert_eq!(
+        host.wait().unwrap().code(),
+        Some(1),
+        "interrupted while waiting"
+    );
+}
+
 #[test]
 fn a_killed_controller_is_braked_recorded_and_its_neighbours_hold_its_last_sample() {
     let d = temp_dir("kill");
