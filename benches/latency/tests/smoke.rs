@@ -58,3 +58,38 @@ fn jitter_and_scale_harnesses_run() {
     assert_eq!(s.as_array().unwrap().len(), 2);
     assert!(s[1]["real_time_factor"].as_f64().unwrap() > 0.0);
 }
+
+/// One short `latency ipc`: every wait strategy, both iceoryx2 event backends, 1 and 6 agents,
+/// and no process allocating after start-up (needs `sim-host`, which the workspace build makes).
+#[test]
+fn ipc_harness_measures_every_wait_strategy_without_allocating() {
+    let v = harness(
+        &["ipc", "--iterations", "300", "--realtime-seconds", "0.3"],
+        "ipc.json",
+    );
+    let waits: Vec<&str> = v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["wait"].as_str().unwrap())
+        .collect();
+    assert_eq!(waits, ["event", "futex", "spin-then-wait", "busy"]);
+    assert_eq!(v["event_wakeups"].as_array().unwrap().len(), 2);
+    for r in v["rows"].as_array().unwrap() {
+        assert_eq!(r["raw_round_trip"]["calls"], 300, "{}", r["wait"]);
+        for (run, agents) in [
+            ("lockstep_1_agent", 1),
+            ("lockstep_6_agents", 6),
+            ("realtime_event_triggered_6_agents", 6),
+        ] {
+            let h = &r[run];
+            assert_eq!(h["host_allocations"], 0, "{} {run}", r["wait"]);
+            for key in ["agent_allocations", "agent_transport_allocations"] {
+                let a = h[key].as_array().unwrap();
+                assert_eq!(a.len(), agents, "{} {run} {key}", r["wait"]);
+                assert!(a.iter().all(|n| n == 0), "{} {run} {key}: {a:?}", r["wait"]);
+            }
+        }
+        assert_eq!(r["lockstep_6_agents"]["tick_round_trip"]["count"], 300);
+    }
+}
