@@ -125,7 +125,7 @@ echo "  The tick loop alone (summary.json \`wall_time_s\`, recording included): 
 echo "- Paper run: largest tracking error ${track20} m at 20 s; below 1e-3 m from ${below} s (60 s run)."
 echo "- One controller step (f64, 3 neighbours, bare core on recorded inputs): p50 ${p50} ns, p99 ${p99} ns"
 echo "  over ${calls} timed calls; ${ir} instructions per step (valgrind)."
-echo "- HIL lockstep tick, 6 agents (\\`latency ipc\\`, default \\`--wait spin-then-wait\\`): p50 ${hil6} µs (\\`--wait event\\`:"
+echo "- HIL lockstep tick, 6 agents (\`latency ipc\`, default \`--wait spin-then-wait\`): p50 ${hil6} µs (\`--wait event\`:"
 echo "  ${hil6event} µs); in the 20 s run ${ticklock} µs. One agent: ${hil1} µs against a raw busy transport round trip of ${rawbusy} µs."
 echo "  Realtime, six agents at 1 kHz, input → output p50: ${rtevent} µs event-triggered, ${rttime} µs time-triggered."
 echo "  Allocations after start-up in every HIL process, transport included: ${allocs}."

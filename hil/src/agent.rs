@@ -282,7 +282,10 @@ impl Controller {
         out.status.sent_ns = now_ns();
         let before = (self.allocations)();
         ports.output.put(out);
-        ports.host.ring()?;
+        // Only a lockstep host waits for a wake-up; a realtime one collects on its clock.
+        if self.args.mode == HilMode::Lockstep {
+            ports.host.ring()?;
+        }
         if self.allocations_at_start.is_some() {
             self.status.transport_allocations += (self.allocations)() - before;
         }

@@ -164,6 +164,8 @@ pub struct Hil {
     bounds: controller::Plausible<f64>,
     schedule: Schedule,
     interrupted: &'static AtomicBool,
+    /// Whether the agents wait for a wake-up (lockstep, event-triggered realtime).
+    ring_agents: bool,
     timings: Timings,
     /// Per agent: `Some` for the firmware agents.
     firmware: Vec<Option<FirmwareFigures>>,
@@ -240,6 +242,8 @@ impl Hil {
         let firmware = AgentId::all(agents)
             .map(|id| opts.agents.is_firmware(id).then(FirmwareFigures::default))
             .collect();
+        let ring_agents = opts.agents.mode == HilMode::Lockstep
+            || opts.agents.trigger == report::Trigger::Event;
         let mut hil = Self {
             summary: HilSummary {
                 run,
@@ -263,6 +267,7 @@ impl Hil {
             n_theta_d: scenario.n_theta_d(),
             bounds: scenario.plausible,
             interrupted,
+            ring_agents,
             timings: Timings::default(),
             firmware,
             #[cfg(feature = "fault-injection")]
@@ -415,7 +420,12 @@ impl Hil {
             input.sent_ns = sent;
             let ports = &self.ports.agents[i];
             ports.input.put(input);
-            ports.wake.ring().map_err(|e| transport(k, m, e))?;
+            // Only a waiting agent is rung: a time-triggered one looks at its board on its own
+            // clock, and unanswered wake-ups would pile up in iceoryx2's event socket until its
+            // notifier fails (and logs, which allocates).
+            if self.ring_agents {
+                ports.wake.ring().map_err(|e| transport(k, m, e))?;
+            }
         }
         Ok(sent)
     }
