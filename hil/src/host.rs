@@ -242,8 +242,8 @@ impl Hil {
         let firmware = AgentId::all(agents)
             .map(|id| opts.agents.is_firmware(id).then(FirmwareFigures::default))
             .collect();
-        let ring_agents = opts.agents.mode == HilMode::Lockstep
-            || opts.agents.trigger == report::Trigger::Event;
+        let ring_agents =
+            opts.agents.mode == HilMode::Lockstep || opts.agents.trigger == report::Trigger::Event;
         let mut hil = Self {
             summary: HilSummary {
                 run,
