@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-const COLORS: [RGBColor; 8] = [
+const COLORS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -19,6 +19,8 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 /// Per-agent figures show at most this many agents.
 pub const MAX_AGENTS_SHOWN: usize = 8;
@@ -118,13 +120,15 @@ fn panel(area: &Area<'_>, t: &[f64], p: &Panel) -> DrawResult<()> {
                     .zip(l.ys.iter().copied())
                     .filter(|(_, y)| y.is_finite() && (!log || *y > 0.0));
                 let style = l.color.stroke_width(if l.dashed { 1 } else { 2 });
-                if l.dashed {
+                let series = if l.dashed {
                     chart.draw_series(DashedLineSeries::new(pts, 6, 4, style))?
                 } else {
                     chart.draw_series(LineSeries::new(pts, style))?
+                };
+                // An unlabelled line (a band's quartiles) stays out of the legend.
+                if !l.label.is_empty() {
+                    series.label(l.label.clone()).legend(legend(l.color));
                 }
-                .label(l.label.clone())
-                .legend(legend(l.color));
             }
             chart
                 .configure_series_labels()
@@ -380,4 +384,179 @@ pub fn draw_all(
         written.push(file);
     }
     Ok(written)
+}
+
+/// A set of values drawn as one box (sweeps: one per group).
+pub struct BoxGroup {
+    /// Its label on the x axis.
+    pub label: String,
+    /// The values (non-finite ones are left out).
+    pub values: Vec<f64>,
+}
+
+/// Box plots of `groups` (box: quartiles, bar: median, whiskers: smallest and largest), a log y
+/// axis when `log`; written to `path`.
+pub fn boxes(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    groups: &[BoxGroup],
+    log: bool,
+) -> Result<(), FigureError> {
+    register_font();
+    let fail = |cause| FigureError {
+        file: path.to_path_buf(),
+        cause,
+    };
+    draw_boxes(path, title, y_label, groups, log).map_err(fail)
+}
+
+fn draw_boxes(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    groups: &[BoxGroup],
+    log: bool,
+) -> DrawResult<()> {
+    let stats: Vec<Option<[f64; 5]>> = groups
+        .iter()
+        .map(|g| {
+            let mut v: Vec<f64> = g
+                .values
+                .iter()
+                .copied()
+                .filter(|x| x.is_finite() && (!log || *x > 0.0))
+                .collect();
+            v.sort_by(f64::total_cmp);
+            let q = |q: f64| {
+                let pos = q * (v.len() - 1) as f64;
+                let i = pos.floor() as usize;
+                v[i] + (pos - i as f64) * (v[(i + 1).min(v.len() - 1)] - v[i])
+            };
+            (!v.is_empty()).then(|| [v[0], q(0.25), q(0.5), q(0.75), v[v.len() - 1]])
+        })
+        .collect();
+    let line = Line {
+        label: String::new(),
+        ys: stats.iter().flatten().flat_map(|s| [s[0], s[4]]).collect(),
+        color: BLACK,
+        dashed: false,
+    };
+    let (lo, hi) = bounds(&[line], if log { Scale::Log } else { Scale::Linear });
+    let width = (160 * groups.len() as u32).clamp(640, 1920);
+    let root = BitMapBackend::new(path, (width, 480)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let n = groups.len().max(1);
+    let mut builder = ChartBuilder::on(&root);
+    builder
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(60)
+        .y_label_area_size(80);
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .disable_x_mesh()
+                .x_labels(n)
+                .x_label_formatter(&|x: &f64| {
+                    let i = x.round();
+                    if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < groups.len() {
+                        groups[i as usize].label.clone()
+                    } else {
+                        String::new()
+                    }
+                })
+                .y_desc(y_label)
+                .label_style(("sans-serif", 12))
+                .draw()?;
+            for (i, s) in stats.iter().enumerate() {
+                let Some([min, q1, med, q3, max]) = *s else {
+                    continue;
+                };
+                let (x, c) = (i as f64, COLORS[i % COLORS.len()]);
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [(x - 0.3, q1), (x + 0.3, q3)],
+                    c.mix(0.3).filled(),
+                )))?;
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [(x - 0.3, q1), (x + 0.3, q3)],
+                    c.stroke_width(2),
+                )))?;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x - 0.3, med), (x + 0.3, med)],
+                    BLACK.stroke_width(3),
+                )))?;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x, min), (x, q1)],
+                    c.stroke_width(1),
+                )))?;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x, q3), (x, max)],
+                    c.stroke_width(1),
+                )))?;
+                for y in [min, max] {
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(x - 0.12, y), (x + 0.12, y)],
+                        c.stroke_width(1),
+                    )))?;
+                }
+            }
+        }};
+    }
+    let xs = -0.6f64..(n as f64 - 0.4);
+    if log {
+        draw!(builder.build_cartesian_2d(xs, (lo..hi).log_scale())?);
+    } else {
+        draw!(builder.build_cartesian_2d(xs, lo..hi)?);
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// A band over time drawn for one group: its median (solid) and quartiles (dashed).
+pub struct Band {
+    /// The group.
+    pub label: String,
+    /// Lower quartile at each time.
+    pub q1: Vec<f64>,
+    /// Median at each time.
+    pub median: Vec<f64>,
+    /// Upper quartile at each time.
+    pub q3: Vec<f64>,
+}
+
+/// Error envelopes over time `t`, one band per group (median solid, quartiles dashed), log
+/// scale; written to `path`.
+pub fn bands(path: &Path, title: &str, t: &[f64], groups: &[Band]) -> Result<(), FigureError> {
+    register_font();
+    let mut lines = Vec::new();
+    for (i, g) in groups.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        lines.push(Line {
+            label: g.label.clone(),
+            ys: g.median.clone(),
+            color,
+            dashed: false,
+        });
+        for ys in [&g.q1, &g.q3] {
+            lines.push(Line {
+                label: String::new(),
+                ys: ys.clone(),
+                color,
+                dashed: true,
+            });
+        }
+    }
+    let p = Panel {
+        title: title.into(),
+        y_label: "[m]",
+        lines,
+        scale: Scale::Log,
+    };
+    figure(path, t, 1, &[p]).map_err(|cause| FigureError {
+        file: path.to_path_buf(),
+        cause,
+    })
 }

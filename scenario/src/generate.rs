@@ -123,6 +123,7 @@ pub fn scenario_file(g: &Generate) -> Result<ScenarioFile, GenerateError> {
                 offset: rng.uniform(0.05, 0.5),
                 amplitude: rng.uniform(0.05, 0.6),
                 omega: 0.5,
+                phase: 0.0,
             };
             (format!("d{c}"), delay)
         })

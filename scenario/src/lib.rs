@@ -96,7 +96,7 @@ pub enum GammaRule {
     RateBound,
 }
 
-/// d(t) = max(0, offset + amplitude · sin(omega · t)), s. A constant delay has amplitude 0.
+/// d(t) = max(0, offset + amplitude · sin(omega · t + phase)), s. A constant delay has amplitude 0.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Delay {
@@ -106,12 +106,19 @@ pub struct Delay {
     pub amplitude: f64,
     /// ω, rad/s.
     pub omega: f64,
+    /// φ, rad (0 in the paper; a sweep varies it).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub phase: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Delay {
     /// The unclamped c + A sin(ω t).
     pub fn raw(&self, t: f64) -> f64 {
-        self.offset + self.amplitude * (self.omega * t).sin()
+        self.offset + self.amplitude * (self.omega * t + self.phase).sin()
     }
 
     /// The delay at `t`, clamped at zero (a delay cannot be negative).
@@ -315,6 +322,16 @@ fn unreadable(file: &Path, e: std::io::Error) -> ScenarioError {
         message: "cannot read".into(),
         cause: Some(std::sync::Arc::new(e)),
     }
+}
+
+/// The table of scenario text `text` (named `file`) with its overlays merged (`base` read
+/// relative to `dir`), before validation: what a sweep varies.
+pub fn merged_table(
+    text: &str,
+    file: &str,
+    dir: Option<&Path>,
+) -> Result<toml::Table, ScenarioError> {
+    Scenario::layers(file, text.to_owned(), dir).map(|(_, merged, _)| merged)
 }
 
 impl Scenario {

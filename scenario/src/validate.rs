@@ -163,6 +163,7 @@ fn delays(raw: &ScenarioFile) -> Result<()> {
         finite_value(d.offset, &format!("{field}.offset"))?;
         non_negative(d.amplitude, &format!("{field}.amplitude"))?;
         non_negative(d.omega, &format!("{field}.omega"))?;
+        moderate(d.phase, &format!("{field}.phase"))?;
         let longest = crate::MAX_DELAY_TICKS * raw.period;
         if d.max() > longest {
             return invalid(

@@ -27,6 +27,9 @@ enum Command {
     /// Writes an N-agent scenario (directed ring plus random chords, time-varying delays on
     /// every edge, the paper's arm, gains and trajectory) for scale studies.
     Generate(GenerateArgs),
+    /// Runs a sweep file's samples in parallel (Monte Carlo over initial estimates, delays, gains,
+    /// controllers, …) and writes sweep.csv, summary.json, report.md and figures.
+    Sweep(SweepArgs),
     /// Validates a scenario and prints its graph, delay and gain findings.
     Check {
         /// Scenario file (TOML); the built-in paper scenario when omitted.
@@ -101,6 +104,13 @@ pub struct RunArgs {
     /// 8N1), as AGENT=PORT (e.g. `1=/dev/ttyUSB0`); once per such agent.
     #[arg(long, value_name = "AGENT=PORT")]
     pub firmware_serial: Vec<String>,
+    /// Reproduce sample `--sample K` of the sweep in this folder (its own sweep.toml and
+    /// base.toml) instead of `--scenario`; writes sweep-row.csv next to the usual outputs.
+    #[arg(long, value_name = "DIR", requires = "sample")]
+    pub from_sweep: Option<PathBuf>,
+    /// With `--from-sweep`: the sample number (the `sample` column of sweep.csv).
+    #[arg(long, value_name = "K", requires = "from_sweep")]
+    pub sample: Option<u64>,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -161,6 +171,26 @@ pub struct AgentArgs {
     pub firmware_serial: Option<PathBuf>,
 }
 
+/// `sim-host sweep`.
+#[derive(clap::Args, Debug)]
+pub struct SweepArgs {
+    /// The sweep file (TOML; scenarios/sweeps/ has examples).
+    #[arg(long)]
+    pub spec: PathBuf,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Threads (0: one per CPU).
+    #[arg(long, default_value_t = 0)]
+    pub jobs: usize,
+    /// Skip the PNG figures.
+    #[arg(long)]
+    pub no_figures: bool,
+    /// Write into a non-empty `--out` folder that holds no previous run.
+    #[arg(long)]
+    pub force: bool,
+}
+
 /// `sim-host generate`.
 #[derive(clap::Args, Debug)]
 pub struct GenerateArgs {
@@ -213,6 +243,9 @@ pub enum InputError {
     /// A `--duration` that does not fit the scenario's period.
     #[error("--duration")]
     Duration(#[from] scenario::DurationError),
+    /// A sweep file that cannot be used.
+    #[error(transparent)]
+    Sweep(#[from] sweep::SpecError),
 }
 
 impl InputError {
@@ -285,6 +318,7 @@ pub fn main(allocations: fn() -> u64) -> ExitCode {
     let done = match cli.command {
         Command::Agent(a) => return crate::agent::main(a, allocations),
         Command::Run(args) => return crate::run::main(args, allocations),
+        Command::Sweep(a) => return crate::sweep::main(a),
         Command::Generate(g) => generate(g),
         Command::Check { scenario, json } => check(scenario.as_deref(), json),
     };

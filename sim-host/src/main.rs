@@ -5,6 +5,7 @@ mod agent;
 mod cli;
 mod outputs;
 mod run;
+mod sweep;
 
 use timing::CountingAllocator;
 

@@ -60,8 +60,69 @@ fn output_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
     }
 }
 
-/// The scenario with `--duration` applied.
-fn scenario(args: &RunArgs) -> Result<Scenario, InputError> {
+/// A sample of a sweep being reproduced (`--from-sweep DIR --sample K`).
+struct FromSweep {
+    sweep: sweep::Sweep,
+    job: sweep::Job,
+    values: Vec<(String, toml::Value)>,
+}
+
+/// Sample `args.sample` of the sweep in `dir`, as the sweep ran it: its scenario and which run
+/// of the sweep this is. Flags that would change the run are refused.
+fn from_sweep(dir: &Path, args: &RunArgs) -> Result<(Scenario, FromSweep), InputError> {
+    let sweep = sweep::Sweep::load(&dir.join(crate::sweep::SPEC_FILE))?;
+    for (flag, given) in [
+        ("--scenario", args.scenario.is_some()),
+        ("--duration", args.duration.is_some()),
+    ] {
+        if given {
+            return Err(InputError::flag(
+                flag,
+                "cannot change a sweep's sample (--from-sweep)",
+            ));
+        }
+    }
+    let k = args
+        .sample
+        .expect("clap requires --sample with --from-sweep");
+    let samples = sweep.points() as u64 * sweep.samples;
+    if k >= samples {
+        return Err(InputError::flag(
+            "--sample",
+            format!("{k}: the sweep has samples 0..{}", samples - 1),
+        ));
+    }
+    if !sweep.controllers.contains(&args.controller) {
+        return Err(InputError::flag(
+            "--controller",
+            "this sweep did not run that controller",
+        ));
+    }
+    if sweep.float != args.float {
+        return Err(InputError::flag(
+            "--float",
+            format!("the sweep ran {}", hil::flag_value(&sweep.float)),
+        ));
+    }
+    let (scenario, values) = sweep.scenario(k);
+    let job = sweep::Job {
+        sample: k,
+        point: (k / sweep.samples) as usize,
+        draw: k % sweep.samples,
+        controller: args.controller,
+    };
+    Ok((scenario?, FromSweep { sweep, job, values }))
+}
+
+/// The scenario with `--duration` applied, or a sweep's sample.
+fn scenario(args: &RunArgs) -> Result<(Scenario, Option<FromSweep>), InputError> {
+    if let Some(dir) = &args.from_sweep {
+        return from_sweep(dir, args).map(|(s, f)| (s, Some(f)));
+    }
+    plain_scenario(args).map(|s| (s, None))
+}
+
+fn plain_scenario(args: &RunArgs) -> Result<Scenario, InputError> {
     let scenario = load(args.scenario.as_deref())?;
     let Some(d) = args.duration else {
         return Ok(scenario);
@@ -504,8 +565,28 @@ fn execute(
     scenario: &Scenario,
     args: &RunArgs,
     hil: Option<HilOptions>,
+    sample: Option<FromSweep>,
 ) -> Result<Summary, RunError> {
     let (outcome, hil, mut outputs) = simulate(scenario, args, hil)?;
+    if let Some(f) = sample {
+        // The sweep's row for this run, computed from this run's outcome.
+        let (status, metrics) = sweep::outcome::metrics(scenario, &outcome);
+        let row = sweep::Row {
+            job: f.job,
+            seed: f.sweep.seed_of(f.job.draw),
+            values: f.values,
+            status,
+            note: match &outcome.ending {
+                sim::Ending::Failed(e) => report::error_chain(e),
+                _ => String::new(),
+            },
+            metrics: Some(metrics),
+        };
+        outputs.write(
+            "sweep-row.csv",
+            sweep::output::single_row_csv(&f.sweep, &row).as_bytes(),
+        )?;
+    }
     let setup = RunSetup {
         controller: args.controller,
         float: args.float,
@@ -554,16 +635,16 @@ fn conclude(summary: &Summary, out: &Path) -> ExitCode {
 /// `allocations` reads the process's allocation counter.
 pub fn main(args: RunArgs, allocations: fn() -> u64) -> ExitCode {
     let checked = scenario(&args)
-        .and_then(|s| hil_options(&s, &args, allocations).map(|h| (s, h)))
+        .and_then(|(s, f)| hil_options(&s, &args, allocations).map(|h| (s, h, f)))
         .and_then(|c| {
             crate::outputs::check(&args.out, args.force)?;
             Ok(c)
         });
-    let (scenario, hil) = match checked {
+    let (scenario, hil, sample) = match checked {
         Ok(c) => c,
         Err(e) => return fail(&e, 2),
     };
-    match execute(&scenario, &args, hil) {
+    match execute(&scenario, &args, hil, sample) {
         Ok(summary) => conclude(&summary, &args.out),
         Err(RunError::Hil(e)) if e.is_bad_input() => fail(&e, 2),
         Err(e) => fail(&e, 1),

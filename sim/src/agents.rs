@@ -13,7 +13,7 @@ use shared::{AgentId, Measurement, NeighbourSample, StepOutput, MAX_NEIGHBOURS};
 pub use controller::MIN_DET;
 
 /// Which coupling gains the agents use.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum ControllerKind {
@@ -24,7 +24,7 @@ pub enum ControllerKind {
 }
 
 /// The float type the controller cores compute in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum FloatType {

@@ -90,7 +90,7 @@ pub struct Network {
     capacity: usize,
     /// The distinct delay rates ω of the edges, and sin(ω t_k) of the tick in `sines_tick`:
     /// edges of one class share one sine per tick.
-    omegas: Vec<f64>,
+    omegas: Vec<(f64, f64)>,
     sines: Vec<f64>,
     sines_tick: Option<u64>,
 }
@@ -104,7 +104,7 @@ impl Network {
             .ceil()
             .min((scenario.ticks() + 1) as f64);
         let capacity = delay_ticks as usize + 2;
-        let mut omegas: Vec<f64> = Vec::new();
+        let mut omegas: Vec<(f64, f64)> = Vec::new();
         let routes = scenario
             .agents
             .iter()
@@ -114,10 +114,13 @@ impl Network {
                     .map(|e| Route {
                         from: e.from,
                         delay: e.delay,
-                        omega: match omegas.iter().position(|&w| w == e.delay.omega) {
+                        omega: match omegas
+                            .iter()
+                            .position(|&w| w == (e.delay.omega, e.delay.phase))
+                        {
                             Some(i) => i,
                             None => {
-                                omegas.push(e.delay.omega);
+                                omegas.push((e.delay.omega, e.delay.phase));
                                 omegas.len() - 1
                             }
                         },
@@ -159,8 +162,8 @@ impl Network {
         );
         let t = k as f64 * self.period;
         if self.sines_tick != Some(k) {
-            for (s, w) in self.sines.iter_mut().zip(&self.omegas) {
-                *s = (w * t).sin();
+            for (s, &(w, phase)) in self.sines.iter_mut().zip(&self.omegas) {
+                *s = (w * t + phase).sin();
             }
             self.sines_tick = Some(k);
         }
@@ -248,6 +251,7 @@ mod tests {
             offset: d,
             amplitude: 0.0,
             omega: 0.0,
+            phase: 0.0,
         }
     }
 
@@ -280,6 +284,7 @@ mod tests {
             offset: -1.0,
             amplitude: 0.5,
             omega: 0.5,
+            phase: 0.0,
         };
         assert_eq!(sample(10, &d), (9, true));
         assert_eq!(d.at(1.0), 0.0);
@@ -340,6 +345,7 @@ mod tests {
             offset: 0.3,
             amplitude: 0.6,
             omega: 0.5,
+            phase: 0.0,
         };
         let mut last = i64::MIN;
         let mut repeats = 0;
@@ -369,6 +375,7 @@ mod hold_tests {
                 offset: 0.0,
                 amplitude: 0.0,
                 omega: 0.0,
+                phase: 0.0,
             },
             dbar: 0.0,
         }];

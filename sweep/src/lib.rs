@@ -1,0 +1,48 @@
+//! Monte Carlo sweeps over scenarios, modelled on Drake's `MonteCarloSimulation`: every sample is
+//! a scenario drawn from a sweep file's distributions with its own seed, so it reproduces alone
+//! (`sim-host run --from-sweep DIR --sample K`); samples run in parallel (rayon) and are written
+//! in sample order, so a sweep's `sweep.csv` is the same on 1 core or 16; a failed or diverged
+//! sample is a row that says so, never the end of the sweep.
+//!
+//! - [`spec`]: the sweep file (base, samples, seed, `[[vary]]`, `[[grid]]`, controllers).
+//! - [`paths`]: field paths into a scenario's TOML (`agents.*.theta_k0`).
+//! - [`rng`]: SplitMix64, seeded per sample.
+//! - [`outcome`]: one sample's run and its metrics.
+//! - [`stats`]: distributions per group, paired signed-rank comparisons.
+//! - [`output`]: `sweep.csv`, `summary.json`, `report.md` and the figures.
+
+pub mod outcome;
+pub mod output;
+pub mod paths;
+pub mod rng;
+pub mod spec;
+pub mod stats;
+
+pub use outcome::{Row, Status};
+pub use spec::{Job, SpecError, Sweep};
+
+/// Runs every job of `sweep` on `threads` threads (0: one per CPU); `done` is called after each
+/// run (from any thread). The rows come back in job order, whatever order they ran in.
+pub fn run_all(
+    sweep: &Sweep,
+    threads: usize,
+    done: &(dyn Fn() + Sync),
+) -> Result<Vec<Row>, rayon::ThreadPoolBuildError> {
+    use rayon::prelude::*;
+    let jobs = sweep.jobs();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    Ok(pool.install(|| {
+        jobs.into_par_iter()
+            .map(|job| {
+                let row = outcome::run(sweep, job);
+                done();
+                row
+            })
+            .collect()
+    }))
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,111 @@
+//! The sweep's own tests: what a sweep file may say, and that samples reproduce.
+
+use crate::spec::{Setting, Sweep};
+use crate::{run_all, Status};
+
+const SMALL: &str = r#"
+name = "small"
+samples = 3
+seed = 42
+duration = 0.2
+controllers = ["paper", "baseline"]
+
+[[vary]]
+field = "agents.*.theta_k0"
+uniform = [1.0, 3.0]
+
+[[grid]]
+field = "gains.k3"
+factors = [1.0, 2.0]
+"#;
+
+fn small() -> Sweep {
+    Sweep::parse(SMALL, "small.toml", None).unwrap()
+}
+
+fn refused(text: &str) -> crate::SpecError {
+    Sweep::parse(text, "bad.toml", None).expect_err("refused")
+}
+
+#[test]
+fn jobs_cover_grid_draws_and_controllers_in_order() {
+    let s = small();
+    assert_eq!(s.points(), 2);
+    let jobs = s.jobs();
+    assert_eq!(jobs.len(), 2 * 3 * 2);
+    assert_eq!((jobs[0].sample, jobs[0].point, jobs[0].draw), (0, 0, 0));
+    assert_eq!((jobs[7].sample, jobs[7].point, jobs[7].draw), (3, 1, 0));
+    assert_eq!(s.settings(1), [&Setting::Factor(2.0)]);
+    assert_eq!(s.point_label(1), "gains.k3 ×2");
+}
+
+#[test]
+fn a_sample_draws_the_same_values_every_time_and_the_same_at_every_grid_point() {
+    let s = small();
+    let (t1, d1) = s.sample_table(1);
+    let (t2, d2) = s.sample_table(1);
+    assert_eq!((t1, d1.clone()), (t2, d2));
+    assert_eq!(d1.len(), 12, "six agents, two components each");
+    assert_eq!(d1[0].0, "agents.1.theta_k0.1");
+    // Draw 1 at grid point 1 is sample 4: the same estimates, k3 doubled.
+    let (t4, d4) = s.sample_table(4);
+    assert_eq!(d4, d1, "common random numbers across the grid");
+    assert_eq!(t4["gains"]["k3"].as_float(), Some(110.0));
+    assert_ne!(s.sample_table(2).1, d1, "another draw, other values");
+    for (_, v) in &d1 {
+        let x = v.as_float().unwrap();
+        assert!((1.0..=3.0).contains(&x), "{x}");
+    }
+}
+
+#[test]
+fn rows_do_not_depend_on_the_number_of_threads() {
+    let s = small();
+    let one = run_all(&s, 1, &|| {}).unwrap();
+    let two = run_all(&s, 2, &|| {}).unwrap();
+    assert_eq!(one, two);
+    assert!(
+        one.iter().all(|r| r.status == Status::Ok),
+        "{:?}",
+        one.iter().map(|r| (&r.status, &r.note)).collect::<Vec<_>>()
+    );
+    assert_eq!(crate::output::csv(&s, &one), crate::output::csv(&s, &two));
+}
+
+#[test]
+fn a_draw_that_makes_an_invalid_scenario_is_a_row_not_an_abort() {
+    // θ̂k = 0 makes Ĵ singular at the start: refused as a scenario, recorded as invalid.
+    let text = SMALL.replace("uniform = [1.0, 3.0]", "uniform = [0.0, 0.0]");
+    let s = Sweep::parse(&text, "singular.toml", None).unwrap();
+    let rows = run_all(&s, 2, &|| {}).unwrap();
+    assert_eq!(rows.len(), 12);
+    assert!(rows
+        .iter()
+        .all(|r| r.status == Status::Invalid && r.metrics.is_none()));
+    assert!(rows[0].note.contains("theta_k0"), "{}", rows[0].note);
+}
+
+#[test]
+fn bad_sweep_files_are_refused_at_their_field_and_line() {
+    let e = refused(&SMALL.replace(
+        "uniform = [1.0, 3.0]",
+        "uniform = [1.0, 3.0]\nnormal = [0.0, 1.0]",
+    ));
+    assert_eq!(e.field, "vary[1].field", "{e}");
+    assert!(e.message.contains("exactly one"), "{e}");
+    let e = refused(&SMALL.replace("agents.*.theta_k0", "agents.*.theta_q0"));
+    assert!(e.message.contains("names nothing"), "{e}");
+    let e = refused(&SMALL.replace("samples = 3", "samples = 0"));
+    assert_eq!((e.field.as_str(), e.line), ("samples", Some(3)), "{e}");
+    let e = refused(&SMALL.replace("seed = 42", "seed = 42\nsede = 1"));
+    assert_eq!((e.field.as_str(), e.line), ("(toml)", Some(5)), "{e}");
+    assert!(e.message.contains("sede"), "{e}");
+    let e = refused(&SMALL.replace("[\"paper\", \"baseline\"]", "[\"paper\", \"paper\"]"));
+    assert_eq!(e.field, "controllers");
+    let e = refused(&SMALL.replace("factors = [1.0, 2.0]", "factors = []"));
+    assert_eq!(e.field, "grid[1].factors", "{e}");
+    let e = refused(&SMALL.replace("uniform = [1.0, 3.0]", "uniform = [3.0, 1.0]"));
+    assert_eq!(e.field, "vary[1].uniform", "{e}");
+    let e = refused(&SMALL.replace("field = \"gains.k3\"", "field = \"gains\""));
+    assert!(e.message.contains("not a number"), "{e}");
+}
