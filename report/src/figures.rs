@@ -279,8 +279,9 @@ impl Figures<'_> {
             color: COLORS[c],
             dashed: false,
         };
+        let mut scratch = sim::metrics::PairScratch::default();
         let sync = (0..s.t.len())
-            .map(|r| synchronization(a.iter().map(|ag| ag.x[r])).max)
+            .map(|r| synchronization(a.iter().map(|ag| ag.x[r]), &mut scratch).max)
             .collect();
         vec![Panel {
             title: "Error norms (log scale)".into(),

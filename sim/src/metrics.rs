@@ -7,17 +7,93 @@ pub fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
+/// Scratch space for [`synchronization`], kept by its caller so that evaluating it allocates
+/// nothing once its buffers have grown to the number of agents.
+#[derive(Clone, Debug, Default)]
+pub struct PairScratch {
+    sorted: Vec<[f64; 2]>,
+    hull: Vec<[f64; 2]>,
+}
+
+/// Twice the signed area of the triangle o, a, b (> 0: a counter-clockwise turn).
+fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+}
+
 /// The synchronization error at one instant: ‖x_i − x_j‖ over all pairs i < j of the positions
-/// `xs` (RMS and maximum).
-pub fn synchronization<I>(xs: I) -> Spread
-where
-    I: Iterator<Item = [f64; 2]> + Clone,
-{
-    let pairs = xs
-        .clone()
-        .enumerate()
-        .flat_map(move |(i, a)| xs.clone().skip(i + 1).map(move |b| distance(a, b)));
-    Spread::of(pairs)
+/// `xs`, RMS and maximum, in O(N log N): the RMS from Σ_{i<j} ‖x_i − x_j‖² = N Σ_i ‖x_i − x̄‖²,
+/// the maximum as the diameter of the points' convex hull (rotating calipers), which is the
+/// distance of one pair, computed as [`distance`] computes it. Any non-finite position makes
+/// both NaN.
+pub fn synchronization(xs: impl Iterator<Item = [f64; 2]>, s: &mut PairScratch) -> Spread {
+    s.sorted.clear();
+    s.sorted.extend(xs);
+    let n = s.sorted.len();
+    if n < 2 {
+        return Spread::default();
+    }
+    let nf = n as f64;
+    let mean = s
+        .sorted
+        .iter()
+        .fold([0.0; 2], |m, x| [m[0] + x[0], m[1] + x[1]])
+        .map(|c| c / nf);
+    let ss: f64 = s
+        .sorted
+        .iter()
+        .map(|x| (x[0] - mean[0]).powi(2) + (x[1] - mean[1]).powi(2))
+        .sum();
+    if !ss.is_finite() {
+        return Spread {
+            rms: f64::NAN,
+            max: f64::NAN,
+        };
+    }
+    let rms = (2.0 * ss / (nf - 1.0)).sqrt();
+    // Andrew's monotone chain: the hull counter-clockwise, without collinear points.
+    s.sorted
+        .sort_unstable_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    let hull = &mut s.hull;
+    hull.clear();
+    for pass in 0..2 {
+        let start = hull.len();
+        let points: &mut dyn Iterator<Item = &[f64; 2]> = if pass == 0 {
+            &mut s.sorted.iter()
+        } else {
+            &mut s.sorted.iter().rev()
+        };
+        for &p in points {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    let h = hull.len();
+    let max = match h {
+        0 | 1 => distance(s.sorted[0], s.sorted[n - 1]),
+        2 => distance(hull[0], hull[1]),
+        _ => {
+            // Rotating calipers: for each hull edge, the vertex farthest from its line.
+            let (mut j, mut best) = (1, 0.0f64);
+            for i in 0..h {
+                let next = (i + 1) % h;
+                while cross(hull[i], hull[next], hull[(j + 1) % h]).abs()
+                    > cross(hull[i], hull[next], hull[j]).abs()
+                {
+                    j = (j + 1) % h;
+                }
+                best = best
+                    .max(distance(hull[i], hull[j]))
+                    .max(distance(hull[next], hull[j]));
+            }
+            best
+        }
+    };
+    Spread { rms, max }
 }
 
 /// Thresholds for convergence times, m.
@@ -120,6 +196,7 @@ pub struct Metrics {
     last_tick: Option<u64>,
     last_errors: Errors,
     non_finite: Option<u64>,
+    pairs: PairScratch,
     /// Checkpoints reached so far.
     pub checkpoints: Vec<Checkpoint>,
 }
@@ -150,6 +227,7 @@ impl Metrics {
             last_tick: None,
             last_errors: Errors::default(),
             non_finite: None,
+            pairs: PairScratch::default(),
             checkpoints: Vec::new(),
         }
     }
@@ -167,7 +245,7 @@ impl Metrics {
         let checkpoint = self.checkpoint_ticks.contains(&k);
         let sync_tick = k % self.sync_every == 0 || k == self.last_run_tick || checkpoint;
         let synchronization = if sync_tick {
-            synchronization(agents.iter().map(|a| a.x))
+            synchronization(agents.iter().map(|a| a.x), &mut self.pairs)
         } else {
             self.last_errors.synchronization
         };
@@ -289,6 +367,70 @@ mod tests {
         assert_eq!(m.checkpoints.len(), 2);
         assert_eq!(m.checkpoints[0].errors.tracking.max, 0.02);
         assert_eq!(m.checkpoints[1].peak_tau, [0.5, 1.0]);
+    }
+
+    /// Every pair, as the definition says: what the O(N log N) evaluation must equal.
+    fn brute_force(xs: &[[f64; 2]]) -> Spread {
+        let d: Vec<f64> = (0..xs.len())
+            .flat_map(|i| (i + 1..xs.len()).map(move |j| (i, j)))
+            .map(|(i, j)| distance(xs[i], xs[j]))
+            .collect();
+        Spread::of(d.into_iter())
+    }
+
+    #[test]
+    fn the_fast_synchronization_equals_the_pairwise_definition() {
+        let mut scratch = PairScratch::default();
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut unit = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut sets: Vec<Vec<[f64; 2]>> = vec![
+            vec![],
+            vec![[1.0, 2.0]],
+            vec![[1.0, 2.0], [1.0, 2.0]],
+            vec![[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]],
+            vec![[0.5, 0.5]; 7],
+        ];
+        for n in [2, 3, 5, 6, 17, 100, 1000] {
+            // A cluster near the circle (as agents are), a wide spread, points on a circle.
+            sets.push(
+                (0..n)
+                    .map(|_| [0.5 + 0.01 * unit(), 0.5 + 0.01 * unit()])
+                    .collect(),
+            );
+            sets.push(
+                (0..n)
+                    .map(|_| [4.0 * unit() - 2.0, 4.0 * unit() - 2.0])
+                    .collect(),
+            );
+            sets.push(
+                (0..n)
+                    .map(|i| {
+                        let a = std::f64::consts::TAU * i as f64 / n as f64;
+                        [0.5 + 0.1 * a.cos(), 0.5 + 0.1 * a.sin()]
+                    })
+                    .collect(),
+            );
+        }
+        for xs in &sets {
+            let fast = synchronization(xs.iter().copied(), &mut scratch);
+            let slow = brute_force(xs);
+            assert_eq!(fast.max, slow.max, "max over {} points", xs.len());
+            let tol = 1e-12 * slow.rms.max(1e-300);
+            assert!(
+                (fast.rms - slow.rms).abs() <= tol,
+                "rms over {}: {} vs {}",
+                xs.len(),
+                fast.rms,
+                slow.rms
+            );
+        }
+        let nan = synchronization([[0.0, 0.0], [f64::NAN, 1.0]].into_iter(), &mut scratch);
+        assert!(nan.rms.is_nan() && nan.max.is_nan());
     }
 
     #[test]
