@@ -561,3 +561,92 @@ pub fn bands(path: &Path, title: &str, t: &[f64], groups: &[Band]) -> Result<(),
         cause,
     })
 }
+
+/// Histograms of `groups`' values over `bins` equal bins spanning them all, one outline per
+/// group (counts on the y axis); written to `path`.
+pub fn histograms(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    groups: &[BoxGroup],
+    bins: usize,
+) -> Result<(), FigureError> {
+    register_font();
+    draw_histograms(path, title, x_label, groups, bins.max(1)).map_err(|cause| FigureError {
+        file: path.to_path_buf(),
+        cause,
+    })
+}
+
+fn draw_histograms(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    groups: &[BoxGroup],
+    bins: usize,
+) -> DrawResult<()> {
+    let all = groups
+        .iter()
+        .flat_map(|g| g.values.iter().copied())
+        .filter(|v| v.is_finite());
+    let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let (lo, hi) = if lo.is_finite() {
+        (lo, hi.max(lo + 1e-9))
+    } else {
+        (0.0, 1.0)
+    };
+    let width = (hi - lo) / bins as f64;
+    let counts: Vec<Vec<u32>> = groups
+        .iter()
+        .map(|g| {
+            let mut c = vec![0u32; bins];
+            for v in g.values.iter().filter(|v| v.is_finite()) {
+                c[(((v - lo) / width) as usize).min(bins - 1)] += 1;
+            }
+            c
+        })
+        .collect();
+    let top = counts.iter().flatten().copied().max().unwrap_or(1).max(1);
+    let root = BitMapBackend::new(path, (800, 440)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(lo..hi, 0u32..top + 1)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc("runs")
+        .label_style(("sans-serif", 12))
+        .draw()?;
+    for (i, (g, c)) in groups.iter().zip(&counts).enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        // A step outline per group, so that overlapping groups stay readable.
+        let mut pts = vec![(lo, 0u32)];
+        for (b, &n) in c.iter().enumerate() {
+            let x0 = lo + b as f64 * width;
+            pts.push((x0, n));
+            pts.push((x0 + width, n));
+        }
+        pts.push((hi, 0));
+        chart
+            .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
+            .label(g.label.clone())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 12))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}

@@ -2,7 +2,7 @@
 //! `generate` serializes. The core's own types (gains, trajectory, form, arm) are read directly;
 //! only agents and edges have a file form (ids and delay-class names, resolved by validation).
 
-use crate::{Delay, GammaRule, Parameterization};
+use crate::{Delay, GammaRule, Impairment, Parameterization};
 use controller::{Circle, Form, Gains};
 use plant::ArmParams;
 use serde::{Deserialize, Serialize};
@@ -38,6 +38,9 @@ pub struct ScenarioFile {
     pub trajectory: Circle<f64>,
     /// Delay classes by name.
     pub delays: BTreeMap<String, Delay>,
+    /// Impairment classes by name (none: a perfect network but for the delays, as the paper).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub impairments: BTreeMap<String, Impairment>,
     /// Agents, numbered 1..N in order.
     pub agents: Vec<AgentEntry>,
     /// The actuators' limits (none: unlimited, as in the paper).
@@ -98,6 +101,9 @@ pub struct EdgeEntry {
     /// d̄_ij, overriding the γ rule.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dbar: Option<f64>,
+    /// The impairment class's name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub impair: Option<String>,
 }
 
 /// Key naming an overlay's base file (relative to the overlay's folder).

@@ -30,36 +30,6 @@ pub enum GenerateError {
     Invalid(#[from] ScenarioError),
 }
 
-/// A small deterministic generator (xorshift64*): the same scenario for the same seed everywhere.
-#[derive(Clone, Debug)]
-pub struct Rng(u64);
-
-impl Rng {
-    /// A generator from a seed (0 is mapped to 1).
-    pub fn new(seed: u64) -> Self {
-        Self(seed.max(1))
-    }
-
-    /// Uniform in [lo, hi).
-    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let u = (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
-        lo + (hi - lo) * u
-    }
-
-    /// A 2-vector with entries uniform in [lo, hi).
-    pub fn vec2(&mut self, lo: f64, hi: f64) -> [f64; 2] {
-        [self.uniform(lo, hi), self.uniform(lo, hi)]
-    }
-
-    /// Uniform in 0..n.
-    pub fn below(&mut self, n: usize) -> usize {
-        (self.uniform(0.0, n as f64) as usize).min(n - 1)
-    }
-}
-
 /// What to generate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Generate {
@@ -114,7 +84,7 @@ pub fn scenario_file(g: &Generate) -> Result<ScenarioFile, GenerateError> {
             agents: g.agents,
         });
     }
-    let mut rng = Rng::new(g.seed);
+    let mut rng = crate::rng::Rng::new(crate::rng::sample_seed(g.seed, 0));
     let paper = paper_file();
     let classes = 8;
     let delays: BTreeMap<String, Delay> = (0..classes)
@@ -142,7 +112,7 @@ pub fn scenario_file(g: &Generate) -> Result<ScenarioFile, GenerateError> {
             let theta_d0 = rng.vec2(0.2, 1.0).to_vec();
             let mut from = vec![(i + g.agents - 1) % g.agents];
             while from.len() < 1 + g.chords {
-                let j = rng.below(g.agents);
+                let j = rng.index(g.agents);
                 if j != i && !from.contains(&j) {
                     from.push(j);
                 }
@@ -152,8 +122,9 @@ pub fn scenario_file(g: &Generate) -> Result<ScenarioFile, GenerateError> {
                 .map(|j| EdgeEntry {
                     from: file_id(j),
                     weight: rng.uniform(0.2, 1.0),
-                    delay: format!("d{}", rng.below(classes)),
+                    delay: format!("d{}", rng.index(classes)),
                     dbar: None,
+                    impair: None,
                 })
                 .collect();
             AgentEntry {

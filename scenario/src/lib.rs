@@ -9,6 +9,7 @@
 pub mod check;
 pub mod file;
 pub mod generate;
+pub mod rng;
 mod source;
 mod validate;
 
@@ -208,6 +209,49 @@ pub struct Edge {
     pub delay: Delay,
     /// d̄_ij in [0, 1].
     pub dbar: f64,
+    /// What the network does to this edge's samples besides delaying them (`None`: nothing).
+    pub impairment: Option<Impairment>,
+}
+
+/// Gilbert–Elliott bursty loss: a two-state chain over an edge's samples, each state with its
+/// own loss probability.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Burst {
+    /// P(good → bad) per sample.
+    pub good_to_bad: f64,
+    /// P(bad → good) per sample.
+    pub bad_to_good: f64,
+    /// Loss probability in the good state.
+    pub loss_good: f64,
+    /// Loss probability in the bad state.
+    pub loss_bad: f64,
+}
+
+/// An impairment class (`[impairments.NAME]`): what the network does to the samples of the
+/// edges that name it, on top of their time-varying delay. Every field is optional; the draws
+/// are reproducible from `seed` (and the edge).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Impairment {
+    /// Independent loss probability per sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss: Option<f64>,
+    /// Bursty loss (instead of, or with, `loss`: a sample is lost if either loses it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub burst: Option<Burst>,
+    /// Extra delay per sample, uniform in [0, jitter] s: samples can arrive out of order.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jitter: Option<f64>,
+    /// Probability that a sample arrives twice.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duplicate: Option<f64>,
+    /// Windows [from, to] s in which every sample sent is lost.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub outages: Vec<[f64; 2]>,
+    /// The seed of this class's draws.
+    #[serde(default)]
+    pub seed: u64,
 }
 
 impl Edge {

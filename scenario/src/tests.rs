@@ -496,3 +496,45 @@ fn a_theta_k_box_is_read_and_checked() {
     let e = error_of(&with("theta_k_min = [1.2, 1.2]\ntheta_k_max = [3.0, 3.0]"));
     assert_eq!(e.field, "agents[4].theta_k0", "{e}");
 }
+
+#[test]
+fn impairment_classes_are_read_checked_and_named_where_wrong() {
+    let with = |class: &str, edge: &str| {
+        paper_with(
+            "[[agents]]\nid = 1",
+            &format!("[impairments.wan]\n{class}\n\n[[agents]]\nid = 1"),
+        )
+        .replacen(
+            "{ from = 2, weight = 0.5, delay = \"x\" }",
+            &format!("{{ from = 2, weight = 0.5, delay = \"x\"{edge} }}"),
+            1,
+        )
+    };
+    let s = Scenario::parse(
+        &with("loss = 0.1\nseed = 4", ", impair = \"wan\""),
+        "t.toml",
+    )
+    .unwrap();
+    let imp = s.agents[0].neighbours[0].impairment.as_ref().unwrap();
+    assert_eq!((imp.loss, imp.seed), (Some(0.1), 4));
+    assert!(
+        s.agents[0].neighbours[1].impairment.is_none(),
+        "only the edge that names it"
+    );
+    let e = error_of(&with("loss = 0.1", ", impair = \"lan\""));
+    assert_eq!(e.field, "agents[0].neighbours[0].impair", "{e}");
+    assert!(e.message.contains("unknown impairment class `lan`"), "{e}");
+    let e = error_of(&with("loss = 1.5", ", impair = \"wan\""));
+    assert_eq!(e.field, "impairments.wan.loss", "{e}");
+    let e = error_of(&with(
+        "burst = { good_to_bad = 0.1, bad_to_good = -0.1, loss_good = 0.0, loss_bad = 1.0 }",
+        "",
+    ));
+    assert_eq!(e.field, "impairments.wan.burst.bad_to_good", "{e}");
+    let e = error_of(&with("outages = [[2.0, 1.0]]", ""));
+    assert_eq!(e.field, "impairments.wan.outages[0]", "{e}");
+    let e = error_of(&with("jitter = 1e9", ""));
+    assert_eq!(e.field, "impairments.wan.jitter", "{e}");
+    let e = error_of(&with("los = 0.1", ""));
+    assert!(e.message.contains("los"), "{e}");
+}

@@ -157,6 +157,54 @@ fn trajectory(raw: &ScenarioFile) -> Result<controller::Circle<f64>> {
     Ok(t)
 }
 
+/// Every impairment class: probabilities in [0, 1], a jitter within the delays' bound, outage
+/// windows in order.
+fn impairments(raw: &ScenarioFile) -> Result<()> {
+    for (name, i) in &raw.impairments {
+        let field = |f: &str| format!("impairments.{name}.{f}");
+        let probability = |p: f64, f: &str| -> Result<()> {
+            if (0.0..=1.0).contains(&p) {
+                Ok(())
+            } else {
+                invalid(field(f), format!("{p}: a probability lies in [0, 1]"))
+            }
+        };
+        if let Some(p) = i.loss {
+            probability(p, "loss")?;
+        }
+        if let Some(p) = i.duplicate {
+            probability(p, "duplicate")?;
+        }
+        if let Some(b) = &i.burst {
+            probability(b.good_to_bad, "burst.good_to_bad")?;
+            probability(b.bad_to_good, "burst.bad_to_good")?;
+            probability(b.loss_good, "burst.loss_good")?;
+            probability(b.loss_bad, "burst.loss_bad")?;
+        }
+        if let Some(j) = i.jitter {
+            let longest = crate::MAX_DELAY_TICKS * raw.period;
+            if !(j.is_finite() && (0.0..=longest).contains(&j)) {
+                return invalid(
+                    field("jitter"),
+                    format!(
+                        "{j}: must lie in [0, {longest}] s ({} periods)",
+                        crate::MAX_DELAY_TICKS
+                    ),
+                );
+            }
+        }
+        for (w, [from, to]) in i.outages.iter().enumerate() {
+            if !(from.is_finite() && to.is_finite() && from <= to) {
+                return invalid(
+                    format!("impairments.{name}.outages[{w}]"),
+                    format!("[{from}, {to}]: a window is two finite times, from ≤ to"),
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 fn delays(raw: &ScenarioFile) -> Result<()> {
     for (name, d) in &raw.delays {
         let field = format!("delays.{name}");
@@ -296,6 +344,7 @@ pub(crate) fn scenario(raw: ScenarioFile) -> Result<Scenario> {
     let gains = gains(&raw)?;
     let trajectory = trajectory(&raw)?;
     delays(&raw)?;
+    impairments(&raw)?;
     let n = raw.agents.len();
     if n == 0 {
         return invalid("agents", "at least one agent is needed");
@@ -446,12 +495,26 @@ fn edge(
         );
     };
     let dbar = dbar(entry.dbar, &delay, raw.gamma_rule, &field)?;
+    let impairment = match &entry.impair {
+        None => None,
+        Some(name) => match raw.impairments.get(name) {
+            Some(i) => Some(i.clone()),
+            None => {
+                let known: Vec<&str> = raw.impairments.keys().map(String::as_str).collect();
+                return invalid(
+                    field("impair"),
+                    format!("unknown impairment class `{name}` (defined: {known:?})"),
+                );
+            }
+        },
+    };
     Ok(Edge {
         from,
         weight,
         delay_name: entry.delay.clone(),
         delay,
         dbar,
+        impairment,
     })
 }
 

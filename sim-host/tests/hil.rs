@@ -957,3 +957,46 @@ fn another_user_can_run_after_this_one() {
     assert!(!o.status.success(), "a run used another user's file: {err}");
     assert!(err.contains("belongs to another user"), "{err}");
 }
+
+/// The network's impairments are the host's: a lockstep run over a lossy, jittery network equals
+/// the in-process one, and the summary counts what each edge lost.
+#[test]
+fn an_impaired_network_is_the_same_in_lockstep_and_counted_per_edge() {
+    let d = temp_dir("lossy");
+    let scenario = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/paper-lossy-network.toml"
+    );
+    let run_in = |mode: &str, out: &Path| {
+        run_ok(&[
+            "run",
+            "--scenario",
+            scenario,
+            "--mode",
+            mode,
+            "--duration",
+            "10",
+            "--no-figures",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        std::fs::read(out.join("timeseries.csv")).unwrap()
+    };
+    let (a, b) = (d.join("in-process"), d.join("lockstep"));
+    assert!(run_in("in-process", &a) == run_in("lockstep", &b));
+    let s = summary(&b);
+    let edges = s["network"].as_array().unwrap();
+    assert_eq!(edges.len(), 14);
+    for e in edges {
+        let (sent, lost, delivered) = (
+            e["sent"].as_u64().unwrap(),
+            e["lost"].as_u64().unwrap(),
+            e["delivered"].as_u64().unwrap(),
+        );
+        assert_eq!(sent, 10_001, "{e}");
+        // About 9 % in bursts, and the outage's 1,001 samples.
+        assert!((1_001 + 400..1_001 + 1_600).contains(&lost), "{e}");
+        assert!(delivered + lost <= sent, "{e}");
+        assert!(e["max_age"].as_f64().unwrap() > 1.0, "the outage: {e}");
+    }
+}

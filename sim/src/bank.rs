@@ -50,12 +50,25 @@ pub trait ControllerBank {
         outputs: &mut [StepOutput<f64>],
         faults: &mut [Faults],
     ) -> Result<(), TickError>;
+
+    /// Whether the host may share its own per-agent work (the plants) with the worker team:
+    /// only when the controllers run here too. A HIL bank's agent processes need the CPUs a
+    /// polling worker would take.
+    fn shares_ticks(&self) -> bool {
+        false
+    }
 }
 
 /// The controllers in this process.
 pub struct InProcess {
     agents: Vec<Box<dyn AgentStep>>,
+    parallel: bool,
 }
+
+/// From this many agents on, a tick's per-agent work (controller steps, plant integration) is
+/// shared with [`crate::team`]'s workers: below it, a tick is shorter than sharing it costs. The
+/// results are the same bits either way: each agent's work depends only on its own inputs.
+pub const PARALLEL_FROM: usize = 64;
 
 impl InProcess {
     /// Builds every agent of `scenario`, each with x̂(0) = its measured x(0).
@@ -69,12 +82,25 @@ impl InProcess {
             .iter()
             .zip(initial_tips(scenario))
             .map(|(spec, x0)| agents::build(scenario, spec, x0, kind, float))
-            .collect::<Result<_, _>>()?;
-        Ok(Self { agents })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            parallel: agents.len() >= PARALLEL_FROM,
+            agents,
+        })
+    }
+
+    /// The same bank stepping its agents one after the other on the calling thread.
+    pub fn serial(mut self) -> Self {
+        self.parallel = false;
+        self
     }
 }
 
 impl ControllerBank for InProcess {
+    fn shares_ticks(&self) -> bool {
+        self.parallel
+    }
+
     fn step(
         &mut self,
         k: u64,
@@ -83,21 +109,52 @@ impl ControllerBank for InProcess {
         outputs: &mut [StepOutput<f64>],
         _faults: &mut [Faults],
     ) -> Result<(), TickError> {
-        for (((a, m), d), o) in self
-            .agents
-            .iter_mut()
-            .zip(measurements)
-            .zip(delivered)
-            .zip(outputs)
-        {
-            *o = a.step(m, d).map_err(|e| TickError {
-                tick: k,
-                t: m.t,
-                agent: m.agent,
-                cause: e.into(),
-            })?;
+        // The agents `range` of the tick, in order; the first failure, with its agent's index.
+        let step = |range: std::ops::Range<usize>,
+                    agents: &mut [Box<dyn AgentStep>],
+                    outputs: &mut [StepOutput<f64>]|
+         -> Result<(), (usize, TickError)> {
+            for (((i, a), o), (m, d)) in range
+                .clone()
+                .zip(agents)
+                .zip(outputs)
+                .zip(measurements[range.clone()].iter().zip(&delivered[range]))
+            {
+                *o = a.step(m, d).map_err(|e| {
+                    let cause = e.into();
+                    (
+                        i,
+                        TickError {
+                            tick: k,
+                            t: m.t,
+                            agent: m.agent,
+                            cause,
+                        },
+                    )
+                })?;
+            }
+            Ok(())
+        };
+        if !self.parallel {
+            return step(0..self.agents.len(), &mut self.agents, outputs).map_err(|(_, e)| e);
         }
-        Ok(())
+        // Every share steps its agents; the failure reported is the lowest agent's, as the
+        // serial loop's (the run ends with it, so later agents' extra steps are never used).
+        let first = std::sync::Mutex::new(None::<(usize, TickError)>);
+        crate::team::split2(&mut self.agents, outputs, |range, agents, outputs| {
+            if let Err((i, e)) = step(range, agents, outputs) {
+                let mut f = first
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+                if f.as_ref().is_none_or(|(j, _)| i < *j) {
+                    *f = Some((i, e));
+                }
+            }
+        });
+        let first = first
+            .into_inner()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        first.map_or(Ok(()), |(_, e)| Err(e))
     }
 }
 

@@ -10,6 +10,7 @@ pub mod bank;
 pub mod metrics;
 pub mod network;
 pub mod record;
+pub mod team;
 pub mod tick;
 
 pub use agents::{ControllerKind, FloatType};

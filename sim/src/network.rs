@@ -3,7 +3,8 @@
 //! virtual prehistory in which each sender rests at its initial state.
 
 use controller::Circle;
-use scenario::{Delay, Scenario};
+use scenario::rng::{mix, sample_seed, Rng};
+use scenario::{Delay, Impairment, Scenario};
 use shared::{AgentId, NeighbourSample};
 
 /// One directed edge as the network sees it.
@@ -17,6 +18,89 @@ struct Route {
     clamped: u64,
     /// Largest age t_k − s of a delivered sample, s.
     max_age: f64,
+    /// Distinct samples delivered (the held sample changed to a newer one).
+    delivered: u64,
+    /// The tick of the newest sample delivered so far.
+    newest: i64,
+    /// Loss, jitter, duplication, outages (`None`: a perfect edge but for the delay).
+    impaired: Option<Box<Impaired>>,
+}
+
+/// What became of one sample on an impaired edge.
+#[derive(Clone, Copy, Debug)]
+struct Fate {
+    /// The sample's tick (the slot is stale when it differs).
+    tick: i64,
+    lost: bool,
+    /// Extra delay in ticks.
+    jitter: u64,
+}
+
+/// An impaired edge's state: its class, its own random stream, the fate of each recent sample
+/// (a ring like the sender's history) and what it holds.
+#[derive(Clone, Debug)]
+struct Impaired {
+    class: Impairment,
+    rng: Rng,
+    /// Gilbert–Elliott: in the bad state.
+    bad: bool,
+    fates: Vec<Fate>,
+    held: Option<NeighbourSample<f64>>,
+    lost: u64,
+    duplicated: u64,
+}
+
+impl Impaired {
+    /// Draws the fate of the sample of tick `tick` (sent at `t`), in a fixed order: loss,
+    /// burst, jitter, duplication.
+    fn draw(&mut self, tick: i64, t: f64, period: f64, capacity: usize) {
+        let c = &self.class;
+        let mut lost = c.outages.iter().any(|[a, b]| (*a..=*b).contains(&t));
+        if let Some(p) = c.loss {
+            lost |= self.rng.chance(p);
+        }
+        if let Some(b) = c.burst {
+            let flip = if self.bad {
+                b.bad_to_good
+            } else {
+                b.good_to_bad
+            };
+            if self.rng.chance(flip) {
+                self.bad = !self.bad;
+            }
+            lost |= self
+                .rng
+                .chance(if self.bad { b.loss_bad } else { b.loss_good });
+        }
+        let jitter = c
+            .jitter
+            .map_or(0, |j| (self.rng.uniform(0.0, j) / period).ceil() as u64);
+        if let Some(p) = c.duplicate {
+            self.duplicated += u64::from(self.rng.chance(p));
+        }
+        self.lost += u64::from(lost);
+        self.fates[tick as usize % capacity] = Fate { tick, lost, jitter };
+    }
+
+    /// The newest sample of `ring` that has arrived by `m` (delay elapsed, jitter too, not
+    /// lost), newer than the one held; it becomes the held one.
+    fn arrive(&mut self, ring: &[NeighbourSample<f64>], capacity: usize, m: i64) {
+        let oldest = self
+            .held
+            .map_or(0, |h| h.sent_tick + 1)
+            .max(m - capacity as i64 + 1)
+            .max(0);
+        for s in (oldest..=m).rev() {
+            let (f, sample) = (
+                self.fates[s as usize % capacity],
+                ring[s as usize % capacity],
+            );
+            if f.tick == s && sample.sent_tick == s && !f.lost && s + f.jitter as i64 <= m {
+                self.held = Some(sample);
+                return;
+            }
+        }
+    }
 }
 
 /// The newest sample in a sender's history `ring` with a tick ≤ `m`, if it still holds one.
@@ -71,6 +155,14 @@ pub struct EdgeStats {
     pub clamped_fraction: f64,
     /// Largest age of a delivered sample (delay plus sample-and-hold), s.
     pub max_age: f64,
+    /// Samples the sender sent.
+    pub sent: u64,
+    /// Distinct samples the receiver got (a newer one replaced the one it held).
+    pub delivered: u64,
+    /// Samples the network lost on this edge (impairments).
+    pub lost: u64,
+    /// Samples it delivered twice (a second copy never changes the newest held).
+    pub duplicated: u64,
 }
 
 /// The delayed exchange of [`NeighbourSample`]s between agents.
@@ -93,6 +185,10 @@ pub struct Network {
     omegas: Vec<(f64, f64)>,
     sines: Vec<f64>,
     sines_tick: Option<u64>,
+    /// Per sender, its impaired outgoing edges as (receiver index, route index).
+    impaired_out: Vec<Vec<(usize, usize)>>,
+    /// Per sender, samples published.
+    published: Vec<u64>,
 }
 
 impl Network {
@@ -100,18 +196,26 @@ impl Network {
     pub fn new(scenario: &Scenario, xh0: Vec<[f64; 2]>) -> Self {
         // Nothing older than the run itself can be delivered (older is prehistory), which bounds
         // the history even for an absurd delay.
-        let delay_ticks = (scenario.max_delay() / scenario.period)
+        let jitter = scenario
+            .edges()
+            .filter_map(|(_, e)| e.impairment.as_ref()?.jitter)
+            .fold(0.0, f64::max);
+        let delay_ticks = ((scenario.max_delay() + jitter) / scenario.period)
             .ceil()
             .min((scenario.ticks() + 1) as f64);
         let capacity = delay_ticks as usize + 2;
+        let n = scenario.agents.len();
+        let mut impaired_out = vec![Vec::new(); n];
         let mut omegas: Vec<(f64, f64)> = Vec::new();
         let routes = scenario
             .agents
             .iter()
-            .map(|a| {
+            .enumerate()
+            .map(|(i, a)| {
                 a.neighbours
                     .iter()
-                    .map(|e| Route {
+                    .enumerate()
+                    .map(|(r, e)| Route {
                         from: e.from,
                         delay: e.delay,
                         omega: match omegas
@@ -126,6 +230,29 @@ impl Network {
                         },
                         clamped: 0,
                         max_age: 0.0,
+                        delivered: 0,
+                        newest: -1,
+                        impaired: e.impairment.as_ref().map(|class| {
+                            impaired_out[e.from.index()].push((i, r));
+                            // Each edge its own stream: the class's seed and the edge.
+                            let edge = ((i as u64) << 32) | e.from.index() as u64;
+                            Box::new(Impaired {
+                                class: class.clone(),
+                                rng: Rng::new(sample_seed(class.seed, mix(edge))),
+                                bad: false,
+                                fates: vec![
+                                    Fate {
+                                        tick: i64::MIN,
+                                        lost: true,
+                                        jitter: 0
+                                    };
+                                    capacity
+                                ],
+                                held: None,
+                                lost: 0,
+                                duplicated: 0,
+                            })
+                        }),
                     })
                     .collect()
             })
@@ -148,6 +275,8 @@ impl Network {
             sines: vec![0.0; omegas.len()],
             omegas,
             sines_tick: None,
+            impaired_out,
+            published: vec![0; n],
         }
     }
 
@@ -173,7 +302,14 @@ impl Network {
             let (m, clamped) = scenario::sample_number(k, self.period, raw);
             route.clamped += u64::from(clamped);
             let j = route.from.index();
-            *slot = match newest_at_or_before(&self.history[j], self.capacity, m) {
+            let got = match &mut route.impaired {
+                None => newest_at_or_before(&self.history[j], self.capacity, m),
+                Some(imp) => {
+                    imp.arrive(&self.history[j], self.capacity, m);
+                    imp.held
+                }
+            };
+            *slot = match got {
                 Some(sample) => sample,
                 None => {
                     // Before j sent anything that old: j rests at its initial state (docs/SPEC.md §5).
@@ -191,6 +327,10 @@ impl Network {
                 }
             };
             route.max_age = route.max_age.max(t - slot.sent_t);
+            if slot.sent_tick > route.newest {
+                route.newest = slot.sent_tick;
+                route.delivered += u64::from(slot.sent_tick >= 0);
+            }
         }
     }
 
@@ -214,6 +354,17 @@ impl Network {
         let tick = usize::try_from(sample.sent_tick)
             .map_err(|_| Unpublishable::NegativeTick(sample.sent_tick))?;
         ring[tick % self.capacity] = sample;
+        self.published[from.index()] += 1;
+        for &(i, r) in &self.impaired_out[from.index()] {
+            if let Some(imp) = self.routes[i][r].impaired.as_mut() {
+                imp.draw(
+                    sample.sent_tick,
+                    sample.sent_tick as f64 * self.period,
+                    self.period,
+                    self.capacity,
+                );
+            }
+        }
         Ok(())
     }
 
@@ -229,6 +380,10 @@ impl Network {
                     from: r.from,
                     clamped_fraction: r.clamped as f64 / ticks,
                     max_age: r.max_age,
+                    sent: self.published[r.from.index()],
+                    delivered: r.delivered,
+                    lost: r.impaired.as_ref().map_or(0, |m| m.lost),
+                    duplicated: r.impaired.as_ref().map_or(0, |m| m.duplicated),
                 })
             })
             .collect()
@@ -300,6 +455,7 @@ mod tests {
             delay_name: "c".into(),
             delay: constant(0.0505),
             dbar: 0.0,
+            impairment: None,
         }];
         s.agents[1].neighbours.clear();
         let xh0 = vec![[0.0, 0.0], [0.7, 0.4]];
@@ -378,6 +534,7 @@ mod hold_tests {
                 phase: 0.0,
             },
             dbar: 0.0,
+            impairment: None,
         }];
         s.agents[1].neighbours.clear();
         let mut net = Network::new(&s, vec![[0.0; 2]; 2]);
@@ -442,5 +599,191 @@ mod hold_tests {
             ),
             Err(Unpublishable::UnknownSender(stranger))
         );
+    }
+}
+
+#[cfg(test)]
+mod impairment_tests {
+    use super::*;
+    use scenario::{Burst, Impairment};
+
+    const H: f64 = 1e-3;
+
+    /// Agent 1 receiving from agent 2 over a constant 5 ms delay with impairment `imp`, run for
+    /// `ticks`: the sample ticks agent 1 got, tick by tick, and the edge's statistics.
+    fn run(imp: Option<Impairment>, ticks: u64) -> (Vec<i64>, EdgeStats) {
+        let mut s = Scenario::paper();
+        s.agents.truncate(2);
+        s.agents[0].neighbours = vec![scenario::Edge {
+            from: AgentId::from_index(1),
+            weight: 1.0,
+            delay_name: "c".into(),
+            delay: Delay {
+                offset: 5e-3,
+                amplitude: 0.0,
+                omega: 0.0,
+                phase: 0.0,
+            },
+            dbar: 0.0,
+            impairment: imp,
+        }];
+        s.agents[1].neighbours.clear();
+        s.duration = ticks as f64 * H;
+        let mut net = Network::new(&s, vec![[0.0; 2]; 2]);
+        let mut got = Vec::new();
+        let mut out = [idle(); 1];
+        for k in 0..ticks {
+            net.deliver(k, AgentId::from_index(0), &mut out);
+            got.push(out[0].sent_tick);
+            let mut sample = idle();
+            sample.sent_tick = k as i64;
+            sample.sent_t = k as f64 * H;
+            net.publish(AgentId::from_index(1), sample).unwrap();
+        }
+        (got, net.stats(ticks)[0].clone())
+    }
+
+    /// The distinct samples (ticks ≥ 0) among `got`.
+    fn distinct(got: &[i64]) -> u64 {
+        let mut d: Vec<i64> = got.iter().copied().filter(|&s| s >= 0).collect();
+        d.dedup();
+        d.len() as u64
+    }
+
+    fn idle() -> NeighbourSample<f64> {
+        NeighbourSample {
+            sent_tick: 0,
+            sent_t: 0.0,
+            dxh: [0.0; 2],
+            dxh_dot: [0.0; 2],
+            from: AgentId::from_index(1),
+        }
+    }
+
+    #[test]
+    fn a_perfect_edge_delivers_every_sample_once_and_counts_nothing_lost() {
+        let (got, st) = run(None, 2_000);
+        assert_eq!(got[1_000], 1_000 - 5, "5 ms late");
+        assert_eq!((st.sent, st.lost, st.duplicated), (2_000, 0, 0));
+        assert_eq!(st.delivered, distinct(&got));
+        assert!(
+            st.delivered > 1_950,
+            "nearly every sample (the rule's rounding skips a few)"
+        );
+        // An impairment that does nothing delivers the same samples.
+        let (same, _) = run(Some(Impairment::default()), 2_000);
+        assert_eq!(same, got);
+    }
+
+    #[test]
+    fn independent_loss_loses_its_share_and_the_receiver_holds_the_newest_it_got() {
+        let imp = Impairment {
+            loss: Some(0.2),
+            seed: 3,
+            ..Impairment::default()
+        };
+        let (got, st) = run(Some(imp.clone()), 20_000);
+        let share = st.lost as f64 / st.sent as f64;
+        assert!((share - 0.2).abs() < 0.01, "{share}");
+        assert!(
+            got.windows(2).all(|w| w[1] >= w[0]),
+            "never an older sample after a newer one"
+        );
+        assert_eq!(st.delivered, distinct(&got));
+        let perfect = run(None, 20_000).1.delivered;
+        assert!(
+            st.delivered + st.lost >= perfect,
+            "a sample is delivered, lost, or skipped as without loss"
+        );
+        assert_eq!(
+            run(Some(imp), 20_000).0,
+            got,
+            "the same draws for the same seed"
+        );
+        let other = Impairment {
+            loss: Some(0.2),
+            seed: 4,
+            ..Impairment::default()
+        };
+        assert_ne!(run(Some(other), 20_000).0, got);
+    }
+
+    #[test]
+    fn bursty_loss_comes_in_bursts_of_the_chains_length() {
+        // Bad state lasts 1 / 0.1 = 10 samples on average and loses everything; good loses
+        // nothing; P(good → bad) = 0.01: a tenth of the time bad (10 / (10 + 100)).
+        let imp = Impairment {
+            burst: Some(Burst {
+                good_to_bad: 0.01,
+                bad_to_good: 0.1,
+                loss_good: 0.0,
+                loss_bad: 1.0,
+            }),
+            seed: 9,
+            ..Impairment::default()
+        };
+        let (got, st) = run(Some(imp), 50_000);
+        let share = st.lost as f64 / st.sent as f64;
+        assert!((share - 1.0 / 11.0).abs() < 0.02, "{share}");
+        // A burst of L lost samples is a jump of L + 1 in what is held. Bursts are geometric
+        // with mean 10; those of L ≥ 2 (jumps > 2, beyond the delivery rule's own rounding
+        // skips) have mean 11, so jumps of 12 on average.
+        let jumps: Vec<i64> = got
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .filter(|&g| g > 2)
+            .collect();
+        let mean = jumps.iter().sum::<i64>() as f64 / jumps.len() as f64;
+        assert!(
+            (10.0..14.0).contains(&mean),
+            "mean jump {mean} ticks over {}",
+            jumps.len()
+        );
+    }
+
+    #[test]
+    fn jitter_reorders_and_the_newest_sample_wins() {
+        let imp = Impairment {
+            jitter: Some(4e-3),
+            seed: 1,
+            ..Impairment::default()
+        };
+        let (got, st) = run(Some(imp), 5_000);
+        assert!(got.windows(2).all(|w| w[1] >= w[0]), "newest-hold");
+        // Ages: at least the delay, at most delay + jitter (+ one tick of rounding).
+        for (k, &s) in got.iter().enumerate().skip(20) {
+            let age = k as i64 - s;
+            assert!((5..=10).contains(&age), "tick {k}: age {age}");
+        }
+        assert!(
+            st.delivered < st.sent - 5,
+            "overtaken samples are never delivered"
+        );
+        assert_eq!(st.lost, 0);
+    }
+
+    #[test]
+    fn an_outage_loses_everything_sent_in_its_window_and_duplicates_change_nothing() {
+        let imp = Impairment {
+            outages: vec![[0.4995, 0.7005]],
+            duplicate: Some(0.5),
+            seed: 2,
+            ..Impairment::default()
+        };
+        let (got, st) = run(Some(imp), 1_000);
+        assert_eq!(st.lost, 201, "ticks 500..=700");
+        // Until the first sample after the window arrives, the last one before it is held.
+        assert_eq!(got[600], 499);
+        assert_eq!(got[704], 499);
+        assert!(got[720] > 700, "{}", got[720]);
+        assert!((400..600).contains(&st.duplicated), "{}", st.duplicated);
+        let (plain, _) = run(
+            Some(Impairment {
+                outages: vec![[0.4995, 0.7005]],
+                ..Impairment::default()
+            }),
+            1_000,
+        );
+        assert_eq!(plain, got, "a second copy never changes what is held");
     }
 }

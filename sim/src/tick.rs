@@ -27,6 +27,8 @@ pub struct Simulation {
     /// Per agent, ticks whose θ̂k update was projected into its box.
     projected: Vec<u64>,
     next_tick: u64,
+    /// Integrate the plants with [`crate::team`] ([`crate::bank::PARALLEL_FROM`]).
+    parallel: bool,
 }
 
 /// One agent's faults over a run.
@@ -88,11 +90,18 @@ impl Simulation {
                     last_tick: None,
                 })
                 .collect(),
+            parallel: plants.len() >= crate::bank::PARALLEL_FROM,
             plants,
             network,
             scenario,
             next_tick: 0,
         }
+    }
+
+    /// The same simulation integrating its plants one after the other on the calling thread.
+    pub fn serial(mut self) -> Self {
+        self.parallel = false;
+        self
     }
 
     /// The scenario.
@@ -189,19 +198,25 @@ impl Simulation {
         Ok(&self.outputs)
     }
 
-    /// Integrates every plant over one period under the last tick's torques (zero-order hold).
+    /// Integrates every plant over one period under the last tick's torques (zero-order hold);
+    /// shared with [`crate::team`]'s workers from [`crate::bank::PARALLEL_FROM`] agents on,
+    /// unless [`Simulation::serial`] (each plant alone: the same bits).
     pub fn integrate(&mut self) {
         let (h, n) = (self.scenario.period, self.scenario.substeps);
         let limit = self.scenario.torque_limit;
-        for ((p, o), saturated) in self
-            .plants
-            .iter_mut()
-            .zip(&self.outputs)
-            .zip(&mut self.saturated)
-        {
-            let (tau, clipped) = saturate(o.command.tau, limit);
-            *saturated += u64::from(clipped);
-            p.advance(tau, h, n);
+        let outputs = &self.outputs;
+        let integrate =
+            |range: std::ops::Range<usize>, plants: &mut [Plant], saturated: &mut [u64]| {
+                for ((p, o), saturated) in plants.iter_mut().zip(&outputs[range]).zip(saturated) {
+                    let (tau, clipped) = saturate(o.command.tau, limit);
+                    *saturated += u64::from(clipped);
+                    p.advance(tau, h, n);
+                }
+            };
+        if self.parallel {
+            crate::team::split2(&mut self.plants, &mut self.saturated, integrate);
+        } else {
+            integrate(0..self.plants.len(), &mut self.plants, &mut self.saturated);
         }
     }
 
@@ -337,6 +352,9 @@ pub fn simulate<W: Write>(
     on_tick: impl FnMut(u64) -> bool,
 ) -> std::io::Result<Outcome> {
     let mut sim = Simulation::new(scenario.clone());
+    if !bank.shares_ticks() {
+        sim = sim.serial();
+    }
     let mut recorder = Recorder::new(
         csv,
         scenario.record_every,

@@ -6,7 +6,6 @@
 //!
 //! - [`spec`]: the sweep file (base, samples, seed, `[[vary]]`, `[[grid]]`, controllers).
 //! - [`paths`]: field paths into a scenario's TOML (`agents.*.theta_k0`).
-//! - [`rng`]: SplitMix64, seeded per sample.
 //! - [`outcome`]: one sample's run and its metrics.
 //! - [`stats`]: distributions per group, paired signed-rank comparisons.
 //! - [`output`]: `sweep.csv`, `summary.json`, `report.md` and the figures.
@@ -14,11 +13,11 @@
 pub mod outcome;
 pub mod output;
 pub mod paths;
-pub mod rng;
 pub mod spec;
 pub mod stats;
 
 pub use outcome::{Row, Status};
+pub use scenario::rng;
 pub use spec::{Job, SpecError, Sweep};
 
 /// Runs every job of `sweep` on `threads` threads (0: one per CPU); `done` is called after each

@@ -429,13 +429,15 @@ pub fn figures(
         &|r| end(r, |c| c.tracking),
         true,
     )?;
-    draw_box(
-        "tracking_convergence.png",
-        "Time after which the tracking error stays below 1e-3 m (runs that got there)",
+    let p = dir.join("tracking_convergence.png");
+    report::figures::histograms(
+        &p,
+        "Time after which the largest tracking error stays below 1e-2 m (runs that got there)",
         "[s]",
-        &|r| r.metrics.as_ref().and_then(|m| m.tracking_converged[1]),
-        false,
+        &boxes(&|r| r.metrics.as_ref().and_then(|m| m.tracking_converged[0])),
+        20,
     )?;
+    files.push(p);
     let duration = sweep.duration.unwrap_or_else(|| {
         sweep
             .base

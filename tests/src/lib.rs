@@ -1,4 +1,4 @@
 //! Helpers for the workspace-level tests in `tests/tests/`.
 
-/// The deterministic generator of random test points (the scenario generator's).
-pub use scenario::generate::Rng;
+/// The deterministic generator of random test points (the project's one, `scenario::rng`).
+pub use scenario::rng::Rng;

@@ -1,5 +1,7 @@
-//! The sweep's random numbers: SplitMix64, seeded per sample from the sweep's seed, so a sample
-//! draws the same values whatever order or thread it runs in, and reproduces from its seed alone.
+//! The project's one random number generator: SplitMix64. Sweeps seed one stream per draw from
+//! the sweep's seed (so a sample draws the same values whatever order or thread it runs in, and
+//! reproduces from its seed alone), the network one per impaired edge, `generate` one per
+//! scenario. Deterministic everywhere: the same seed gives the same numbers on every machine.
 
 /// Mixes `x` (SplitMix64's finalizer: a bijection of u64 with full avalanche).
 pub fn mix(mut x: u64) -> u64 {
@@ -48,6 +50,16 @@ impl Rng {
     /// An index below `n` (> 0).
     pub fn index(&mut self, n: usize) -> usize {
         ((self.unit() * n as f64) as usize).min(n - 1)
+    }
+
+    /// A 2-vector with entries uniform in [lo, hi].
+    pub fn vec2(&mut self, lo: f64, hi: f64) -> [f64; 2] {
+        [self.uniform(lo, hi), self.uniform(lo, hi)]
+    }
+
+    /// Whether an event of probability `p` happens.
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.unit() < p
     }
 }
 
