@@ -54,7 +54,14 @@ pub struct AgentConfig<F, M, T> {
     /// A box θ̂k is projected back into after each update, so that Ĵ stays invertible
     /// (`None`: eq. 23 unprojected, as the paper).
     pub theta_k_box: Option<KinematicBox<F>>,
+    /// Chain-rule form: the weight a ∈ (0, 1] of each tick's own ḋ estimate 1 − Δm in the
+    /// filtered one, ḋ̂ ← ḋ̂ + a (1 − Δm − ḋ̂) (a = h / (τ + h) for a time constant τ); 1 uses
+    /// each tick's own estimate, which jumps between −1, 0 and 1 ([`DELAY_RATE_RAW`]).
+    pub d_dot_gain: F,
 }
+
+/// [`AgentConfig::d_dot_gain`] of the unfiltered estimate.
+pub const DELAY_RATE_RAW: f64 = 1.0;
 
 /// Bounds on the inputs of a tick: beyond them a value is no measurement of this arm nor a
 /// neighbour's estimate, and the tick is refused ([`StepError::Implausible`]) before it can turn
@@ -159,6 +166,8 @@ pub enum ConfigError {
     Plausible,
     /// The θ̂k box breaks 0 < lo < hi, or θ̂k(0) lies outside it.
     KinematicBox,
+    /// The ḋ filter's weight is not in (0, 1].
+    DelayRateGain,
 }
 
 impl fmt::Display for ConfigError {
@@ -182,6 +191,7 @@ impl fmt::Display for ConfigError {
                 f,
                 "the theta_k box needs 0 < lo < hi and the initial theta_k inside it"
             ),
+            Self::DelayRateGain => write!(f, "the d_dot filter's weight must lie in (0, 1]"),
         }
     }
 }
@@ -320,9 +330,11 @@ impl StepError {
 /// agent's epoch, one that is refused does not, so a refused tick changes nothing and no second
 /// pass over the links is needed (it cost 50 instructions and 1 KB of Cortex-M4F code).
 #[derive(Clone, Debug, PartialEq)]
-struct LinkState<F> {
+struct LinkState<F: Copy> {
     link: Link<F>,
     sent: [Cell<Option<i64>>; 2],
+    /// The chain-rule form's filtered ḋ̂, in two slots as `sent`.
+    d_dot: [Cell<F>; 2],
 }
 
 /// One agent's controller with at most `N` neighbours and `P` dynamic parameters.
@@ -406,6 +418,10 @@ where
                 return Err(ConfigError::KinematicBox);
             }
         }
+        let a = config.d_dot_gain;
+        if !(a > F::zero() && a <= F::one()) {
+            return Err(ConfigError::DelayRateGain);
+        }
         if links.len() > N {
             return Err(ConfigError::TooManyNeighbours {
                 capacity: N,
@@ -431,6 +447,7 @@ where
             let _ = checked.push(LinkState {
                 link: *l,
                 sent: [Cell::new(None), Cell::new(None)],
+                d_dot: [Cell::new(F::zero()), Cell::new(F::zero())],
             });
         }
         let s = &initial;
@@ -611,7 +628,13 @@ where
                 let d_dot = match (cfg.form, last) {
                     (Form::ChainRule, Some(_)) => {
                         let advance = advance.min(1 << 30) as i32;
-                        <F as Real>::from_i32(1 - advance)
+                        let raw = <F as Real>::from_i32(1 - advance);
+                        // Filtered with weight a ([`AgentConfig::d_dot_gain`], two slots as the
+                        // send ticks); with a = 1 this is `raw` itself (small integers are exact).
+                        let prev = l.d_dot[epoch].get();
+                        let filtered = prev + cfg.d_dot_gain * (raw - prev);
+                        l.d_dot[epoch ^ 1].set(filtered);
+                        filtered
                     }
                     _ => F::zero(),
                 };
@@ -671,6 +694,7 @@ mod tests {
                 rate: 100.0,
             },
             theta_k_box: None,
+            d_dot_gain: 1.0,
         }
     }
 
@@ -932,6 +956,51 @@ mod tests {
         let after_refusal = a.step(&measurement(6), &[sample(2, 4)]).unwrap();
         let straight = b.step(&measurement(6), &[sample(2, 4)]).unwrap();
         assert_eq!(after_refusal, straight);
+    }
+
+    /// Send ticks that advance 0, 2, 0, 2, …: each tick's own estimate 1 − Δm jumps between
+    /// 1 and −1; the filter with a = 0.05 settles at ±a / (2 − a) around the mean 0, and a
+    /// refused tick leaves it where it was.
+    #[test]
+    fn the_filtered_delay_rate_smooths_the_per_tick_jumps_and_a_refused_tick_keeps_it() {
+        let run = |gain: f64| {
+            let mut cfg = config(Form::ChainRule);
+            cfg.d_dot_gain = gain;
+            let mut a = TestAgent::new(cfg, &[link(2)], state()).unwrap();
+            let (mut sent, mut lo, mut hi) = (0, f64::MAX, f64::MIN);
+            for k in 1..400 {
+                sent += if k % 2 == 0 { 2 } else { 0 };
+                a.step(&measurement(k), &[sample(2, sent)]).unwrap();
+                let d = a.links[0].d_dot[a.epoch].get();
+                if k > 300 {
+                    (lo, hi) = (lo.min(d), hi.max(d));
+                }
+            }
+            (a, lo, hi)
+        };
+        let (_, lo, hi) = run(1.0);
+        assert_eq!((lo, hi), (-1.0, 1.0), "each tick's own estimate");
+        let (mut a, lo, hi) = run(0.05);
+        let bound = 0.05 / 1.95 + 1e-6;
+        assert!(
+            -bound <= lo && hi <= bound && hi - lo > 0.04,
+            "[{lo}, {hi}]"
+        );
+        let before = a.links[0].d_dot[a.epoch].get();
+        let mut bad = sample(2, 400);
+        bad.dxh[0] = 1e300;
+        assert!(a.step(&measurement(400), &[bad]).is_err());
+        assert_eq!(
+            a.links[0].d_dot[a.epoch].get(),
+            before,
+            "a refused tick changes nothing"
+        );
+        let mut cfg = config(Form::ChainRule);
+        cfg.d_dot_gain = 0.0;
+        assert_eq!(
+            TestAgent::new(cfg, &[link(2)], state()).unwrap_err(),
+            ConfigError::DelayRateGain
+        );
     }
 
     #[test]

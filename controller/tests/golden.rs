@@ -228,6 +228,7 @@ fn run_case<F: Real, M: ArmModel<F, P> + Copy, const P: usize>(
         min_det,
         plausible: controller::Plausible::unbounded(),
         theta_k_box: None,
+        d_dot_gain: controller::nalgebra::convert(controller::agent::DELAY_RATE_RAW),
     };
     let state = controller::agent::State {
         xh: input.xh,

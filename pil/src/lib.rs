@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput, MAX_NEIGHBOURS};
 
 /// The protocol's version: both ends must speak the same.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 
 /// The line rate of a board's UART, baud (8N1, no flow control): the board's firmware and the
 /// host's serial port are both set to it.
@@ -97,6 +97,8 @@ pub struct Setup {
     pub plausible: Plausible<f32>,
     /// θ̂k's box, if any.
     pub theta_k_box: Option<KinematicBox<f32>>,
+    /// The chain-rule form's ḋ filter weight ([`controller::AgentConfig::d_dot_gain`]).
+    pub d_dot_gain: f32,
     /// The incoming links.
     pub links: heapless::Vec<Link<f32>, MAX_NEIGHBOURS>,
     /// x̂(0), θ̂k(0), θ̂d(0).
@@ -121,6 +123,7 @@ impl Setup {
             min_det: c.min_det,
             plausible: c.plausible,
             theta_k_box: c.theta_k_box,
+            d_dot_gain: c.d_dot_gain,
             // Cannot overflow: an agent has at most N <= MAX_NEIGHBOURS links.
             links: agent.links().copied().take(MAX_NEIGHBOURS).collect(),
             xh0: st.xh.into(),
@@ -141,6 +144,7 @@ impl Setup {
             min_det: self.min_det,
             plausible: self.plausible,
             theta_k_box: self.theta_k_box,
+            d_dot_gain: self.d_dot_gain,
         };
         let state = State {
             xh: Vector2::from(self.xh0),

@@ -184,6 +184,7 @@ mod tests {
                 rate: 100.0,
             },
             theta_k_box: None,
+            d_dot_gain: 1.0,
             links: [Link {
                 from: AgentId::from_index(1),
                 w: 0.5,

@@ -28,6 +28,10 @@ pub struct ScenarioFile {
     pub parameterization: Parameterization,
     /// How d̄ is chosen for edges without `dbar`.
     pub gamma_rule: GammaRule,
+    /// Chain-rule form: ḋ through a first-order filter of this time constant, s (omitted: each
+    /// tick's own estimate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d_dot_filter: Option<f64>,
     /// Summary checkpoints, s.
     pub checkpoints: Vec<f64>,
     /// The true arm.

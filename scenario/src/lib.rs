@@ -317,6 +317,8 @@ pub struct Scenario {
     pub plausible: controller::Plausible<f64>,
     /// The box θ̂k is projected into after each update (`None`: unprojected).
     pub theta_k_box: Option<controller::KinematicBox<f64>>,
+    /// Chain-rule form: the time constant of the ḋ filter, s (`None`: unfiltered).
+    pub d_dot_filter: Option<f64>,
 }
 
 /// What a controller knows of arm `p` (`docs/SPEC.md` §2): the geometry its dynamics use (link
@@ -379,6 +381,14 @@ pub fn merged_table(
 }
 
 impl Scenario {
+    /// The controllers' ḋ filter weight a = h / (τ + h) ([`controller::AgentConfig::d_dot_gain`]).
+    pub fn d_dot_gain(&self) -> f64 {
+        self.d_dot_filter
+            .map_or(controller::agent::DELAY_RATE_RAW, |tau| {
+                self.period / (tau + self.period)
+            })
+    }
+
     /// The built-in paper scenario.
     pub fn paper() -> Self {
         Self::parse(PAPER_TOML, PAPER_NAME).expect("the built-in paper scenario is valid")

@@ -81,7 +81,7 @@ fn unknown_neighbour_is_rejected_with_its_place() {
 #[test]
 fn delay_rate_reaching_one_is_rejected() {
     let e = error_of(&paper_with(
-        "x = { offset = 0.3, amplitude = 0.5, omega = 0.5 }",
+        "x = { offset = 0.3, amplitude = 0.5, omega = 0.5, phase = 0.0 }",
         "x = { offset = 0.3, amplitude = 2.0, omega = 0.5 }",
     ));
     assert_eq!(e.field, "delays.x");
@@ -279,7 +279,9 @@ fn the_shipped_variants_differ_from_the_paper_only_where_they_say() {
     let mut expect = paper.clone();
     expect.name = "paper-chain-rule".into();
     expect.form = Form::ChainRule;
+    expect.d_dot_filter = Some(0.0);
     assert_eq!(chain, expect);
+    assert_eq!(chain.d_dot_gain(), 1.0, "τ = 0: each tick's own estimate");
     let standard = Scenario::load(&dir.join("paper-standard.toml")).unwrap();
     let mut expect = paper.clone();
     expect.name = "paper-standard".into();
@@ -333,7 +335,7 @@ fn limits_are_checked_up_front_with_their_places() {
         ),
         // History for a 1e300 s delay cannot be kept.
         (
-            "x = { offset = 0.3, amplitude = 0.5, omega = 0.5 }",
+            "x = { offset = 0.3, amplitude = 0.5, omega = 0.5, phase = 0.0 }",
             "x = { offset = 1e300, amplitude = 0.5, omega = 0.5 }",
             "delays.x",
         ),

@@ -386,6 +386,19 @@ pub(crate) fn scenario(raw: ScenarioFile) -> Result<Scenario> {
         },
         plausible,
         theta_k_box,
+        d_dot_filter: match raw.d_dot_filter {
+            None => None,
+            Some(_) if raw.form != controller::Form::ChainRule => {
+                return invalid(
+                    "d_dot_filter",
+                    "only the chain-rule form estimates d_dot (form = \"chain-rule\")".to_string(),
+                )
+            }
+            Some(tau) => Some(moderate(
+                non_negative(tau, "d_dot_filter")?,
+                "d_dot_filter",
+            )?),
+        },
     })
 }
 

@@ -77,8 +77,8 @@ fn missing_neighbour_is_rejected() {
 fn delay_rate_of_one_is_rejected() {
     let (o, out) = run_edited(
         "rate",
-        "m = { offset = 0.4, amplitude = 0.4, omega = 0.5 }",
-        "m = { offset = 0.4, amplitude = 0.4, omega = 2.5 }",
+        "m = { offset = 0.4, amplitude = 0.4, omega = 0.5, phase = 0.0 }",
+        "m = { offset = 0.4, amplitude = 0.4, omega = 2.5, phase = 0.0 }",
     );
     assert_rejected(&o, &out, &["delays.m", "reaches 1"]);
 }
@@ -210,7 +210,7 @@ fn the_readme_names_every_flag_of_every_subcommand() {
             .map(str::to_owned)
             .collect()
     };
-    for command in ["run", "agent", "check", "generate"] {
+    for command in ["run", "agent", "check", "generate", "sweep"] {
         // The synopsis: the indented `sim-host <command>` line and its continuation lines.
         let start = format!("    sim-host {command} ");
         let synopsis: String = readme

@@ -147,6 +147,7 @@ pub fn core<F: Real, M: ArmModel<F, P>, const P: usize, const N: usize>(
         min_det: narrow(MIN_DET),
         plausible: scenario.plausible.cast(),
         theta_k_box: scenario.theta_k_box.map(|b| b.cast()),
+        d_dot_gain: narrow(scenario.d_dot_gain()),
     };
     let state = State {
         xh: Vector2::from(xh0.map(narrow)),

@@ -197,6 +197,9 @@ pub struct Metrics {
     last_errors: Errors,
     non_finite: Option<u64>,
     pairs: PairScratch,
+    /// Each agent's previous torque, and Σ |τ_i(k) − τ_i(k−1)|² over the second half of the run.
+    prev_tau: Vec<[f64; 2]>,
+    chatter: (f64, u64),
     /// Checkpoints reached so far.
     pub checkpoints: Vec<Checkpoint>,
 }
@@ -228,6 +231,8 @@ impl Metrics {
             last_errors: Errors::default(),
             non_finite: None,
             pairs: PairScratch::default(),
+            prev_tau: Vec::new(),
+            chatter: (0.0, 0),
             checkpoints: Vec::new(),
         }
     }
@@ -261,6 +266,15 @@ impl Metrics {
                 self.peak_tau[j] = self.peak_tau[j].max(a.tau[j].abs());
             }
         }
+        if 2 * k >= self.last_run_tick && self.prev_tau.len() == agents.len() {
+            for (a, p) in agents.iter().zip(&self.prev_tau) {
+                let d = [a.tau[0] - p[0], a.tau[1] - p[1]];
+                self.chatter.0 += d[0] * d[0] + d[1] * d[1];
+                self.chatter.1 += 1;
+            }
+        }
+        self.prev_tau.clear();
+        self.prev_tau.extend(agents.iter().map(|a| a.tau));
         let maxima = [e.tracking.max, e.observer.max, e.synchronization.max];
         if self.non_finite.is_none()
             && !maxima
@@ -307,6 +321,17 @@ impl Metrics {
     /// The errors of the latest tick.
     pub fn latest(&self) -> Errors {
         self.last_errors
+    }
+
+    /// Torque chatter: the RMS over agents and ticks of the second half of the run of the change
+    /// of an agent's torque from one tick to the next, ‖τ_i(k) − τ_i(k−1)‖, N m.
+    pub fn torque_chatter(&self) -> f64 {
+        let (sum, n) = self.chatter;
+        if n == 0 {
+            0.0
+        } else {
+            (sum / n as f64).sqrt()
+        }
     }
 
     /// The first tick at which any error was NaN or infinite.

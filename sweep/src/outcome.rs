@@ -50,6 +50,8 @@ pub struct Metrics {
     pub sync_converged: [Option<f64>; 2],
     /// Largest |τ| per joint over the run, N m.
     pub peak_tau: [f64; 2],
+    /// RMS tick-to-tick torque change over the second half of the run, N m.
+    pub torque_chatter: f64,
     /// Largest tracking error at [`ENVELOPE_POINTS`] evenly spaced times.
     pub envelope: Vec<f64>,
 }
@@ -141,6 +143,7 @@ pub fn metrics(s: &scenario::Scenario, o: &Outcome) -> (Status, Metrics) {
         tracking_converged: both(|c| c.tracking),
         sync_converged: both(|c| c.synchronization),
         peak_tau,
+        torque_chatter: o.metrics.torque_chatter(),
         envelope: envelope(s, o),
     };
     (

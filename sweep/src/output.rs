@@ -47,6 +47,7 @@ fn metric_columns(checkpoints: &[f64]) -> Vec<String> {
             "sync_below_1e-3_from",
             "peak_tau1",
             "peak_tau2",
+            "torque_chatter",
         ]
         .map(String::from),
     );
@@ -61,6 +62,7 @@ fn metric_cells(m: &Metrics) -> Vec<String> {
     c.extend(m.tracking_converged.map(opt));
     c.extend(m.sync_converged.map(opt));
     c.extend(m.peak_tau.map(|x| x.to_string()));
+    c.push(m.torque_chatter.to_string());
     c
 }
 
@@ -177,6 +179,8 @@ pub struct Group {
     pub sync_below_1e3_from: Distribution,
     /// Peak |τ1| over the run, N m.
     pub peak_tau1: Distribution,
+    /// RMS tick-to-tick torque change over the second half of the run, N m.
+    pub torque_chatter: Distribution,
 }
 
 /// A paired comparison at one grid point: the second controller against the first.
@@ -266,7 +270,12 @@ pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summ
                         .map(|r| r.metrics.as_ref().and_then(|m| m.sync_converged[1])),
                 ),
                 peak_tau1: Distribution::of(
-                    bounded.map(|r| r.metrics.as_ref().map(|m| m.peak_tau[0])),
+                    bounded
+                        .clone()
+                        .map(|r| r.metrics.as_ref().map(|m| m.peak_tau[0])),
+                ),
+                torque_chatter: Distribution::of(
+                    bounded.map(|r| r.metrics.as_ref().map(|m| m.torque_chatter)),
                 ),
             });
         }
@@ -321,8 +330,8 @@ pub fn markdown(sum: &Summary, figures: &[String]) -> String {
         "Base scenario `{}`; {} draws per grid point, seed {}; {} grid point(s); {} runs on {} threads in {:.1} s.\n",
         sum.base, sum.samples, sum.seed, sum.points, sum.runs, sum.threads, sum.wall_s
     );
-    let _ = writeln!(m, "Errors at the end (m) over the runs that stayed bounded: median [q1, q3], worst. Convergence: the time after which the largest error stays below the threshold (never: not by the end).\n");
-    let _ = writeln!(m, "| grid point | controller | runs | ok | diverged | invalid | failed | tracking at end | sync at end | tracking < 1e-2 m from (s) | tracking < 1e-3 m from (s) | sync < 1e-3 m from (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(m, "Errors at the end (m) over the runs that stayed bounded: median [q1, q3], worst. Convergence: the time after which the largest error stays below the threshold (never: not by the end). Torque chatter: the RMS change of an agent's torque from one tick to the next over the second half of the run.\n");
+    let _ = writeln!(m, "| grid point | controller | runs | ok | diverged | invalid | failed | tracking at end | sync at end | tracking < 1e-2 m from (s) | tracking < 1e-3 m from (s) | sync < 1e-3 m from (s) | torque chatter (N m) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for g in &sum.groups {
         let d = |d: &Distribution, f: fn(Option<f64>) -> String| {
             if d.n == 0 {
@@ -332,7 +341,7 @@ pub fn markdown(sum: &Summary, figures: &[String]) -> String {
         };
         let _ = writeln!(
             m,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             g.point,
             g.controller,
             g.runs,
@@ -344,7 +353,8 @@ pub fn markdown(sum: &Summary, figures: &[String]) -> String {
             d(&g.sync_at_end, e),
             d(&g.tracking_below_1e2_from, s),
             d(&g.tracking_below_1e3_from, s),
-            d(&g.sync_below_1e3_from, s)
+            d(&g.sync_below_1e3_from, s),
+            d(&g.torque_chatter, e)
         );
     }
     if !sum.comparisons.is_empty() {

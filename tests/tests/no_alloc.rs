@@ -66,6 +66,7 @@ fn step_allocations<F: controller::Real>() -> u64 {
         min_det: c(controller::MIN_DET),
         plausible: controller::Plausible::unbounded(),
         theta_k_box: None,
+        d_dot_gain: c(controller::agent::DELAY_RATE_RAW),
     };
     let links: Vec<Link<F>> = (2..=4)
         .map(|n| Link {

@@ -158,6 +158,7 @@ impl<F: Num> Rehearsal<F> {
             // The bounds a deployed controller checks its inputs against.
             plausible: paper::PLAUSIBLE.cast(),
             theta_k_box: None,
+            d_dot_gain: c(controller::agent::DELAY_RATE_RAW),
         };
         let links = LINKS.map(|(from, w, dbar)| {
             let (gamma1, gamma2) = controller::law::coupling_gains(dbar);
