@@ -91,6 +91,10 @@ PY
 
 "$bin/latency" scale --agents 1024 --seconds 2 --json "$out/scale.json" >/dev/null
 rtf=$(json "$out/scale.json" "'%.1f' % d[0]['real_time_factor']")
+rtfrec=$(json "$out/scale.json" "'%.1f' % d[0]['recorded_real_time_factor']")
+"$bin/latency" scale --agents 10000 --seconds 0.5 --json "$out/scale10k.json" >/dev/null
+rtf10k=$(json "$out/scale10k.json" "'%.2f' % d[0]['real_time_factor']")
+rtf10krec=$(json "$out/scale10k.json" "'%.2f' % d[0]['recorded_real_time_factor']")
 
 if command -v qemu-system-arm >/dev/null; then
     report=$(bash controller/firmware/size-report.sh 2>/dev/null)
@@ -130,6 +134,7 @@ echo "  ${hil6event} µs); in the 20 s run ${ticklock} µs. One agent: ${hil1} �
 echo "  Realtime, six agents at 1 kHz, input → output p50: ${rtevent} µs event-triggered, ${rttime} µs time-triggered."
 echo "  Allocations after start-up in every HIL process, transport included: ${allocs}."
 echo "- Realtime 20 s run: host wake-up lateness p99 ${lateness} µs, ${stalls} VM stalls counted apart."
-echo "- 1,024 generated agents in process, bare loop: ${rtf}× real time."
+echo "- 1,024 generated agents in process, the tick shared by $(nproc) CPUs: ${rtf}× real time bare, ${rtfrec}× with"
+echo "  recording; 10,000 agents: ${rtf10k}× and ${rtf10krec}×."
 echo "- Cortex-M4F under QEMU: ${fw}"
 } | tee results/numbers.md
