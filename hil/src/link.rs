@@ -500,7 +500,16 @@ impl HostPorts {
         waking: Waking,
     ) -> Result<Self, LinkError> {
         let bells = match waking.wait {
-            Wait::Event => None,
+            Wait::Event => {
+                // A killed host of this run name may have left its doorbells: gone, or agents
+                // would take them for ours and refuse (the caller holds the run's lock).
+                match std::fs::remove_file(Doorbells::path(run)) {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                        return Err(failed(e, "removing a dead host's doorbells"));
+                    }
+                    _ => None,
+                }
+            }
             _ => Some(Rc::new(ctx(
                 Doorbells::create(run, agents),
                 "the doorbells",

@@ -233,7 +233,8 @@ impl Doorbells {
                 return true;
             }
             polls = polls.wrapping_add(1);
-            if polls % 32 == 0 && now_ns() >= spin_until {
+            // A yield can take long on a busy machine: then every poll looks at the clock.
+            if (yield_cpu || polls % 32 == 0) && now_ns() >= spin_until {
                 break;
             }
             if yield_cpu {

@@ -32,8 +32,8 @@ struct Fate {
     /// The sample's tick (the slot is stale when it differs).
     tick: i64,
     lost: bool,
-    /// Extra delay in ticks.
-    jitter: u64,
+    /// Extra delay in periods (fractional).
+    jitter: f64,
 }
 
 /// An impaired edge's state: its class, its own random stream, the fate of each recent sample
@@ -72,19 +72,19 @@ impl Impaired {
                 .rng
                 .chance(if self.bad { b.loss_bad } else { b.loss_good });
         }
-        let jitter = c
-            .jitter
-            .map_or(0, |j| (self.rng.uniform(0.0, j) / period).ceil() as u64);
+        let jitter = c.jitter.map_or(0.0, |j| self.rng.uniform(0.0, j) / period);
         if let Some(p) = c.duplicate {
-            self.duplicated += u64::from(self.rng.chance(p));
+            // Drawn for every sample (a fixed order of draws), counted for those that arrive.
+            self.duplicated += u64::from(self.rng.chance(p) && !lost);
         }
         self.lost += u64::from(lost);
         self.fates[tick as usize % capacity] = Fate { tick, lost, jitter };
     }
 
-    /// The newest sample of `ring` that has arrived by `m` (delay elapsed, jitter too, not
-    /// lost), newer than the one held; it becomes the held one.
-    fn arrive(&mut self, ring: &[NeighbourSample<f64>], capacity: usize, m: i64) {
+    /// The newest sample of `ring` that has arrived (not lost, its send tick s ≤ `m`, and
+    /// s + its jitter ≤ `x`, the unrounded (t_k − d)/h of the delivery rule), newer than the one
+    /// held; it becomes the held one.
+    fn arrive(&mut self, ring: &[NeighbourSample<f64>], capacity: usize, m: i64, x: f64) {
         let oldest = self
             .held
             .map_or(0, |h| h.sent_tick + 1)
@@ -95,7 +95,7 @@ impl Impaired {
                 self.fates[s as usize % capacity],
                 ring[s as usize % capacity],
             );
-            if f.tick == s && sample.sent_tick == s && !f.lost && s + f.jitter as i64 <= m {
+            if f.tick == s && sample.sent_tick == s && !f.lost && s as f64 + f.jitter <= x {
                 self.held = Some(sample);
                 return;
             }
@@ -244,7 +244,7 @@ impl Network {
                                     Fate {
                                         tick: i64::MIN,
                                         lost: true,
-                                        jitter: 0
+                                        jitter: 0.0
                                     };
                                     capacity
                                 ],
@@ -305,7 +305,8 @@ impl Network {
             let got = match &mut route.impaired {
                 None => newest_at_or_before(&self.history[j], self.capacity, m),
                 Some(imp) => {
-                    imp.arrive(&self.history[j], self.capacity, m);
+                    let x = (t - raw.max(0.0)) / self.period;
+                    imp.arrive(&self.history[j], self.capacity, m, x);
                     imp.held
                 }
             };
@@ -776,7 +777,8 @@ mod impairment_tests {
         assert_eq!(got[600], 499);
         assert_eq!(got[704], 499);
         assert!(got[720] > 700, "{}", got[720]);
-        assert!((400..600).contains(&st.duplicated), "{}", st.duplicated);
+        // Half of the 799 samples that were not lost arrive twice.
+        assert!((350..450).contains(&st.duplicated), "{}", st.duplicated);
         let (plain, _) = run(
             Some(Impairment {
                 outages: vec![[0.4995, 0.7005]],

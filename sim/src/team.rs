@@ -90,8 +90,11 @@ impl Team {
         if self.workers.is_empty() {
             return false;
         }
-        let Ok(_guard) = self.busy.try_lock() else {
-            return false;
+        // A poisoned lock only means an earlier caller panicked after its job was done.
+        let guard = match self.busy.try_lock() {
+            Ok(g) => g,
+            Err(std::sync::TryLockError::Poisoned(g)) => g.into_inner(),
+            Err(std::sync::TryLockError::WouldBlock) => return false,
         };
         let s = &self.shared;
         // SAFETY: only the lifetime is erased; the workers use the pointer only between this
@@ -106,14 +109,18 @@ impl Team {
         for w in &self.workers {
             w.unpark();
         }
-        f(0);
+        // The workers use `f` until they count themselves done: wait for them even if our own
+        // share panics, and only then let the panic go on.
+        let own = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(0)));
         while s.done.load(Ordering::Acquire) < self.workers.len() {
             std::hint::spin_loop();
         }
-        assert!(
-            !s.panicked.load(Ordering::Relaxed),
-            "a tick worker panicked"
-        );
+        let worker_panicked = s.panicked.swap(false, Ordering::Relaxed);
+        drop(guard);
+        if let Err(p) = own {
+            std::panic::resume_unwind(p);
+        }
+        assert!(!worker_panicked, "a tick worker panicked");
         true
     }
 }
@@ -167,7 +174,8 @@ impl<T> Base<T> {
 }
 
 /// Runs `f(range, &mut a[range], &mut b[range])` over shares of `a` and `b` (of equal length) on
-/// the team, or over the whole on the caller when the team is busy or `a` is short.
+/// the team, or over the whole on the caller when the team is busy (another caller, or a nested
+/// call from inside a job) or has no workers.
 pub fn split2<A: Send, B: Send>(
     a: &mut [A],
     b: &mut [B],
@@ -211,5 +219,29 @@ mod tests {
         }
         assert_eq!(share(10, 0, 3), 0..3);
         assert_eq!(share(10, 2, 3), 6..10);
+    }
+
+    /// A share that panics (the caller's or a worker's) is reported to the caller once every
+    /// share is done with the slices, and the team goes on sharing afterwards.
+    #[test]
+    fn a_panicking_share_is_reported_after_all_are_done_and_the_team_goes_on() {
+        for bad in [10usize, 90] {
+            let mut a = vec![0u32; 100];
+            let mut b = vec![0u8; 100];
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                split2(&mut a, &mut b, |range, sa, _| {
+                    assert!(!range.contains(&bad), "share with item {bad} fails");
+                    sa.iter_mut().for_each(|x| *x = 1);
+                })
+            }));
+            assert!(r.is_err(), "item {bad}: the panic reaches the caller");
+            split2(&mut a, &mut b, |_, sa, _| {
+                sa.iter_mut().for_each(|x| *x = 2)
+            });
+            assert!(
+                a.iter().all(|&x| x == 2),
+                "item {bad}: every item done after the panic"
+            );
+        }
     }
 }

@@ -21,7 +21,7 @@ pub enum Status {
     Diverged,
     /// Its scenario was refused (the draw made an invalid one, e.g. a singular start).
     Invalid,
-    /// Its controllers could not be built, or a tick failed.
+    /// Its controllers could not be built, or a tick failed (its metrics are those up to there).
     Failed,
 }
 
@@ -106,7 +106,10 @@ fn outcome(
     kind: ControllerKind,
     float: sim::FloatType,
 ) -> Result<Outcome, String> {
-    let mut bank = InProcess::new(s, kind, float).map_err(|e| report::error_chain(&e))?;
+    // Samples already share the CPUs (one per thread): each runs its ticks on its own thread.
+    let mut bank = InProcess::new(s, kind, float)
+        .map_err(|e| report::error_chain(&e))?
+        .serial();
     sim::simulate(s, &mut bank, std::io::sink(), |_| true).map_err(|e| report::error_chain(&e))
 }
 
@@ -134,10 +137,12 @@ pub fn metrics(s: &scenario::Scenario, o: &Outcome) -> (Status, Metrics) {
         .last()
         .map_or([0.0; 2], |c| c.peak_tau);
     let end = checkpoints.last().map_or(f64::NAN, |c| c.tracking);
-    let diverged = o.metrics.first_non_finite().is_some()
-        || end.is_nan()
-        || end > DIVERGED_AT
-        || matches!(o.ending, Ending::Failed(_));
+    let diverged = o.metrics.first_non_finite().is_some() || end.is_nan() || end > DIVERGED_AT;
+    let status = match (&o.ending, diverged) {
+        (Ending::Failed(_), _) => Status::Failed,
+        (_, true) => Status::Diverged,
+        (_, false) => Status::Ok,
+    };
     let m = Metrics {
         checkpoints,
         tracking_converged: both(|c| c.tracking),
@@ -146,14 +151,7 @@ pub fn metrics(s: &scenario::Scenario, o: &Outcome) -> (Status, Metrics) {
         torque_chatter: o.metrics.torque_chatter(),
         envelope: envelope(s, o),
     };
-    (
-        if diverged {
-            Status::Diverged
-        } else {
-            Status::Ok
-        },
-        m,
-    )
+    (status, m)
 }
 
 /// The largest tracking error of the recorded rows nearest to evenly spaced times.

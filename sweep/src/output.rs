@@ -54,10 +54,15 @@ fn metric_columns(checkpoints: &[f64]) -> Vec<String> {
     c
 }
 
-fn metric_cells(m: &Metrics) -> Vec<String> {
+/// The metric cells of `m` under the columns of `checkpoints`: a checkpoint the run did not
+/// reach (it failed before) has empty cells, so every row lines up with the header.
+fn metric_cells(m: &Metrics, checkpoints: &[f64]) -> Vec<String> {
     let mut c = Vec::new();
-    for p in &m.checkpoints {
-        c.extend([p.tracking, p.synchronization, p.observer].map(|x| x.to_string()));
+    for t in checkpoints {
+        match m.checkpoints.iter().find(|p| p.t == *t) {
+            Some(p) => c.extend([p.tracking, p.synchronization, p.observer].map(|x| x.to_string())),
+            None => c.extend(std::iter::repeat_n(String::new(), 3)),
+        }
     }
     c.extend(m.tracking_converged.map(opt));
     c.extend(m.sync_converged.map(opt));
@@ -66,11 +71,17 @@ fn metric_cells(m: &Metrics) -> Vec<String> {
     c
 }
 
-/// The checkpoint times of the sweep's runs (those of its first run that has metrics).
+/// The checkpoint times of the sweep's runs: every time any run reached, in order (a run that
+/// failed early reaches fewer; grid points of another period or duration have others).
 fn checkpoint_times(rows: &[Row]) -> Vec<f64> {
-    rows.iter()
-        .find_map(|r| r.metrics.as_ref())
-        .map_or(Vec::new(), |m| m.checkpoints.iter().map(|c| c.t).collect())
+    let mut times: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.metrics.as_ref())
+        .flat_map(|m| m.checkpoints.iter().map(|c| c.t))
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times.dedup();
+    times
 }
 
 /// The varied value columns: every concrete path any row drew, in first-seen order.
@@ -91,6 +102,7 @@ pub fn csv(sweep: &Sweep, rows: &[Row]) -> String {
     let checkpoints = checkpoint_times(rows);
     let values = value_columns(rows);
     let metrics = metric_columns(&checkpoints);
+    let n_metrics = metrics.len();
     let mut out = String::new();
     let header: Vec<String> = ["sample", "point", "group", "controller", "seed", "status"]
         .map(String::from)
@@ -105,15 +117,21 @@ pub fn csv(sweep: &Sweep, rows: &[Row]) -> String {
         header.iter().map(|h| cell(h)).collect::<Vec<_>>().join(",")
     );
     for r in rows {
-        out.push_str(&row_line(sweep, r, &values, metrics.len()));
+        out.push_str(&row_line(sweep, r, &values, &checkpoints, n_metrics));
         out.push('\n');
     }
     out
 }
 
-/// One line of `sweep.csv` (no line break) for row `r`, with the sweep's value columns `values`
-/// and `n_metrics` metric columns.
-pub fn row_line(sweep: &Sweep, r: &Row, values: &[String], n_metrics: usize) -> String {
+/// One line of `sweep.csv` (no line break) for row `r`, with the sweep's value columns `values`,
+/// its checkpoint times and `n_metrics` metric columns.
+fn row_line(
+    sweep: &Sweep,
+    r: &Row,
+    values: &[String],
+    checkpoints: &[f64],
+    n_metrics: usize,
+) -> String {
     let status = match r.status {
         Status::Ok => "ok",
         Status::Diverged => "diverged",
@@ -138,7 +156,7 @@ pub fn row_line(sweep: &Sweep, r: &Row, values: &[String], n_metrics: usize) -> 
         ));
     }
     match &r.metrics {
-        Some(m) => cells.extend(metric_cells(m)),
+        Some(m) => cells.extend(metric_cells(m, checkpoints)),
         None => cells.extend(std::iter::repeat_n(String::new(), n_metrics)),
     }
     cells.push(r.note.clone());
@@ -233,8 +251,14 @@ fn of(rows: &[Row], point: usize, c: ControllerKind) -> impl Iterator<Item = &Ro
         .filter(move |r| r.job.point == point && r.job.controller == c)
 }
 
-/// The summary of `rows`.
+/// The summary of `rows`: one per job of `sweep`, in job order (as [`crate::run_all`] returns
+/// them).
 pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summary {
+    assert_eq!(
+        rows.len(),
+        sweep.jobs().len(),
+        "one row per job, in job order"
+    );
     let mut groups = Vec::new();
     let mut comparisons = Vec::new();
     for point in 0..sweep.points() {
@@ -280,14 +304,17 @@ pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summ
             });
         }
         let a = sweep.controllers[0];
-        for &b in &sweep.controllers[1..] {
+        let nc = sweep.controllers.len();
+        for (ci, &b) in sweep.controllers.iter().enumerate().skip(1) {
+            // Rows are in job order: draw d of this point with controller c is at
+            // (point × samples + d) × controllers + c.
+            let at =
+                |d: u64, c: usize| &rows[(point * sweep.samples as usize + d as usize) * nc + c];
             let pairs = |f: fn(&crate::outcome::AtCheckpoint) -> f64| -> Vec<(f64, f64)> {
-                of(rows, point, a)
-                    .filter(|r| r.status == Status::Ok)
-                    .filter_map(|ra| {
-                        let rb = of(rows, point, b).find(|rb| rb.job.draw == ra.job.draw)?;
-                        (rb.status == Status::Ok).then_some((end(ra, f)?, end(rb, f)?))
-                    })
+                (0..sweep.samples)
+                    .map(|d| (at(d, 0), at(d, ci)))
+                    .filter(|(ra, rb)| ra.status == Status::Ok && rb.status == Status::Ok)
+                    .filter_map(|(ra, rb)| Some((end(ra, f)?, end(rb, f)?)))
                     .collect()
             };
             comparisons.push(Comparison {

@@ -302,17 +302,25 @@ impl Sweep {
             vary,
             grid,
         };
-        let runs = sweep.points() as u64 * sweep.samples * sweep.controllers.len() as u64;
-        if runs > MAX_RUNS {
+        // Checked: a long grid's product would overflow (and then `points()` below too).
+        let runs = sweep
+            .grid
+            .iter()
+            .try_fold(sweep.samples * sweep.controllers.len() as u64, |n, g| {
+                n.checked_mul(g.settings.len() as u64)
+            })
+            .filter(|&n| n <= MAX_RUNS);
+        if runs.is_none() {
             return Err(err(
                 "samples",
-                format!("{runs} runs (grid points × samples × controllers): at most {MAX_RUNS}"),
+                format!("more than {MAX_RUNS} runs (grid points × samples × controllers)"),
             ));
         }
         Ok(sweep)
     }
 
-    /// Grid points (the product of the grid's settings; 1 without a grid).
+    /// Grid points (the product of the grid's settings; 1 without a grid; bounded by
+    /// [`MAX_RUNS`], checked when the sweep was read).
     pub fn points(&self) -> usize {
         self.grid.iter().map(|g| g.settings.len()).product()
     }

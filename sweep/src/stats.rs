@@ -25,6 +25,10 @@ pub struct Distribution {
 pub fn quantile(v: &[f64], q: f64) -> f64 {
     let pos = q * (v.len() - 1) as f64;
     let (i, frac) = (pos.floor() as usize, pos - pos.floor());
+    // An exact position takes its value as it is (0 · ∞ would be NaN next to a never).
+    if frac == 0.0 {
+        return v[i];
+    }
     if i + 1 < v.len() {
         v[i] + frac * (v[i + 1] - v[i])
     } else {
@@ -168,6 +172,9 @@ mod tests {
         assert_eq!(d.median, None, "{d:?}");
         assert_eq!(d.q1, Some(3.0));
         assert_eq!(d.worst, None, "the worst never happened");
+        // The median of [1, 2, never] is 2: an exact position next to a never.
+        let d = Distribution::of([Some(1.0), Some(2.0), None]);
+        assert_eq!((d.median, d.q3), (Some(2.0), None));
     }
 
     #[test]

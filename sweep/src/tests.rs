@@ -108,4 +108,8 @@ fn bad_sweep_files_are_refused_at_their_field_and_line() {
     assert_eq!(e.field, "vary[1].uniform", "{e}");
     let e = refused(&SMALL.replace("field = \"gains.k3\"", "field = \"gains\""));
     assert!(e.message.contains("not a number"), "{e}");
+    // 64 grid entries of two settings: 2^64 points, refused instead of overflowing.
+    let long = "\n[[grid]]\nfield = \"gains.k1\"\nfactors = [1.0, 2.0]\n".repeat(64);
+    let e = refused(&format!("{SMALL}{long}"));
+    assert!(e.message.contains("runs"), "{e}");
 }
