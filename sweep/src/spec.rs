@@ -61,9 +61,10 @@ struct VaryFile {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct GridFile {
-    field: String,
+    field: Option<String>,
     values: Option<Vec<toml::Value>>,
     factors: Option<Vec<f64>>,
+    scenarios: Option<Vec<String>>,
 }
 
 /// How one `[[vary]]` field is drawn, per sample and per number it names.
@@ -95,6 +96,14 @@ pub enum Setting {
     Value(toml::Value),
     /// Every number of the field is multiplied by this.
     Factor(f64),
+    /// The whole scenario becomes this one (a `scenarios` entry: another form, parameterization,
+    /// graph…), before the other grid entries and the draws act on it.
+    Scenario {
+        /// Its file name, for labels.
+        name: String,
+        /// Its merged table.
+        table: Box<toml::Table>,
+    },
 }
 
 /// One `[[grid]]` entry: a field and its settings.
@@ -265,6 +274,48 @@ impl Sweep {
         let mut grid = Vec::new();
         for (i, g) in raw.grid.into_iter().enumerate() {
             let at = |what: &str| format!("grid[{}].{what}", i + 1);
+            if let Some(files) = g.scenarios {
+                if i > 0 || g.field.is_some() || g.values.is_some() || g.factors.is_some() {
+                    return Err(err(
+                        &at("scenarios"),
+                        "whole scenarios are the first grid entry, alone (no field, values or factors)".into(),
+                    ));
+                }
+                if files.is_empty() {
+                    return Err(err(&at("scenarios"), "is empty".into()));
+                }
+                let mut settings = Vec::new();
+                for (j, f) in files.iter().enumerate() {
+                    let path: PathBuf = dir.unwrap_or(Path::new("")).join(f);
+                    let where_ = format!("grid[{}].scenarios[{}]", i + 1, j + 1);
+                    let text = std::fs::read_to_string(&path).map_err(|e| {
+                        err(&where_, format!("cannot read `{}`: {e}", path.display()))
+                    })?;
+                    let name = path.display().to_string();
+                    let mut table = scenario::merged_table(&text, &name, path.parent())
+                        .map_err(|e| err(&where_, e.to_string()))?;
+                    // Every drawn field must be there in each scenario, as in the base.
+                    for v in &vary {
+                        check_field(&mut table, &v.field, !matches!(v.dist, Dist::Choice(_)))
+                            .map_err(|m| err(&where_, m))?;
+                    }
+                    let label = path
+                        .file_stem()
+                        .map_or(f.clone(), |s| s.to_string_lossy().into_owned());
+                    settings.push(Setting::Scenario {
+                        name: label,
+                        table: Box::new(table),
+                    });
+                }
+                grid.push(Grid {
+                    field: "scenario".into(),
+                    settings,
+                });
+                continue;
+            }
+            let Some(field) = g.field else {
+                return Err(err(&at("field"), "is missing (or give scenarios)".into()));
+            };
             let settings = match (g.values, g.factors) {
                 (Some(v), None) if !v.is_empty() => v.into_iter().map(Setting::Value).collect(),
                 (None, Some(f)) if !f.is_empty() && f.iter().all(|x| x.is_finite()) => {
@@ -279,16 +330,13 @@ impl Sweep {
                 _ => {
                     return Err(err(
                         &at("field"),
-                        "needs exactly one of values, factors (not empty)".into(),
+                        "needs exactly one of values, factors, scenarios (not empty)".into(),
                     ))
                 }
             };
             let numeric = settings.iter().any(|s| matches!(s, Setting::Factor(_)));
-            check_field(&mut base, &g.field, numeric).map_err(|m| err(&at("field"), m))?;
-            grid.push(Grid {
-                field: g.field,
-                settings,
-            });
+            check_field(&mut base, &field, numeric).map_err(|m| err(&at("field"), m))?;
+            grid.push(Grid { field, settings });
         }
         let sweep = Self {
             name: raw.name,
@@ -367,6 +415,7 @@ impl Sweep {
             .map(|(g, s)| match s {
                 Setting::Value(v) => format!("{} = {v}", g.field),
                 Setting::Factor(f) => format!("{} ×{f}", g.field),
+                Setting::Scenario { name, .. } => name.clone(),
             })
             .collect::<Vec<_>>()
             .join(", ")
@@ -385,6 +434,7 @@ impl Sweep {
         let mut t = self.base.clone();
         for (g, s) in self.grid.iter().zip(self.settings(point)) {
             match s {
+                Setting::Scenario { table, .. } => t = (**table).clone(),
                 Setting::Value(v) => {
                     for (_, slot) in paths::matches(&mut t, &g.field) {
                         *slot = v.clone();

@@ -113,3 +113,53 @@ fn bad_sweep_files_are_refused_at_their_field_and_line() {
     let e = refused(&format!("{SMALL}{long}"));
     assert!(e.message.contains("runs"), "{e}");
 }
+
+#[test]
+fn a_grid_of_whole_scenarios_swaps_the_scenario_under_the_same_draws() {
+    let dir = std::env::temp_dir().join(format!("sweep-variants-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let paper = scenario::PAPER_TOML;
+    std::fs::write(dir.join("a.toml"), paper).unwrap();
+    std::fs::write(
+        dir.join("b.toml"),
+        paper.replacen("k3 = 55.0", "k3 = 20.0", 1),
+    )
+    .unwrap();
+    let text = r#"
+name = "variants"
+samples = 2
+seed = 1
+duration = 0.1
+
+[[grid]]
+scenarios = ["a.toml", "b.toml"]
+
+[[grid]]
+field = "gains.k1"
+factors = [1.0, 2.0]
+
+[[vary]]
+field = "agents.*.theta_k0"
+uniform = [1.0, 3.0]
+"#;
+    let s = Sweep::parse(text, "variants.toml", Some(&dir)).unwrap();
+    assert_eq!(s.points(), 4);
+    assert_eq!(s.point_label(1), "b, gains.k1 ×1");
+    assert_eq!(s.point_label(2), "a, gains.k1 ×2");
+    let (ta, da) = s.sample_table(0);
+    let (tb, db) = s.sample_table(2);
+    assert_eq!(ta["gains"]["k3"].as_float(), Some(55.0));
+    assert_eq!(tb["gains"]["k3"].as_float(), Some(20.0), "point 1 is b");
+    assert_eq!(da, db, "the same draws on every scenario");
+    // A scenarios entry that is not the first, or that names a missing file, is refused.
+    let moved = text.replace(
+        "[[grid]]\nscenarios = [\"a.toml\", \"b.toml\"]\n\n[[grid]]\nfield = \"gains.k1\"\nfactors = [1.0, 2.0]",
+        "[[grid]]\nfield = \"gains.k1\"\nfactors = [1.0, 2.0]\n\n[[grid]]\nscenarios = [\"a.toml\", \"b.toml\"]",
+    );
+    let e = Sweep::parse(&moved, "moved.toml", Some(&dir)).unwrap_err();
+    assert_eq!(e.field, "grid[2].scenarios", "{e}");
+    let missing = text.replace("b.toml", "c.toml");
+    let e = Sweep::parse(&missing, "missing.toml", Some(&dir)).unwrap_err();
+    assert_eq!(e.field, "grid[1].scenarios[2]", "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
