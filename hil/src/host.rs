@@ -14,8 +14,7 @@ use iceoryx2::prelude::{Config, Node};
 use report::{
     BadOutput, HilSummary, LostEvent, LostReason, RefusedBecause, RefusedProcess, Rejection,
 };
-use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput, MAX_NEIGHBOURS};
-use sim::bank::idle_output;
+use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput};
 use sim::{BankError, ControllerBank, TickError};
 use std::process::ExitStatus;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -358,18 +357,12 @@ impl Hil {
     }
 
     fn input(&self, m: &Measurement<f64>, delivered: &[NeighbourSample<f64>]) -> Input {
-        let mut samples = [idle_output(m.agent).sample; MAX_NEIGHBOURS];
-        samples[..delivered.len()].copy_from_slice(delivered);
-        #[allow(unused_mut)]
-        let mut input = Input {
-            measurement: *m,
-            samples,
-            n_samples: delivered.len() as u32,
-            stop: 0,
-            sent_ns: 0,
-            epoch_ns: self.schedule.epoch_ns(),
-            session: self.session(m.agent),
-        };
+        let mut input = link::blank_input(m.agent);
+        input.measurement = *m;
+        input.samples[..delivered.len()].copy_from_slice(delivered);
+        input.n_samples = delivered.len() as u32;
+        input.epoch_ns = self.schedule.epoch_ns();
+        input.session = self.session(m.agent);
         #[cfg(feature = "fault-injection")]
         for inj in &self.injections {
             use crate::inject::Kind;
@@ -686,15 +679,8 @@ impl Drop for Hil {
     /// Tells every agent to stop, waits up to 1 s for the spawned ones, then kills the rest.
     fn drop(&mut self) {
         for (i, id) in AgentId::all(self.slots.len()).enumerate() {
-            let m = Measurement {
-                tick: 0,
-                t: 0.0,
-                q: [0.0; 2],
-                q_dot: [0.0; 2],
-                x: [0.0; 2],
-                agent: id,
-            };
-            let mut stop = self.input(&m, &[]);
+            let mut stop = link::blank_input(id);
+            stop.session = self.session(id);
             stop.stop = 1;
             self.ports.agents[i].input.put(stop);
             let _ = self.ports.agents[i].wake.ring();

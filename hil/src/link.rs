@@ -393,8 +393,9 @@ pub fn host_wake(
     )
 }
 
-/// The boards' value before anything was written (never taken: see [`Inbox`]).
-fn blank_input(id: AgentId) -> Input {
+/// An input for agent `id` with nothing in it: the boards' value before anything was written
+/// (never taken: see [`Inbox`]), and the base of a stop message.
+pub fn blank_input(id: AgentId) -> Input {
     let sample = sim::bank::idle_output(id).sample;
     Input {
         measurement: shared::Measurement {
@@ -414,7 +415,8 @@ fn blank_input(id: AgentId) -> Input {
     }
 }
 
-fn blank_output(id: AgentId) -> Output {
+/// An output of agent `id` with nothing in it (idle torque and telemetry).
+pub fn blank_output(id: AgentId) -> Output {
     Output {
         output: sim::bank::idle_output(id),
         status: shared::AgentStatus::default(),

@@ -601,21 +601,26 @@ fn ctrl_c_keeps_a_complete_csv_marks_the_summary_partial_and_cleans_up() {
     );
 }
 
-#[test]
-fn realtime_run_reports_its_timing_with_stalls_counted_apart() {
-    let d = temp_dir("realtime");
-    let out = d.join("out");
-    run_ok(&[
+/// The summary of a 1 s realtime paper run with the extra flags `extra`, in a folder of its own.
+fn realtime_run(name: &str, extra: &[&str]) -> serde_json::Value {
+    let out = temp_dir(name).join("out");
+    let mut args = vec![
         "run",
         "--mode",
         "realtime",
         "--duration",
         "1",
         "--no-figures",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let s = summary(&out);
+    ];
+    args.extend(extra);
+    args.extend(["--out", out.to_str().unwrap()]);
+    run_ok(&args);
+    summary(&out)
+}
+
+#[test]
+fn realtime_run_reports_its_timing_with_stalls_counted_apart() {
+    let s = realtime_run("realtime", &[]);
     let h = &s["hil"];
     assert_eq!(s["mode"], "realtime");
     let counted =
@@ -639,20 +644,7 @@ fn realtime_run_reports_its_timing_with_stalls_counted_apart() {
 /// host's deadline is the transport's; VM pauses can only make a few ticks late).
 #[test]
 fn event_triggered_realtime_agents_answer_within_the_tick_they_were_asked() {
-    let out = temp_dir("realtime-event").join("out");
-    run_ok(&[
-        "run",
-        "--mode",
-        "realtime",
-        "--trigger",
-        "event",
-        "--duration",
-        "1",
-        "--no-figures",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let s = summary(&out);
+    let s = realtime_run("realtime-event", &["--trigger", "event"]);
     let h = &s["hil"];
     assert_eq!(h["trigger"], "event");
     assert_no_allocations_after_start_up(&s);

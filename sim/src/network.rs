@@ -402,13 +402,30 @@ mod tests {
         scenario::sample_number(k, H, d.raw(k as f64 * H))
     }
 
-    fn constant(d: f64) -> Delay {
+    pub(super) fn constant(d: f64) -> Delay {
         Delay {
             offset: d,
             amplitude: 0.0,
             omega: 0.0,
             phase: 0.0,
         }
+    }
+
+    /// The paper scenario cut to agents 1 and 2, agent 1 receiving from agent 2 over `delay`
+    /// with `impairment`, agent 2 from no one.
+    pub(super) fn one_edge(delay: Delay, impairment: Option<scenario::Impairment>) -> Scenario {
+        let mut s = Scenario::paper();
+        s.agents.truncate(2);
+        s.agents[0].neighbours = vec![scenario::Edge {
+            from: AgentId::from_index(1),
+            weight: 1.0,
+            delay_name: "d".into(),
+            delay,
+            dbar: 0.0,
+            impairment,
+        }];
+        s.agents[1].neighbours.clear();
+        s
     }
 
     #[test]
@@ -448,17 +465,7 @@ mod tests {
 
     #[test]
     fn prehistory_is_the_sender_at_rest_at_its_initial_state() {
-        let mut s = Scenario::paper();
-        s.agents.truncate(2);
-        s.agents[0].neighbours = vec![scenario::Edge {
-            from: AgentId::from_index(1),
-            weight: 1.0,
-            delay_name: "c".into(),
-            delay: constant(0.0505),
-            dbar: 0.0,
-            impairment: None,
-        }];
-        s.agents[1].neighbours.clear();
+        let s = one_edge(constant(0.0505), None);
         let xh0 = vec![[0.0, 0.0], [0.7, 0.4]];
         let mut net = Network::new(&s, xh0);
         let blank = NeighbourSample {
@@ -522,22 +529,7 @@ mod hold_tests {
 
     #[test]
     fn a_silent_sender_is_held_at_its_last_sample() {
-        let mut s = Scenario::paper();
-        s.agents.truncate(2);
-        s.agents[0].neighbours = vec![scenario::Edge {
-            from: AgentId::from_index(1),
-            weight: 1.0,
-            delay_name: "zero".into(),
-            delay: Delay {
-                offset: 0.0,
-                amplitude: 0.0,
-                omega: 0.0,
-                phase: 0.0,
-            },
-            dbar: 0.0,
-            impairment: None,
-        }];
-        s.agents[1].neighbours.clear();
+        let s = super::tests::one_edge(super::tests::constant(0.0), None);
         let mut net = Network::new(&s, vec![[0.0; 2]; 2]);
         let sample = |k: i64| NeighbourSample {
             sent_tick: k,
@@ -613,22 +605,7 @@ mod impairment_tests {
     /// Agent 1 receiving from agent 2 over a constant 5 ms delay with impairment `imp`, run for
     /// `ticks`: the sample ticks agent 1 got, tick by tick, and the edge's statistics.
     fn run(imp: Option<Impairment>, ticks: u64) -> (Vec<i64>, EdgeStats) {
-        let mut s = Scenario::paper();
-        s.agents.truncate(2);
-        s.agents[0].neighbours = vec![scenario::Edge {
-            from: AgentId::from_index(1),
-            weight: 1.0,
-            delay_name: "c".into(),
-            delay: Delay {
-                offset: 5e-3,
-                amplitude: 0.0,
-                omega: 0.0,
-                phase: 0.0,
-            },
-            dbar: 0.0,
-            impairment: imp,
-        }];
-        s.agents[1].neighbours.clear();
+        let mut s = super::tests::one_edge(super::tests::constant(5e-3), imp);
         s.duration = ticks as f64 * H;
         let mut net = Network::new(&s, vec![[0.0; 2]; 2]);
         let mut got = Vec::new();

@@ -3,7 +3,7 @@
 //! path, without a controller or a plant: what the transport alone costs with each `--wait`.
 
 use benches::timing::{stamp, Recorder, TailReport};
-use hil::link::{self, AgentPorts, HostPorts, Input, Output, Waking};
+use hil::link::{self, AgentPorts, HostPorts, Input, Waking};
 use hil::wake::{Cores, Wait};
 use shared::AgentId;
 use std::time::Duration;
@@ -15,24 +15,10 @@ fn waking(wait: Wait) -> Waking {
     }
 }
 
+/// The HIL's blank input with three delivered samples, as the paper's agent 1 gets.
 fn zero_input() -> Input {
-    let m = shared::Measurement {
-        tick: 0,
-        t: 0.0,
-        q: [0.0; 2],
-        q_dot: [0.0; 2],
-        x: [0.0; 2],
-        agent: AgentId::from_index(0),
-    };
-    let mut i: Input = Input {
-        measurement: m,
-        samples: [sim::bank::idle_output(m.agent).sample; shared::MAX_NEIGHBOURS],
-        n_samples: 3,
-        stop: 0,
-        sent_ns: 0,
-        epoch_ns: 0,
-        session: shared::Session::default(),
-    };
+    let mut i = link::blank_input(AgentId::from_index(0));
+    i.n_samples = 3;
     i.samples[0].sent_tick = 1;
     i
 }
@@ -44,10 +30,7 @@ pub fn pong(run: &str, wait: Wait) -> Result<(), Box<dyn std::error::Error>> {
     let id = AgentId::from_index(0);
     let session = shared::Session::default();
     let mut ports = AgentPorts::open(&node, run, id, 1, session, waking(wait))?;
-    let mut out = Output {
-        output: sim::bank::idle_output(id),
-        status: shared::AgentStatus::default(),
-    };
+    let mut out = link::blank_output(id);
     loop {
         ports.waiter.wait(Duration::from_millis(100))?;
         if let Some(input) = ports.input.take() {
