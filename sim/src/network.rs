@@ -84,7 +84,7 @@ impl Impaired {
     /// The newest sample of `ring` that has arrived (not lost, its send tick s ≤ `m`, and
     /// s + its jitter ≤ `x`, the unrounded (t_k − d)/h of the delivery rule), newer than the one
     /// held; it becomes the held one.
-    fn arrive(&mut self, ring: &[NeighbourSample<f64>], capacity: usize, m: i64, x: f64) {
+    fn arrive(&mut self, ring: &[Slot], capacity: usize, m: i64, x: f64) {
         let oldest = self
             .held
             .map_or(0, |h| h.sent_tick + 1)
@@ -93,7 +93,7 @@ impl Impaired {
         for s in (oldest..=m).rev() {
             let (f, sample) = (
                 self.fates[s as usize % capacity],
-                ring[s as usize % capacity],
+                ring[s as usize % capacity].0,
             );
             if f.tick == s && sample.sent_tick == s && !f.lost && s as f64 + f.jitter <= x {
                 self.held = Some(sample);
@@ -106,23 +106,26 @@ impl Impaired {
 /// The newest sample in a sender's history `ring` with a tick ≤ `m`, if it still holds one.
 /// Normally that is sample `m` itself; while a faulted sender publishes nothing, the last one it
 /// sent is held.
-fn newest_at_or_before(
-    ring: &[NeighbourSample<f64>],
-    capacity: usize,
-    m: i64,
-) -> Option<NeighbourSample<f64>> {
+fn newest_at_or_before(ring: &[Slot], capacity: usize, m: i64) -> Option<NeighbourSample<f64>> {
     if m < 0 {
         return None;
     }
-    let exact = ring[m as usize % capacity];
+    let exact = ring[m as usize % capacity].0;
     if exact.sent_tick == m {
         return Some(exact);
     }
     ring.iter()
+        .map(|s| s.0)
         .filter(|s| (0..=m).contains(&s.sent_tick))
         .max_by_key(|s| s.sent_tick)
-        .copied()
 }
+
+/// One sample of a sender's history on a cache line of its own: a delivery reads one slot of a
+/// ring it did not read last tick (a cache miss per edge in a large scenario), and an unaligned
+/// 56-byte sample would straddle two lines three times in four.
+#[derive(Clone, Copy, Debug)]
+#[repr(align(64))]
+struct Slot(NeighbourSample<f64>);
 
 /// A sample the network refuses to record (the host checks outputs first; this guards the
 /// history whatever a bank hands over).
@@ -176,7 +179,7 @@ pub struct Network {
     /// Per receiver (by index), its incoming routes in the order of its links.
     routes: Vec<Vec<Route>>,
     /// Per sender, a ring of its samples indexed by tick modulo `capacity`.
-    history: Vec<Vec<NeighbourSample<f64>>>,
+    history: Vec<Vec<Slot>>,
     /// Per sender, x̂_j(0): the prehistory's resting state.
     xh0: Vec<[f64; 2]>,
     capacity: usize,
@@ -189,6 +192,64 @@ pub struct Network {
     impaired_out: Vec<Vec<(usize, usize)>>,
     /// Per sender, samples published.
     published: Vec<u64>,
+}
+
+/// What a delivery reads of the network: the senders' histories and the tick's sines.
+struct Senders<'a> {
+    period: f64,
+    trajectory: &'a Circle<f64>,
+    history: &'a [Vec<Slot>],
+    xh0: &'a [[f64; 2]],
+    capacity: usize,
+    sines: &'a [f64],
+}
+
+impl Senders<'_> {
+    /// One receiver's samples at tick `k` over its `routes`, into `out` in link order.
+    fn deliver(&self, k: u64, routes: &mut [Route], out: &mut [NeighbourSample<f64>]) {
+        assert!(
+            out.len() >= routes.len(),
+            "delivery buffer shorter than the links"
+        );
+        let t = k as f64 * self.period;
+        for (route, slot) in routes.iter_mut().zip(out.iter_mut()) {
+            // Same expression as `Delay::raw`, with the shared sine.
+            let raw = route.delay.offset + route.delay.amplitude * self.sines[route.omega];
+            let (m, clamped) = scenario::sample_number(k, self.period, raw);
+            route.clamped += u64::from(clamped);
+            let j = route.from.index();
+            let got = match &mut route.impaired {
+                None => newest_at_or_before(&self.history[j], self.capacity, m),
+                Some(imp) => {
+                    let x = (t - raw.max(0.0)) / self.period;
+                    imp.arrive(&self.history[j], self.capacity, m, x);
+                    imp.held
+                }
+            };
+            *slot = match got {
+                Some(sample) => sample,
+                None => {
+                    // Before j sent anything that old: j rests at its initial state (docs/SPEC.md §5).
+                    let m = m.min(-1);
+                    let s = m as f64 * self.period;
+                    let r = self.trajectory.at(s);
+                    let xh0 = self.xh0[j];
+                    NeighbourSample {
+                        sent_tick: m,
+                        sent_t: s,
+                        dxh: [xh0[0] - r.x.x, xh0[1] - r.x.y],
+                        dxh_dot: [-r.v.x, -r.v.y],
+                        from: route.from,
+                    }
+                }
+            };
+            route.max_age = route.max_age.max(t - slot.sent_t);
+            if slot.sent_tick > route.newest {
+                route.newest = slot.sent_tick;
+                route.delivered += u64::from(slot.sent_tick >= 0);
+            }
+        }
+    }
 }
 
 impl Network {
@@ -269,7 +330,7 @@ impl Network {
             period: scenario.period,
             trajectory: scenario.trajectory,
             routes,
-            history: vec![vec![empty; capacity]; scenario.agents.len()],
+            history: vec![vec![Slot(empty); capacity]; scenario.agents.len()],
             xh0,
             capacity,
             sines: vec![0.0; omegas.len()],
@@ -285,54 +346,57 @@ impl Network {
     /// # Panics
     /// If `out` is shorter than the receiver's links (a host bug: the buffers are sized once).
     pub fn deliver(&mut self, k: u64, receiver: AgentId, out: &mut [NeighbourSample<f64>]) {
-        assert!(
-            out.len() >= self.routes[receiver.index()].len(),
-            "delivery buffer shorter than the links"
-        );
-        let t = k as f64 * self.period;
+        self.update_sines(k);
+        let (routes, senders) = self.split();
+        senders.deliver(k, &mut routes[receiver.index()], out);
+    }
+
+    /// [`Network::deliver`] to every receiver, `out[i]` agent i's samples; shared with
+    /// [`crate::team`]'s workers when `parallel` (the same bits: each receiver's routes and
+    /// buffer are its own, the senders' histories are only read).
+    ///
+    /// # Panics
+    /// As [`Network::deliver`], and if `out` has not one buffer per agent.
+    pub fn deliver_all(&mut self, k: u64, out: &mut [Vec<NeighbourSample<f64>>], parallel: bool) {
+        self.update_sines(k);
+        let (routes, senders) = self.split();
+        let each = |routes: &mut [Vec<Route>], out: &mut [Vec<NeighbourSample<f64>>]| {
+            for (r, o) in routes.iter_mut().zip(out) {
+                senders.deliver(k, r, o);
+            }
+        };
+        if parallel {
+            crate::team::split2(routes, out, |_, r, o| each(r, o));
+        } else {
+            assert_eq!(routes.len(), out.len(), "one delivery buffer per agent");
+            each(routes, out);
+        }
+    }
+
+    /// sin(ω t_k + φ) of every delay class, once per tick.
+    fn update_sines(&mut self, k: u64) {
         if self.sines_tick != Some(k) {
+            let t = k as f64 * self.period;
             for (s, &(w, phase)) in self.sines.iter_mut().zip(&self.omegas) {
                 *s = (w * t + phase).sin();
             }
             self.sines_tick = Some(k);
         }
-        for (route, slot) in self.routes[receiver.index()].iter_mut().zip(out.iter_mut()) {
-            // Same expression as `Delay::raw`, with the shared sine.
-            let raw = route.delay.offset + route.delay.amplitude * self.sines[route.omega];
-            let (m, clamped) = scenario::sample_number(k, self.period, raw);
-            route.clamped += u64::from(clamped);
-            let j = route.from.index();
-            let got = match &mut route.impaired {
-                None => newest_at_or_before(&self.history[j], self.capacity, m),
-                Some(imp) => {
-                    let x = (t - raw.max(0.0)) / self.period;
-                    imp.arrive(&self.history[j], self.capacity, m, x);
-                    imp.held
-                }
-            };
-            *slot = match got {
-                Some(sample) => sample,
-                None => {
-                    // Before j sent anything that old: j rests at its initial state (docs/SPEC.md §5).
-                    let m = m.min(-1);
-                    let s = m as f64 * self.period;
-                    let r = self.trajectory.at(s);
-                    let xh0 = self.xh0[j];
-                    NeighbourSample {
-                        sent_tick: m,
-                        sent_t: s,
-                        dxh: [xh0[0] - r.x.x, xh0[1] - r.x.y],
-                        dxh_dot: [-r.v.x, -r.v.y],
-                        from: route.from,
-                    }
-                }
-            };
-            route.max_age = route.max_age.max(t - slot.sent_t);
-            if slot.sent_tick > route.newest {
-                route.newest = slot.sent_tick;
-                route.delivered += u64::from(slot.sent_tick >= 0);
-            }
-        }
+    }
+
+    /// The receivers' routes (mutable) apart from what every delivery reads.
+    fn split(&mut self) -> (&mut [Vec<Route>], Senders<'_>) {
+        (
+            &mut self.routes,
+            Senders {
+                period: self.period,
+                trajectory: &self.trajectory,
+                history: &self.history,
+                xh0: &self.xh0,
+                capacity: self.capacity,
+                sines: &self.sines,
+            },
+        )
     }
 
     /// Records what agent `from` sent; refused (and not recorded) unless the sample names `from`
@@ -354,7 +418,7 @@ impl Network {
         }
         let tick = usize::try_from(sample.sent_tick)
             .map_err(|_| Unpublishable::NegativeTick(sample.sent_tick))?;
-        ring[tick % self.capacity] = sample;
+        ring[tick % self.capacity] = Slot(sample);
         self.published[from.index()] += 1;
         for &(i, r) in &self.impaired_out[from.index()] {
             if let Some(imp) = self.routes[i][r].impaired.as_mut() {

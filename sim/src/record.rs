@@ -132,6 +132,10 @@ pub struct Recorder<W: Write> {
     csv: BufWriter<W>,
     every: u64,
     line: String,
+    /// Per agent, its columns of the current row (formatted apart, in shares on the worker team
+    /// when `parallel`, then joined in agent order: the same bytes either way).
+    cells: Vec<String>,
+    parallel: bool,
     /// The rows so far.
     pub series: Series,
 }
@@ -149,12 +153,20 @@ impl<W: Write> Recorder<W> {
             csv,
             every: u64::from(every),
             line: String::with_capacity(64 * (n * (10 + p) + 3)),
+            cells: vec![String::with_capacity(64 * (10 + p)); n],
+            parallel: n >= crate::bank::PARALLEL_FROM,
             series: Series {
                 agents: vec![AgentSeries::default(); n],
                 stride: 1,
                 ..Series::default()
             },
         })
+    }
+
+    /// The same recorder formatting every row on the calling thread.
+    pub fn serial(mut self) -> Self {
+        self.parallel = false;
+        self
     }
 
     /// Records tick `k` (time `t`) if it is a row tick. Values are the tick's, before its
@@ -182,23 +194,36 @@ impl<W: Write> Recorder<W> {
         series.rows += 1;
         series.t.push(t);
         series.xd.push(xd);
-        for (a, s) in agents.iter().zip(&mut series.agents) {
-            let dx = sub(a.x, xd);
-            let obs = sub(a.xh, a.x);
-            for v in [a.x, dx, obs, a.theta_k] {
-                let _ = write!(l, ",{:?},{:?}", v[0], v[1]);
+        let each = |agents: &[AgentTick<'_>], series: &mut [AgentSeries], cells: &mut [String]| {
+            for ((a, s), c) in agents.iter().zip(series).zip(cells) {
+                c.clear();
+                let dx = sub(a.x, xd);
+                let obs = sub(a.xh, a.x);
+                for v in [a.x, dx, obs, a.theta_k] {
+                    let _ = write!(c, ",{:?},{:?}", v[0], v[1]);
+                }
+                for v in a.theta_d {
+                    let _ = write!(c, ",{v:?}");
+                }
+                let _ = write!(c, ",{:?},{:?}", a.tau[0], a.tau[1]);
+                s.x.push(a.x);
+                s.dx.push(dx);
+                s.dv.push(sub(a.v, xd_dot));
+                s.obs.push(obs);
+                s.theta_k.push(a.theta_k);
+                s.theta_d.push(a.theta_d.to_vec());
+                s.tau.push(a.tau);
             }
-            for v in a.theta_d {
-                let _ = write!(l, ",{v:?}");
-            }
-            let _ = write!(l, ",{:?},{:?}", a.tau[0], a.tau[1]);
-            s.x.push(a.x);
-            s.dx.push(dx);
-            s.dv.push(sub(a.v, xd_dot));
-            s.obs.push(obs);
-            s.theta_k.push(a.theta_k);
-            s.theta_d.push(a.theta_d.to_vec());
-            s.tau.push(a.tau);
+        };
+        if self.parallel {
+            crate::team::split2(&mut series.agents, &mut self.cells, |r, s, c| {
+                each(agents.get(r).unwrap_or_default(), s, c)
+            });
+        } else {
+            each(agents, &mut series.agents, &mut self.cells);
+        }
+        for c in &self.cells[..agents.len().min(self.cells.len())] {
+            l.push_str(c);
         }
         for f in faults {
             let _ = write!(l, ",{}", f.bits());

@@ -146,12 +146,7 @@ impl Simulation {
     pub fn tick(&mut self, bank: &mut dyn ControllerBank) -> Result<&[StepOutput<f64>], TickError> {
         let k = self.next_tick;
         let t = k as f64 * self.scenario.period;
-        for ((m, p), d) in self
-            .measurements
-            .iter_mut()
-            .zip(&self.plants)
-            .zip(&mut self.delivered)
-        {
+        for (m, p) in self.measurements.iter_mut().zip(&self.plants) {
             let s = p.state();
             *m = Measurement {
                 tick: k,
@@ -161,8 +156,9 @@ impl Simulation {
                 x: p.tip(),
                 agent: m.agent,
             };
-            self.network.deliver(k, m.agent, d);
         }
+        self.network
+            .deliver_all(k, &mut self.delivered, self.parallel);
         self.faults.fill(Faults::empty());
         bank.step(
             k,
@@ -352,15 +348,16 @@ pub fn simulate<W: Write>(
     on_tick: impl FnMut(u64) -> bool,
 ) -> std::io::Result<Outcome> {
     let mut sim = Simulation::new(scenario.clone());
-    if !bank.shares_ticks() {
-        sim = sim.serial();
-    }
     let mut recorder = Recorder::new(
         csv,
         scenario.record_every,
         scenario.agents.len(),
         scenario.n_theta_d(),
     )?;
+    if !bank.shares_ticks() {
+        sim = sim.serial();
+        recorder = recorder.serial();
+    }
     let mut metrics = Metrics::new(
         scenario.period,
         scenario.plant.theta_k(),

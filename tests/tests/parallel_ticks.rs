@@ -3,15 +3,20 @@
 use scenario::generate::{generate, Generate};
 use sim::{ControllerKind, FloatType, InProcess, Simulation};
 
-/// Every plant's state and every output, tick by tick, of `ticks` ticks.
-fn trace(parallel: bool, ticks: u64) -> Vec<u64> {
+/// A scenario large enough to be shared, with a share boundary inside it.
+fn large(duration: f64) -> scenario::Scenario {
     let g = Generate {
         agents: 2 * sim::bank::PARALLEL_FROM + 3,
         chords: 2,
         seed: 7,
-        duration: 1.0,
+        duration,
     };
-    let (_, s) = generate(&g).unwrap();
+    generate(&g).unwrap().1
+}
+
+/// Every plant's state and every output, tick by tick, of `ticks` ticks.
+fn trace(parallel: bool, ticks: u64) -> Vec<u64> {
+    let s = large(1.0);
     let mut sim = Simulation::new(s.clone());
     let mut bank = InProcess::new(&s, ControllerKind::Paper, FloatType::F64).unwrap();
     if !parallel {
@@ -45,4 +50,27 @@ fn shared_ticks_equal_the_serial_ticks_bit_for_bit() {
         serial == shared,
         "the shared run differs from the serial one"
     );
+}
+
+/// The whole recording (rows formatted in shares, delivered samples, metrics) is the same bytes
+/// whether the ticks are shared or not.
+#[test]
+fn shared_recording_equals_the_serial_recording_byte_for_byte() {
+    let s = large(0.3);
+    let csv = |parallel: bool| {
+        let mut bank = InProcess::new(&s, ControllerKind::Paper, FloatType::F64).unwrap();
+        if !parallel {
+            bank = bank.serial();
+        }
+        let mut out = Vec::new();
+        let o = sim::simulate(&s, &mut bank, &mut out, |_| true).unwrap();
+        (out, format!("{:?} {:?}", o.metrics.latest(), o.edge_stats))
+    };
+    let (serial, shared) = (csv(false), csv(true));
+    assert!(serial.0.len() > 100_000, "a real recording");
+    assert!(
+        serial.0 == shared.0,
+        "the shared CSV differs from the serial one"
+    );
+    assert_eq!(serial.1, shared.1, "the metrics differ");
 }
