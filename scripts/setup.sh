@@ -4,13 +4,14 @@
 #
 #   bash scripts/setup.sh           what building and running need: libclang (iceoryx2's bindgen)
 #   bash scripts/setup.sh --tests   and what the tests need besides: QEMU and the ARM binutils
-#                                   (the Cortex-M4F firmware runs under QEMU in the tests)
+#                                   (the Cortex-M4F firmware runs under QEMU in the tests),
+#                                   iproute2 and util-linux (the test hosts in network namespaces)
 #
 # Idempotent: installs only what is missing, with apt-get (as root, or through sudo).
 set -euo pipefail
 
 BUILD_PACKAGES=(libclang-dev)
-TEST_PACKAGES=(qemu-system-arm binutils-arm-none-eabi)
+TEST_PACKAGES=(qemu-system-arm binutils-arm-none-eabi iproute2 util-linux)
 
 cd "$(dirname "$0")/.."
 

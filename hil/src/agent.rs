@@ -2,7 +2,7 @@
 //! happens once; the loop then only waits, receives, steps, sends.
 
 use crate::firmware::{self, Firmware, FirmwareError};
-use crate::link::{self, ctx, AgentPorts, Input, LinkError, Output, HOST_NODE};
+use crate::link::{self, ctx, AgentPorts, Input, LinkError, Output};
 use crate::HilMode;
 use report::Trigger;
 use scenario::Scenario;
@@ -261,10 +261,11 @@ impl Controller {
         }
     }
 
-    /// Whether the host's node is alive, counting iceoryx2's allocations apart.
-    fn host_alive(&mut self, config: &iceoryx2::prelude::Config) -> bool {
+    /// Whether the host is alive ([`AgentPorts::host_alive`]), counting iceoryx2's
+    /// allocations apart.
+    fn host_alive(&mut self, ports: &mut AgentPorts, config: &iceoryx2::prelude::Config) -> bool {
         let before = (self.allocations)();
-        let alive = link::node_alive(config, HOST_NODE);
+        let alive = ports.host_alive(config);
         if self.allocations_at_start.is_some() {
             self.status.transport_allocations += (self.allocations)() - before;
         }
@@ -281,7 +282,7 @@ impl Controller {
         out.status.input_sent_ns = input_sent_ns;
         out.status.sent_ns = now_ns();
         let before = (self.allocations)();
-        ports.output.put(out);
+        ports.output.put(out)?;
         // Only a lockstep host waits for a wake-up; a realtime one collects on its clock.
         if self.args.mode == HilMode::Lockstep {
             ports.host.ring()?;
@@ -358,7 +359,7 @@ fn boot(args: &AgentArgs, image: &std::path::Path) -> Result<Firmware, AgentErro
 /// The input written since the last look, if it is of this process's session (an input of
 /// another session, from a host that does not know this process, is dropped).
 fn next_input(ports: &mut AgentPorts, session: shared::Session) -> Option<Input> {
-    ports.input.take().filter(|i| i.session == session)
+    ports.take_input().filter(|i| i.session == session)
 }
 
 /// Steps on every input as soon as it arrives: lockstep, and realtime with `--trigger event`.
@@ -378,7 +379,14 @@ fn on_input(
             sleep_until(due.saturating_sub(ANTICIPATE.as_nanos() as u64));
         }
         let woken = ports.waiter.wait(HOST_CHECK)?;
-        let input = next_input(ports, c.args.session);
+        let mut input = next_input(ports, c.args.session);
+        if woken && input.is_none() && ports.relayed() {
+            let until = now_ns() + link::RELAY_SLICE.as_nanos() as u64;
+            while input.is_none() && now_ns() < until {
+                std::thread::sleep(link::RELAY_POLL);
+                input = next_input(ports, c.args.session);
+            }
+        }
         if let Some(input) = input {
             if input.stop != 0 {
                 return Ok(Exit::Stopped);
@@ -394,7 +402,7 @@ fn on_input(
         }
         // Only a real time-out (no wake-up at all) makes the agent look for the host: a wake-up
         // for an input already taken in the previous round is normal.
-        if !woken && input.is_none() && !c.host_alive(config) {
+        if !woken && input.is_none() && !c.host_alive(ports, config) {
             return Ok(Exit::HostGone);
         }
     }
@@ -435,7 +443,7 @@ fn realtime(
             }
             _ => {
                 if woke - last_input_ns > HOST_CHECK.as_nanos() as u64 {
-                    if !c.host_alive(config) {
+                    if !c.host_alive(ports, config) {
                         return Ok(Exit::HostGone);
                     }
                     last_input_ns = woke;

@@ -149,6 +149,11 @@ impl AgentSlot {
         *self.admitted.get_or_insert(pid) == pid
     }
 
+    /// Whether a process of the current incarnation announced itself and was admitted.
+    pub fn is_admitted(&self) -> bool {
+        self.admitted.is_some()
+    }
+
     /// Its process's incarnation (what its outputs must carry).
     pub fn incarnation(&self) -> u32 {
         self.incarnation

@@ -229,7 +229,7 @@ impl Hil {
                 waking.cores.available
             );
         }
-        let ports = HostPorts::open(&node, &run, agents, waking)?;
+        let ports = HostPorts::open(&node, &run, agents, waking, &opts.agents.remote)?;
         let rt = if opts.agents.rt {
             make_realtime(timing::HOST_PRIORITY, Some(timing::HOST_CPU))
         } else {
@@ -274,18 +274,27 @@ impl Hil {
             node,
             _lock: lock,
         };
-        let wait = if hil.opts.attach {
+        let remote = hil.opts.agents.remote.clone();
+        let wait = if hil.opts.attach || !remote.is_empty() {
+            let which = if hil.opts.attach {
+                format!("{agents} agents")
+            } else {
+                let list: Vec<String> = remote.iter().map(ToString::to_string).collect();
+                format!("the remote agents {}", list.join(","))
+            };
             report::say!(
-                "waiting for {agents} agents: start each with `{}`",
+                "waiting for {which}: start each with `{}`",
                 hil.supervisor.command().hint()
             );
             CONNECT_ATTACHED
         } else {
-            for id in AgentId::all(agents) {
-                hil.spawn(id, 0)?;
-            }
             CONNECT_SPAWNED
         };
+        if !hil.opts.attach {
+            for id in AgentId::all(agents).filter(|id| !remote.contains(id)) {
+                hil.spawn(id, 0)?;
+            }
+        }
         for id in AgentId::all(agents) {
             hil.wait_connected(id, wait)?;
         }
@@ -305,7 +314,18 @@ impl Hil {
 
     fn wait_connected(&mut self, id: AgentId, limit: Duration) -> Result<(), HilError> {
         let until = now_ns() + limit.as_nanos() as u64;
-        while !self.ports.agent(id).connected() {
+        loop {
+            let connected = match self.ports.agent(id).connected() {
+                Some(c) => c,
+                None => {
+                    // Topics: the agent's announcement says it is there.
+                    self.hear_announcements(0);
+                    self.slots[id.index()].is_admitted()
+                }
+            };
+            if connected {
+                break;
+            }
             if let Some(status) = self.supervisor.exit_status(id) {
                 return Err(HilError::ExitedBeforeConnecting { agent: id, status });
             }
@@ -334,6 +354,7 @@ impl Hil {
         // the losses recorded stay bounded.
         let restart = self.opts.restart_faulted
             && !self.opts.attach
+            && !self.opts.agents.remote.contains(&id)
             && self.slots[id.index()].incarnation() < MAX_RESTARTS;
         self.summary.lost.push(LostEvent {
             agent: id,
@@ -412,7 +433,7 @@ impl Hil {
             let mut input = self.input(m, d);
             input.sent_ns = sent;
             let ports = &self.ports.agents[i];
-            ports.input.put(input);
+            ports.input.put(input).map_err(|e| transport(k, m, e))?;
             // Only a waiting agent is rung: a time-triggered one looks at its board on its own
             // clock, and unanswered wake-ups would pile up in iceoryx2's event socket until its
             // notifier fails (and logs, which allocates).
@@ -531,8 +552,15 @@ impl Hil {
             if now >= until || self.interrupted.load(Ordering::Relaxed) {
                 break;
             }
-            let slice = Duration::from_nanos((until - now).min(10_000_000));
-            let _ = self.ports.waiter.wait(slice);
+            if self.opts.agents.remote.is_empty() {
+                let slice = Duration::from_nanos((until - now).min(10_000_000));
+                let _ = self.ports.waiter.wait(slice);
+            } else {
+                // Relayed wake-ups are coalesced and can come before the outputs they announce
+                // (docs/HIL.md, "Across hosts"): the host polls, taking the wake-ups as they come.
+                let _ = self.ports.waiter.wait(Duration::ZERO);
+                std::thread::sleep(link::RELAY_POLL);
+            }
         }
         let interrupted = self.interrupted.load(Ordering::Relaxed);
         for (i, m) in measurements.iter().enumerate() {
@@ -682,7 +710,7 @@ impl Drop for Hil {
             let mut stop = link::blank_input(id);
             stop.session = self.session(id);
             stop.stop = 1;
-            self.ports.agents[i].input.put(stop);
+            let _ = self.ports.agents[i].input.put(stop);
             let _ = self.ports.agents[i].wake.ring();
         }
         self.supervisor.reap(Duration::from_secs(1));

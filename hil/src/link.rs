@@ -13,6 +13,7 @@ use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::writer::{EntryHandleMut, Writer};
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as TopicFactory;
 use shared::{AgentId, AgentInput, AgentOutput};
 use std::rc::Rc;
 
@@ -29,6 +30,38 @@ pub const HOST_NODE: &str = "host";
 /// Name of agent `id`'s node; its services are named under it (`agent3/input`, …).
 pub fn agent_node(id: AgentId) -> String {
     format!("agent{id}")
+}
+
+/// Longest run name: it is part of every iceoryx2 file name of the run.
+pub const MAX_RUN_NAME: usize = 32;
+
+/// Most agents in a HIL run (one process each).
+pub const MAX_AGENTS: usize = 64;
+
+/// Whether `run` is a run name: 1 to [`MAX_RUN_NAME`] letters, digits, `-` and `.`.
+pub fn valid_run_name(run: &str) -> bool {
+    !run.is_empty()
+        && run.len() <= MAX_RUN_NAME
+        && run
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.')
+}
+
+/// Whether service `name` of a run is one that [`Transport::Topics`] uses, so one that a link
+/// process relays to other hosts: the host's announcements and wake-up, and each agent's
+/// wake-up and topics. Nothing else of a run (its blackboards) needs to or can cross.
+pub fn relayed(name: &str) -> bool {
+    let Some(rest) = name.strip_prefix("agent") else {
+        return name == ANNOUNCE || name == HOST_WAKE;
+    };
+    let (id, what) = rest.split_once('/').unwrap_or((rest, ""));
+    let number = !id.is_empty() && id.bytes().all(|b| b.is_ascii_digit());
+    let topic = |w: &str| {
+        what.strip_prefix(w)
+            .and_then(|inc| inc.strip_prefix('/'))
+            .is_some_and(|inc| !inc.is_empty() && inc.bytes().all(|b| b.is_ascii_digit()))
+    };
+    number && (what == "wake" || topic("in") || topic("out"))
 }
 
 /// The prefix of every file this user's runs create in `/dev/shm`.
@@ -279,12 +312,100 @@ fn open_board(
     }
 }
 
-/// The latest value of a board's entry, taken once: [`Inbox::take`] answers only what was
-/// written since it last looked. Reading copies the value out; it never allocates.
-pub struct Inbox<T: Copy + 'static> {
-    entry: EntryHandle<Ipc, u8, T>,
-    seen: BlackboardValue<T>,
-    _reader: Reader<Ipc, u8>,
+/// How one agent's per-tick data travels between the host and the agent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Transport {
+    /// Blackboards in this machine's shared memory (the default): a copy in, a copy out, no
+    /// allocation, µs ticks.
+    Boards,
+    /// Publish-subscribe topics, woken by iceoryx2 events: the patterns iceoryx2's link tunnel
+    /// relays to other hosts (`sim-link`; blackboards it skips). iceoryx2 0.10 allocates for
+    /// every sample, so these loops do.
+    Topics,
+}
+
+/// A topic of the run: one per agent and direction, for [`Transport::Topics`].
+pub type Topic<T> = TopicFactory<Ipc, T, ()>;
+
+/// Ports on a topic besides the host's and the agent's: the link process's own publisher and
+/// subscriber (it holds one of each on every service it relays).
+const LINK_PORTS: usize = 1;
+
+/// Samples a topic's subscriber holds: only the newest is taken, but a relayed burst (the link
+/// forwards what piled up since its last cycle) must not push out the newest.
+const TOPIC_BUFFER: usize = 4;
+
+/// The name of topic `what` of agent `id`'s process `incarnation` (`agent3/in/0`, …).
+fn topic_name(id: AgentId, incarnation: u32, what: &str) -> String {
+    format!("{}/{what}/{incarnation}", agent_node(id))
+}
+
+/// Creates agent `id`'s topic `what` (the host makes every topic of its remote agents). The
+/// newest sample is kept for a subscriber that comes late (history 1), and overflow drops the
+/// oldest: the signals are sample and hold.
+fn create_topic<T>(
+    node: &Node<Ipc>,
+    id: AgentId,
+    incarnation: u32,
+    what: &str,
+) -> Result<Topic<T>, LinkError>
+where
+    T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
+{
+    let name = topic_name(id, incarnation, what);
+    ctx(
+        node.service_builder(&service_name(&name)?)
+            .publish_subscribe::<T>()
+            .max_publishers(1 + LINK_PORTS)
+            .max_subscribers(1 + LINK_PORTS)
+            .max_nodes(2 + LINK_PORTS)
+            .history_size(1)
+            .subscriber_max_buffer_size(TOPIC_BUFFER)
+            .enable_safe_overflow(true)
+            .create(),
+        format!("creating topic `{name}`"),
+    )
+}
+
+/// Opens topic `what` of agent `id`'s process `incarnation`; `None` while nobody made it (on
+/// another host: until the link has mirrored it). Its settings are whoever made it: the host's,
+/// or the link's defaults for a mirror.
+fn open_topic<T>(
+    node: &Node<Ipc>,
+    id: AgentId,
+    incarnation: u32,
+    what: &str,
+) -> Result<Option<Topic<T>>, LinkError>
+where
+    T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
+{
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
+    let name = topic_name(id, incarnation, what);
+    match node
+        .service_builder(&service_name(&name)?)
+        .publish_subscribe::<T>()
+        .open()
+    {
+        Ok(t) => Ok(Some(t)),
+        Err(E::DoesNotExist | E::IsMarkedForDestruction) => Ok(None),
+        Err(e) => Err(failed(e, format!("opening topic `{name}`"))),
+    }
+}
+
+/// The latest value of a board's entry or a topic, taken once: [`Inbox::take`] answers only
+/// what was written since it last looked. A board's read copies the value out and never
+/// allocates; a topic's receive does (iceoryx2 0.10).
+pub struct Inbox<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
+    end: InEnd<T>,
+}
+
+enum InEnd<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
+    Board {
+        entry: EntryHandle<Ipc, u8, T>,
+        seen: BlackboardValue<T>,
+        _reader: Reader<Ipc, u8>,
+    },
+    Topic(Subscriber<Ipc, T, ()>),
 }
 
 impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
@@ -294,27 +415,60 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
         // What the board held before this reader came (its initial value) is not news.
         let seen = entry.get();
         Ok(Self {
-            entry,
-            seen,
-            _reader: reader,
+            end: InEnd::Board {
+                entry,
+                seen,
+                _reader: reader,
+            },
         })
     }
 
-    /// The value written since the last take, if any (only the newest: a board holds one).
+    fn subscribe(topic: &Topic<T>, what: &str) -> Result<Self, LinkError> {
+        let sub = ctx(
+            topic.subscriber_builder().create(),
+            format!("{what} subscriber"),
+        )?;
+        Ok(Self {
+            end: InEnd::Topic(sub),
+        })
+    }
+
+    /// The value written since the last take, if any (only the newest). A topic's receive that
+    /// fails counts as nothing new: the caller's time-outs decide what silence means.
     pub fn take(&mut self) -> Option<T> {
-        if self.entry.is_up_to_date(&self.seen) {
-            return None;
+        match &mut self.end {
+            InEnd::Board { entry, seen, .. } => {
+                if entry.is_up_to_date(seen) {
+                    return None;
+                }
+                *seen = entry.get();
+                Some(**seen)
+            }
+            InEnd::Topic(sub) => {
+                let mut newest = None;
+                while let Ok(Some(sample)) = sub.receive() {
+                    newest = Some(*sample.payload());
+                }
+                newest
+            }
         }
-        self.seen = self.entry.get();
-        Some(*self.seen)
     }
 }
 
-/// The writing end of a board's entry: [`Outbox::put`] replaces the value (a copy into shared
-/// memory, never an allocation).
-pub struct Outbox<T: Copy + 'static> {
-    entry: EntryHandleMut<Ipc, u8, T>,
-    _writer: Writer<Ipc, u8>,
+/// The writing end of a board's entry or a topic: [`Outbox::put`] replaces the value (a board:
+/// a copy into shared memory, never an allocation; a topic: a sample).
+pub struct Outbox<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
+    end: OutEnd<T>,
+}
+
+// One per agent and process, made once: the board's handle stays inline, as it is used every tick.
+#[allow(clippy::large_enum_variant)]
+enum OutEnd<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
+    Board {
+        entry: EntryHandleMut<Ipc, u8, T>,
+        _writer: Writer<Ipc, u8>,
+    },
+    Topic(Publisher<Ipc, T, ()>),
 }
 
 impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Outbox<T> {
@@ -322,14 +476,32 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Outbox<T> {
         let writer = ctx(board.writer_builder().create(), format!("{what} writer"))?;
         let entry = ctx(writer.entry::<T>(&ENTRY), format!("{what} entry"))?;
         Ok(Self {
-            entry,
-            _writer: writer,
+            end: OutEnd::Board {
+                entry,
+                _writer: writer,
+            },
         })
     }
 
-    /// Publishes `value`.
-    pub fn put(&self, value: T) {
-        self.entry.update_with_copy(value);
+    fn publish(topic: &Topic<T>, what: &str) -> Result<Self, LinkError> {
+        let publisher = ctx(
+            topic.publisher_builder().create(),
+            format!("{what} publisher"),
+        )?;
+        Ok(Self {
+            end: OutEnd::Topic(publisher),
+        })
+    }
+
+    /// Publishes `value` (a board's update cannot fail).
+    pub fn put(&self, value: T) -> Result<(), LinkError> {
+        match &self.end {
+            OutEnd::Board { entry, .. } => {
+                entry.update_with_copy(value);
+                Ok(())
+            }
+            OutEnd::Topic(p) => ctx(p.send_copy(value).map(drop), "publishing"),
+        }
     }
 }
 
@@ -338,7 +510,7 @@ pub fn agent_wake(
     node: &Node<Ipc>,
     id: AgentId,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, LinkError> {
-    let name = format!("{}/wake", agent_node(id));
+    let name = agent_wake_name(id);
     ctx(
         node.service_builder(&service_name(&name)?)
             .event()
@@ -347,6 +519,52 @@ pub fn agent_wake(
             .open_or_create(),
         format!("service `{name}`"),
     )
+}
+
+/// An event service of the run that an agent only opens: its host made it (or, on another
+/// host, the link mirrored it); `None` until then. An agent that made one itself would race
+/// the link's mirror of it.
+fn open_event(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<Option<iceoryx2::service::port_factory::event::PortFactory<Ipc>>, LinkError> {
+    use iceoryx2::service::builder::event::EventOpenError as E;
+    match node.service_builder(&service_name(name)?).event().open() {
+        Ok(e) => Ok(Some(e)),
+        Err(E::DoesNotExist | E::IsMarkedForDestruction) => Ok(None),
+        Err(e) => Err(failed(e, format!("opening service `{name}`"))),
+    }
+}
+
+/// The announcement service as an agent opens it (see [`open_event`]).
+fn open_announce(
+    node: &Node<Ipc>,
+) -> Result<
+    Option<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, shared::Announce, ()>,
+    >,
+    LinkError,
+> {
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
+    match node
+        .service_builder(&service_name(ANNOUNCE)?)
+        .publish_subscribe::<shared::Announce>()
+        .open()
+    {
+        Ok(a) => Ok(Some(a)),
+        Err(E::DoesNotExist | E::IsMarkedForDestruction) => Ok(None),
+        Err(e) => Err(failed(e, format!("opening service `{ANNOUNCE}`"))),
+    }
+}
+
+/// The name of the service on which agents announce themselves.
+const ANNOUNCE: &str = "host/announce";
+/// The name of the host's wake-up.
+const HOST_WAKE: &str = "host/wake";
+
+/// The name of agent `id`'s wake-up.
+fn agent_wake_name(id: AgentId) -> String {
+    format!("{}/wake", agent_node(id))
 }
 
 /// How long a process that could not open its ports keeps its announcement up.
@@ -361,12 +579,12 @@ pub fn announce_service(
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, shared::Announce, ()>,
     LinkError,
 > {
-    let name = "host/announce";
+    let name = ANNOUNCE;
     ctx(
         node.service_builder(&service_name(name)?)
             .publish_subscribe::<shared::Announce>()
-            .max_publishers(4 * agents + 4)
-            .max_subscribers(1)
+            .max_publishers(4 * agents + 4 + LINK_PORTS)
+            .max_subscribers(1 + LINK_PORTS)
             .max_nodes(4 * agents + 8)
             .subscriber_max_buffer_size(4 * agents + 4)
             .history_size(0)
@@ -381,7 +599,7 @@ pub fn host_wake(
     node: &Node<Ipc>,
     agents: usize,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, LinkError> {
-    let name = "host/wake";
+    let name = HOST_WAKE;
     ctx(
         node.service_builder(&service_name(name)?)
             .event()
@@ -432,7 +650,7 @@ pub struct Waking {
     pub cores: Cores,
 }
 
-/// The host's ports to one agent, and that agent's two boards (to see whether it is there).
+/// The host's ports to one agent, and that agent's two services (to see whether it is there).
 pub struct HostAgentPorts {
     /// Inputs out.
     pub input: Outbox<Input>,
@@ -440,46 +658,89 @@ pub struct HostAgentPorts {
     pub output: Inbox<Output>,
     /// Its wake-up.
     pub wake: Ringer,
-    input_board: Board,
-    output_board: Board,
+    services: Services,
 }
 
-/// The boards of agent `id`'s process `incarnation`, made by the host, and the host's ends.
-fn host_boards(
+/// An agent's two services, of its transport.
+enum Services {
+    Boards {
+        input: Board,
+        output: Board,
+    },
+    Topics {
+        _input: Topic<Input>,
+        _output: Topic<Output>,
+    },
+}
+
+/// The services of agent `id`'s process `incarnation`, made by the host, and the host's ends.
+fn host_ends(
     node: &Node<Ipc>,
     id: AgentId,
     incarnation: u32,
-) -> Result<(Outbox<Input>, Inbox<Output>, Board, Board), LinkError> {
-    let input_board = create_board(node, id, incarnation, "input", blank_input(id))?;
-    let output_board = create_board(node, id, incarnation, "output", blank_output(id))?;
-    Ok((
-        Outbox::open(&input_board, &format!("agent {id} input"))?,
-        Inbox::open(&output_board, &format!("agent {id} output"))?,
-        input_board,
-        output_board,
-    ))
+    transport: Transport,
+) -> Result<(Outbox<Input>, Inbox<Output>, Services), LinkError> {
+    let (what_in, what_out) = (format!("agent {id} input"), format!("agent {id} output"));
+    Ok(match transport {
+        Transport::Boards => {
+            let input = create_board(node, id, incarnation, "input", blank_input(id))?;
+            let output = create_board(node, id, incarnation, "output", blank_output(id))?;
+            (
+                Outbox::open(&input, &what_in)?,
+                Inbox::open(&output, &what_out)?,
+                Services::Boards { input, output },
+            )
+        }
+        Transport::Topics => {
+            let input = create_topic::<Input>(node, id, incarnation, "in")?;
+            let output = create_topic::<Output>(node, id, incarnation, "out")?;
+            (
+                Outbox::publish(&input, &what_in)?,
+                Inbox::subscribe(&output, &what_out)?,
+                Services::Topics {
+                    _input: input,
+                    _output: output,
+                },
+            )
+        }
+    })
 }
 
 impl HostAgentPorts {
-    /// Makes the boards of agent `id`'s process `incarnation` (a restart) and moves the host's
+    /// Makes the services of agent `id`'s process `incarnation` (a restart) and moves the host's
     /// ends to them. New names, because a killed writer's entry stays taken in iceoryx2 0.10
-    /// (its handle is never returned, dead-node clean-up or not); the old boards go with their
-    /// last handle. Outside the loop: a restart allocates.
+    /// (its handle is never returned, dead-node clean-up or not); the old services go with
+    /// their last handle. Outside the loop: a restart allocates.
     pub fn renew(
         &mut self,
         node: &Node<Ipc>,
         id: AgentId,
         incarnation: u32,
     ) -> Result<(), LinkError> {
-        (self.input, self.output, self.input_board, self.output_board) =
-            host_boards(node, id, incarnation)?;
+        (self.input, self.output, self.services) =
+            host_ends(node, id, incarnation, self.transport())?;
         Ok(())
     }
 
-    /// Whether the agent is connected: it reads its input and writes its output.
-    pub fn connected(&self) -> bool {
-        self.input_board.dynamic_config().number_of_readers() >= 1
-            && self.output_board.dynamic_config().number_of_writers() >= 1
+    /// The agent's transport.
+    pub fn transport(&self) -> Transport {
+        match self.services {
+            Services::Boards { .. } => Transport::Boards,
+            Services::Topics { .. } => Transport::Topics,
+        }
+    }
+
+    /// Whether the agent is connected as its boards see it (it reads its input and writes its
+    /// output); `None` on topics, whose counts include a link process's ports: there the
+    /// agent's announcement says it.
+    pub fn connected(&self) -> Option<bool> {
+        match &self.services {
+            Services::Boards { input, output } => Some(
+                input.dynamic_config().number_of_readers() >= 1
+                    && output.dynamic_config().number_of_writers() >= 1,
+            ),
+            Services::Topics { .. } => None,
+        }
     }
 }
 
@@ -494,12 +755,14 @@ pub struct HostPorts {
 }
 
 impl HostPorts {
-    /// Creates every board and wake-up of run `run`'s `agents` agents, and the host's ports.
+    /// Creates every service and wake-up of run `run`'s `agents` agents, and the host's ports;
+    /// the agents in `remote` get [`Transport::Topics`], the others boards.
     pub fn open(
         node: &Node<Ipc>,
         run: &str,
         agents: usize,
         waking: Waking,
+        remote: &[AgentId],
     ) -> Result<Self, LinkError> {
         let bells = match waking.wait {
             Wait::Event => {
@@ -533,7 +796,12 @@ impl HostPorts {
         )?;
         let agents = AgentId::all(agents)
             .map(|id| {
-                let (input, output, input_board, output_board) = host_boards(node, id, 0)?;
+                let transport = if remote.contains(&id) {
+                    Transport::Topics
+                } else {
+                    Transport::Boards
+                };
+                let (input, output, services) = host_ends(node, id, 0, transport)?;
                 let wake = match &bells {
                     None => Ringer::Event(Box::new(ctx(
                         agent_wake(node, id)?.notifier_builder().create(),
@@ -548,8 +816,7 @@ impl HostPorts {
                     input,
                     output,
                     wake,
-                    input_board,
-                    output_board,
+                    services,
                 })
             })
             .collect::<Result<_, LinkError>>()?;
@@ -566,35 +833,55 @@ impl HostPorts {
     }
 }
 
+/// How long an agent on topics hears nothing from its host before it takes the host for gone:
+/// another host's node is not visible through the link, so silence is the only sign. Longer
+/// than any lockstep wait for another agent's answer (the host refuses `--agent-timeout-ms`
+/// at or above it with remote agents).
+pub const REMOTE_HOST_SILENCE: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// How long a side on topics keeps looking for data after a wake-up that found none: through
+/// the link a relayed notification can overtake the sample it announces (the tunnel moves each
+/// service on its own), so the wake-up is a hint and the data decide. It looks every
+/// [`RELAY_POLL`]: an iceoryx2 event's own time-out is counted in kernel ticks (4 ms here),
+/// whatever is asked.
+pub const RELAY_SLICE: std::time::Duration = std::time::Duration::from_millis(1);
+/// See [`RELAY_SLICE`].
+pub const RELAY_POLL: std::time::Duration = std::time::Duration::from_micros(20);
+
+/// How often an agent on topics says its announcement again until its first input.
+const ANNOUNCE_AGAIN: u64 = 100_000_000;
+
 /// One agent's ports.
 pub struct AgentPorts {
-    /// Its announcement (kept open while it runs).
-    _announce: Publisher<Ipc, shared::Announce, ()>,
+    /// Its announcement (kept open while it runs; said again on topics until the first input).
+    announce: Publisher<Ipc, shared::Announce, ()>,
+    me: shared::Announce,
     /// Its inputs.
-    pub input: Inbox<Input>,
+    input: Inbox<Input>,
     /// Its outputs.
     pub output: Outbox<Output>,
     /// Its wake-up.
     pub waiter: Waiter,
     /// The host's wake-up.
     pub host: Ringer,
+    transport: Transport,
+    /// When it opened its ports, and when an input last came.
+    opened_ns: u64,
+    last_input_ns: Option<u64>,
+    announced_ns: u64,
 }
 
-/// The two boards of agent `id`'s process `incarnation`, once its host has made them (waits
-/// up to [`HOST_WAIT`] for a host that has not started yet).
-fn await_boards(
-    node: &Node<Ipc>,
+/// What `open` finds, once it finds it (it answers `None` until the host, or the link
+/// mirroring the host's services, made it), by `until`.
+fn await_open<T>(
     run: &str,
     id: AgentId,
-    incarnation: u32,
-) -> Result<(Board, Board), LinkError> {
-    let until = std::time::Instant::now() + HOST_WAIT;
+    until: std::time::Instant,
+    mut open: impl FnMut() -> Result<Option<T>, LinkError>,
+) -> Result<T, LinkError> {
     loop {
-        if let (Some(i), Some(o)) = (
-            open_board(node, id, incarnation, "input")?,
-            open_board(node, id, incarnation, "output")?,
-        ) {
-            return Ok((i, o));
+        if let Some(found) = open()? {
+            return Ok(found);
         }
         if std::time::Instant::now() > until {
             return Err(failed(
@@ -606,9 +893,36 @@ fn await_boards(
     }
 }
 
+/// The two services of agent `id`'s process `incarnation`: boards, or topics (all that reach
+/// another host).
+fn open_services(
+    node: &Node<Ipc>,
+    id: AgentId,
+    incarnation: u32,
+) -> Result<Option<Services>, LinkError> {
+    if let (Some(input), Some(output)) = (
+        open_board(node, id, incarnation, "input")?,
+        open_board(node, id, incarnation, "output")?,
+    ) {
+        return Ok(Some(Services::Boards { input, output }));
+    }
+    Ok(
+        match (
+            open_topic::<Input>(node, id, incarnation, "in")?,
+            open_topic::<Output>(node, id, incarnation, "out")?,
+        ) {
+            (Some(input), Some(output)) => Some(Services::Topics {
+                _input: input,
+                _output: output,
+            }),
+            _ => None,
+        },
+    )
+}
+
 /// An agent started with another `--wait` than its host's.
 #[derive(Debug, thiserror::Error)]
-#[error("this agent was told --wait {}, but the host {}: start the agent with the host's --wait", crate::flag_value(agent), if *host_rings_doorbells { "rings doorbells (--wait futex, spin-then-wait or busy)" } else { "wakes agents with iceoryx2 events (--wait event)" })]
+#[error("this agent was told --wait {}, but the host {}: start the agent with the host's --wait", crate::flag_value(agent), if *host_rings_doorbells { "rings doorbells (--wait futex, spin-then-wait or busy)" } else { "wakes agents with iceoryx2 events (--wait event; always for agents on topics, which may be on another host)" })]
 pub struct WaitMismatch {
     /// The agent's strategy.
     pub agent: Wait,
@@ -616,17 +930,19 @@ pub struct WaitMismatch {
     pub host_rings_doorbells: bool,
 }
 
-/// No host made the run's boards in time.
+/// No host made the run's services in time.
 #[derive(Debug, thiserror::Error)]
-#[error("no host of this run created the agent's boards within {waited:?} (is the host running, under this run name?)")]
+#[error("no host of this run created the agent's services within {waited:?} (is the host running, under this run name? on another host: is `sim-link` running on both?)")]
 pub struct NoHost {
     /// How long the agent waited.
     pub waited: std::time::Duration,
 }
 
 impl AgentPorts {
-    /// Announces agent `id` of `session`, then opens its boards and wake-ups (of run `run` of
-    /// `agents` agents), waiting for the host to have made them.
+    /// Opens agent `id`'s services (of run `run` of `agents` agents) and wake-ups once the host
+    /// has made them (waiting up to [`HOST_WAIT`] for a host that has not started yet), then
+    /// announces it as of `session`. It only opens what the host made: on another host the link
+    /// mirrors each of them, and one the agent made itself would race the mirror.
     pub fn open(
         node: &Node<Ipc>,
         run: &str,
@@ -635,8 +951,10 @@ impl AgentPorts {
         session: shared::Session,
         waking: Waking,
     ) -> Result<Self, LinkError> {
+        let until = std::time::Instant::now() + HOST_WAIT;
+        let announce = await_open(run, id, until, || open_announce(node))?;
         let announce = ctx(
-            announce_service(node, agents)?.publisher_builder().create(),
+            announce.publisher_builder().create(),
             "announcement publisher",
         )?;
         let me = shared::Announce {
@@ -645,12 +963,14 @@ impl AgentPorts {
             pid: std::process::id(),
             session,
         };
-        ctx(announce.send_copy(me), "announcing")?;
         let ports = (|| {
-            let (input_board, output_board) = await_boards(node, run, id, session.incarnation)?;
-            // The host makes its doorbells before its boards: by now they are there if it
-            // uses them. An agent told another way of waiting than its host's would miss every
-            // wake-up and answer only at its time-outs: refused here, said plainly.
+            let services = await_open(run, id, until, || {
+                open_services(node, id, session.incarnation)
+            })?;
+            // The host makes its doorbells before its services: by now they are there if it
+            // uses them (never on another host). An agent told another way of waiting than its
+            // host's would miss every wake-up and answer only at its time-outs: refused here,
+            // said plainly.
             let host_rings_doorbells = Doorbells::path(run).exists();
             if host_rings_doorbells == (waking.wait == Wait::Event) {
                 return Err(failed(
@@ -662,16 +982,21 @@ impl AgentPorts {
                 ));
             }
             let (waiter, host) = match waking.wait {
-                Wait::Event => (
-                    Waiter::Event(Box::new(ctx(
-                        agent_wake(node, id)?.listener_builder().create(),
-                        "wake listener",
-                    )?)),
-                    Ringer::Event(Box::new(ctx(
-                        host_wake(node, agents)?.notifier_builder().create(),
-                        "host notifier",
-                    )?)),
-                ),
+                Wait::Event => {
+                    let mine =
+                        await_open(run, id, until, || open_event(node, &agent_wake_name(id)))?;
+                    let host = await_open(run, id, until, || open_event(node, HOST_WAKE))?;
+                    (
+                        Waiter::Event(Box::new(ctx(
+                            mine.listener_builder().create(),
+                            "wake listener",
+                        )?)),
+                        Ringer::Event(Box::new(ctx(
+                            host.notifier_builder().create(),
+                            "host notifier",
+                        )?)),
+                    )
+                }
                 _ => {
                     let b = Rc::new(ctx(Doorbells::open(run, agents), "the doorbells")?);
                     (
@@ -683,26 +1008,78 @@ impl AgentPorts {
                     )
                 }
             };
-            Ok::<_, LinkError>((
-                Inbox::open(&input_board, "input")?,
-                Outbox::open(&output_board, "output")?,
-                waiter,
-                host,
-            ))
+            let (input, output, transport) = match &services {
+                Services::Boards { input, output } => (
+                    Inbox::open(input, "input")?,
+                    Outbox::open(output, "output")?,
+                    Transport::Boards,
+                ),
+                Services::Topics { _input, _output } => (
+                    Inbox::subscribe(_input, "input")?,
+                    Outbox::publish(_output, "output")?,
+                    Transport::Topics,
+                ),
+            };
+            Ok::<_, LinkError>((input, output, waiter, host, transport))
         })();
+        // Said once the services are there (so that a host hears of a duplicate before its
+        // ports fail), and even when they failed.
+        ctx(announce.send_copy(me), "announcing")?;
         match ports {
-            Ok((input, output, waiter, host)) => Ok(Self {
-                _announce: announce,
+            Ok((input, output, waiter, host, transport)) => Ok(Self {
+                announce,
+                me,
                 input,
                 output,
                 waiter,
                 host,
+                transport,
+                opened_ns: timing::now_ns(),
+                last_input_ns: None,
+                announced_ns: timing::now_ns(),
             }),
             Err(e) => {
                 // A refused process (a duplicate) keeps its announcement up a moment, so that a
                 // running host hears of it before the sample goes with its publisher.
                 std::thread::sleep(ANNOUNCE_LINGER);
                 Err(e)
+            }
+        }
+    }
+
+    /// Whether this agent's data come through topics (perhaps relayed from another host).
+    pub fn relayed(&self) -> bool {
+        self.transport == Transport::Topics
+    }
+
+    /// The input written since the last look, if any.
+    pub fn take_input(&mut self) -> Option<Input> {
+        let input = self.input.take();
+        if input.is_some() {
+            self.last_input_ns = Some(timing::now_ns());
+        }
+        input
+    }
+
+    /// Whether the host is still there, asked after a silence: its node is alive (boards), or
+    /// (topics: the host may be on another host) it spoke within [`REMOTE_HOST_SILENCE`], or
+    /// it has not spoken yet and [`HOST_WAIT`] is not over; until the first input the
+    /// announcement is said again, since a relayed one can be lost while the link connects.
+    pub fn host_alive(&mut self, config: &Config) -> bool {
+        match self.transport {
+            Transport::Boards => node_alive(config, HOST_NODE),
+            Transport::Topics => {
+                let now = timing::now_ns();
+                match self.last_input_ns {
+                    Some(t) => now - t < REMOTE_HOST_SILENCE.as_nanos() as u64,
+                    None => {
+                        if now - self.announced_ns >= ANNOUNCE_AGAIN {
+                            let _ = self.announce.send_copy(self.me);
+                            self.announced_ns = now;
+                        }
+                        now - self.opened_ns < HOST_WAIT.as_nanos() as u64
+                    }
+                }
             }
         }
     }
@@ -723,6 +1100,35 @@ mod tests {
             dxh: [k as f64, -0.25],
             dxh_dot: [1e-300, 3.0],
             from: AgentId::from_index(k as usize % 7),
+        }
+    }
+
+    /// The link relays exactly the services of the topic transport: not the boards, nor
+    /// anything else that happens to share the run's prefix.
+    #[test]
+    fn only_the_topic_transport_is_relayed() {
+        let id = AgentId::from_index(11);
+        for name in [
+            topic_name(id, 0, "in"),
+            topic_name(id, 7, "out"),
+            format!("{}/wake", agent_node(id)),
+            "host/announce".into(),
+            "host/wake".into(),
+        ] {
+            assert!(relayed(&name), "{name} is relayed");
+        }
+        for name in [
+            board_name(id, 0, "input"),
+            board_name(id, 0, "output"),
+            "agent/in/0".into(),
+            "agent3/in/".into(),
+            "agent3/in/x".into(),
+            "agentx/wake".into(),
+            "agent3/wake/0".into(),
+            "host/other".into(),
+            "something/else".into(),
+        ] {
+            assert!(!relayed(&name), "{name} is not relayed");
         }
     }
 
@@ -809,7 +1215,7 @@ mod tests {
             Inbox::<Input>::open(&ins, "input").unwrap(),
         );
         assert_eq!(rx.take(), None, "the board's initial value is not news");
-        tx.put(input);
+        tx.put(input).unwrap();
         let got = rx.take().expect("input delivered");
         assert_eq!(rx.take(), None, "a value is taken once");
         let outs = create_board(&node, id, 0, "output", blank_output(id)).unwrap();
@@ -817,8 +1223,8 @@ mod tests {
             Outbox::<Output>::open(&outs, "output").unwrap(),
             Inbox::<Output>::open(&outs, "output").unwrap(),
         );
-        otx.put(output);
-        otx.put(output);
+        otx.put(output).unwrap();
+        otx.put(output).unwrap();
         let got_out = orx.take().expect("output delivered");
         assert_eq!(
             orx.take(),

@@ -43,6 +43,10 @@ pub struct AgentCommand {
     pub firmware_image: PathBuf,
     /// The agents whose controller is the firmware on a board, and the board's serial port.
     pub firmware_serial: Vec<(AgentId, PathBuf)>,
+    /// The agents that run elsewhere (another host, through `sim-link`), started by hand: on
+    /// topics, and watched by their answers only, since their processes and iceoryx2 nodes are
+    /// not this machine's.
+    pub remote: Vec<AgentId>,
 }
 
 impl AgentCommand {
@@ -167,6 +171,7 @@ impl Supervisor {
     pub fn exited(&mut self, id: AgentId) -> bool {
         match self.children[id.index()].as_mut() {
             Some(c) => matches!(c.try_wait(), Ok(Some(_))),
+            None if self.command.remote.contains(&id) => false,
             None => !link::node_alive(&self.config, &link::agent_node(id)),
         }
     }
@@ -193,7 +198,8 @@ impl Supervisor {
     pub fn reap(&mut self, grace: Duration) {
         let until = Instant::now() + grace;
         for id in AgentId::all(self.children.len()) {
-            while !self.exited(id) && Instant::now() < until {
+            // A remote agent was told to stop; its process is not ours to wait for.
+            while !self.command.remote.contains(&id) && !self.exited(id) && Instant::now() < until {
                 std::thread::sleep(Duration::from_millis(2));
             }
             if let Some(mut c) = self.children[id.index()].take() {

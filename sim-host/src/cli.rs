@@ -70,6 +70,12 @@ pub struct RunArgs {
     /// `--attach` must be given the same.
     #[arg(long)]
     pub token: Option<u64>,
+    /// Agents that run on other hosts, started there by hand (the host prints their command)
+    /// and reached through `sim-link` on both hosts: agent numbers separated by commas, or
+    /// `all`. They use publish-subscribe topics and iceoryx2 events, which the link relays
+    /// (so the run waits with `--wait event`); docs/HIL.md, "Across hosts".
+    #[arg(long, value_name = "AGENTS")]
+    pub remote: Option<String>,
     /// Restart a lost controller process; it rejoins with fresh estimates.
     #[arg(long)]
     pub restart_faulted: bool,

@@ -26,10 +26,7 @@ const DEFAULT_LOST_AFTER: u32 = 100;
 /// The realtime rates accepted, Hz: a period from 10 µs to 1 s.
 const MIN_RATE_HZ: f64 = 1.0;
 const MAX_RATE_HZ: f64 = 100_000.0;
-/// Longest run name: it is part of every iceoryx2 file name of the run.
-const MAX_RUN_NAME: usize = 32;
-/// Most agents in a HIL run (one process each).
-const MAX_HIL_AGENTS: usize = 64;
+use hil::link::{MAX_AGENTS as MAX_HIL_AGENTS, MAX_RUN_NAME};
 
 /// Rows of progress between redraws of the bar.
 const PROGRESS_EVERY: u64 = 500;
@@ -140,8 +137,9 @@ fn plain_scenario(args: &RunArgs) -> Result<Scenario, InputError> {
 }
 
 /// The flags that only a HIL mode uses, and whether each was given.
-fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 13] {
+fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 14] {
     [
+        ("--remote", args.remote.is_some()),
         ("--wait", args.wait.is_some()),
         ("--trigger", args.trigger.is_some()),
         ("--firmware", args.firmware.is_some()),
@@ -198,12 +196,7 @@ pub(crate) fn check_period_ns(flag: &'static str, ns: u64) -> Result<u64, InputE
 /// A run name: 1 to [`MAX_RUN_NAME`] letters, digits, `-` and `.` (it is part of every iceoryx2
 /// file name of the run).
 pub(crate) fn check_run_name(flag: &'static str, run: &str) -> Result<(), InputError> {
-    if run.is_empty()
-        || run.len() > MAX_RUN_NAME
-        || !run
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.')
-    {
+    if !hil::link::valid_run_name(run) {
         return Err(InputError::flag(
             flag,
             format!("`{run}`: use 1 to {MAX_RUN_NAME} letters, digits, `-` and `.`"),
@@ -318,10 +311,48 @@ fn hil_options(
         cause,
     })?;
     let firmware = match &args.firmware {
-        Some(list) => firmware_agents(scenario, list)?,
+        Some(list) => {
+            firmware_runs(scenario, "--firmware")?;
+            agent_list("--firmware", list, scenario.agents.len())?
+        }
         None => Vec::new(),
     };
     let firmware_serial = serial_agents(scenario, &args.firmware_serial, &firmware)?;
+    let remote = match &args.remote {
+        Some(list) => agent_list("--remote", list, scenario.agents.len())?,
+        None => Vec::new(),
+    };
+    if let Some(id) = remote
+        .iter()
+        .find(|id| firmware.contains(id) || firmware_serial.iter().any(|(a, _)| a == *id))
+    {
+        return Err(InputError::flag(
+            "--remote",
+            format!(
+                "agent {id} is also under --firmware, which the host's own agent processes boot"
+            ),
+        ));
+    }
+    // Only iceoryx2 events cross hosts (the doorbells are this machine's shared memory).
+    let wait = match (args.wait, remote.is_empty()) {
+        (None, false) => report::Wait::Event,
+        (Some(w), false) if w != report::Wait::Event => {
+            return Err(InputError::flag(
+                "--wait",
+                "remote agents are woken by iceoryx2 events, which the link relays: use --wait event (the default with --remote)",
+            ))
+        }
+        (w, _) => w.unwrap_or_default(),
+    };
+    if !remote.is_empty() && Duration::from_millis(timeout_ms) >= hil::link::REMOTE_HOST_SILENCE {
+        return Err(InputError::flag(
+            "--agent-timeout-ms",
+            format!(
+                "with --remote it must stay below {:?}: a remote agent takes that much silence for a host that is gone",
+                hil::link::REMOTE_HOST_SILENCE
+            ),
+        ));
+    }
     if !(firmware.is_empty() && firmware_serial.is_empty()) && args.float != sim::FloatType::F32 {
         report::say!(
             "note: --firmware agents compute in f32 (the Cortex-M4F's FPU), whatever --float says"
@@ -353,7 +384,7 @@ fn hil_options(
             run,
             mode,
             period_ns,
-            wait: args.wait.unwrap_or_default(),
+            wait,
             trigger: args.trigger.unwrap_or_default(),
             controller: args.controller,
             float: args.float,
@@ -362,6 +393,7 @@ fn hil_options(
             firmware,
             firmware_image,
             firmware_serial,
+            remote,
             token: match args.token {
                 Some(t) => t,
                 None => hil::host::new_token().map_err(|cause| InputError::File {
@@ -444,12 +476,9 @@ fn serial_agents(
     Ok(out)
 }
 
-/// The agents `--firmware` names: numbers separated by commas, or `all`; each once, each an
-/// agent of the scenario, whose parameterization the firmware must have.
-fn firmware_agents(scenario: &Scenario, list: &str) -> Result<Vec<AgentId>, InputError> {
-    let flag = "--firmware";
-    firmware_runs(scenario, flag)?;
-    let n = scenario.agents.len();
+/// The agents a flag names (`--firmware`, `--remote`): numbers separated by commas, or `all`;
+/// each once, each one of the scenario's `n` agents.
+fn agent_list(flag: &'static str, list: &str, n: usize) -> Result<Vec<AgentId>, InputError> {
     if list.trim() == "all" {
         return Ok(AgentId::all(n).collect());
     }

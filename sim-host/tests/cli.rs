@@ -414,6 +414,30 @@ fn out_of_range_and_conflicting_flags_are_bad_input_before_anything_starts() {
         ),
         (vec!["run", "--trigger", "event", "--out", o], "--trigger"),
         (vec!["run", "--wait", "sometimes", "--out", o], "--wait"),
+        // Remote agents: of the scenario, each once, woken by events only, and never given a
+        // time-out they would take for a dead host.
+        (
+            vec!["run", "--mode", "in-process", "--remote", "all", "--out", o],
+            "--remote",
+        ),
+        (vec!["run", "--remote", "7", "--out", o], "--remote"),
+        (vec!["run", "--remote", "2,2", "--out", o], "--remote"),
+        (
+            vec!["run", "--remote", "all", "--wait", "busy", "--out", o],
+            "--wait",
+        ),
+        (
+            vec![
+                "run",
+                "--remote",
+                "1",
+                "--agent-timeout-ms",
+                "5000",
+                "--out",
+                o,
+            ],
+            "--agent-timeout-ms",
+        ),
     ] {
         let r = sim_host(&args);
         let err = String::from_utf8_lossy(&r.stderr);

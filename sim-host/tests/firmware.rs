@@ -265,11 +265,14 @@ fn corrupted_and_repeated_frames_are_counted_and_never_applied() {
     let n = |k: &str| f[k].as_u64().unwrap();
     assert_eq!(n("target_frame_errors"), 1, "{f}");
     // The corrupted step went again (not a duplicate: its first frame was refused); the repeated
-    // one is a duplicate, answered once more (a stale reply). A VM pause longer than the retry
-    // time adds a retransmission that arrives as a duplicate too: the counts move together.
+    // one is a duplicate. A VM pause longer than the retry time adds a retransmission that
+    // arrives as a duplicate too: the counts move together. A duplicate is answered again (a
+    // stale reply, never applied) only if its step already ran: one that comes while the step
+    // still waits for the firmware's timer (both frames in one burst, as under load) has no
+    // reply yet and gets none, the step's own reply following; so at most one stale reply each.
     assert!(n("retransmissions") >= 1, "{f}");
     assert_eq!(n("duplicates"), n("retransmissions"), "{f}");
-    assert!((1..=n("duplicates")).contains(&n("stale_replies")), "{f}");
+    assert!(n("stale_replies") <= n("duplicates"), "{f}");
 }
 
 /// The run's CSV rows as fields.

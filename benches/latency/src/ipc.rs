@@ -33,12 +33,12 @@ pub fn pong(run: &str, wait: Wait) -> Result<(), Box<dyn std::error::Error>> {
     let mut out = link::blank_output(id);
     loop {
         ports.waiter.wait(Duration::from_millis(100))?;
-        if let Some(input) = ports.input.take() {
+        if let Some(input) = ports.take_input() {
             if input.stop != 0 {
                 return Ok(());
             }
             out.output.command.tick = input.measurement.tick;
-            ports.output.put(out);
+            ports.output.put(out)?;
             ports.host.ring()?;
         }
     }
@@ -53,9 +53,9 @@ pub fn ping(
 ) -> Result<TailReport, Box<dyn std::error::Error>> {
     let config = link::config(run)?;
     let node = link::node(&config, "ping")?;
-    let mut ports = HostPorts::open(&node, run, 1, waking(wait))?;
+    let mut ports = HostPorts::open(&node, run, 1, waking(wait), &[])?;
     let t0 = std::time::Instant::now();
-    while !ports.agent(AgentId::from_index(0)).connected() {
+    while ports.agent(AgentId::from_index(0)).connected() != Some(true) {
         if t0.elapsed().as_secs() > 20 {
             return Err("pong did not connect".into());
         }
@@ -66,7 +66,7 @@ pub fn ping(
     for k in 1..=iterations {
         input.measurement.tick = k;
         let start = stamp();
-        ports.agents[0].input.put(input);
+        ports.agents[0].input.put(input)?;
         ports.agents[0].wake.ring()?;
         loop {
             if ports.agents[0]
@@ -82,7 +82,7 @@ pub fn ping(
     }
     let mut stop = zero_input();
     stop.stop = 1;
-    ports.agents[0].input.put(stop);
+    let _ = ports.agents[0].input.put(stop);
     let _ = ports.agents[0].wake.ring();
     Ok(rec.finish(0.0))
 }

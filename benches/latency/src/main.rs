@@ -444,6 +444,7 @@ fn run_hil(
     let run = format!("bench-hil-{}-{}", std::process::id(), now_ns() % 1_000_000);
     let opts = HilOptions {
         agents: AgentCommand {
+            remote: Vec::new(),
             exe,
             run: run.clone(),
             mode: r.mode,

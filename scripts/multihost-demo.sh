@@ -1,0 +1,170 @@
+#!/usr/bin/env bash
+# Two test hosts on this machine, and a run across them (docs/HIL.md, "Across hosts").
+#
+# Host A and host B are network namespaces joined by a veth pair (10.77.0.1 and 10.77.0.2),
+# each with its own /dev/shm and private folder, so iceoryx2's shared memory cannot reach from
+# one to the other: only the link can. Host A runs `sim-link --listen` and the simulation host
+# (`sim-host run --remote all`); host B runs `sim-link --connect` and the six agents. This VM's
+# kernel has no netem: extra delay or loss belongs in the scenario's network emulator.
+#
+#   bash scripts/multihost-demo.sh [--mode lockstep|realtime] [--duration S] [--out DIR]
+#                                  [--rate HZ] [--trigger time|event]
+#                                  [--kill-agent N] [--kill-link] [--cut] [--at S] [--same-host]
+#
+# --same-host runs the same processes on one host, without namespaces or links (the agents
+# reach the host's topics in its own shared memory): the figure to set beside the two hosts'.
+#
+# --kill-agent N / --kill-link / --cut (the veth pair goes down) happen --at S seconds (default
+# 3) after the agents start. Exit 0 only when the run completed and, in lockstep with nothing
+# killed, its timeseries.csv equals the in-process run's byte for byte; exit 77 (and say why)
+# where network namespaces cannot be made (not root). Needs root, iproute2 and util-linux.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+mode=lockstep duration="" out="" kill_agent="" kill_link=0 cut=0 at=3 rate="" trigger=time same_host=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --mode) mode="$2"; shift 2 ;;
+    --duration) duration="$2"; shift 2 ;;
+    --out) out="$2"; shift 2 ;;
+    --kill-agent) kill_agent="$2"; shift 2 ;;
+    --kill-link) kill_link=1; shift ;;
+    --cut) cut=1; shift ;;
+    --at) at="$2"; shift 2 ;;
+    --rate) rate="$2"; shift 2 ;;
+    --trigger) trigger="$2"; shift 2 ;;
+    --same-host) same_host=1; shift ;;
+    *) echo "multihost-demo: unknown argument $1" >&2; exit 2 ;;
+  esac
+done
+case "$mode" in lockstep|realtime) ;; *) echo "multihost-demo: --mode lockstep or realtime, not $mode" >&2; exit 2 ;; esac
+
+target="${CARGO_TARGET_DIR:-target}"
+sim_host="${SIM_HOST:-$target/release/sim-host}"
+sim_link="${SIM_LINK:-$target/release/sim-link}"
+if [ ! -x "$sim_host" ] || [ ! -x "$sim_link" ]; then
+  cargo build --release -p sim-host -p multihost
+fi
+
+tag=$$
+ns_a="tscA$tag" ns_b="tscB$tag" veth_a="tvA$tag" veth_b="tvB$tag"
+work="$(mktemp -d "${TMPDIR:-/tmp}/multihost.XXXXXX")"
+out="${out:-$work/out}"
+run="mh-$tag" token=$((RANDOM * 32768 + RANDOM))
+
+cleanup() {
+  for ns in "$ns_a" "$ns_b"; do
+    for pid in $(ip netns pids "$ns" 2>/dev/null); do kill -9 "$pid" 2>/dev/null || true; done
+    ip netns del "$ns" 2>/dev/null || true
+  done
+  rm -rf "$work/A" "$work/B" "$work/ref"
+  [ "$out" = "$work/out" ] || rm -rf "$work"
+}
+trap cleanup EXIT
+trap 'exit 143' TERM
+trap 'exit 130' INT
+
+mkdir -p "$work/A/xdg" "$work/B/xdg"
+chmod 700 "$work/A/xdg" "$work/B/xdg"
+if [ "$same_host" = 1 ]; then
+  # One host: one private folder, this machine's /dev/shm, no link.
+  side() { shift 2; env XDG_RUNTIME_DIR="$work/A/xdg" "$@"; }
+  sim_link=true
+  [ "$cut" = 0 ] || { echo "multihost-demo: --cut needs two hosts" >&2; exit 2; }
+elif ! err=$(ip netns add "$ns_a" 2>&1); then
+  echo "multihost-demo: skipped: cannot create network namespaces here ($err); run as root" >&2
+  exit 77
+else
+  ip netns add "$ns_b"
+  ip link add "$veth_a" type veth peer name "$veth_b"
+  ip link set "$veth_a" netns "$ns_a"
+  ip link set "$veth_b" netns "$ns_b"
+  ip -n "$ns_a" addr add 10.77.0.1/24 dev "$veth_a"
+  ip -n "$ns_b" addr add 10.77.0.2/24 dev "$veth_b"
+  for ns in "$ns_a" "$ns_b"; do ip -n "$ns" link set lo up; done
+  ip -n "$ns_a" link set "$veth_a" up
+  ip -n "$ns_b" link set "$veth_b" up
+
+  # One side: its own /dev/shm (a tmpfs in its own mount namespace) and private folder, then
+  # the given commands, all in that one mount namespace.
+  side() {
+    local ns="$1" name="$2"; shift 2
+    ip netns exec "$ns" unshare --mount --propagation private \
+      env XDG_RUNTIME_DIR="$work/$name/xdg" bash -c 'mount -t tmpfs -o mode=1777 tmpfs /dev/shm && exec "$@"' side "$@"
+  }
+fi
+dur=() host_rt=() agent_rt=()
+[ -n "$duration" ] && dur=(--duration "$duration")
+if [ "$mode" = realtime ]; then
+  host_rt=(--trigger "$trigger")
+  agent_rt=(--trigger "$trigger")
+  if [ -n "$rate" ]; then
+    host_rt+=(--rate "$rate")
+    agent_rt+=(--period-ns "$(python3 -c "print(round(1e9 / float('$rate')))")")
+  fi
+fi
+
+# Host A: the link and the simulation host.
+side "$ns_a" A bash -c '
+  "$1" --run "$2" --listen tcp/10.77.0.1:7447 >"$3/A/link.log" 2>&1 &
+  shift 3
+  "$@"
+' a "$sim_link" "$run" "$work" \
+  "$sim_host" run --mode "$mode" --remote all --run-name "$run" --token "$token" \
+  ${dur[@]+"${dur[@]}"} ${host_rt[@]+"${host_rt[@]}"} --no-figures --out "$out" >"$work/A/host.log" 2>&1 &
+host_pid=$!
+
+# Host B: the link and the agents, started by hand as the host's message says.
+side "$ns_b" B bash -c '
+  link="$1" run="$2" work="$3" host="$4" mode="$5" token="$6"
+  shift 6
+  "$link" --run "$run" --connect tcp/10.77.0.1:7447 >"$work/B/link.log" 2>&1 &
+  echo $! >"$work/B/link.pid"
+  for i in 1 2 3 4 5 6; do
+    "$host" agent --run "$run" --agent "$i" --mode "$mode" --wait event --token "$token" "$@" \
+      >"$work/B/agent$i.log" 2>&1 &
+    echo $! >"$work/B/agent$i.pid"
+  done
+  wait
+' b "$sim_link" "$run" "$work" "$sim_host" "$mode" "$token" ${agent_rt[@]+"${agent_rt[@]}"} &
+agents_pid=$!
+
+if [ -n "$kill_agent" ] || [ "$kill_link" = 1 ] || [ "$cut" = 1 ]; then
+  sleep "$at"
+  if [ -n "$kill_agent" ]; then
+    echo "multihost-demo: SIGKILL agent $kill_agent on host B" >&2
+    kill -9 "$(cat "$work/B/agent$kill_agent.pid")" || true
+  fi
+  if [ "$kill_link" = 1 ]; then
+    echo "multihost-demo: SIGKILL the link on host B" >&2
+    kill -9 "$(cat "$work/B/link.pid")" || true
+  fi
+  if [ "$cut" = 1 ]; then
+    echo "multihost-demo: the network between the hosts goes down" >&2
+    ip -n "$ns_b" link set "$veth_b" down
+  fi
+fi
+
+where="across the two hosts"
+[ "$same_host" = 0 ] || where="on one host, on topics"
+status=0
+wait "$host_pid" || status=$?
+wait "$agents_pid" || true
+for f in A/host.log A/link.log B/link.log; do
+  echo "--- host ${f%%/*}: $(basename "$f")" >&2
+  tail -n 12 "$work/$f" >&2 || true
+done
+if [ "$status" != 0 ]; then
+  echo "multihost-demo: the host exited with $status" >&2
+  exit 1
+fi
+if [ "$mode" = lockstep ] && [ -z "$kill_agent" ] && [ "$kill_link" = 0 ] && [ "$cut" = 0 ]; then
+  "$sim_host" run --mode in-process ${dur[@]+"${dur[@]}"} --no-figures --out "$work/ref" >/dev/null
+  if cmp -s "$out/timeseries.csv" "$work/ref/timeseries.csv"; then
+    echo "multihost-demo: lockstep $where equals the in-process run byte for byte ($(md5sum <"$out/timeseries.csv" | cut -c1-32))"
+  else
+    echo "multihost-demo: lockstep $where DIFFERS from the in-process run" >&2
+    exit 1
+  fi
+fi
+echo "multihost-demo: outputs in $out"
