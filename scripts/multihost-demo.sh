@@ -42,7 +42,7 @@ case "$mode" in lockstep|realtime) ;; *) echo "multihost-demo: --mode lockstep o
 target="${CARGO_TARGET_DIR:-target}"
 sim_host="${SIM_HOST:-$target/release/sim-host}"
 sim_link="${SIM_LINK:-$target/release/sim-link}"
-if [ ! -x "$sim_host" ] || [ ! -x "$sim_link" ]; then
+if [ ! -x "$sim_host" ] || { [ "$same_host" = 0 ] && [ ! -x "$sim_link" ]; }; then
   cargo build --release -p sim-host -p multihost
 fi
 
@@ -53,6 +53,9 @@ out="${out:-$work/out}"
 run="mh-$tag" token=$((RANDOM * 32768 + RANDOM))
 
 cleanup() {
+  # The demo's own children first (with --same-host they are all there is), then whatever
+  # is left in the namespaces.
+  for pid in $(jobs -p); do pkill -9 -P "$pid" 2>/dev/null || true; kill -9 "$pid" 2>/dev/null || true; done
   for ns in "$ns_a" "$ns_b"; do
     for pid in $(ip netns pids "$ns" 2>/dev/null); do kill -9 "$pid" 2>/dev/null || true; done
     ip netns del "$ns" 2>/dev/null || true
@@ -63,6 +66,7 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 143' TERM
 trap 'exit 130' INT
+trap 'exit 129' HUP
 
 mkdir -p "$work/A/xdg" "$work/B/xdg"
 chmod 700 "$work/A/xdg" "$work/B/xdg"
@@ -100,7 +104,9 @@ if [ "$mode" = realtime ]; then
   agent_rt=(--trigger "$trigger")
   if [ -n "$rate" ]; then
     host_rt+=(--rate "$rate")
-    agent_rt+=(--period-ns "$(python3 -c "print(round(1e9 / float('$rate')))")")
+    period_ns=$(awk -v r="$rate" 'BEGIN { if (r + 0 <= 0) exit 1; printf "%d", 1e9 / r + 0.5 }') \
+      || { echo "multihost-demo: --rate $rate: a positive number of Hz" >&2; exit 2; }
+    agent_rt+=(--period-ns "$period_ns")
   fi
 fi
 
@@ -120,12 +126,18 @@ side "$ns_b" B bash -c '
   shift 6
   "$link" --run "$run" --connect tcp/10.77.0.1:7447 >"$work/B/link.log" 2>&1 &
   echo $! >"$work/B/link.pid"
+  link_pid=$! agents=()
   for i in 1 2 3 4 5 6; do
     "$host" agent --run "$run" --agent "$i" --mode "$mode" --wait event --token "$token" "$@" \
       >"$work/B/agent$i.log" 2>&1 &
     echo $! >"$work/B/agent$i.pid"
+    agents+=($!)
   done
-  wait
+  # The agents end with the run (or fail on their own); the link may never have seen one.
+  wait "${agents[@]}" || true
+  sleep 3
+  kill "$link_pid" 2>/dev/null || true
+  wait "$link_pid" 2>/dev/null || true
 ' b "$sim_link" "$run" "$work" "$sim_host" "$mode" "$token" ${agent_rt[@]+"${agent_rt[@]}"} &
 agents_pid=$!
 

@@ -280,7 +280,7 @@ impl Controller {
         input_sent_ns: u64,
     ) -> Result<(), LinkError> {
         out.status.input_sent_ns = input_sent_ns;
-        out.status.sent_ns = now_ns();
+        out.status.sent_ns = ports.host_time(now_ns());
         let before = (self.allocations)();
         ports.output.put(out)?;
         // Only a lockstep host waits for a wake-up; a realtime one collects on its clock.
@@ -393,10 +393,12 @@ fn on_input(
             }
             let mut out = c.handle(&input)?;
             if let Some(p) = period_ns {
-                let schedule = Schedule::new(input.epoch_ns, p);
+                let schedule = Schedule::new(ports.local_time(input.epoch_ns), p);
                 let tick = input.measurement.tick;
-                out.status.lateness_ns = now_ns().saturating_sub(schedule.deadline(tick));
-                next_due = Some(schedule.deadline(tick + 1));
+                let now = now_ns();
+                out.status.lateness_ns = now.saturating_sub(schedule.deadline(tick));
+                // Never asleep for more than two periods, whatever the input says.
+                next_due = Some(schedule.deadline(tick + 1).min(now + 2 * p));
             }
             c.send(ports, out, input.sent_ns)?;
         }
@@ -436,10 +438,12 @@ fn realtime(
                 let mut out = c.handle(&input)?;
                 // The agent's own schedule: half a period after the host's, on the host's epoch
                 // (which the host moves past its stalls).
-                let schedule = Schedule::new(input.epoch_ns + period_ns / 2, period_ns);
+                let schedule =
+                    Schedule::new(ports.local_time(input.epoch_ns) + period_ns / 2, period_ns);
                 out.status.lateness_ns = woke.saturating_sub(schedule.deadline(tick));
                 c.send(ports, out, input.sent_ns)?;
-                deadline = schedule.deadline(tick + 1);
+                // Never asleep for more than two periods, whatever the input says.
+                deadline = schedule.deadline(tick + 1).min(now_ns() + 2 * period_ns);
             }
             _ => {
                 if woke - last_input_ns > HOST_CHECK.as_nanos() as u64 {

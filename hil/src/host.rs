@@ -23,8 +23,8 @@ use timing::{make_realtime, now_ns, sleep_until, Histogram, Schedule};
 
 /// How long spawned agents may take to connect.
 pub const CONNECT_SPAWNED: Duration = Duration::from_secs(20);
-/// How long the host waits for agents started by hand (`--attach`).
-pub const CONNECT_ATTACHED: Duration = Duration::from_secs(600);
+/// How long the host waits for agents started by hand (`--attach`, `--remote`).
+pub const CONNECT_ATTACHED: Duration = link::ATTACH_WAIT;
 /// Realtime: tick 0 is due this long after every agent is connected.
 const START_DELAY_NS: u64 = 20_000_000;
 

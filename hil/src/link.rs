@@ -1,10 +1,11 @@
 //! The iceoryx2 set-up both sides share, built once before any loop: a per-run prefix (so two
-//! runs on one machine never cross), one node per process, one blackboard per agent and
-//! direction holding the latest value (sample and hold, as the signals are), and the wake-ups
-//! of [`crate::wake`]. Both sides open every service through the functions here, so their
-//! settings always agree. A blackboard's update and read are copies into and out of shared
-//! memory: unlike a publish-subscribe sample (iceoryx2 0.10 allocates a reference-counted state
-//! per loan), nothing in the loop allocates.
+//! runs on one machine never cross), one node per process, per agent and direction one service
+//! holding the latest value (sample and hold, as the signals are), and the wake-ups of
+//! [`crate::wake`]. Both sides open every service through the functions here, so their settings
+//! always agree. The services are blackboards ([`Transport::Boards`], the default): an update
+//! and a read are copies into and out of shared memory, and nothing in the loop allocates. For
+//! agents on other hosts they are publish-subscribe topics ([`Transport::Topics`]), which
+//! iceoryx2's link tunnel relays and whose samples allocate (iceoryx2 0.10).
 
 use crate::wake::{Cores, Doorbells, Ringer, Wait, Waiter};
 use iceoryx2::node::NodeView;
@@ -258,6 +259,11 @@ pub const ENTRY: u8 = 0;
 /// How long an agent started before its host waits for the host's boards to appear.
 pub const HOST_WAIT: std::time::Duration = std::time::Duration::from_secs(30);
 
+/// How long a host waits for agents started by hand, and so how long an agent on topics waits
+/// for its first input after it announced itself (its host starts the run only once every
+/// agent is there).
+pub const ATTACH_WAIT: std::time::Duration = std::time::Duration::from_secs(600);
+
 /// The name of board `what` of agent `id`'s process `incarnation` (`agent3/input/0`, …).
 fn board_name(id: AgentId, incarnation: u32, what: &str) -> String {
     format!("{}/{what}/{incarnation}", agent_node(id))
@@ -331,8 +337,8 @@ pub type Topic<T> = TopicFactory<Ipc, T, ()>;
 /// subscriber (it holds one of each on every service it relays).
 const LINK_PORTS: usize = 1;
 
-/// Samples a topic's subscriber holds: only the newest is taken, but a relayed burst (the link
-/// forwards what piled up since its last cycle) must not push out the newest.
+/// Samples a topic's subscriber holds (overflow drops the oldest, so the newest is always
+/// there): a few, so that a relayed burst costs one look, not one per sample.
 const TOPIC_BUFFER: usize = 4;
 
 /// The name of topic `what` of agent `id`'s process `incarnation` (`agent3/in/0`, …).
@@ -848,6 +854,11 @@ pub const RELAY_SLICE: std::time::Duration = std::time::Duration::from_millis(1)
 /// See [`RELAY_SLICE`].
 pub const RELAY_POLL: std::time::Duration = std::time::Duration::from_micros(20);
 
+/// The smallest (agent's clock − host's send time) taken for two clocks: below it the two are
+/// taken for one clock and the difference for the latency (between processes of one machine or
+/// its namespaces it is µs; two machines' monotonic clocks differ by their boot times).
+pub const SAME_CLOCK: std::time::Duration = std::time::Duration::from_millis(10);
+
 /// How often an agent on topics says its announcement again until its first input.
 const ANNOUNCE_AGAIN: u64 = 100_000_000;
 
@@ -869,6 +880,41 @@ pub struct AgentPorts {
     opened_ns: u64,
     last_input_ns: Option<u64>,
     announced_ns: u64,
+    /// On topics: the host's clock, which on another machine counts from another boot.
+    host_clock: HostClock,
+}
+
+/// The host's clock as an agent on topics sees it: the least (the agent's clock − an input's
+/// send time) over the inputs so far puts the host's clock in the agent's, up to the fastest
+/// input's latency; an offset under [`SAME_CLOCK`] is taken for that latency on one clock.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct HostClock {
+    least: Option<i64>,
+}
+
+impl HostClock {
+    /// An input sent at `sent_ns` (host's clock) arrived at `now_ns` (this clock).
+    pub fn observe(&mut self, now_ns: u64, sent_ns: u64) {
+        let d = (i128::from(now_ns) - i128::from(sent_ns))
+            .clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64;
+        self.least = Some(self.least.map_or(d, |o| o.min(d)));
+    }
+
+    fn offset(&self) -> i64 {
+        self.least
+            .filter(|o| o.unsigned_abs() >= SAME_CLOCK.as_nanos() as u64)
+            .unwrap_or(0)
+    }
+
+    /// A time of the host's clock (an input's `epoch_ns`) in this one's.
+    pub fn local(&self, host_ns: u64) -> u64 {
+        (i128::from(host_ns) + i128::from(self.offset())).clamp(0, i128::from(u64::MAX)) as u64
+    }
+
+    /// A time of this clock in the host's (an output's `sent_ns`).
+    pub fn host(&self, local_ns: u64) -> u64 {
+        (i128::from(local_ns) - i128::from(self.offset())).clamp(0, i128::from(u64::MAX)) as u64
+    }
 }
 
 /// What `open` finds, once it finds it (it answers `None` until the host, or the link
@@ -1023,10 +1069,10 @@ impl AgentPorts {
             Ok::<_, LinkError>((input, output, waiter, host, transport))
         })();
         // Said once the services are there (so that a host hears of a duplicate before its
-        // ports fail), and even when they failed.
-        ctx(announce.send_copy(me), "announcing")?;
+        // ports fail), and even when they failed; their failure is the one to report.
+        let said = ctx(announce.send_copy(me), "announcing");
         match ports {
-            Ok((input, output, waiter, host, transport)) => Ok(Self {
+            Ok((input, output, waiter, host, transport)) => said.map(|_| Self {
                 announce,
                 me,
                 input,
@@ -1037,6 +1083,7 @@ impl AgentPorts {
                 opened_ns: timing::now_ns(),
                 last_input_ns: None,
                 announced_ns: timing::now_ns(),
+                host_clock: HostClock::default(),
             }),
             Err(e) => {
                 // A refused process (a duplicate) keeps its announcement up a moment, so that a
@@ -1055,15 +1102,29 @@ impl AgentPorts {
     /// The input written since the last look, if any.
     pub fn take_input(&mut self) -> Option<Input> {
         let input = self.input.take();
-        if input.is_some() {
-            self.last_input_ns = Some(timing::now_ns());
+        if let Some(i) = &input {
+            let now = timing::now_ns();
+            self.last_input_ns = Some(now);
+            if self.transport == Transport::Topics {
+                self.host_clock.observe(now, i.sent_ns);
+            }
         }
         input
     }
 
+    /// A time of the host's clock (an input's `epoch_ns`) in this process's.
+    pub fn local_time(&self, host_ns: u64) -> u64 {
+        self.host_clock.local(host_ns)
+    }
+
+    /// A time of this process's clock in the host's (an output's `sent_ns`).
+    pub fn host_time(&self, local_ns: u64) -> u64 {
+        self.host_clock.host(local_ns)
+    }
+
     /// Whether the host is still there, asked after a silence: its node is alive (boards), or
     /// (topics: the host may be on another host) it spoke within [`REMOTE_HOST_SILENCE`], or
-    /// it has not spoken yet and [`HOST_WAIT`] is not over; until the first input the
+    /// it has not spoken yet and [`ATTACH_WAIT`] is not over; until the first input the
     /// announcement is said again, since a relayed one can be lost while the link connects.
     pub fn host_alive(&mut self, config: &Config) -> bool {
         match self.transport {
@@ -1077,7 +1138,7 @@ impl AgentPorts {
                             let _ = self.announce.send_copy(self.me);
                             self.announced_ns = now;
                         }
-                        now - self.opened_ns < HOST_WAIT.as_nanos() as u64
+                        now - self.opened_ns < ATTACH_WAIT.as_nanos() as u64
                     }
                 }
             }
@@ -1101,6 +1162,28 @@ mod tests {
             dxh_dot: [1e-300, 3.0],
             from: AgentId::from_index(k as usize % 7),
         }
+    }
+
+    /// One clock (namespaces): no shift, the least difference being the latency. Two clocks
+    /// (another boot, earlier or later): the host's times shift by the least difference, and
+    /// back; nothing overflows at the ends of the range.
+    #[test]
+    fn the_host_clock_is_shifted_only_when_it_is_another_clock() {
+        let mut one = HostClock::default();
+        one.observe(1_000_400_000, 1_000_000_000);
+        one.observe(2_000_300_000, 2_000_000_000);
+        assert_eq!(one.local(5_000), 5_000, "300 µs is a latency, not a clock");
+        let mut later = HostClock::default();
+        for (sent, lat) in [(7_000_000_000u64, 900_000u64), (8_000_000_000, 350_000)] {
+            later.observe(sent + 3_600_000_000_000 + lat, sent);
+        }
+        let offset = 3_600_000_000_000 + 350_000;
+        assert_eq!(later.local(9_000_000_000), 9_000_000_000 + offset);
+        assert_eq!(later.host(later.local(9_000_000_000)), 9_000_000_000);
+        let mut earlier = HostClock::default();
+        earlier.observe(5, u64::MAX);
+        assert_eq!(earlier.local(1_000), 0, "clamped at the clock's start");
+        assert_eq!(earlier.host(u64::MAX), u64::MAX, "clamped at its end");
     }
 
     /// The link relays exactly the services of the topic transport: not the boards, nor

@@ -334,8 +334,9 @@ impl Waiter {
     /// Waits for a wake-up for at most `timeout`; whether one came.
     pub fn wait(&mut self, timeout: Duration) -> Result<bool, LinkError> {
         match self {
-            // A zero time-out is a look: iceoryx2's socket time-out of zero would block forever.
-            Self::Event(l) if timeout.is_zero() => {
+            // A time-out under a µs is a look: iceoryx2 rounds it down to whole µs, and a socket
+            // time-out of zero blocks forever.
+            Self::Event(l) if timeout < Duration::from_micros(1) => {
                 Ok(link::ctx(l.try_wait(|_| {}), "waiting")? > 0)
             }
             Self::Event(l) => Ok(link::ctx(l.timed_wait(|_| {}, timeout), "waiting")? > 0),

@@ -276,7 +276,15 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
     drop(listener);
     drop(link);
     link::clean_dead_nodes(&config);
-    let removed_files = link::remove_run_files(&config, &opts.run);
+    // Only while no host holds the run name here (a new run of the name may have started).
+    let removed_files = match hil::private::lock(&hil::private::folder(), &opts.run) {
+        Ok(_lock) => {
+            let folder = hil::private::folder();
+            let _ = std::fs::remove_file(folder.join(format!("{}.lock", opts.run)));
+            link::remove_run_files(&config, &opts.run)
+        }
+        Err(_) => 0,
+    };
     Ok(LinkReport {
         stopped,
         failed_cycles,

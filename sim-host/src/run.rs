@@ -344,6 +344,12 @@ fn hil_options(
         }
         (w, _) => w.unwrap_or_default(),
     };
+    if !remote.is_empty() && args.restart_faulted {
+        return Err(InputError::flag(
+            "--restart-faulted",
+            "cannot be used with --remote: a restart holds the run for up to 20 s, which remote agents take for a host that is gone",
+        ));
+    }
     if !remote.is_empty() && Duration::from_millis(timeout_ms) >= hil::link::REMOTE_HOST_SILENCE {
         return Err(InputError::flag(
             "--agent-timeout-ms",

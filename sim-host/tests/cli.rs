@@ -427,6 +427,10 @@ fn out_of_range_and_conflicting_flags_are_bad_input_before_anything_starts() {
             "--wait",
         ),
         (
+            vec!["run", "--remote", "all", "--restart-faulted", "--out", o],
+            "--restart-faulted",
+        ),
+        (
             vec![
                 "run",
                 "--remote",

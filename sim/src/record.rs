@@ -153,7 +153,9 @@ impl<W: Write> Recorder<W> {
             csv,
             every: u64::from(every),
             line: String::with_capacity(64 * (n * (10 + p) + 3)),
-            cells: vec![String::with_capacity(64 * (10 + p)); n],
+            cells: (0..n)
+                .map(|_| String::with_capacity(64 * (10 + p)))
+                .collect(),
             parallel: n >= crate::bank::PARALLEL_FROM,
             series: Series {
                 agents: vec![AgentSeries::default(); n],
