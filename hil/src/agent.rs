@@ -378,15 +378,8 @@ fn on_input(
         if let Some(due) = next_due {
             sleep_until(due.saturating_sub(ANTICIPATE.as_nanos() as u64));
         }
-        let woken = ports.waiter.wait(HOST_CHECK)?;
-        let mut input = next_input(ports, c.args.session);
-        if woken && input.is_none() && ports.relayed() {
-            let until = now_ns() + link::RELAY_SLICE.as_nanos() as u64;
-            while input.is_none() && now_ns() < until {
-                std::thread::sleep(link::RELAY_POLL);
-                input = next_input(ports, c.args.session);
-            }
-        }
+        let woken = ports.wait(HOST_CHECK)?;
+        let input = next_input(ports, c.args.session);
         if let Some(input) = input {
             if input.stop != 0 {
                 return Ok(Exit::Stopped);

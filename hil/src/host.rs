@@ -552,15 +552,8 @@ impl Hil {
             if now >= until || self.interrupted.load(Ordering::Relaxed) {
                 break;
             }
-            if self.opts.agents.remote.is_empty() {
-                let slice = Duration::from_nanos((until - now).min(10_000_000));
-                let _ = self.ports.waiter.wait(slice);
-            } else {
-                // Relayed wake-ups are coalesced and can come before the outputs they announce
-                // (docs/HIL.md, "Across hosts"): the host polls, taking the wake-ups as they come.
-                let _ = self.ports.waiter.wait(Duration::ZERO);
-                std::thread::sleep(link::RELAY_POLL);
-            }
+            let slice = Duration::from_nanos((until - now).min(10_000_000));
+            let _ = self.ports.wait(slice);
         }
         let interrupted = self.interrupted.load(Ordering::Relaxed);
         for (i, m) in measurements.iter().enumerate() {

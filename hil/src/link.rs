@@ -302,19 +302,48 @@ fn open_board(
     incarnation: u32,
     what: &str,
 ) -> Result<Option<Board>, LinkError> {
-    use iceoryx2::service::builder::blackboard::BlackboardOpenError;
     let name = board_name(id, incarnation, what);
-    match node
-        .service_builder(&service_name(&name)?)
-        .blackboard_opener::<u8>()
-        .max_readers(1)
-        .open()
-    {
-        Ok(b) => Ok(Some(b)),
-        Err(BlackboardOpenError::DoesNotExist | BlackboardOpenError::IsMarkedForDestruction) => {
-            Ok(None)
-        }
-        Err(e) => Err(failed(e, format!("opening board `{name}`"))),
+    opened(
+        node.service_builder(&service_name(&name)?)
+            .blackboard_opener::<u8>()
+            .max_readers(1)
+            .open(),
+        || format!("opening board `{name}`"),
+    )
+}
+
+/// An open error that only says the service is not there (yet, or any more).
+trait NotThere {
+    fn not_there(&self) -> bool;
+}
+
+impl NotThere for iceoryx2::service::builder::blackboard::BlackboardOpenError {
+    fn not_there(&self) -> bool {
+        matches!(self, Self::DoesNotExist | Self::IsMarkedForDestruction)
+    }
+}
+
+impl NotThere for iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError {
+    fn not_there(&self) -> bool {
+        matches!(self, Self::DoesNotExist | Self::IsMarkedForDestruction)
+    }
+}
+
+impl NotThere for iceoryx2::service::builder::event::EventOpenError {
+    fn not_there(&self) -> bool {
+        matches!(self, Self::DoesNotExist | Self::IsMarkedForDestruction)
+    }
+}
+
+/// An opener's answer: the service, `None` while it is not there, or the error with `what`.
+fn opened<T, E>(r: Result<T, E>, what: impl FnOnce() -> String) -> Result<Option<T>, LinkError>
+where
+    E: NotThere + std::error::Error + Send + Sync + 'static,
+{
+    match r {
+        Ok(t) => Ok(Some(t)),
+        Err(e) if e.not_there() => Ok(None),
+        Err(e) => Err(failed(e, what())),
     }
 }
 
@@ -385,17 +414,21 @@ fn open_topic<T>(
 where
     T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
 {
-    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
-    let name = topic_name(id, incarnation, what);
-    match node
-        .service_builder(&service_name(&name)?)
-        .publish_subscribe::<T>()
-        .open()
-    {
-        Ok(t) => Ok(Some(t)),
-        Err(E::DoesNotExist | E::IsMarkedForDestruction) => Ok(None),
-        Err(e) => Err(failed(e, format!("opening topic `{name}`"))),
-    }
+    open_publish_subscribe(node, &topic_name(id, incarnation, what))
+}
+
+/// Opens publish-subscribe service `name` of payload `T` with whatever settings its maker gave
+/// it; `None` while it is not there.
+fn open_publish_subscribe<T>(node: &Node<Ipc>, name: &str) -> Result<Option<Topic<T>>, LinkError>
+where
+    T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
+{
+    opened(
+        node.service_builder(&service_name(name)?)
+            .publish_subscribe::<T>()
+            .open(),
+        || format!("opening service `{name}`"),
+    )
 }
 
 /// The latest value of a board's entry or a topic, taken once: [`Inbox::take`] answers only
@@ -437,6 +470,14 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
         Ok(Self {
             end: InEnd::Topic(sub),
         })
+    }
+
+    /// Whether [`Inbox::take`] would answer a value (without taking it).
+    fn has_new(&self) -> bool {
+        match &self.end {
+            InEnd::Board { entry, seen, .. } => !entry.is_up_to_date(seen),
+            InEnd::Topic(sub) => sub.has_samples().unwrap_or(false),
+        }
     }
 
     /// The value written since the last take, if any (only the newest). A topic's receive that
@@ -534,33 +575,10 @@ fn open_event(
     node: &Node<Ipc>,
     name: &str,
 ) -> Result<Option<iceoryx2::service::port_factory::event::PortFactory<Ipc>>, LinkError> {
-    use iceoryx2::service::builder::event::EventOpenError as E;
-    match node.service_builder(&service_name(name)?).event().open() {
-        Ok(e) => Ok(Some(e)),
-        Err(E::DoesNotExist | E::IsMarkedForDestruction) => Ok(None),
-        Err(e) => Err(failed(e, format!("opening service `{name}`"))),
-    }
-}
-
-/// The announcement service as an agent opens it (see [`open_event`]).
-fn open_announce(
-    node: &Node<Ipc>,
-) -> Result<
-    Option<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, shared::Announce, ()>,
-    >,
-    LinkError,
-> {
-    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
-    match node
-        .service_builder(&service_name(ANNOUNCE)?)
-        .publish_subscribe::<shared::Announce>()
-        .open()
-    {
-        Ok(a) => Ok(Some(a)),
-        Err(E::DoesNotExist | E::IsMarkedForDestruction) => Ok(None),
-        Err(e) => Err(failed(e, format!("opening service `{ANNOUNCE}`"))),
-    }
+    opened(
+        node.service_builder(&service_name(name)?).event().open(),
+        || format!("opening service `{name}`"),
+    )
 }
 
 /// The name of the service on which agents announce themselves.
@@ -837,6 +855,23 @@ impl HostPorts {
     pub fn agent(&self, id: AgentId) -> &HostAgentPorts {
         &self.agents[id.index()]
     }
+
+    /// Waits up to `timeout` for an agent's wake-up; whether one came. With an agent on topics
+    /// it only looks, then sleeps [`RELAY_POLL`]: relayed wake-ups are coalesced and can come
+    /// before the outputs they announce, so the outputs are polled for.
+    pub fn wait(&mut self, timeout: std::time::Duration) -> Result<bool, LinkError> {
+        if self
+            .agents
+            .iter()
+            .any(|a| a.transport() == Transport::Topics)
+        {
+            let woken = self.waiter.wait(std::time::Duration::ZERO)?;
+            std::thread::sleep(RELAY_POLL.min(timeout));
+            Ok(woken)
+        } else {
+            self.waiter.wait(timeout)
+        }
+    }
 }
 
 /// How long an agent on topics hears nothing from its host before it takes the host for gone:
@@ -998,7 +1033,9 @@ impl AgentPorts {
         waking: Waking,
     ) -> Result<Self, LinkError> {
         let until = std::time::Instant::now() + HOST_WAIT;
-        let announce = await_open(run, id, until, || open_announce(node))?;
+        let announce = await_open(run, id, until, || {
+            open_publish_subscribe::<shared::Announce>(node, ANNOUNCE)
+        })?;
         let announce = ctx(
             announce.publisher_builder().create(),
             "announcement publisher",
@@ -1094,9 +1131,18 @@ impl AgentPorts {
         }
     }
 
-    /// Whether this agent's data come through topics (perhaps relayed from another host).
-    pub fn relayed(&self) -> bool {
-        self.transport == Transport::Topics
+    /// Waits up to `timeout` for a wake-up; whether one came. On topics a wake-up that finds no
+    /// input yet is followed by looks every [`RELAY_POLL`] for up to [`RELAY_SLICE`]: a relayed
+    /// wake-up can overtake the input it announces.
+    pub fn wait(&mut self, timeout: std::time::Duration) -> Result<bool, LinkError> {
+        let woken = self.waiter.wait(timeout)?;
+        if woken && self.transport == Transport::Topics {
+            let until = std::time::Instant::now() + RELAY_SLICE;
+            while !self.input.has_new() && std::time::Instant::now() < until {
+                std::thread::sleep(RELAY_POLL);
+            }
+        }
+        Ok(woken)
     }
 
     /// The input written since the last look, if any.

@@ -40,7 +40,7 @@ struct Cli {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if !(10..=100_000).contains(&cli.poll_us) {
-        eprintln!("error: --poll-us {}: must be 10 to 100000", cli.poll_us);
+        report::say!("error: --poll-us {}: must be 10 to 100000", cli.poll_us);
         return ExitCode::from(2);
     }
     let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst));
@@ -52,7 +52,7 @@ fn main() -> ExitCode {
         poll: Duration::from_micros(cli.poll_us),
         linger: Duration::from_millis(cli.linger_ms),
     };
-    eprintln!(
+    report::say!(
         "sim-link: run `{}`, zenoh namespace `{}`, listening on {:?}, connecting to {:?}",
         opts.run,
         multihost::namespace(&opts.run),
@@ -65,20 +65,14 @@ fn main() -> ExitCode {
                 Stopped::Signal => "stopped by a signal",
                 Stopped::RunOver => "the run's processes here are gone",
             };
-            eprintln!(
+            report::say!(
                 "sim-link: {why}; {} relaying cycle(s) failed on some service; removed {} file(s) of the run",
                 r.failed_cycles, r.removed_files
             );
             ExitCode::SUCCESS
         }
         Err(e) => {
-            let mut msg = format!("error: {e}");
-            let mut source = std::error::Error::source(&e);
-            while let Some(s) = source {
-                msg.push_str(&format!(": {s}"));
-                source = s.source();
-            }
-            eprintln!("{msg}");
+            report::say!("error: {}", report::error_chain(&e));
             match e {
                 multihost::LinkProcessError::RunName(_)
                 | multihost::LinkProcessError::Endpoint { .. }

@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 /// How long a worker polls for the next job before it parks.
-pub const SPIN: Duration = Duration::from_millis(2);
+const SPIN: Duration = Duration::from_millis(2);
 
 /// A job: run share `part` of `parts`.
 type Job = dyn Fn(usize) + Sync;
@@ -38,7 +38,7 @@ unsafe impl Sync for Shared {}
 unsafe impl Send for Shared {}
 
 /// The team: worker threads, and the lock a caller holds while it uses them.
-pub struct Team {
+struct Team {
     shared: Arc<Shared>,
     workers: Vec<std::thread::Thread>,
     busy: Mutex<()>,
@@ -71,7 +71,7 @@ impl Team {
     }
 
     /// The process's team: one worker per CPU but the caller's.
-    pub fn global() -> &'static Team {
+    fn global() -> &'static Team {
         static TEAM: OnceLock<Team> = OnceLock::new();
         TEAM.get_or_init(|| {
             let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -80,7 +80,7 @@ impl Team {
     }
 
     /// Shares of the work: the caller's and each worker's.
-    pub fn parts(&self) -> usize {
+    fn parts(&self) -> usize {
         self.workers.len() + 1
     }
 

@@ -27,7 +27,8 @@ pub struct Simulation {
     /// Per agent, ticks whose θ̂k update was projected into its box.
     projected: Vec<u64>,
     next_tick: u64,
-    /// Integrate the plants with [`crate::team`] ([`crate::bank::PARALLEL_FROM`]).
+    /// Whether the last tick's bank shares its work with [`crate::team`] (it decides, and the
+    /// host's own per-agent work follows it: deliveries and plant integration).
     parallel: bool,
 }
 
@@ -90,18 +91,12 @@ impl Simulation {
                     last_tick: None,
                 })
                 .collect(),
-            parallel: plants.len() >= crate::bank::PARALLEL_FROM,
+            parallel: false,
             plants,
             network,
             scenario,
             next_tick: 0,
         }
-    }
-
-    /// The same simulation integrating its plants one after the other on the calling thread.
-    pub fn serial(mut self) -> Self {
-        self.parallel = false;
-        self
     }
 
     /// The scenario.
@@ -146,6 +141,7 @@ impl Simulation {
     pub fn tick(&mut self, bank: &mut dyn ControllerBank) -> Result<&[StepOutput<f64>], TickError> {
         let k = self.next_tick;
         let t = k as f64 * self.scenario.period;
+        self.parallel = bank.shares_ticks();
         for (m, p) in self.measurements.iter_mut().zip(&self.plants) {
             let s = p.state();
             *m = Measurement {
@@ -195,8 +191,8 @@ impl Simulation {
     }
 
     /// Integrates every plant over one period under the last tick's torques (zero-order hold);
-    /// shared with [`crate::team`]'s workers from [`crate::bank::PARALLEL_FROM`] agents on,
-    /// unless [`Simulation::serial`] (each plant alone: the same bits).
+    /// shared with [`crate::team`]'s workers when the last tick's bank shares its own
+    /// ([`ControllerBank::shares_ticks`]; each plant alone: the same bits).
     pub fn integrate(&mut self) {
         let (h, n) = (self.scenario.period, self.scenario.substeps);
         let limit = self.scenario.torque_limit;
@@ -355,7 +351,6 @@ pub fn simulate<W: Write>(
         scenario.n_theta_d(),
     )?;
     if !bank.shares_ticks() {
-        sim = sim.serial();
         recorder = recorder.serial();
     }
     let mut metrics = Metrics::new(

@@ -266,6 +266,10 @@ pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summ
             let g = of(rows, point, c);
             let count = |s| g.clone().filter(|r| r.status == s).count();
             let bounded = g.clone().filter(|r| r.status == Status::Ok);
+            // The distribution of one metric over the group's bounded runs.
+            let metric = |f: fn(&Metrics) -> Option<f64>| {
+                Distribution::of(bounded.clone().map(|r| r.metrics.as_ref().and_then(f)))
+            };
             groups.push(Group {
                 point: sweep.point_label(point),
                 controller: controller_name(c),
@@ -278,29 +282,11 @@ pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summ
                 sync_at_end: Distribution::of(
                     bounded.clone().map(|r| end(r, |c| c.synchronization)),
                 ),
-                tracking_below_1e2_from: Distribution::of(
-                    bounded
-                        .clone()
-                        .map(|r| r.metrics.as_ref().and_then(|m| m.tracking_converged[0])),
-                ),
-                tracking_below_1e3_from: Distribution::of(
-                    bounded
-                        .clone()
-                        .map(|r| r.metrics.as_ref().and_then(|m| m.tracking_converged[1])),
-                ),
-                sync_below_1e3_from: Distribution::of(
-                    bounded
-                        .clone()
-                        .map(|r| r.metrics.as_ref().and_then(|m| m.sync_converged[1])),
-                ),
-                peak_tau1: Distribution::of(
-                    bounded
-                        .clone()
-                        .map(|r| r.metrics.as_ref().map(|m| m.peak_tau[0])),
-                ),
-                torque_chatter: Distribution::of(
-                    bounded.map(|r| r.metrics.as_ref().map(|m| m.torque_chatter)),
-                ),
+                tracking_below_1e2_from: metric(|m| m.tracking_converged[0]),
+                tracking_below_1e3_from: metric(|m| m.tracking_converged[1]),
+                sync_below_1e3_from: metric(|m| m.sync_converged[1]),
+                peak_tau1: metric(|m| Some(m.peak_tau[0])),
+                torque_chatter: metric(|m| Some(m.torque_chatter)),
             });
         }
         let a = sweep.controllers[0];

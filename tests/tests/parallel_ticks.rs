@@ -20,7 +20,6 @@ fn trace(parallel: bool, ticks: u64) -> Vec<u64> {
     let mut sim = Simulation::new(s.clone());
     let mut bank = InProcess::new(&s, ControllerKind::Paper, FloatType::F64).unwrap();
     if !parallel {
-        sim = sim.serial();
         bank = bank.serial();
     }
     let mut bits = Vec::new();
