@@ -312,6 +312,9 @@ pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError
         None => None,
     };
     let config = link::config(&args.run)?;
+    // Held until the process is gone: no host's sweep takes this run for dead meanwhile.
+    let _member =
+        crate::private::join(&crate::private::folder(), &args.run).map_err(AgentError::Private)?;
     let node = link::node(&config, &link::agent_node(args.agent))?;
     // An agent started before its host creates the run's first files: private from the start.
     ctx(

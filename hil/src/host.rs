@@ -171,9 +171,11 @@ pub struct Hil {
     summary: HilSummary,
     #[cfg(feature = "fault-injection")]
     injections: Vec<crate::inject::Injection>,
-    // Dropped after the ports (fields drop in order), then the run's lock.
+    // Dropped after the ports (fields drop in order), then the run's lock and this process's
+    // share of the run.
     node: Node<Ipc>,
     _lock: private::RunLock,
+    _member: private::Member,
 }
 
 /// Tick `k`'s failure to reach agent `m.agent`, as the bank reports it.
@@ -203,8 +205,10 @@ impl Hil {
         let injections = crate::inject::from_env()?;
         let run = opts.agents.run.clone();
         let config = link::config(&run)?;
+        let folder = private::folder();
+        let member = private::join(&folder, &run).map_err(HilError::Private)?;
         // One host per run name, taken atomically and held until this host is gone.
-        let lock = private::lock(&private::folder(), &run).map_err(|e| match e {
+        let lock = private::lock(&folder, &run).map_err(|e| match e {
             private::PrivateError::Taken(run) => HilError::AnotherHost(run),
             e => HilError::Private(e),
         })?;
@@ -273,6 +277,7 @@ impl Hil {
             injections,
             node,
             _lock: lock,
+            _member: member,
         };
         let remote = hil.opts.agents.remote.clone();
         let wait = if hil.opts.attach || !remote.is_empty() {
@@ -728,17 +733,19 @@ impl RunFiles {
 }
 
 impl Drop for RunFiles {
-    /// Removes the run's files unless another host took the run name in the meantime.
+    /// Removes the run's files once no process of it is left (an attached agent still going,
+    /// or a new run of the name, keeps them).
     fn drop(&mut self) {
-        if let Ok(_lock) = private::lock(&private::folder(), &self.run) {
+        if let Ok(Some(vacant)) = private::vacant(&private::folder(), &self.run) {
             link::remove_run_files(&self.config, &self.run);
+            vacant.forget();
         }
     }
 }
 
 /// Removes what dead runs of this user left (a SIGKILLed host's shared-memory files, its dead
-/// nodes, its lock file), whatever their names: a run whose lock is free has no host. Returns how
-/// many runs were swept.
+/// nodes, its lock files), whatever their names: a run that no process holds a share of is dead.
+/// Returns how many runs were swept.
 fn sweep_dead_runs(own: &str) -> usize {
     let folder = private::folder();
     let mut runs = private::runs(&folder);
@@ -753,14 +760,41 @@ fn sweep_dead_runs(own: &str) -> usize {
     runs.dedup();
     let mut swept = 0;
     for run in runs.iter().filter(|r| r.as_str() != own) {
-        let (Ok(_lock), Ok(config)) = (private::lock(&folder, run), link::config(run)) else {
+        let (Ok(Some(vacant)), Ok(config)) = (private::vacant(&folder, run), link::config(run))
+        else {
             continue;
         };
         link::clean_dead_nodes(&config);
         if link::remove_run_files(&config, run) > 0 {
             swept += 1;
         }
-        let _ = std::fs::remove_file(folder.join(format!("{run}.lock")));
+        vacant.forget();
     }
     swept
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run whose agents wait for a host that has not started yet is alive: another run's host
+    /// sweeps it only once its last process is gone.
+    #[test]
+    fn a_run_with_a_live_process_is_never_swept() {
+        let run = format!("sweep-unit-{}", std::process::id());
+        let folder = private::folder();
+        private::ensure(&folder).unwrap();
+        let file = std::path::Path::new("/dev/shm").join(format!("{}x", link::run_prefix(&run)));
+        std::fs::write(&file, b"left").unwrap();
+        let member = private::join(&folder, &run).unwrap();
+        sweep_dead_runs("another");
+        assert!(file.exists(), "swept while an agent of the run was waiting");
+        drop(member);
+        sweep_dead_runs("another");
+        assert!(!file.exists(), "a dead run's file stays");
+        assert!(
+            !private::runs(&folder).contains(&run),
+            "its lock files stay"
+        );
+    }
 }

@@ -1,8 +1,9 @@
 //! What keeps one user's runs apart from everyone else's: a private folder per user (mode 0700,
 //! checked to be the user's own and not a link) holding iceoryx2's root directory and one lock
 //! file per run name. The host holds its run's lock (`flock`, taken atomically, released by the
-//! kernel when the host dies) for the whole run, so two hosts can never share a run name, and a
-//! run whose lock is free has no host: its leftovers can be swept.
+//! kernel when the host dies) for the whole run, so two hosts can never share a run name; every
+//! process of a run (host, agents, link) holds a share of it (a second lock file, shared), and a
+//! run nobody holds a share of has no live process: its leftovers can be swept.
 
 use nix::fcntl::{Flock, FlockArg};
 use std::fs::{DirBuilder, File, OpenOptions};
@@ -95,51 +96,111 @@ fn lock_path(folder: &Path, run: &str) -> PathBuf {
     folder.join(format!("{run}.lock"))
 }
 
-/// Takes run `run`'s lock in `folder`, atomically; [`PrivateError::Taken`] when a live host has
-/// it.
-pub fn lock(folder: &Path, run: &str) -> Result<RunLock, PrivateError> {
-    let path = lock_path(folder, run);
-    // A sweeping host removes the lock files of dead runs while holding them: a lock taken on a
-    // file that is no longer at `path` is no lock (a third host could create and take a new one),
-    // so it is taken again on the file that is there.
+fn use_path(folder: &Path, run: &str) -> PathBuf {
+    folder.join(format!("{run}.use"))
+}
+
+/// `how` on the file at `path` (made when missing); `None` when another holder's lock excludes
+/// it (only for the non-blocking kinds).
+fn flock(path: &Path, how: FlockArg) -> Result<Option<Flock<File>>, PrivateError> {
+    // A sweep removes the lock files of dead runs while holding them: a lock taken on a file
+    // that is no longer at `path` is no lock (another process could create and take a new
+    // one), so it is taken again on the file that is there. Only a sweep removes them, and it
+    // holds them for milliseconds: a few tries suffice.
     for _ in 0..8 {
         let file = OpenOptions::new()
             .create(true)
             .truncate(false)
             .write(true)
-            .open(&path)
-            .map_err(io(&path))?;
-        let lock = match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
+            .open(path)
+            .map_err(io(path))?;
+        let lock = match Flock::lock(file, how) {
             Ok(lock) => lock,
-            Err((_, nix::errno::Errno::EWOULDBLOCK)) => {
-                return Err(PrivateError::Taken(run.to_owned()))
-            }
-            Err((_, e)) => return Err(io(&path)(e.into())),
+            Err((_, nix::errno::Errno::EWOULDBLOCK)) => return Ok(None),
+            Err((_, e)) => return Err(io(path)(e.into())),
         };
-        let held = lock.metadata().map_err(io(&path))?;
-        if std::fs::symlink_metadata(&path)
+        let held = lock.metadata().map_err(io(path))?;
+        if std::fs::symlink_metadata(path)
             .is_ok_and(|m| m.ino() == held.ino() && m.dev() == held.dev())
         {
-            return Ok(RunLock { _lock: lock });
+            return Ok(Some(lock));
         }
     }
-    Err(PrivateError::Taken(run.to_owned()))
+    Err(io(path)(std::io::Error::other(
+        "its lock file kept being replaced",
+    )))
 }
 
-/// The run names that have a lock file in `folder`.
+/// Takes run `run`'s lock in `folder`, atomically; [`PrivateError::Taken`] when a live host has
+/// it. The caller is a [`Member`] of the run already.
+pub fn lock(folder: &Path, run: &str) -> Result<RunLock, PrivateError> {
+    flock(&lock_path(folder, run), FlockArg::LockExclusiveNonblock)?
+        .map(|lock| RunLock { _lock: lock })
+        .ok_or_else(|| PrivateError::Taken(run.to_owned()))
+}
+
+/// A process's share of a run name: every process of a run (its host, each agent, a link)
+/// holds one from before it makes any of the run's files until it is gone (the kernel lets go
+/// when it dies), so that a run with a live process is never swept, not even while its agents
+/// wait for a host that has not started yet.
+#[derive(Debug)]
+pub struct Member {
+    _share: Flock<File>,
+}
+
+/// Joins run `run` in `folder`; waits while a sweep of the name is under way.
+pub fn join(folder: &Path, run: &str) -> Result<Member, PrivateError> {
+    let path = use_path(folder, run);
+    flock(&path, FlockArg::LockShared)?
+        .map(|share| Member { _share: share })
+        .ok_or_else(|| io(&path)(std::io::Error::from(std::io::ErrorKind::WouldBlock)))
+}
+
+/// Run `run` has no live process: it is held, so that none joins, while its leftovers go.
+#[derive(Debug)]
+pub struct Vacant {
+    folder: PathBuf,
+    run: String,
+    _whole: Flock<File>,
+}
+
+/// Run `run` in `folder` if no process of it is alive (none is a [`Member`]).
+pub fn vacant(folder: &Path, run: &str) -> Result<Option<Vacant>, PrivateError> {
+    Ok(
+        flock(&use_path(folder, run), FlockArg::LockExclusiveNonblock)?.map(|whole| Vacant {
+            folder: folder.to_path_buf(),
+            run: run.to_owned(),
+            _whole: whole,
+        }),
+    )
+}
+
+impl Vacant {
+    /// Removes the run name's lock files (its last trace in the private folder).
+    pub fn forget(self) {
+        let _ = std::fs::remove_file(lock_path(&self.folder, &self.run));
+        let _ = std::fs::remove_file(use_path(&self.folder, &self.run));
+    }
+}
+
+/// The run names that have a lock file in `folder` (each once).
 pub fn runs(folder: &Path) -> Vec<String> {
-    std::fs::read_dir(folder)
+    let mut runs: Vec<String> = std::fs::read_dir(folder)
         .map(|d| {
             d.flatten()
                 .filter_map(|e| {
-                    e.file_name()
-                        .to_str()?
-                        .strip_suffix(".lock")
+                    let name = e.file_name();
+                    let name = name.to_str()?;
+                    name.strip_suffix(".lock")
+                        .or_else(|| name.strip_suffix(".use"))
                         .map(str::to_owned)
                 })
                 .collect()
         })
-        .unwrap_or_default()
+        .unwrap_or_default();
+    runs.sort();
+    runs.dedup();
+    runs
 }
 
 #[cfg(test)]
@@ -162,6 +223,34 @@ mod tests {
         drop(held);
         assert!(lock(&dir, "r1").is_ok());
         assert!(runs(&dir).contains(&"r1".to_owned()));
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_run_with_a_member_is_not_vacant_and_a_sweep_holds_joiners_off() {
+        let dir = scratch("members");
+        ensure(&dir).unwrap();
+        let member = join(&dir, "r").unwrap();
+        let host = lock(&dir, "r").unwrap();
+        assert!(vacant(&dir, "r").unwrap().is_none(), "a member is alive");
+        drop((member, host));
+        let sweep = vacant(&dir, "r").unwrap().expect("nobody is left");
+        // A process joining during the sweep waits for it, then holds the file that is there.
+        let joiner = std::thread::spawn({
+            let dir = dir.clone();
+            move || join(&dir, "r").unwrap()
+        });
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        assert!(!joiner.is_finished(), "joined a run being swept");
+        sweep.forget();
+        let member = joiner.join().unwrap();
+        assert!(
+            vacant(&dir, "r").unwrap().is_none(),
+            "the joiner's share is not on the file there"
+        );
+        drop(member);
+        vacant(&dir, "r").unwrap().unwrap().forget();
+        assert!(runs(&dir).is_empty(), "{:?}", runs(&dir));
         std::fs::remove_dir_all(dir).unwrap();
     }
 

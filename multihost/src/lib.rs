@@ -92,6 +92,9 @@ pub enum LinkProcessError {
     /// iceoryx2.
     #[error(transparent)]
     Iceoryx(#[from] LinkError),
+    /// The run's share in the user's private folder.
+    #[error("joining the run")]
+    Private(#[source] hil::private::PrivateError),
 }
 
 /// Why the link stopped.
@@ -216,6 +219,9 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
     let zc = zenoh_config(opts)?;
     let mut config = link::config(&opts.run)?;
     mirror_defaults(&mut config);
+    let folder = hil::private::folder();
+    // Held while the link runs: no host's sweep takes the run for dead meanwhile.
+    let member = hil::private::join(&folder, &opts.run).map_err(LinkProcessError::Private)?;
     let node = link::node(&config, LINK_NODE)?;
     let own = *node.id();
     let session = zenoh::open(zc).wait().map_err(LinkProcessError::Session)?;
@@ -275,15 +281,16 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
     };
     drop(listener);
     drop(link);
+    drop(member);
     link::clean_dead_nodes(&config);
-    // Only while no host holds the run name here (a new run of the name may have started).
-    let removed_files = match hil::private::lock(&hil::private::folder(), &opts.run) {
-        Ok(_lock) => {
-            let folder = hil::private::folder();
-            let _ = std::fs::remove_file(folder.join(format!("{}.lock", opts.run)));
-            link::remove_run_files(&config, &opts.run)
+    // Only while no process of the run is left here (a new run of the name may have started).
+    let removed_files = match hil::private::vacant(&folder, &opts.run) {
+        Ok(Some(vacant)) => {
+            let removed = link::remove_run_files(&config, &opts.run);
+            vacant.forget();
+            removed
         }
-        Err(_) => 0,
+        _ => 0,
     };
     Ok(LinkReport {
         stopped,

@@ -57,18 +57,51 @@ fn processes_with(needle: &str) -> Vec<u32> {
         .collect()
 }
 
-/// The six agents of run `run_name` started by hand, agent `i` with session token `token(i)`.
-fn agents_by_hand(run_name: &str, token: impl Fn(usize) -> &'static str) -> Vec<Child> {
-    (1..=6)
+/// Agent processes started by hand, each one's stderr in a file: shown when the test fails (a
+/// host that waits for an agent that died says only that it did not connect), killed if left.
+struct ByHand {
+    agents: Vec<(Child, std::path::PathBuf)>,
+}
+
+impl ByHand {
+    /// How each agent ended.
+    fn wait(mut self) -> Vec<std::process::ExitStatus> {
+        self.agents
+            .iter_mut()
+            .map(|(a, _)| a.wait().unwrap())
+            .collect()
+    }
+}
+
+impl Drop for ByHand {
+    fn drop(&mut self) {
+        for (a, log) in &mut self.agents {
+            let _ = a.kill();
+            let _ = a.wait();
+            if std::thread::panicking() {
+                let said = std::fs::read_to_string(&*log).unwrap_or_default();
+                eprintln!("--- {} ---\n{said}", log.display());
+            }
+        }
+    }
+}
+
+/// The six agents of run `run_name` started by hand, agent `i` with session token `token(i)`;
+/// their stderr in `dir`.
+fn agents_by_hand(dir: &Path, run_name: &str, token: impl Fn(usize) -> &'static str) -> ByHand {
+    let agents = (1..=6)
         .map(|i| {
-            Command::new(exe())
+            let log = dir.join(format!("agent{i}.stderr"));
+            let child = Command::new(exe())
                 .args(["agent", "--run", run_name, "--agent", &i.to_string()])
                 .args(["--token", token(i)])
-                .stderr(Stdio::null())
+                .stderr(std::fs::File::create(&log).unwrap())
                 .spawn()
-                .unwrap()
+                .unwrap();
+            (child, log)
         })
-        .collect()
+        .collect();
+    ByHand { agents }
 }
 
 /// Waits until the six agent processes of run `run_name` exist.
@@ -169,7 +202,7 @@ fn assert_no_allocations_after_start_up(s: &serde_json::Value) {
 fn attached_agents_started_by_hand_give_the_same_run() {
     let d = temp_dir("attach");
     let run_name = format!("attach-{}", std::process::id());
-    let agents = agents_by_hand(&run_name, |_| "42");
+    let agents = agents_by_hand(&d, &run_name, |_| "42");
     let out = d.join("attached");
     run_ok(&[
         "run",
@@ -199,8 +232,7 @@ fn attached_agents_started_by_hand_give_the_same_run() {
         std::fs::read(out.join("timeseries.csv")).unwrap()
             == std::fs::read(reference.join("timeseries.csv")).unwrap()
     );
-    for mut a in agents {
-        let status = a.wait().unwrap();
+    for status in agents.wait() {
         assert!(
             status.success(),
             "an attached agent ends cleanly when the host stops: {status}"
@@ -834,7 +866,7 @@ fn an_agent_of_another_session_is_never_believed() {
     let d = temp_dir("session");
     let run_name = format!("session-{}", std::process::id());
     // Agent 3 does not know the run's token (a stale process, or one started for another run).
-    let agents = agents_by_hand(&run_name, |i| if i == 3 { "43" } else { "42" });
+    let agents = agents_by_hand(&d, &run_name, |i| if i == 3 { "43" } else { "42" });
     let out = d.join("out");
     run_ok(&[
         "run",
@@ -865,10 +897,7 @@ fn an_agent_of_another_session_is_never_believed() {
     for f in [0, 1, 3, 4, 5] {
         assert_eq!(s["faults"][f]["ticks"], 0, "agent {}", f + 1);
     }
-    for mut a in agents {
-        let _ = a.kill();
-        let _ = a.wait();
-    }
+    drop(agents);
 }
 
 /// After one user has run in HIL mode, another can too: each user's iceoryx2 directories are in
