@@ -8,8 +8,13 @@
 # kernel has no netem: extra delay or loss belongs in the scenario's network emulator.
 #
 #   bash scripts/multihost-demo.sh [--mode lockstep|realtime] [--duration S] [--out DIR]
-#                                  [--rate HZ] [--trigger time|event]
-#                                  [--kill-agent N] [--kill-link] [--cut] [--at S] [--same-host]
+#                                  [--rate HZ] [--trigger time|event] [--neighbours host|peer]
+#                                  [--remote AGENTS] [--kill-agent N] [--kill-link] [--cut]
+#                                  [--at S] [--same-host]
+#
+# --remote AGENTS (default all): the agents on host B; the others are the host's own, spawned on
+# host A. --neighbours peer (realtime): the agents send their samples to each other themselves,
+# so with agents on both hosts their samples cross the link agent to agent.
 #
 # --same-host runs the same processes on one host, without namespaces or links (the agents
 # reach the host's topics in its own shared memory): the figure to set beside the two hosts'.
@@ -22,6 +27,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 mode=lockstep duration="" out="" kill_agent="" kill_link=0 cut=0 at=3 rate="" trigger=time same_host=0
+neighbours=host remote=all
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode="$2"; shift 2 ;;
@@ -33,11 +39,21 @@ while [ $# -gt 0 ]; do
     --at) at="$2"; shift 2 ;;
     --rate) rate="$2"; shift 2 ;;
     --trigger) trigger="$2"; shift 2 ;;
+    --neighbours) neighbours="$2"; shift 2 ;;
+    --remote) remote="$2"; shift 2 ;;
     --same-host) same_host=1; shift ;;
     *) echo "multihost-demo: unknown argument $1" >&2; exit 2 ;;
   esac
 done
 case "$mode" in lockstep|realtime) ;; *) echo "multihost-demo: --mode lockstep or realtime, not $mode" >&2; exit 2 ;; esac
+case "$neighbours" in host|peer) ;; *) echo "multihost-demo: --neighbours host or peer, not $neighbours" >&2; exit 2 ;; esac
+if [ "$neighbours" = peer ] && [ "$mode" != realtime ]; then
+  echo "multihost-demo: --neighbours peer needs --mode realtime" >&2; exit 2
+fi
+if [ "$remote" = all ]; then on_b="1 2 3 4 5 6"; else on_b="${remote//,/ }"; fi
+for i in $on_b; do
+  case "$i" in [1-6]) ;; *) echo "multihost-demo: --remote $remote: agent numbers 1-6 separated by commas, or all" >&2; exit 2 ;; esac
+done
 
 target="${CARGO_TARGET_DIR:-target}"
 sim_host="${SIM_HOST:-$target/release/sim-host}"
@@ -100,8 +116,8 @@ fi
 dur=() host_rt=() agent_rt=()
 [ -n "$duration" ] && dur=(--duration "$duration")
 if [ "$mode" = realtime ]; then
-  host_rt=(--trigger "$trigger")
-  agent_rt=(--trigger "$trigger")
+  host_rt=(--trigger "$trigger" --neighbours "$neighbours")
+  agent_rt=(--trigger "$trigger" --neighbours "$neighbours")
   if [ -n "$rate" ]; then
     host_rt+=(--rate "$rate")
     period_ns=$(awk -v r="$rate" 'BEGIN { if (r + 0 <= 0) exit 1; printf "%d", 1e9 / r + 0.5 }') \
@@ -116,18 +132,18 @@ side "$ns_a" A bash -c '
   shift 3
   "$@"
 ' a "$sim_link" "$run" "$work" \
-  "$sim_host" run --mode "$mode" --remote all --run-name "$run" --token "$token" \
+  "$sim_host" run --mode "$mode" --remote "$remote" --run-name "$run" --token "$token" \
   ${dur[@]+"${dur[@]}"} ${host_rt[@]+"${host_rt[@]}"} --no-figures --out "$out" >"$work/A/host.log" 2>&1 &
 host_pid=$!
 
 # Host B: the link and the agents, started by hand as the host's message says.
 side "$ns_b" B bash -c '
-  link="$1" run="$2" work="$3" host="$4" mode="$5" token="$6"
-  shift 6
+  link="$1" run="$2" work="$3" host="$4" mode="$5" token="$6" on_b="$7"
+  shift 7
   "$link" --run "$run" --connect tcp/10.77.0.1:7447 >"$work/B/link.log" 2>&1 &
   echo $! >"$work/B/link.pid"
   link_pid=$! agents=()
-  for i in 1 2 3 4 5 6; do
+  for i in $on_b; do
     "$host" agent --run "$run" --agent "$i" --mode "$mode" --wait event --token "$token" "$@" \
       >"$work/B/agent$i.log" 2>&1 &
     echo $! >"$work/B/agent$i.pid"
@@ -138,7 +154,7 @@ side "$ns_b" B bash -c '
   sleep 3
   kill "$link_pid" 2>/dev/null || true
   wait "$link_pid" 2>/dev/null || true
-' b "$sim_link" "$run" "$work" "$sim_host" "$mode" "$token" ${agent_rt[@]+"${agent_rt[@]}"} &
+' b "$sim_link" "$run" "$work" "$sim_host" "$mode" "$token" "$on_b" ${agent_rt[@]+"${agent_rt[@]}"} &
 agents_pid=$!
 
 if [ -n "$kill_agent" ] || [ "$kill_link" = 1 ] || [ "$cut" = 1 ]; then

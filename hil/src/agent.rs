@@ -3,6 +3,7 @@
 
 use crate::firmware::{self, Firmware, FirmwareError};
 use crate::link::{self, ctx, AgentPorts, Input, LinkError, Output};
+use crate::peer::Peers;
 use crate::HilMode;
 use report::Trigger;
 use scenario::Scenario;
@@ -42,6 +43,9 @@ pub struct AgentArgs {
     pub wait: report::Wait,
     /// Realtime: what makes it step.
     pub trigger: report::Trigger,
+    /// Who carries its neighbours' samples: the host (with its input) or the agent itself
+    /// ([`crate::peer`]).
+    pub neighbours: report::Neighbours,
     /// The session it belongs to (the run's token, its incarnation: > 0 for a process that
     /// replaces a lost one, whose first output then carries `RESTARTED`).
     pub session: shared::Session,
@@ -107,6 +111,11 @@ struct Controller {
     firmware: Option<Box<Firmware>>,
     last: Option<StepOutput<f64>>,
     status: AgentStatus,
+    /// `--neighbours peer`: its own ports to its neighbours.
+    peers: Option<Peers>,
+    /// Whether it said that its host sends no samples (a `--neighbours` mismatch on another
+    /// machine, where it cannot be seen before the first input).
+    told_no_samples: bool,
     allocations: fn() -> u64,
     allocations_at_start: Option<u64>,
     #[cfg(feature = "fault-injection")]
@@ -114,12 +123,19 @@ struct Controller {
 }
 
 impl Controller {
-    fn new(args: AgentArgs, allocations: fn() -> u64, firmware: Option<Box<Firmware>>) -> Self {
+    fn new(
+        args: AgentArgs,
+        allocations: fn() -> u64,
+        firmware: Option<Box<Firmware>>,
+        peers: Option<Peers>,
+    ) -> Self {
         let session = args.session;
         Self {
             args,
             core: Core::Waiting,
             firmware,
+            peers,
+            told_no_samples: false,
             last: None,
             status: AgentStatus {
                 session,
@@ -133,9 +149,9 @@ impl Controller {
         }
     }
 
-    /// The output for `input`: the core's, or on a refused tick the held torque and last sample.
-    /// Fails only when the firmware is gone.
-    fn handle(&mut self, input: &Input) -> Result<Output, AgentError> {
+    /// The output for `input` (taken at `host_ns` on the host's clock): the core's, or on a
+    /// refused tick the held torque and last sample. Fails only when the firmware is gone.
+    fn handle(&mut self, input: &Input, host_ns: u64) -> Result<Output, AgentError> {
         let m = &input.measurement;
         let started = now_ns();
         let finite = m.x.iter().all(|v| v.is_finite());
@@ -146,8 +162,35 @@ impl Controller {
             // x̂(0) = the first measured x (docs/SPEC.md §6); built once, before the first step.
             self.core = self.build(m.x)?;
         }
+        // The neighbours' samples: the host's, or peer to peer what arrived, by the
+        // scenario's delivery rule.
+        let samples = match &mut self.peers {
+            None => {
+                let links = self.args.scenario.agents[self.args.agent.index()]
+                    .neighbours
+                    .len();
+                if input.n_samples == 0 && links > 0 && !self.told_no_samples {
+                    self.told_no_samples = true;
+                    report::say!(
+                        "agent {}: the host sends no neighbour samples (it runs --neighbours peer?): start the agent with the host's --neighbours",
+                        self.args.agent
+                    );
+                }
+                input.samples()
+            }
+            Some(p) => {
+                // Receiving is transport: iceoryx2's allocations are counted apart.
+                let before = (self.allocations)();
+                let (samples, status) = p.gather(m.tick, host_ns);
+                if self.allocations_at_start.is_some() {
+                    self.status.transport_allocations += (self.allocations)() - before;
+                }
+                self.status.peer = status;
+                samples
+            }
+        };
         let result = match &mut self.core {
-            Core::Running(core) => core.step(m, input.samples()).map_err(|e| e.fault()),
+            Core::Running(core) => core.step(m, samples).map_err(|e| e.fault()),
             Core::Firmware(fw) => {
                 #[cfg(feature = "fault-injection")]
                 if let Some(f) =
@@ -155,12 +198,10 @@ impl Controller {
                 {
                     fw.inject(f);
                 }
-                let r = fw
-                    .step(m, input.samples())
-                    .map_err(|cause| AgentError::Firmware {
-                        agent: self.args.agent,
-                        cause,
-                    })?;
+                let r = fw.step(m, samples).map_err(|cause| AgentError::Firmware {
+                    agent: self.args.agent,
+                    cause,
+                })?;
                 self.status.firmware = fw.status();
                 r
             }
@@ -282,6 +323,9 @@ impl Controller {
         out.status.input_sent_ns = input_sent_ns;
         out.status.sent_ns = ports.host_time(now_ns());
         let before = (self.allocations)();
+        if let (Some(p), true) = (&self.peers, out.status.faults.publishes()) {
+            p.publish(out.output.sample, out.status.sent_ns)?;
+        }
         ports.output.put(out)?;
         // Only a lockstep host waits for a wake-up; a realtime one collects on its clock.
         if self.args.mode == HilMode::Lockstep {
@@ -327,8 +371,21 @@ pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError
         cores: crate::wake::Cores::for_run(agents),
     };
     let mut ports = AgentPorts::open(&node, &args.run, args.agent, agents, args.session, waking)?;
+    if ports.transport() == link::Transport::Boards {
+        crate::peer::check_host_made(&node, &args.run, args.agent, args.neighbours)?;
+    }
+    let peers = match args.neighbours {
+        report::Neighbours::Host => None,
+        report::Neighbours::Peer => Some(Peers::open(
+            &node,
+            &args.run,
+            &args.scenario,
+            args.agent,
+            args.session,
+        )?),
+    };
     let (mode, trigger, period_ns) = (args.mode, args.trigger, args.period_ns);
-    let mut c = Controller::new(args, allocations, firmware);
+    let mut c = Controller::new(args, allocations, firmware, peers);
     let exit = match (mode, trigger) {
         (HilMode::Lockstep, _) => on_input(&mut ports, &config, &mut c, None),
         (HilMode::Realtime, Trigger::Event) => {
@@ -387,7 +444,7 @@ fn on_input(
             if input.stop != 0 {
                 return Ok(Exit::Stopped);
             }
-            let mut out = c.handle(&input)?;
+            let mut out = c.handle(&input, ports.host_time(now_ns()))?;
             if let Some(p) = period_ns {
                 let schedule = Schedule::new(ports.local_time(input.epoch_ns), p);
                 let tick = input.measurement.tick;
@@ -431,7 +488,7 @@ fn realtime(
                 last_input_ns = woke;
                 let tick = input.measurement.tick;
                 last_tick = Some(tick);
-                let mut out = c.handle(&input)?;
+                let mut out = c.handle(&input, ports.host_time(woke))?;
                 // The agent's own schedule: half a period after the host's, on the host's epoch
                 // (which the host moves past its stalls).
                 let schedule =
@@ -480,10 +537,11 @@ mod tests {
             period_ns: 1_000_000,
             wait: report::Wait::default(),
             trigger: Trigger::default(),
+            neighbours: report::Neighbours::Host,
             session: shared::Session::default(),
             firmware: None,
         };
-        Controller::new(args, no_count, None)
+        Controller::new(args, no_count, None, None)
     }
 
     fn input(c: &Controller, tick: u64) -> Input {
@@ -521,11 +579,11 @@ mod tests {
     #[test]
     fn a_non_finite_measurement_is_refused_the_torque_held_and_the_estimates_kept() {
         let mut c = controller();
-        let good = c.handle(&input(&c, 0)).unwrap();
+        let good = c.handle(&input(&c, 0), 0).unwrap();
         assert_eq!(good.status.faults, Faults::empty());
         let mut bad = input(&c, 1);
         bad.measurement.q_dot[0] = f64::NAN;
-        let refused = c.handle(&bad).unwrap();
+        let refused = c.handle(&bad, 0).unwrap();
         assert_eq!(refused.status.faults, Faults::NON_FINITE_MEASUREMENT);
         assert_eq!(refused.status.refused, 1);
         assert_eq!(
@@ -538,7 +596,7 @@ mod tests {
             "estimates unchanged"
         );
         // The next good tick goes on from the state the refused tick left untouched.
-        let next = c.handle(&input(&c, 1)).unwrap();
+        let next = c.handle(&input(&c, 1), 0).unwrap();
         assert_eq!(next.status.faults, Faults::empty());
         assert!(next.output.telemetry.xh.iter().all(|v| v.is_finite()));
     }
@@ -546,10 +604,13 @@ mod tests {
     #[test]
     fn a_measurement_for_another_agent_is_refused() {
         let mut c = controller();
-        c.handle(&input(&c, 0)).unwrap();
+        c.handle(&input(&c, 0), 0).unwrap();
         let mut bad = input(&c, 1);
         bad.measurement.agent = AgentId::new(999).unwrap();
-        assert_eq!(c.handle(&bad).unwrap().status.faults, Faults::WRONG_AGENT);
+        assert_eq!(
+            c.handle(&bad, 0).unwrap().status.faults,
+            Faults::WRONG_AGENT
+        );
     }
 
     #[test]
@@ -557,7 +618,7 @@ mod tests {
         let mut c = controller();
         let mut bad = input(&c, 0);
         bad.measurement.x[0] = f64::INFINITY;
-        let o = c.handle(&bad).unwrap();
+        let o = c.handle(&bad, 0).unwrap();
         assert_ne!(o.status.faults, Faults::empty());
         assert_eq!(o.output.command.tau, [0.0; 2]);
     }
@@ -567,11 +628,11 @@ mod tests {
         let mut c = controller();
         let mut bad = input(&c, 0);
         bad.measurement.x[0] = 1e300;
-        let o = c.handle(&bad).unwrap();
+        let o = c.handle(&bad, 0).unwrap();
         assert_eq!(o.status.faults, Faults::IMPLAUSIBLE_MEASUREMENT);
         // The next, plausible measurement builds the core: x̂(0) is that x, not 1e300.
         let good = input(&c, 1);
-        let o = c.handle(&good).unwrap();
+        let o = c.handle(&good, 0).unwrap();
         assert_eq!(o.status.faults, Faults::empty());
         assert!(
             o.output.telemetry.xh.iter().all(|v| v.abs() < 10.0),

@@ -12,7 +12,8 @@ use crate::supervisor::{AgentCommand, Supervisor};
 use crate::HilMode;
 use iceoryx2::prelude::{Config, Node};
 use report::{
-    BadOutput, HilSummary, LostEvent, LostReason, RefusedBecause, RefusedProcess, Rejection,
+    BadOutput, HilSummary, LostEvent, LostReason, Neighbours, RefusedBecause, RefusedProcess,
+    Rejection,
 };
 use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput};
 use sim::{BankError, ControllerBank, TickError};
@@ -150,6 +151,75 @@ impl FirmwareFigures {
     }
 }
 
+/// What the agents of a `--neighbours peer` run reported of their neighbour data (made at
+/// start-up, so recording never allocates).
+struct PeerFigures {
+    period: f64,
+    /// Per receiver: its transit, its refusals, its links in link order.
+    transit: Vec<Histogram>,
+    refused: Vec<u32>,
+    links: Vec<Vec<(scenario::Edge, report::PeerEdge)>>,
+}
+
+impl PeerFigures {
+    fn new(scenario: &scenario::Scenario) -> Self {
+        let n = scenario.agents.len();
+        Self {
+            period: scenario.period,
+            transit: (0..n).map(|_| Histogram::default()).collect(),
+            refused: vec![0; n],
+            links: scenario
+                .agents
+                .iter()
+                .map(|a| {
+                    a.neighbours
+                        .iter()
+                        .map(|e| {
+                            let edge = report::PeerEdge {
+                                to: a.id,
+                                from: e.from,
+                                due_ticks: 0,
+                                short_ticks: 0,
+                                max_shortfall_ticks: 0,
+                            };
+                            (e.clone(), edge)
+                        })
+                        .collect()
+                })
+                .collect(),
+        }
+    }
+
+    /// Agent `i`'s checked report for tick `k`. Only ticks at which a sample of the run was
+    /// due count (before, the rule delivers the prehistory, which nobody sends).
+    fn record(&mut self, i: usize, k: u64, st: &shared::PeerStatus) {
+        if st.received > 0 {
+            self.transit[i].record(st.transit_max_ns);
+        }
+        self.refused[i] = self.refused[i].max(st.refused);
+        for ((edge, e), &short) in self.links[i].iter_mut().zip(&st.shortfall_ticks) {
+            if edge.sample_number(k, self.period).0 >= 0 {
+                e.due_ticks += 1;
+                e.short_ticks += u64::from(short > 0);
+                e.max_shortfall_ticks = e.max_shortfall_ticks.max(short);
+            }
+        }
+    }
+
+    fn summary(&self) -> report::PeerSummary {
+        report::PeerSummary {
+            transit: self.transit.iter().map(Histogram::tail).collect(),
+            refused: self.refused.clone(),
+            edges: self
+                .links
+                .iter()
+                .flatten()
+                .map(|(_, e)| e.clone())
+                .collect(),
+        }
+    }
+}
+
 /// The lockstep or real-time controller bank.
 pub struct Hil {
     opts: HilOptions,
@@ -168,6 +238,10 @@ pub struct Hil {
     timings: Timings,
     /// Per agent: `Some` for the firmware agents.
     firmware: Vec<Option<FirmwareFigures>>,
+    /// `Some` when the agents carry their neighbour data themselves.
+    peer: Option<PeerFigures>,
+    /// Per agent, its number of links (what its peer report may fill).
+    links: Vec<usize>,
     summary: HilSummary,
     #[cfg(feature = "fault-injection")]
     injections: Vec<crate::inject::Injection>,
@@ -233,7 +307,14 @@ impl Hil {
                 waking.cores.available
             );
         }
-        let ports = HostPorts::open(&node, &run, agents, waking, &opts.agents.remote)?;
+        let ports = HostPorts::open(
+            &node,
+            &run,
+            agents,
+            waking,
+            &opts.agents.remote,
+            opts.agents.neighbours,
+        )?;
         let rt = if opts.agents.rt {
             make_realtime(timing::HOST_PRIORITY, Some(timing::HOST_CPU))
         } else {
@@ -259,8 +340,11 @@ impl Hil {
                 agent_allocations: vec![0; agents],
                 rejected_outputs: vec![0; agents],
                 agent_transport_allocations: vec![0; agents],
+                neighbours: opts.agents.neighbours,
                 ..HilSummary::default()
             },
+            peer: (opts.agents.neighbours == Neighbours::Peer).then(|| PeerFigures::new(scenario)),
+            links: scenario.agents.iter().map(|a| a.neighbours.len()).collect(),
             supervisor: Supervisor::new(opts.agents.clone(), config, agents),
             schedule: Schedule::new(0, opts.agents.period_ns),
             opts,
@@ -385,8 +469,11 @@ impl Hil {
     fn input(&self, m: &Measurement<f64>, delivered: &[NeighbourSample<f64>]) -> Input {
         let mut input = link::blank_input(m.agent);
         input.measurement = *m;
-        input.samples[..delivered.len()].copy_from_slice(delivered);
-        input.n_samples = delivered.len() as u32;
+        // Peer to peer the agents deliver their neighbours' samples themselves.
+        if self.peer.is_none() {
+            input.samples[..delivered.len()].copy_from_slice(delivered);
+            input.n_samples = delivered.len() as u32;
+        }
         input.epoch_ns = self.schedule.epoch_ns();
         input.session = self.session(m.agent);
         #[cfg(feature = "fault-injection")]
@@ -501,11 +588,11 @@ impl Hil {
                 let expected = Expected {
                     agent: m.agent,
                     tick: k,
-                    t: m.t,
                     period: self.period_s,
                     n_theta_d: self.n_theta_d,
                     session: session_of(&self.opts, &self.slots[i]),
                     bounds: self.bounds,
+                    peer_links: self.peer.as_ref().map(|_| self.links[i]),
                 };
                 let answer = match inspect(&o, &expected) {
                     Ok(()) => Answer::Good(o),
@@ -528,6 +615,9 @@ impl Hil {
                         *transport = (*transport).max(st.transport_allocations);
                         if let (Some(f), 1) = (&mut self.firmware[i], st.firmware.present) {
                             f.record(&st.firmware);
+                        }
+                        if let Some(p) = &mut self.peer {
+                            p.record(i, k, &st.peer);
                         }
                     }
                     Err(reason) => record_rejection(&mut self.summary, m, reason),
@@ -640,6 +730,7 @@ impl Hil {
                 .zip(&self.firmware)
                 .filter_map(|(id, f)| f.as_ref().map(|f| f.summary(id)))
                 .collect(),
+            peer: self.peer.as_ref().map(PeerFigures::summary),
             ..self.summary.clone()
         }
     }

@@ -4,7 +4,7 @@
 
 use crate::link::Output;
 pub use report::{BadOutput, Field};
-use shared::{AgentId, Faults, MAX_DYN_PARAMS};
+use shared::{AgentId, Faults, NeighbourSample, MAX_DYN_PARAMS, MAX_NEIGHBOURS};
 
 /// What the host expects of one agent's answer to one tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -13,8 +13,6 @@ pub struct Expected {
     pub agent: AgentId,
     /// The tick asked for.
     pub tick: u64,
-    /// The tick's time, s.
-    pub t: f64,
     /// The controller period, s.
     pub period: f64,
     /// The scenario's number of dynamic parameters.
@@ -23,6 +21,9 @@ pub struct Expected {
     pub session: shared::Session,
     /// The scenario's bounds on what an agent may send its neighbours (Δx̂, Δx̂̇).
     pub bounds: controller::Plausible<f64>,
+    /// Peer to peer (`--neighbours peer`): the agent's number of links, what its peer report
+    /// may fill; `None` when the host delivers the samples (the report must then be empty).
+    pub peer_links: Option<usize>,
 }
 
 /// Largest |τ| component the host believes, N m: a sanity bound far above any torque a scenario
@@ -32,6 +33,33 @@ pub const MAX_TORQUE: f64 = 1e9;
 
 fn finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
+}
+
+/// Whether a sample's send time is its tick's: within half a period (f32 agents widen their
+/// time).
+pub fn at_its_tick(s: &NeighbourSample<f64>, period: f64) -> bool {
+    let off = (s.sent_t - s.sent_tick as f64 * period).abs();
+    !off.is_nan() && off <= period / 2.0
+}
+
+/// Whether a sample's Δx̂ and Δx̂̇ are finite and within the scenario's bounds: what every
+/// receiver would refuse.
+pub fn sample_values(
+    s: &NeighbourSample<f64>,
+    bounds: &controller::Plausible<f64>,
+) -> Result<(), BadOutput> {
+    use controller::Plausible;
+    if !(finite(&s.dxh) && finite(&s.dxh_dot)) {
+        return Err(BadOutput::NonFinite {
+            field: Field::Sample,
+        });
+    }
+    if !(Plausible::holds(bounds.position, &s.dxh) && Plausible::holds(bounds.rate, &s.dxh_dot)) {
+        return Err(BadOutput::Implausible {
+            field: Field::Sample,
+        });
+    }
+    Ok(())
 }
 
 /// Checks every field of `o` against `e`; the first thing wrong.
@@ -66,9 +94,7 @@ pub fn inspect(o: &Output, e: &Expected) -> Result<(), BadOutput> {
                 field: Field::SampleTick,
             });
         }
-        // f32 agents widen their time: within half a period is this tick.
-        let off = (s.sent_t - e.t).abs();
-        if off.is_nan() || off > e.period / 2.0 {
+        if !at_its_tick(s, e.period) {
             return Err(BadOutput::WrongTick {
                 field: Field::SampleTime,
             });
@@ -79,23 +105,12 @@ pub fn inspect(o: &Output, e: &Expected) -> Result<(), BadOutput> {
             field: Field::Torque,
         });
     }
-    if !(finite(&s.dxh) && finite(&s.dxh_dot)) {
-        return Err(BadOutput::NonFinite {
-            field: Field::Sample,
-        });
-    }
     if !controller::Plausible::holds(MAX_TORQUE, &c.tau) {
         return Err(BadOutput::Implausible {
             field: Field::Torque,
         });
     }
-    use controller::Plausible;
-    if !(Plausible::holds(e.bounds.position, &s.dxh) && Plausible::holds(e.bounds.rate, &s.dxh_dot))
-    {
-        return Err(BadOutput::Implausible {
-            field: Field::Sample,
-        });
-    }
+    sample_values(s, &e.bounds)?;
     let n = usize::from(t.n_theta_d);
     // An agent that never stepped reports no parameters (idle telemetry); otherwise all of them.
     if t.projected > 1 {
@@ -106,12 +121,37 @@ pub fn inspect(o: &Output, e: &Expected) -> Result<(), BadOutput> {
     if n > MAX_DYN_PARAMS || (n != 0 && n != e.n_theta_d) {
         return Err(BadOutput::ParameterCount { got: t.n_theta_d });
     }
+    if !peer_report_fits(&o.status.peer, e) {
+        return Err(BadOutput::Malformed { field: Field::Peer });
+    }
     if !(finite(&t.xh) && finite(&t.theta_k) && finite(&t.theta_d) && finite(&t.s)) {
         return Err(BadOutput::NonFinite {
             field: Field::Telemetry,
         });
     }
     Ok(())
+}
+
+/// Whether an agent's peer report is one it can make: empty when the host delivers the
+/// samples; else present, a lag only on its links and never beyond the run (the sample due is
+/// at most tick k − 1, the newest arrived at least −1), and no more samples than its
+/// subscribers hold.
+fn peer_report_fits(p: &shared::PeerStatus, e: &Expected) -> bool {
+    let Some(links) = e.peer_links else {
+        return *p == shared::PeerStatus::default();
+    };
+    let lag_bound = u32::try_from(e.tick).unwrap_or(u32::MAX);
+    p.present == 1
+        && p.reserved == 0
+        && (p.received > 0 || p.transit_max_ns == 0)
+        // Samples keep arriving while a subscriber is drained: twice its buffer per link.
+        && p.received as usize <= links * 2 * crate::peer::BUFFER
+        && p.shortfall_ticks[..links.min(MAX_NEIGHBOURS)]
+            .iter()
+            .all(|&t| t <= lag_bound)
+        && p.shortfall_ticks[links.min(MAX_NEIGHBOURS)..]
+            .iter()
+            .all(|&t| t == 0)
 }
 
 #[cfg(test)]
@@ -123,7 +163,6 @@ mod tests {
         Expected {
             agent: AgentId::new(3).unwrap(),
             tick: 7,
-            t: 0.007,
             period: 1e-3,
             n_theta_d: 2,
             session: shared::Session {
@@ -135,6 +174,7 @@ mod tests {
                 position: 10.0,
                 rate: 100.0,
             },
+            peer_links: None,
         }
     }
 
@@ -248,6 +288,42 @@ mod tests {
             let mut o = good();
             break_it(&mut o);
             assert_eq!(inspect(&o, &expected()), Err(want));
+        }
+    }
+
+    /// A peer report only where the agents carry their samples, and only one they can make.
+    #[test]
+    fn a_peer_report_is_believed_only_as_it_can_be() {
+        let peer = Expected {
+            peer_links: Some(3),
+            ..expected()
+        };
+        let reported = |f: fn(&mut shared::PeerStatus)| {
+            let mut o = good();
+            o.status.peer.present = 1;
+            o.status.peer.received = 3;
+            o.status.peer.shortfall_ticks[..3].copy_from_slice(&[0, 2, 7]);
+            f(&mut o.status.peer);
+            o
+        };
+        let bad = Err(BadOutput::Malformed { field: Field::Peer });
+        assert_eq!(inspect(&reported(|_| {}), &peer), Ok(()));
+        assert_eq!(inspect(&good(), &peer), bad, "no report where one is due");
+        assert_eq!(
+            inspect(&reported(|_| {}), &expected()),
+            bad,
+            "a report where none is"
+        );
+        let lies: [fn(&mut shared::PeerStatus); 6] = [
+            |p| p.shortfall_ticks[3] = 1,
+            |p| p.shortfall_ticks[15] = 1,
+            |p| p.shortfall_ticks[0] = 8,
+            |p| p.present = 2,
+            |p| p.reserved = 1,
+            |p| p.received = u32::MAX,
+        ];
+        for lie in lies {
+            assert_eq!(inspect(&reported(lie), &peer), bad);
         }
     }
 

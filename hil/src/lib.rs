@@ -20,6 +20,7 @@ pub mod host;
 pub mod inject;
 pub mod inspect;
 pub mod link;
+pub mod peer;
 pub mod private;
 pub mod supervisor;
 pub mod wake;

@@ -50,7 +50,8 @@ pub fn valid_run_name(run: &str) -> bool {
 
 /// Whether service `name` of a run is one that [`Transport::Topics`] uses, so one that a link
 /// process relays to other hosts: the host's announcements and wake-up, and each agent's
-/// wake-up and topics. Nothing else of a run (its blackboards) needs to or can cross.
+/// wake-up and topics, and their peer topics ([`crate::peer`]). Nothing else of a run (its
+/// blackboards) needs to or can cross.
 pub fn relayed(name: &str) -> bool {
     let Some(rest) = name.strip_prefix("agent") else {
         return name == ANNOUNCE || name == HOST_WAKE;
@@ -62,7 +63,7 @@ pub fn relayed(name: &str) -> bool {
             .and_then(|inc| inc.strip_prefix('/'))
             .is_some_and(|inc| !inc.is_empty() && inc.bytes().all(|b| b.is_ascii_digit()))
     };
-    number && (what == "wake" || topic("in") || topic("out"))
+    number && (what == "wake" || what == crate::peer::TOPIC || topic("in") || topic("out"))
 }
 
 /// The prefix of every file this user's runs create in `/dev/shm`.
@@ -246,7 +247,7 @@ pub fn node_alive(config: &Config, name: &str) -> bool {
     alive
 }
 
-fn service_name(s: &str) -> Result<ServiceName, LinkError> {
+pub(crate) fn service_name(s: &str) -> Result<ServiceName, LinkError> {
     ctx(ServiceName::new(s), format!("service name `{s}`"))
 }
 
@@ -364,7 +365,7 @@ pub type Topic<T> = TopicFactory<Ipc, T, ()>;
 
 /// Ports on a topic besides the host's and the agent's: the link process's own publisher and
 /// subscriber (it holds one of each on every service it relays).
-const LINK_PORTS: usize = 1;
+pub(crate) const LINK_PORTS: usize = 1;
 
 /// Samples a topic's subscriber holds (overflow drops the oldest, so the newest is always
 /// there): a few, so that a relayed burst costs one look, not one per sample.
@@ -419,7 +420,10 @@ where
 
 /// Opens publish-subscribe service `name` of payload `T` with whatever settings its maker gave
 /// it; `None` while it is not there.
-fn open_publish_subscribe<T>(node: &Node<Ipc>, name: &str) -> Result<Option<Topic<T>>, LinkError>
+pub(crate) fn open_publish_subscribe<T>(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<Option<Topic<T>>, LinkError>
 where
     T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
 {
@@ -776,17 +780,21 @@ pub struct HostPorts {
     pub waiter: Waiter,
     /// The agents' announcements.
     pub announcements: Subscriber<Ipc, shared::Announce, ()>,
+    /// `--neighbours peer`: every agent's peer topic (the host makes them; only agents use them).
+    _peer_topics: Vec<Topic<crate::peer::Peer>>,
 }
 
 impl HostPorts {
     /// Creates every service and wake-up of run `run`'s `agents` agents, and the host's ports;
-    /// the agents in `remote` get [`Transport::Topics`], the others boards.
+    /// the agents in `remote` get [`Transport::Topics`], the others boards; peer topics when
+    /// the agents carry their neighbour data themselves.
     pub fn open(
         node: &Node<Ipc>,
         run: &str,
         agents: usize,
         waking: Waking,
         remote: &[AgentId],
+        neighbours: report::Neighbours,
     ) -> Result<Self, LinkError> {
         let bells = match waking.wait {
             Wait::Event => {
@@ -818,7 +826,15 @@ impl HostPorts {
                 .create(),
             "announcement subscriber",
         )?;
-        let agents = AgentId::all(agents)
+        // Before the agents' services: an agent that finds its services on this machine finds
+        // the peer topics too, if there are any.
+        let _peer_topics = match neighbours {
+            report::Neighbours::Host => Vec::new(),
+            report::Neighbours::Peer => AgentId::all(agents)
+                .map(|id| crate::peer::create_topic(node, id, agents))
+                .collect::<Result<_, _>>()?,
+        };
+        let agents: Vec<HostAgentPorts> = AgentId::all(agents)
             .map(|id| {
                 let transport = if remote.contains(&id) {
                     Transport::Topics
@@ -848,6 +864,7 @@ impl HostPorts {
             agents,
             waiter,
             announcements,
+            _peer_topics,
         })
     }
 
@@ -954,7 +971,7 @@ impl HostClock {
 
 /// What `open` finds, once it finds it (it answers `None` until the host, or the link
 /// mirroring the host's services, made it), by `until`.
-fn await_open<T>(
+pub(crate) fn await_open<T>(
     run: &str,
     id: AgentId,
     until: std::time::Instant,
@@ -1163,6 +1180,11 @@ impl AgentPorts {
         self.host_clock.local(host_ns)
     }
 
+    /// How this agent's data travel to and from its host.
+    pub fn transport(&self) -> Transport {
+        self.transport
+    }
+
     /// A time of this process's clock in the host's (an output's `sent_ns`).
     pub fn host_time(&self, local_ns: u64) -> u64 {
         self.host_clock.host(local_ns)
@@ -1241,6 +1263,7 @@ mod tests {
             topic_name(id, 0, "in"),
             topic_name(id, 7, "out"),
             format!("{}/wake", agent_node(id)),
+            crate::peer::topic_name(id),
             "host/announce".into(),
             "host/wake".into(),
         ] {
@@ -1254,6 +1277,8 @@ mod tests {
             "agent3/in/x".into(),
             "agentx/wake".into(),
             "agent3/wake/0".into(),
+            "agent3/peer/0".into(),
+            "agent/peer".into(),
             "host/other".into(),
             "something/else".into(),
         ] {
@@ -1335,6 +1360,14 @@ mod tests {
                         retransmissions: 7,
                         safe_entries: 8,
                     },
+                },
+                peer: shared::PeerStatus {
+                    present: 1,
+                    received: 5,
+                    refused: 2,
+                    reserved: 0,
+                    transit_max_ns: u64::MAX - 1,
+                    shortfall_ticks: core::array::from_fn(|i| i as u32 * 3),
                 },
             },
         };

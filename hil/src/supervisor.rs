@@ -27,6 +27,8 @@ pub struct AgentCommand {
     pub wait: report::Wait,
     /// Realtime: what makes the agents step.
     pub trigger: report::Trigger,
+    /// Who carries the neighbour samples.
+    pub neighbours: report::Neighbours,
     /// Paper or baseline.
     pub controller: ControllerKind,
     /// The cores' float type.
@@ -74,6 +76,8 @@ impl AgentCommand {
             &flag_value(&self.wait),
             "--trigger",
             &flag_value(&self.trigger),
+            "--neighbours",
+            &flag_value(&self.neighbours),
             "--controller",
             &flag_value(&self.controller),
             "--float",

@@ -97,6 +97,41 @@ pub struct HilSummary {
     pub agent_transport_allocations: Vec<u64>,
     /// The agents whose controller was firmware under QEMU (`--firmware`), in agent order.
     pub firmware: Vec<FirmwareSummary>,
+    /// Who carried the neighbour samples.
+    pub neighbours: crate::Neighbours,
+    /// `--neighbours peer`: what the agents reported of their neighbour data.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peer: Option<PeerSummary>,
+}
+
+/// What the agents of a `--neighbours peer` run reported of the samples they got from each
+/// other (checked outputs only).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct PeerSummary {
+    /// Per receiver, the largest transit per output (a neighbour's publishing → the receiver's
+    /// step that took it, host clock) of the samples that arrived since its previous output.
+    pub transit: Vec<Tail>,
+    /// Per receiver, the peer samples it refused.
+    pub refused: Vec<u32>,
+    /// Per edge, receivers in order and each receiver's links in link order.
+    pub edges: Vec<PeerEdge>,
+}
+
+/// What the real network added on one edge of a `--neighbours peer` run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PeerEdge {
+    /// Receiver i.
+    pub to: AgentId,
+    /// Sender j.
+    pub from: AgentId,
+    /// Ticks the receiver reported on at which a sample of the run was due (the scenario's
+    /// delay reaches back past tick 0 before).
+    pub due_ticks: u64,
+    /// Of those, ticks whose delivered sample was older than the one due (it had not arrived,
+    /// or the sender had sent nothing since).
+    pub short_ticks: u64,
+    /// The largest lag, ticks.
+    pub max_shortfall_ticks: u32,
 }
 
 /// What one firmware agent's link and target reported (counters of its last boot).
@@ -177,6 +212,8 @@ pub enum Field {
     Faults,
     /// `telemetry.projected` (0 or 1).
     Projected,
+    /// `status.peer` (the report on neighbour data received peer to peer).
+    Peer,
 }
 
 /// Why the host refused an output.

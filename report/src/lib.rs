@@ -8,8 +8,8 @@ mod hil;
 mod markdown;
 
 pub use hil::{
-    BadOutput, Field, FirmwareSummary, HilSummary, LostEvent, LostReason, RefusedBecause,
-    RefusedProcess, Rejection,
+    BadOutput, Field, FirmwareSummary, HilSummary, LostEvent, LostReason, PeerEdge, PeerSummary,
+    RefusedBecause, RefusedProcess, Rejection,
 };
 pub use markdown::{markdown, table};
 
@@ -65,6 +65,20 @@ pub enum Trigger {
     /// The input: it steps as soon as the host's input arrives, so input → output is the
     /// transport's latency.
     Event,
+}
+
+/// Who carries the neighbour samples of a HIL run (`--neighbours`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Neighbours {
+    /// The host: its network emulator delivers each agent's samples with its input (exact,
+    /// both modes).
+    #[default]
+    Host,
+    /// The agents themselves: each publishes its own sample to its neighbours and applies the
+    /// scenario's delay to what arrives (realtime only; the way a real fleet runs).
+    Peer,
 }
 
 /// How a run ended, as the summary names it.

@@ -198,6 +198,41 @@ fn hil(m: &mut String, s: &Summary, h: &HilSummary) {
         let _ = writeln!(m, "- --rt: {n}");
     }
     firmware(m, &h.firmware);
+    if let Some(p) = &h.peer {
+        peer(m, p);
+    }
+}
+
+/// A `--neighbours peer` run: what the real network added to the scenario's delays.
+fn peer(m: &mut String, p: &crate::PeerSummary) {
+    let _ = writeln!(
+        m,
+        "\n## Neighbour data peer to peer\n\nThe agents carried their samples to each other and applied the scenario's delays themselves. Peer samples refused per agent: {:?}. Transit per receiver output (a neighbour's publishing → the receiver's step that took it, largest of the samples since its previous output):\n",
+        p.refused
+    );
+    let _ = writeln!(
+        m,
+        "| receiver | outputs | p50 [µs] | p99 [µs] | max [µs] |\n|---|---|---|---|---|"
+    );
+    for (i, t) in p.transit.iter().enumerate() {
+        let _ = writeln!(
+            m,
+            "| {} | {} | {:.1} | {:.1} | {:.1} |",
+            i + 1,
+            t.count,
+            t.p50_us,
+            t.p99_us,
+            t.max_us
+        );
+    }
+    let _ = writeln!(m, "\n| edge | ticks a sample was due | ticks short (the one due had not arrived) | largest shortfall [ticks] |\n|---|---|---|---|");
+    for e in &p.edges {
+        let _ = writeln!(
+            m,
+            "| {} → {} | {} | {} | {} |",
+            e.from, e.to, e.due_ticks, e.short_ticks, e.max_shortfall_ticks
+        );
+    }
 }
 
 /// The processor-in-the-loop agents: what their firmware and serial link reported.

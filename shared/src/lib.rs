@@ -412,6 +412,45 @@ pub struct AgentStatus {
     /// The firmware's figures when the agent's controller runs on a (simulated)
     /// microcontroller; all zero for a controller process.
     pub firmware: FirmwareStatus,
+    /// What the agent's neighbour data did when it came peer to peer; all zero when the host
+    /// delivered it.
+    pub peer: PeerStatus,
+}
+
+/// A neighbour sample sent peer to peer (`--neighbours peer`): the sample, when it was sent and
+/// by which session.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct PeerSample<F> {
+    /// The sample (send tick and time, Δx̂, Δx̂̇, sender).
+    pub sample: NeighbourSample<F>,
+    /// When it was published, on the host's clock (CLOCK_MONOTONIC, ns).
+    pub sent_ns: u64,
+    /// The sender's session: a receiver believes only its own run's token.
+    pub session: Session,
+}
+
+/// What an agent that reads its neighbours' samples itself (peer to peer) reports per output.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct PeerStatus {
+    /// 1 when the neighbour data came peer to peer, else 0.
+    pub present: u32,
+    /// Peer samples received since the previous output.
+    pub received: u32,
+    /// Peer samples refused so far (another session, another sender, a tick, time or value out
+    /// of bounds).
+    pub refused: u32,
+    /// Keeps the layout free of implicit padding.
+    pub reserved: u32,
+    /// Largest transit (the sender's publishing → the receiver's step that took it, host
+    /// clock) of the samples received since the previous output, ns.
+    pub transit_max_ns: u64,
+    /// Per link, in link order: how many ticks the delivered sample lags the one the
+    /// scenario's delay asks for (on an impaired edge: the newest that had arrived), 0 when it
+    /// was there in time: the real network's own share of the sample's age, on top of the
+    /// scenario's delay (a sender that sent nothing since counts too).
+    pub shortfall_ticks: [u32; MAX_NEIGHBOURS],
 }
 
 /// What an agent whose controller is firmware behind a serial link reports with each output.

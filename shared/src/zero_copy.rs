@@ -15,6 +15,7 @@ unsafe impl ZeroCopySend for LinkCounters {}
 unsafe impl ZeroCopySend for Faults {}
 unsafe impl ZeroCopySend for Session {}
 unsafe impl ZeroCopySend for Announce {}
+unsafe impl ZeroCopySend for PeerStatus {}
 unsafe impl<F: ZeroCopySend> ZeroCopySend for Measurement<F> {}
 unsafe impl<F: ZeroCopySend> ZeroCopySend for NeighbourSample<F> {}
 unsafe impl<F: ZeroCopySend> ZeroCopySend for Command<F> {}
@@ -22,3 +23,4 @@ unsafe impl<F: ZeroCopySend> ZeroCopySend for Telemetry<F> {}
 unsafe impl<F: ZeroCopySend> ZeroCopySend for StepOutput<F> {}
 unsafe impl<F: ZeroCopySend> ZeroCopySend for AgentInput<F> {}
 unsafe impl<F: ZeroCopySend> ZeroCopySend for AgentOutput<F> {}
+unsafe impl<F: ZeroCopySend> ZeroCopySend for PeerSample<F> {}

@@ -45,6 +45,7 @@ pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
         period_ns: cli.period_ns,
         wait: cli.wait,
         trigger: cli.trigger,
+        neighbours: cli.neighbours,
         session: shared::Session {
             token: cli.token,
             incarnation: cli.incarnation,

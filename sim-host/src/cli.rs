@@ -3,7 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use hil::HilMode;
-use report::{error_chain, Mode, Trigger, Wait};
+use report::{error_chain, Mode, Neighbours, Trigger, Wait};
 use scenario::{Scenario, ScenarioError};
 use sim::{ControllerKind, FloatType};
 use std::path::{Path, PathBuf};
@@ -98,6 +98,10 @@ pub struct RunArgs {
     /// Realtime: what makes an agent step: its own clock (default) or the input's arrival.
     #[arg(long, value_enum)]
     pub trigger: Option<Trigger>,
+    /// Who carries the neighbour samples: the host's network emulator (default) or, realtime
+    /// only, the agents themselves, peer to peer (docs/HIL.md).
+    #[arg(long, value_enum)]
+    pub neighbours: Option<Neighbours>,
     /// Agents whose controller is the firmware image on a Cortex-M4F under QEMU, one QEMU each,
     /// over a serial link (processor in the loop): agent numbers separated by commas, or `all`.
     #[arg(long, value_name = "AGENTS")]
@@ -159,6 +163,9 @@ pub struct AgentArgs {
     /// Realtime: what makes it step (as the host says).
     #[arg(long, value_enum, default_value_t = Trigger::default())]
     pub trigger: Trigger,
+    /// Who carries its neighbours' samples (as the host says): peer, it reads them itself.
+    #[arg(long, value_enum, default_value_t = Neighbours::default())]
+    pub neighbours: Neighbours,
     /// The run's session token, as the host prints it (`--token` on the host).
     #[arg(long)]
     pub token: u64,

@@ -6,7 +6,7 @@ use crate::cli::{fail, load, InputError, RunArgs};
 use crate::outputs::{OutputError, Outputs};
 use hil::supervisor::AgentCommand;
 use hil::{Hil, HilError, HilMode, HilOptions, RunFiles};
-use report::{RunSetup, Summary};
+use report::{Neighbours, RunSetup, Summary};
 use scenario::Scenario;
 use shared::AgentId;
 use sim::agents::BuildError;
@@ -137,9 +137,10 @@ fn plain_scenario(args: &RunArgs) -> Result<Scenario, InputError> {
 }
 
 /// The flags that only a HIL mode uses, and whether each was given.
-fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 14] {
+fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 15] {
     [
         ("--remote", args.remote.is_some()),
+        ("--neighbours", args.neighbours.is_some()),
         ("--wait", args.wait.is_some()),
         ("--trigger", args.trigger.is_some()),
         ("--firmware", args.firmware.is_some()),
@@ -229,7 +230,13 @@ fn hil_options(
         ]
         .into_iter()
         .find(|(_, given)| *given)
-        .map(|(flag, _)| (flag, "only applies to --mode realtime")),
+        .map(|(flag, _)| (flag, "only applies to --mode realtime"))
+        .or_else(|| {
+            (args.neighbours == Some(Neighbours::Peer)).then_some((
+                "--neighbours",
+                "peer applies to --mode realtime only: in lockstep the host carries the samples, so the run is exact",
+            ))
+        }),
         HilMode::Realtime => args
             .agent_timeout_ms
             .map(|_| ("--agent-timeout-ms", "only applies to --mode lockstep"))
@@ -249,6 +256,12 @@ fn hil_options(
         (args.attach && args.restart_faulted).then_some((
             "--restart-faulted",
             "cannot restart agents started by hand (--attach)",
+        ))
+    })
+    .or_else(|| {
+        (args.restart_faulted && args.neighbours == Some(Neighbours::Peer)).then_some((
+            "--restart-faulted",
+            "cannot be used with --neighbours peer: a restarted agent would have none of its neighbours' samples from before it started (up to the largest delay)",
         ))
     })
     .or_else(|| {
@@ -392,6 +405,7 @@ fn hil_options(
             period_ns,
             wait,
             trigger: args.trigger.unwrap_or_default(),
+            neighbours: args.neighbours.unwrap_or_default(),
             controller: args.controller,
             float: args.float,
             scenario_file,

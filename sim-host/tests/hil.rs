@@ -245,47 +245,53 @@ fn attached_agents_started_by_hand_give_the_same_run() {
     );
 }
 
-/// An agent started by hand with another `--wait` than its host's would miss every wake-up:
-/// it is refused at once, the flag named, and the host is unharmed (it goes on waiting).
+/// An agent started by hand with another `--wait` than its host's would miss every wake-up,
+/// and one told another `--neighbours` would get no samples (or look for topics nobody
+/// feeds): each is refused at once, the flag named, and the host is unharmed (it goes on
+/// waiting).
 #[test]
-fn an_attached_agent_told_another_wait_than_its_host_is_refused_naming_the_flag() {
-    let d = temp_dir("waitmismatch");
-    let run_name = format!("waitmismatch-{}", std::process::id());
-    let mut host = Command::new(exe())
-        .args(["run", "--attach", "--token", "42", "--run-name", &run_name])
-        .args(["--no-figures", "--out"])
-        .arg(d.join("out"))
-        .stderr(Stdio::null())
-        .spawn()
+fn an_attached_agent_told_another_wait_or_neighbours_than_its_host_is_refused_naming_the_flag() {
+    let d = temp_dir("mismatch");
+    // The host waits with doorbells and delivers the samples itself (the defaults).
+    let cases = [
+        (["--wait", "event"], "rings doorbells"),
+        (["--neighbours", "peer"], "delivers the samples itself"),
+    ];
+    for (n, (told, host_does)) in cases.into_iter().enumerate() {
+        let run_name = format!("mismatch{n}-{}", std::process::id());
+        let mut host = Command::new(exe())
+            .args(["run", "--attach", "--token", "42", "--run-name", &run_name])
+            .args(["--no-figures", "--out"])
+            .arg(d.join(format!("out{n}")))
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let o = Command::new(exe())
+            .args(["agent", "--run", &run_name, "--agent", "1", "--token", "42"])
+            .args(told)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{err}");
+        assert!(
+            err.contains(&told.join(" ")) && err.contains(host_does) && !err.contains("panicked"),
+            "{err}"
+        );
+        assert!(
+            host.try_wait().unwrap().is_none(),
+            "the host still waits for its agents"
+        );
+        nix::sys::signal::kill(
+            nix::unistd::Pid::from_raw(host.id() as i32),
+            nix::sys::signal::Signal::SIGINT,
+        )
         .unwrap();
-    // The host waits with doorbells (the default); the agent is told iceoryx2 events.
-    let o = Command::new(exe())
-        .args(["agent", "--run", &run_name, "--agent", "1", "--token", "42"])
-        .args(["--wait", "event"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "{err}");
-    assert!(
-        err.contains("--wait event")
-            && err.contains("rings doorbells")
-            && !err.contains("panicked"),
-        "{err}"
-    );
-    assert!(
-        host.try_wait().unwrap().is_none(),
-        "the host still waits for its agents"
-    );
-    nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(host.id() as i32),
-        nix::sys::signal::Signal::SIGINT,
-    )
-    .unwrap();
-    assert_eq!(
-        host.wait().unwrap().code(),
-        Some(1),
-        "interrupted while waiting"
-    );
+        assert_eq!(
+            host.wait().unwrap().code(),
+            Some(1),
+            "interrupted while waiting"
+        );
+    }
 }
 
 #[test]
@@ -456,6 +462,10 @@ fn bad_hil_flags_are_rejected_before_any_output_is_touched() {
         (
             run(&["run", "--run-name", "a/b", "--out", out_arg]),
             "--run-name",
+        ),
+        (
+            run(&["run", "--neighbours", "peer", "--out", out_arg]),
+            "--neighbours",
         ),
         (
             run_injected("boom:1@2", &["run", "--out", out_arg]),
@@ -633,15 +643,16 @@ fn ctrl_c_keeps_a_complete_csv_marks_the_summary_partial_and_cleans_up() {
     );
 }
 
-/// The summary of a 1 s realtime paper run with the extra flags `extra`, in a folder of its own.
-fn realtime_run(name: &str, extra: &[&str]) -> serde_json::Value {
+/// The summary of a realtime paper run of `seconds` with the extra flags `extra`, in a folder
+/// of its own.
+fn realtime_run(name: &str, seconds: &str, extra: &[&str]) -> serde_json::Value {
     let out = temp_dir(name).join("out");
     let mut args = vec![
         "run",
         "--mode",
         "realtime",
         "--duration",
-        "1",
+        seconds,
         "--no-figures",
     ];
     args.extend(extra);
@@ -652,7 +663,7 @@ fn realtime_run(name: &str, extra: &[&str]) -> serde_json::Value {
 
 #[test]
 fn realtime_run_reports_its_timing_with_stalls_counted_apart() {
-    let s = realtime_run("realtime", &[]);
+    let s = realtime_run("realtime", "1", &[]);
     let h = &s["hil"];
     assert_eq!(s["mode"], "realtime");
     let counted =
@@ -676,7 +687,7 @@ fn realtime_run_reports_its_timing_with_stalls_counted_apart() {
 /// host's deadline is the transport's; VM pauses can only make a few ticks late).
 #[test]
 fn event_triggered_realtime_agents_answer_within_the_tick_they_were_asked() {
-    let s = realtime_run("realtime-event", &["--trigger", "event"]);
+    let s = realtime_run("realtime-event", "1", &["--trigger", "event"]);
     let h = &s["hil"];
     assert_eq!(h["trigger"], "event");
     assert_no_allocations_after_start_up(&s);
@@ -686,6 +697,54 @@ fn event_triggered_realtime_agents_answer_within_the_tick_they_were_asked() {
     assert!(p50 < 400.0, "input → output p50 {p50} µs");
     let lateness = h["agent_lateness"]["p50_us"].as_f64().unwrap();
     assert!(lateness < 400.0, "agent lateness p50 {lateness} µs");
+}
+
+/// Peer to peer the agents carry their samples themselves and apply the scenario's delays: the
+/// cores get a sample per link every tick from their own receivers (the host sends none), every
+/// agent's report on every link is believed, and the sample due had arrived on nearly every
+/// tick it was due (one machine: the real network adds µs to delays of 100 ms or more).
+#[test]
+fn peer_to_peer_agents_deliver_their_neighbours_samples_themselves() {
+    let s = realtime_run("peer", "2", &["--neighbours", "peer"]);
+    let h = &s["hil"];
+    assert_eq!(h["neighbours"], "peer");
+    let p = &h["peer"];
+    assert!(
+        h["rejected_outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|r| r == 0),
+        "{h}"
+    );
+    assert!(
+        p["refused"].as_array().unwrap().iter().all(|r| r == 0),
+        "{p}"
+    );
+    let paper = scenario::Scenario::paper();
+    let links: usize = paper.agents.iter().map(|a| a.neighbours.len()).sum();
+    let edges = p["edges"].as_array().unwrap();
+    assert_eq!(edges.len(), links);
+    for e in edges {
+        let due = e["due_ticks"].as_u64().unwrap();
+        let short = e["short_ticks"].as_u64().unwrap();
+        // The paper's longest delay reaches back 1.3 s at most: ≥ 500 ticks due on every edge.
+        assert!(due > 500, "{e}");
+        assert!(
+            short * 10 < due,
+            "the sample due was there on most ticks: {e}"
+        );
+    }
+    for t in p["transit"].as_array().unwrap() {
+        assert!(t["count"].as_u64().unwrap() > 1000, "{p}");
+    }
+    // Else the cores would have refused every tick (BAD_NEIGHBOUR_SAMPLE).
+    for f in s["faults"].as_array().unwrap() {
+        assert_eq!(f["flags"].as_u64().unwrap() & 4, 0, "{f}");
+    }
+    // Receiving peer samples is transport; the agents' own loop code allocates nothing.
+    let own = h["agent_allocations"].as_array().unwrap();
+    assert!(own.iter().all(|a| a == 0), "{own:?}");
 }
 
 #[test]

@@ -53,7 +53,7 @@ pub fn ping(
 ) -> Result<TailReport, Box<dyn std::error::Error>> {
     let config = link::config(run)?;
     let node = link::node(&config, "ping")?;
-    let mut ports = HostPorts::open(&node, run, 1, waking(wait), &[])?;
+    let mut ports = HostPorts::open(&node, run, 1, waking(wait), &[], report::Neighbours::Host)?;
     let t0 = std::time::Instant::now();
     while ports.agent(AgentId::from_index(0)).connected() != Some(true) {
         if t0.elapsed().as_secs() > 20 {

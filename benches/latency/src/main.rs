@@ -451,6 +451,7 @@ fn run_hil(
             period_ns: 1_000_000,
             wait: r.wait,
             trigger: r.trigger,
+            neighbours: report::Neighbours::Host,
             controller: ControllerKind::Paper,
             float: FloatType::F64,
             scenario_file: file,
