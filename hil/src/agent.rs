@@ -139,6 +139,7 @@ impl Controller {
             last: None,
             status: AgentStatus {
                 session,
+                pid: std::process::id(),
                 ..AgentStatus::default()
             },
             allocations,

@@ -154,6 +154,12 @@ impl AgentSlot {
         self.admitted.is_some()
     }
 
+    /// Whether an output from process `pid` may be this agent's: the admitted process's, or
+    /// any while none is admitted yet (its announcement may come after its first output).
+    pub fn from_admitted(&self, pid: u32) -> bool {
+        self.admitted.is_none_or(|p| p == pid)
+    }
+
     /// Its process's incarnation (what its outputs must carry).
     pub fn incarnation(&self) -> u32 {
         self.incarnation

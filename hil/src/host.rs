@@ -583,7 +583,13 @@ impl Hil {
         for (i, ports) in self.ports.agents.iter_mut().enumerate() {
             // The board holds the agent's newest output: an answer to an older tick (a late one)
             // is not this tick's.
-            if let Some(o) = ports.output.take().filter(|o| o.output.command.tick == k) {
+            // Only the admitted process's: on a topic a second process for the agent (refused
+            // at its announcement) may publish too.
+            let slot = &self.slots[i];
+            let output = ports
+                .output
+                .take_where(|o| slot.from_admitted(o.status.pid));
+            if let Some(o) = output.filter(|o| o.output.command.tick == k) {
                 let m = &measurements[i];
                 let expected = Expected {
                     agent: m.agent,

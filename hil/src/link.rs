@@ -487,18 +487,27 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
     /// The value written since the last take, if any (only the newest). A topic's receive that
     /// fails counts as nothing new: the caller's time-outs decide what silence means.
     pub fn take(&mut self) -> Option<T> {
+        self.take_where(|_| true)
+    }
+
+    /// [`Inbox::take`], of the values `keep` admits: on a topic, which more than one process
+    /// may publish into, the newest that `keep` admits (a board has one writer).
+    pub fn take_where(&mut self, keep: impl Fn(&T) -> bool) -> Option<T> {
         match &mut self.end {
             InEnd::Board { entry, seen, .. } => {
                 if entry.is_up_to_date(seen) {
                     return None;
                 }
                 *seen = entry.get();
-                Some(**seen)
+                Some(**seen).filter(keep)
             }
             InEnd::Topic(sub) => {
                 let mut newest = None;
                 while let Ok(Some(sample)) = sub.receive() {
-                    newest = Some(*sample.payload());
+                    let value = *sample.payload();
+                    if keep(&value) {
+                        newest = Some(value);
+                    }
                 }
                 newest
             }
@@ -1334,6 +1343,8 @@ mod tests {
                 sequence: 9,
                 faults: Faults::NON_FINITE_MEASUREMENT | Faults::BAD_NEIGHBOUR_SAMPLE,
                 refused: 3,
+                pid: 4321,
+                reserved: 0,
                 step_ns: 250,
                 lateness_ns: 1,
                 allocations: 0,

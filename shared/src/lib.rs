@@ -392,6 +392,11 @@ pub struct AgentStatus {
     pub faults: Faults,
     /// Ticks refused so far.
     pub refused: u32,
+    /// The agent's process id (as its announcement said): outputs of a second process for the
+    /// same agent, where one can reach the same topic, are told apart by it.
+    pub pid: u32,
+    /// Keeps the layout free of implicit padding.
+    pub reserved: u32,
     /// Time spent in the core's `step`, ns.
     pub step_ns: u64,
     /// Wake-up lateness against the agent's own deadline (real-time mode), ns.

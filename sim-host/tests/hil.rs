@@ -86,15 +86,21 @@ impl Drop for ByHand {
     }
 }
 
-/// The six agents of run `run_name` started by hand, agent `i` with session token `token(i)`;
-/// their stderr in `dir`.
-fn agents_by_hand(dir: &Path, run_name: &str, token: impl Fn(usize) -> &'static str) -> ByHand {
+/// The six agents of run `run_name` started by hand, agent `i` with session token `token(i)`
+/// and the flags `extra`; their stderr in `dir`.
+fn agents_by_hand(
+    dir: &Path,
+    run_name: &str,
+    token: impl Fn(usize) -> &'static str,
+    extra: &[&str],
+) -> ByHand {
     let agents = (1..=6)
         .map(|i| {
             let log = dir.join(format!("agent{i}.stderr"));
             let child = Command::new(exe())
                 .args(["agent", "--run", run_name, "--agent", &i.to_string()])
                 .args(["--token", token(i)])
+                .args(extra)
                 .stderr(std::fs::File::create(&log).unwrap())
                 .spawn()
                 .unwrap();
@@ -202,7 +208,7 @@ fn assert_no_allocations_after_start_up(s: &serde_json::Value) {
 fn attached_agents_started_by_hand_give_the_same_run() {
     let d = temp_dir("attach");
     let run_name = format!("attach-{}", std::process::id());
-    let agents = agents_by_hand(&d, &run_name, |_| "42");
+    let agents = agents_by_hand(&d, &run_name, |_| "42", &[]);
     let out = d.join("attached");
     run_ok(&[
         "run",
@@ -243,6 +249,74 @@ fn attached_agents_started_by_hand_give_the_same_run() {
         "{:?}",
         shm_files_of(&run_name)
     );
+}
+
+/// On topics (the transport of agents on other hosts) a second process for an agent can reach
+/// the agent's topics; its announcement is refused, and its outputs, told apart by process id,
+/// are never taken: a duplicate with another controller changes nothing of the run.
+#[test]
+fn a_duplicate_on_topics_is_refused_and_its_outputs_are_never_taken() {
+    let d = temp_dir("dupetopics");
+    let run_name = format!("dupetopics-{}", std::process::id());
+    let out = d.join("out");
+    let host = Command::new(exe())
+        .args([
+            "run",
+            "--remote",
+            "all",
+            "--run-name",
+            &run_name,
+            "--token",
+            "42",
+        ])
+        // Long enough (≈ 3 s on topics) that the duplicate joins well before the end.
+        .args(["--duration", "20", "--no-figures", "--out"])
+        .arg(&out)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let agents = agents_by_hand(&d, &run_name, |_| "42", &["--wait", "event"]);
+    // Started once the others are: the host has admitted agent 3's first process by then.
+    wait_for_agents(&run_name);
+    std::thread::sleep(Duration::from_millis(300));
+    let duplicate = ByHand {
+        agents: vec![(
+            Command::new(exe())
+                .args(["agent", "--run", &run_name, "--agent", "3", "--token", "42"])
+                .args(["--wait", "event", "--controller", "baseline"])
+                .stderr(std::fs::File::create(d.join("duplicate.stderr")).unwrap())
+                .spawn()
+                .unwrap(),
+            d.join("duplicate.stderr"),
+        )],
+    };
+    let status = host.wait_with_output().unwrap().status;
+    assert!(status.success(), "{status}");
+    let s = summary(&out);
+    let refused = s["hil"]["refused_processes"].as_array().unwrap();
+    assert!(
+        refused
+            .iter()
+            .any(|r| r["agent"] == 3 && r["reason"] == "duplicate"),
+        "{refused:?}"
+    );
+    let reference = d.join("ref");
+    run_ok(&[
+        "run",
+        "--mode",
+        "in-process",
+        "--duration",
+        "20",
+        "--no-figures",
+        "--out",
+        reference.to_str().unwrap(),
+    ]);
+    assert!(
+        std::fs::read(out.join("timeseries.csv")).unwrap()
+            == std::fs::read(reference.join("timeseries.csv")).unwrap(),
+        "the duplicate's outputs were taken"
+    );
+    drop((agents, duplicate));
 }
 
 /// An agent started by hand with another `--wait` than its host's would miss every wake-up,
@@ -925,7 +999,7 @@ fn an_agent_of_another_session_is_never_believed() {
     let d = temp_dir("session");
     let run_name = format!("session-{}", std::process::id());
     // Agent 3 does not know the run's token (a stale process, or one started for another run).
-    let agents = agents_by_hand(&d, &run_name, |i| if i == 3 { "43" } else { "42" });
+    let agents = agents_by_hand(&d, &run_name, |i| if i == 3 { "43" } else { "42" }, &[]);
     let out = d.join("out");
     run_ok(&[
         "run",
