@@ -344,6 +344,26 @@ impl Controller {
 /// With firmware, QEMU boots (or the board's port opens) first: firmware that does not answer
 /// fails the process before it connects.
 pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError> {
+    let config = link::config(&args.run)?;
+    let run = args.run.clone();
+    // Held from before this process makes any file of the run until it leaves: no host's sweep
+    // takes the run for dead meanwhile (not while it waits for a host that has not started).
+    let member =
+        crate::private::join(&crate::private::folder(), &run).map_err(AgentError::Private)?;
+    let exit = serve(args, allocations, &config);
+    drop(member);
+    // The last one out cleans up: an attached agent may outlive its host.
+    let _ = link::remove_if_vacant(&config, &run);
+    exit
+}
+
+/// [`run`] once the process is a member of its run: every port and node of it is gone when
+/// this returns.
+fn serve(
+    args: AgentArgs,
+    allocations: fn() -> u64,
+    config: &iceoryx2::prelude::Config,
+) -> Result<Exit, AgentError> {
     let firmware = match &args.firmware {
         Some(FirmwareAt::Qemu(image)) => Some(Box::new(boot(&args, image)?)),
         Some(FirmwareAt::Serial(port)) => {
@@ -356,11 +376,7 @@ pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError
         }
         None => None,
     };
-    let config = link::config(&args.run)?;
-    // Held until the process is gone: no host's sweep takes this run for dead meanwhile.
-    let _member =
-        crate::private::join(&crate::private::folder(), &args.run).map_err(AgentError::Private)?;
-    let node = link::node(&config, &link::agent_node(args.agent))?;
+    let node = link::node(config, &link::agent_node(args.agent))?;
     // An agent started before its host creates the run's first files: private from the start.
     ctx(
         link::make_run_files_private(&args.run),
@@ -388,11 +404,11 @@ pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError
     let (mode, trigger, period_ns) = (args.mode, args.trigger, args.period_ns);
     let mut c = Controller::new(args, allocations, firmware, peers);
     let exit = match (mode, trigger) {
-        (HilMode::Lockstep, _) => on_input(&mut ports, &config, &mut c, None),
+        (HilMode::Lockstep, _) => on_input(&mut ports, config, &mut c, None),
         (HilMode::Realtime, Trigger::Event) => {
-            on_input(&mut ports, &config, &mut c, Some(period_ns))
+            on_input(&mut ports, config, &mut c, Some(period_ns))
         }
-        (HilMode::Realtime, Trigger::Time) => realtime(&mut ports, &config, &mut c, period_ns),
+        (HilMode::Realtime, Trigger::Time) => realtime(&mut ports, config, &mut c, period_ns),
     };
     if let Ok(Exit::HostGone) = exit {
         c.firmware_goes_safe();

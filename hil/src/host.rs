@@ -581,14 +581,17 @@ impl Hil {
     fn drain(&mut self, k: u64, measurements: &[Measurement<f64>]) {
         self.hear_announcements(k);
         for (i, ports) in self.ports.agents.iter_mut().enumerate() {
-            // The board holds the agent's newest output: an answer to an older tick (a late one)
-            // is not this tick's.
-            // Only the admitted process's: on a topic a second process for the agent (refused
-            // at its announcement) may publish too.
+            // The newest output: an answer to an older tick (a late one) is not this tick's. On
+            // a topic, the admitted process's only: a second process for the agent (refused at
+            // its announcement) can publish there too. A board has one writer, whose
+            // announcement need not come first.
             let slot = &self.slots[i];
-            let output = ports
-                .output
-                .take_where(|o| slot.from_admitted(o.status.pid));
+            let output = match ports.transport() {
+                link::Transport::Boards => ports.output.take(),
+                link::Transport::Topics => ports
+                    .output
+                    .take_where(|o| slot.from_admitted(o.status.pid)),
+            };
             if let Some(o) = output.filter(|o| o.output.command.tick == k) {
                 let m = &measurements[i];
                 let expected = Expected {
@@ -833,10 +836,8 @@ impl Drop for RunFiles {
     /// Removes the run's files once no process of it is left (an attached agent still going,
     /// or a new run of the name, keeps them).
     fn drop(&mut self) {
-        if let Ok(Some(vacant)) = private::vacant(&private::folder(), &self.run) {
-            link::remove_run_files(&self.config, &self.run);
-            vacant.forget();
-        }
+        // Agents still going clean up when the last of them leaves.
+        let _ = link::remove_if_vacant(&self.config, &self.run);
     }
 }
 
@@ -855,19 +856,12 @@ fn sweep_dead_runs(own: &str) -> usize {
     }
     runs.sort();
     runs.dedup();
-    let mut swept = 0;
-    for run in runs.iter().filter(|r| r.as_str() != own) {
-        let (Ok(Some(vacant)), Ok(config)) = (private::vacant(&folder, run), link::config(run))
-        else {
-            continue;
-        };
-        link::clean_dead_nodes(&config);
-        if link::remove_run_files(&config, run) > 0 {
-            swept += 1;
-        }
-        vacant.forget();
-    }
-    swept
+    runs.iter()
+        .filter(|r| r.as_str() != own)
+        .filter(|run| {
+            link::config(run).is_ok_and(|c| link::remove_if_vacant(&c, run).is_some_and(|n| n > 0))
+        })
+        .count()
 }
 
 #[cfg(test)]
@@ -881,13 +875,14 @@ mod tests {
         let run = format!("sweep-unit-{}", std::process::id());
         let folder = private::folder();
         private::ensure(&folder).unwrap();
+        let config = link::config(&run).unwrap();
         let file = std::path::Path::new("/dev/shm").join(format!("{}x", link::run_prefix(&run)));
         std::fs::write(&file, b"left").unwrap();
         let member = private::join(&folder, &run).unwrap();
-        sweep_dead_runs("another");
+        assert_eq!(link::remove_if_vacant(&config, &run), None);
         assert!(file.exists(), "swept while an agent of the run was waiting");
         drop(member);
-        sweep_dead_runs("another");
+        assert_eq!(link::remove_if_vacant(&config, &run), Some(1));
         assert!(!file.exists(), "a dead run's file stays");
         assert!(
             !private::runs(&folder).contains(&run),

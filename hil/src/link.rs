@@ -162,6 +162,18 @@ pub fn clean_dead_nodes(config: &Config) -> usize {
     cleaned
 }
 
+/// The last one out cleans up: when no process of run `run` is left (the caller has left it),
+/// removes its dead nodes' resources, its files in `/dev/shm` and its lock files, holding the
+/// run so that none joins meanwhile. Returns the `/dev/shm` files removed, `None` while a
+/// process of the run is alive.
+pub fn remove_if_vacant(config: &Config, run: &str) -> Option<usize> {
+    let vacant = crate::private::vacant(&crate::private::folder(), run).ok()??;
+    clean_dead_nodes(config);
+    let removed = remove_run_files(config, run);
+    vacant.forget();
+    Some(removed)
+}
+
 /// Removes what the run left in `/dev/shm` once every process of it is gone. iceoryx2 frees
 /// each node's and service's resources when they drop, but keeps one 16-byte global
 /// management segment per prefix by design; with a prefix per run it would pile up. Returns

@@ -34,10 +34,11 @@ pub fn topic_name(id: AgentId) -> String {
 /// slept this many periods still finds the newest.
 pub const BUFFER: usize = 16;
 
-/// A receiver takes samples at most this many ticks ahead of the tick it steps (a neighbour
-/// that stepped the next tick first): the network's history holds the largest delay plus two
-/// ticks, so one further ahead could take the slot of a sample still due.
-const LEAD: i64 = 1;
+/// A receiver takes samples at most this many ticks ahead of the tick it steps (neighbours
+/// that stepped on while it was late); its history is this much longer than the host's, so
+/// none of them takes the slot of a sample still due. 256 ticks: far more than a receiver falls
+/// behind its neighbours (the VM's pauses stop them all), for 256 × 64 bytes per sender.
+const LEAD: i64 = 256;
 
 /// Creates agent `id`'s peer topic in a run of `agents` agents (the host makes every service
 /// of a run; an agent only opens).
@@ -109,6 +110,14 @@ pub enum Refused {
         /// The sender it names (as a number: not trusted to be an id).
         named: u16,
     },
+    /// From another process than the first heard on its topic (a duplicate of the sender).
+    #[error("from process {pid}, not {first}, the first heard on the topic")]
+    OtherProcess {
+        /// Its process.
+        pid: u32,
+        /// The first process heard.
+        first: u32,
+    },
     /// Not newer than the newest that arrived over its link: a repeat or a replay (in order
     /// from one sender, each tick comes once; an old one could take the history slot of a
     /// sample still due).
@@ -119,7 +128,7 @@ pub enum Refused {
         /// The newest that arrived over its link.
         newest: i64,
     },
-    /// From before the run, or ahead of the receiver by more than a tick.
+    /// From before the run, or further ahead of the receiver than [`LEAD`] ticks.
     #[error("tick {tick}, at the receiver's tick {at}")]
     Tick {
         /// Its send tick.
@@ -142,8 +151,9 @@ pub struct Receiver {
     token: u64,
     period: f64,
     bounds: controller::Plausible<f64>,
-    /// The receiver's links, in link order, and the newest send tick that arrived over each.
-    links: Vec<(Edge, i64)>,
+    /// The receiver's links, in link order, with the newest send tick that arrived over each
+    /// and the process it came from.
+    links: Vec<(Edge, i64, Option<u32>)>,
     network: Network,
     delivered: Vec<NeighbourSample<f64>>,
     status: PeerStatus,
@@ -152,10 +162,10 @@ pub struct Receiver {
 impl Receiver {
     /// Agent `me`'s receiver in `scenario`, believing samples of `token`'s run.
     pub fn new(scenario: &Scenario, me: AgentId, token: u64) -> Self {
-        let links: Vec<(Edge, i64)> = scenario.agents[me.index()]
+        let links: Vec<(Edge, i64, Option<u32>)> = scenario.agents[me.index()]
             .neighbours
             .iter()
-            .map(|e| (e.clone(), -1))
+            .map(|e| (e.clone(), -1, None))
             .collect();
         let blank = sim::bank::idle_output(me).sample;
         Self {
@@ -165,7 +175,7 @@ impl Receiver {
             bounds: scenario.plausible,
             delivered: vec![blank; links.len()],
             links,
-            network: Network::new(scenario, sim::bank::initial_tips(scenario)),
+            network: Network::with_lead(scenario, sim::bank::initial_tips(scenario), LEAD as usize),
             status: PeerStatus {
                 present: 1,
                 ..PeerStatus::default()
@@ -187,6 +197,7 @@ impl Receiver {
             return checked;
         }
         self.links[link].1 = p.sample.sent_tick;
+        self.links[link].2 = Some(p.pid);
         self.status.received = self.status.received.saturating_add(1);
         self.status.transit_max_ns = self
             .status
@@ -198,10 +209,13 @@ impl Receiver {
     /// Checks `p`, come over link `link` at tick `k`, and keeps it for the delivery rule.
     fn keep(&mut self, p: &Peer, link: usize, k: u64) -> Result<(), Refused> {
         let s = &p.sample;
-        let (edge, newest) = &self.links[link];
+        let (edge, newest, first) = &self.links[link];
         let from = edge.from;
         if p.session.token != self.token {
             return Err(Refused::ForeignSession);
+        }
+        if let Some(first) = first.filter(|&f| f != p.pid) {
+            return Err(Refused::OtherProcess { pid: p.pid, first });
         }
         if s.from.get() != from.get() {
             return Err(Refused::WrongSender {
@@ -237,7 +251,7 @@ impl Receiver {
     pub fn deliver(&mut self, k: u64) -> (&[NeighbourSample<f64>], PeerStatus) {
         self.network.deliver(k, self.me, &mut self.delivered);
         let lags = self.links.iter().zip(&self.delivered);
-        for (short, ((edge, newest), got)) in self.status.shortfall_ticks.iter_mut().zip(lags) {
+        for (short, ((edge, newest, _), got)) in self.status.shortfall_ticks.iter_mut().zip(lags) {
             let (m, _) = edge.sample_number(k, self.period);
             // Without impairments the rule delivers sample m if it arrived, else the newest
             // older one; an impaired edge may deliver an older one by the scenario's own draw,
@@ -342,6 +356,8 @@ impl Peers {
                 sample,
                 sent_ns,
                 session: self.session,
+                pid: std::process::id(),
+                reserved: 0,
             }),
             "publishing a peer sample",
         )
@@ -388,6 +404,8 @@ mod tests {
                 token: TOKEN,
                 ..Session::default()
             },
+            pid: 1,
+            reserved: 0,
         }
     }
 
@@ -471,8 +489,9 @@ mod tests {
         let before = r.deliver(k).0.to_vec();
         assert_eq!(before[0].sent_tick, due - 1);
         type Lie = fn(&mut Peer);
-        let lies: [(Lie, Refused); 9] = [
+        let lies: [(Lie, Refused); 10] = [
             (|p| p.session.token = 1, Refused::ForeignSession),
+            (|p| p.pid = 2, Refused::OtherProcess { pid: 2, first: 1 }),
             (
                 |p| p.sample.from = AgentId::new(5).unwrap(),
                 Refused::WrongSender {
@@ -485,8 +504,11 @@ mod tests {
                 Refused::Tick { tick: -3, at: k },
             ),
             (
-                |p| p.sample.sent_tick = 2_002,
-                Refused::Tick { tick: 2_002, at: k },
+                |p| p.sample.sent_tick = 2_000 + LEAD + 1,
+                Refused::Tick {
+                    tick: 2_000 + LEAD + 1,
+                    at: k,
+                },
             ),
             (
                 |p| p.sample.sent_tick -= 1,
@@ -517,9 +539,14 @@ mod tests {
         );
         assert_eq!(r.deliver(k).0[0].sent_tick, due);
         assert_eq!(
-            r.arrive(0, &peer(from, k as i64 + 1), k, 0),
+            r.arrive(0, &peer(from, k as i64 + LEAD), k, 0),
             Ok(()),
-            "a neighbour one tick ahead is believed"
+            "a neighbour ahead by the lead is believed"
+        );
+        assert_eq!(
+            r.deliver(k).0[0].sent_tick,
+            due,
+            "and takes no slot of a sample due"
         );
     }
 }

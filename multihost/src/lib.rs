@@ -219,9 +219,9 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
     let zc = zenoh_config(opts)?;
     let mut config = link::config(&opts.run)?;
     mirror_defaults(&mut config);
-    let folder = hil::private::folder();
     // Held while the link runs: no host's sweep takes the run for dead meanwhile.
-    let member = hil::private::join(&folder, &opts.run).map_err(LinkProcessError::Private)?;
+    let member = hil::private::join(&hil::private::folder(), &opts.run)
+        .map_err(LinkProcessError::Private)?;
     let node = link::node(&config, LINK_NODE)?;
     let own = *node.id();
     let session = zenoh::open(zc).wait().map_err(LinkProcessError::Session)?;
@@ -282,16 +282,8 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
     drop(listener);
     drop(link);
     drop(member);
-    link::clean_dead_nodes(&config);
-    // Only while no process of the run is left here (a new run of the name may have started).
-    let removed_files = match hil::private::vacant(&folder, &opts.run) {
-        Ok(Some(vacant)) => {
-            let removed = link::remove_run_files(&config, &opts.run);
-            vacant.forget();
-            removed
-        }
-        _ => 0,
-    };
+    // Only once no process of the run is left here (a new run of the name may have started).
+    let removed_files = link::remove_if_vacant(&config, &opts.run).unwrap_or(0);
     Ok(LinkReport {
         stopped,
         failed_cycles,

@@ -433,6 +433,11 @@ pub struct PeerSample<F> {
     pub sent_ns: u64,
     /// The sender's session: a receiver believes only its own run's token.
     pub session: Session,
+    /// The sender's process id: a receiver keeps to the first process it hears on a topic (a
+    /// second process for the same agent could publish there too).
+    pub pid: u32,
+    /// Keeps the layout free of implicit padding.
+    pub reserved: u32,
 }
 
 /// What an agent that reads its neighbours' samples itself (peer to peer) reports per output.

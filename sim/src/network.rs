@@ -171,7 +171,8 @@ pub struct EdgeStats {
 /// The delayed exchange of [`NeighbourSample`]s between agents.
 ///
 /// Invariant: each sender's history keeps at least the last `capacity` ticks, and `capacity`
-/// exceeds the largest delay in ticks by two, so every sample a delivery can select is kept.
+/// exceeds the largest delay in ticks by two plus the lead, so every sample a delivery can
+/// select is kept, even while samples up to `lead` ticks ahead of the delivered tick arrive.
 #[derive(Clone, Debug)]
 pub struct Network {
     period: f64,
@@ -255,6 +256,13 @@ impl Senders<'_> {
 impl Network {
     /// The network of a scenario; `xh0[j]` is agent j's initial observer state.
     pub fn new(scenario: &Scenario, xh0: Vec<[f64; 2]>) -> Self {
+        Self::with_lead(scenario, xh0, 0)
+    }
+
+    /// [`Network::new`] for a receiver whose senders may publish up to `lead` ticks ahead of
+    /// the tick it delivers (agents that step on their own, peer to peer): the history is
+    /// longer by `lead`, so a sample from ahead never takes the slot of one still due.
+    pub fn with_lead(scenario: &Scenario, xh0: Vec<[f64; 2]>, lead: usize) -> Self {
         // Nothing older than the run itself can be delivered (older is prehistory), which bounds
         // the history even for an absurd delay.
         let jitter = scenario
@@ -264,7 +272,7 @@ impl Network {
         let delay_ticks = ((scenario.max_delay() + jitter) / scenario.period)
             .ceil()
             .min((scenario.ticks() + 1) as f64);
-        let capacity = delay_ticks as usize + 2;
+        let capacity = delay_ticks as usize + 2 + lead;
         let n = scenario.agents.len();
         let mut impaired_out = vec![Vec::new(); n];
         let mut omegas: Vec<(f64, f64)> = Vec::new();
