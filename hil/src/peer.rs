@@ -144,6 +144,14 @@ pub enum Refused {
     Value,
 }
 
+/// One link of a receiver: its edge, the newest send tick that arrived over it and the process
+/// it came from (the first heard).
+struct Link {
+    edge: Edge,
+    newest: i64,
+    first: Option<u32>,
+}
+
 /// What a receiver does with peer samples: checks them, applies the scenario's delivery rule to
 /// what arrived, and measures what the real network added. No I/O: [`Peers`] feeds it.
 pub struct Receiver {
@@ -151,9 +159,8 @@ pub struct Receiver {
     token: u64,
     period: f64,
     bounds: controller::Plausible<f64>,
-    /// The receiver's links, in link order, with the newest send tick that arrived over each
-    /// and the process it came from.
-    links: Vec<(Edge, i64, Option<u32>)>,
+    /// The receiver's links, in link order.
+    links: Vec<Link>,
     network: Network,
     delivered: Vec<NeighbourSample<f64>>,
     status: PeerStatus,
@@ -162,10 +169,14 @@ pub struct Receiver {
 impl Receiver {
     /// Agent `me`'s receiver in `scenario`, believing samples of `token`'s run.
     pub fn new(scenario: &Scenario, me: AgentId, token: u64) -> Self {
-        let links: Vec<(Edge, i64, Option<u32>)> = scenario.agents[me.index()]
+        let links: Vec<Link> = scenario.agents[me.index()]
             .neighbours
             .iter()
-            .map(|e| (e.clone(), -1, None))
+            .map(|e| Link {
+                edge: e.clone(),
+                newest: -1,
+                first: None,
+            })
             .collect();
         let blank = sim::bank::idle_output(me).sample;
         Self {
@@ -185,7 +196,7 @@ impl Receiver {
 
     /// The sender of link `link`.
     pub fn sender(&self, link: usize) -> AgentId {
-        self.links[link].0.from
+        self.links[link].edge.from
     }
 
     /// Sample `p` arrived over link `link` at `now_ns` (host clock) while the receiver is at
@@ -196,8 +207,9 @@ impl Receiver {
             self.status.refused = self.status.refused.saturating_add(1);
             return checked;
         }
-        self.links[link].1 = p.sample.sent_tick;
-        self.links[link].2 = Some(p.pid);
+        let l = &mut self.links[link];
+        l.newest = p.sample.sent_tick;
+        l.first = Some(p.pid);
         self.status.received = self.status.received.saturating_add(1);
         self.status.transit_max_ns = self
             .status
@@ -209,7 +221,11 @@ impl Receiver {
     /// Checks `p`, come over link `link` at tick `k`, and keeps it for the delivery rule.
     fn keep(&mut self, p: &Peer, link: usize, k: u64) -> Result<(), Refused> {
         let s = &p.sample;
-        let (edge, newest, first) = &self.links[link];
+        let Link {
+            edge,
+            newest,
+            first,
+        } = &self.links[link];
         let from = edge.from;
         if p.session.token != self.token {
             return Err(Refused::ForeignSession);
@@ -251,7 +267,9 @@ impl Receiver {
     pub fn deliver(&mut self, k: u64) -> (&[NeighbourSample<f64>], PeerStatus) {
         self.network.deliver(k, self.me, &mut self.delivered);
         let lags = self.links.iter().zip(&self.delivered);
-        for (short, ((edge, newest, _), got)) in self.status.shortfall_ticks.iter_mut().zip(lags) {
+        for (short, (Link { edge, newest, .. }, got)) in
+            self.status.shortfall_ticks.iter_mut().zip(lags)
+        {
             let (m, _) = edge.sample_number(k, self.period);
             // Without impairments the rule delivers sample m if it arrived, else the newest
             // older one; an impaired edge may deliver an older one by the scenario's own draw,

@@ -110,6 +110,27 @@ fn agents_by_hand(
     ByHand { agents }
 }
 
+/// `out`'s timeseries.csv equals the in-process run's of `seconds` (run in `dir`), byte for byte;
+/// else `why`.
+fn assert_same_as_in_process(dir: &Path, out: &Path, seconds: &str, why: &str) {
+    let reference = dir.join("in-process-reference");
+    run_ok(&[
+        "run",
+        "--mode",
+        "in-process",
+        "--duration",
+        seconds,
+        "--no-figures",
+        "--out",
+        reference.to_str().unwrap(),
+    ]);
+    assert!(
+        std::fs::read(out.join("timeseries.csv")).unwrap()
+            == std::fs::read(reference.join("timeseries.csv")).unwrap(),
+        "{why}"
+    );
+}
+
 /// Waits until the six agent processes of run `run_name` exist.
 fn wait_for_agents(run_name: &str) {
     let started = Instant::now();
@@ -223,21 +244,7 @@ fn attached_agents_started_by_hand_give_the_same_run() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    let reference = d.join("ref");
-    run_ok(&[
-        "run",
-        "--mode",
-        "in-process",
-        "--duration",
-        "1",
-        "--no-figures",
-        "--out",
-        reference.to_str().unwrap(),
-    ]);
-    assert!(
-        std::fs::read(out.join("timeseries.csv")).unwrap()
-            == std::fs::read(reference.join("timeseries.csv")).unwrap()
-    );
+    assert_same_as_in_process(&d, &out, "1", "equals the in-process run");
     for status in agents.wait() {
         assert!(
             status.success(),
@@ -300,22 +307,7 @@ fn a_duplicate_on_topics_is_refused_and_its_outputs_are_never_taken() {
             .any(|r| r["agent"] == 3 && r["reason"] == "duplicate"),
         "{refused:?}"
     );
-    let reference = d.join("ref");
-    run_ok(&[
-        "run",
-        "--mode",
-        "in-process",
-        "--duration",
-        "20",
-        "--no-figures",
-        "--out",
-        reference.to_str().unwrap(),
-    ]);
-    assert!(
-        std::fs::read(out.join("timeseries.csv")).unwrap()
-            == std::fs::read(reference.join("timeseries.csv")).unwrap(),
-        "the duplicate's outputs were taken"
-    );
+    assert_same_as_in_process(&d, &out, "20", "the duplicate's outputs were taken");
     drop((agents, duplicate));
 }
 
@@ -973,22 +965,7 @@ fn a_second_process_for_an_agent_is_refused_and_the_run_is_unharmed() {
         (Some(3), Some("duplicate")),
         "the duplicate is named in the summary"
     );
-    let honest = d.join("honest");
-    run_ok(&[
-        "run",
-        "--mode",
-        "in-process",
-        "--duration",
-        "10",
-        "--no-figures",
-        "--out",
-        honest.to_str().unwrap(),
-    ]);
-    assert!(
-        std::fs::read(out.join("timeseries.csv")).unwrap()
-            == std::fs::read(honest.join("timeseries.csv")).unwrap(),
-        "the duplicate changed the run"
-    );
+    assert_same_as_in_process(&d, &out, "10", "the duplicate changed the run");
 }
 
 #[test]
