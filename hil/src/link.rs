@@ -94,6 +94,23 @@ pub struct LinkError {
     pub cause: Box<dyn std::error::Error + Send + Sync>,
 }
 
+impl LinkError {
+    /// Whether this is a board caught between being made and being ready: iceoryx2 0.10
+    /// finishes a blackboard's static config before it creates the board's memory, and an
+    /// opener in between is told the service is corrupted. Worth another look, for a while.
+    fn settling(&self) -> bool {
+        matches!(
+            self.cause
+                .downcast_ref::<iceoryx2::service::builder::blackboard::BlackboardOpenError>(),
+            Some(iceoryx2::service::builder::blackboard::BlackboardOpenError::ServiceInCorruptedState)
+        )
+    }
+}
+
+/// How long a board may look corrupted before it is: its maker needs µs between the two
+/// steps, a VM pause can stretch that to a few hundred ms.
+const SETTLE: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// `r` with `what` it was for.
 pub fn ctx<T, E>(r: Result<T, E>, what: impl Into<String>) -> Result<T, LinkError>
 where
@@ -991,16 +1008,26 @@ impl HostClock {
 }
 
 /// What `open` finds, once it finds it (it answers `None` until the host, or the link
-/// mirroring the host's services, made it), by `until`.
+/// mirroring the host's services, made it), by `until`. A board still being made
+/// ([`LinkError::settling`]) is looked at again for up to [`SETTLE`].
 pub(crate) fn await_open<T>(
     run: &str,
     id: AgentId,
     until: std::time::Instant,
     mut open: impl FnMut() -> Result<Option<T>, LinkError>,
 ) -> Result<T, LinkError> {
+    let mut settling_since = None;
     loop {
-        if let Some(found) = open()? {
-            return Ok(found);
+        match open() {
+            Ok(Some(found)) => return Ok(found),
+            Ok(None) => settling_since = None,
+            Err(e) if e.settling() => {
+                let since = *settling_since.get_or_insert_with(std::time::Instant::now);
+                if since.elapsed() > SETTLE {
+                    return Err(e);
+                }
+            }
+            Err(e) => return Err(e),
         }
         if std::time::Instant::now() > until {
             return Err(failed(
@@ -1425,5 +1452,70 @@ mod tests {
             .file_name()
             .to_string_lossy()
             .starts_with(&run_prefix(&run))));
+    }
+    /// A board caught between being made and being ready (iceoryx2 0.10 calls it corrupted;
+    /// here its memory is taken away, as a maker paused by the VM in that window would leave
+    /// it) is looked at again: opened once it is whole, and named as corrupted only after
+    /// [`SETTLE`], not taken for a missing host.
+    #[test]
+    fn a_board_still_being_made_is_waited_for_and_a_corrupted_one_named() {
+        let run = format!("unit-settle-{}", std::process::id());
+        let config = config(&run).unwrap();
+        let id = AgentId::from_index(0);
+        // Takes a board's memory away, as if its maker had not made it yet.
+        let unmake = |prefix: &str| {
+            for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name.starts_with(prefix) && name.ends_with(".blackboard_data") {
+                    std::fs::remove_file(e.path()).unwrap();
+                }
+            }
+        };
+        let (half_made, whole) = (
+            std::sync::mpsc::channel::<()>(),
+            std::sync::mpsc::channel::<()>(),
+        );
+        let maker = {
+            let (config, prefix) = (config.clone(), run_prefix(&run));
+            std::thread::spawn(move || {
+                let node = node(&config, "maker").unwrap();
+                let board = create_board(&node, id, 0, "input", blank_input(id)).unwrap();
+                unmake(&prefix);
+                half_made.0.send(()).unwrap();
+                std::thread::sleep(std::time::Duration::from_millis(300));
+                drop(board);
+                let board = create_board(&node, id, 0, "input", blank_input(id)).unwrap();
+                whole.1.recv().unwrap();
+                drop(board);
+                // Half made for good.
+                let board = create_board(&node, id, 1, "input", blank_input(id)).unwrap();
+                unmake(&prefix);
+                half_made.0.send(()).unwrap();
+                whole.1.recv().unwrap();
+                drop(board);
+            })
+        };
+        let node = node(&config, "opener").unwrap();
+        let until = || std::time::Instant::now() + HOST_WAIT;
+        half_made.1.recv().unwrap();
+        let first = open_board(&node, id, 0, "input").map(|b| b.is_some());
+        assert!(first.as_ref().is_err_and(LinkError::settling), "{first:?}");
+        let board = await_open(&run, id, until(), || open_board(&node, id, 0, "input"));
+        assert!(board.is_ok(), "opened once whole: {:?}", board.err());
+        drop(board);
+        whole.0.send(()).unwrap();
+        half_made.1.recv().unwrap();
+        let start = std::time::Instant::now();
+        let corrupted = await_open(&run, id, until(), || open_board(&node, id, 1, "input"));
+        assert!(
+            corrupted.as_ref().is_err_and(LinkError::settling) && start.elapsed() >= SETTLE,
+            "named corrupted after {:?}: {:?}",
+            start.elapsed(),
+            corrupted.err()
+        );
+        whole.0.send(()).unwrap();
+        maker.join().unwrap();
+        drop(node);
+        remove_run_files(&config, &run);
     }
 }

@@ -64,6 +64,53 @@ struct ByHand {
 }
 
 impl ByHand {
+    /// Runs their host (run `run_name`, token 42, into `out`, with the flags `extra`) to
+    /// success, its stderr in `dir`, while watching the agents that `must_live` names (by
+    /// number): one that fails ends the wait at once (the host would wait for it until its
+    /// connect timeout), its stderr shown.
+    fn host_ok(
+        &mut self,
+        dir: &Path,
+        run_name: &str,
+        out: &Path,
+        extra: &[&str],
+        must_live: impl Fn(usize) -> bool,
+    ) {
+        let log = dir.join("host.stderr");
+        let args = [
+            ["run", "--attach", "--token", "42", "--run-name", run_name].as_slice(),
+            extra,
+            &["--no-figures", "--out", out.to_str().unwrap()],
+        ]
+        .concat();
+        let mut host = Command::new(exe())
+            .args(&args)
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap();
+        let said = || std::fs::read_to_string(&log).unwrap_or_default();
+        loop {
+            if let Some(status) = host.try_wait().unwrap() {
+                assert!(status.success(), "sim-host {args:?} failed:\n{}", said());
+                return;
+            }
+            for (i, (agent, _)) in self.agents.iter_mut().enumerate() {
+                if let Some(status) = agent.try_wait().unwrap().filter(|s| !s.success()) {
+                    if must_live(i + 1) {
+                        let _ = host.kill();
+                        let _ = host.wait();
+                        panic!(
+                            "agent {} failed ({status}) while its host ran:\n{}",
+                            i + 1,
+                            said()
+                        );
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     /// How each agent ended.
     fn wait(mut self) -> Vec<std::process::ExitStatus> {
         self.agents
@@ -229,21 +276,9 @@ fn assert_no_allocations_after_start_up(s: &serde_json::Value) {
 fn attached_agents_started_by_hand_give_the_same_run() {
     let d = temp_dir("attach");
     let run_name = format!("attach-{}", std::process::id());
-    let agents = agents_by_hand(&d, &run_name, |_| "42", &[]);
+    let mut agents = agents_by_hand(&d, &run_name, |_| "42", &[]);
     let out = d.join("attached");
-    run_ok(&[
-        "run",
-        "--attach",
-        "--token",
-        "42",
-        "--run-name",
-        &run_name,
-        "--duration",
-        "1",
-        "--no-figures",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    agents.host_ok(&d, &run_name, &out, &["--duration", "1"], |_| true);
     assert_same_as_in_process(&d, &out, "1", "equals the in-process run");
     for status in agents.wait() {
         assert!(
@@ -992,23 +1027,10 @@ fn an_agent_of_another_session_is_never_believed() {
     let d = temp_dir("session");
     let run_name = format!("session-{}", std::process::id());
     // Agent 3 does not know the run's token (a stale process, or one started for another run).
-    let agents = agents_by_hand(&d, &run_name, |i| if i == 3 { "43" } else { "42" }, &[]);
+    let mut agents = agents_by_hand(&d, &run_name, |i| if i == 3 { "43" } else { "42" }, &[]);
     let out = d.join("out");
-    run_ok(&[
-        "run",
-        "--attach",
-        "--token",
-        "42",
-        "--run-name",
-        &run_name,
-        "--agent-timeout-ms",
-        "300",
-        "--duration",
-        "0.5",
-        "--no-figures",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let extra = ["--agent-timeout-ms", "300", "--duration", "0.5"];
+    agents.host_ok(&d, &run_name, &out, &extra, |i| i != 3);
     let s = summary(&out);
     let lost = &s["hil"]["lost"];
     assert_eq!(lost.as_array().unwrap().len(), 1, "{lost}");
