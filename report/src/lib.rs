@@ -225,7 +225,7 @@ impl Summary {
                 Some(FinalEstimate {
                     agent,
                     theta_k: *a.theta_k.last()?,
-                    theta_d: a.theta_d.last()?.clone(),
+                    theta_d: a.theta_d.last()?.to_vec(),
                 })
             })
             .collect();

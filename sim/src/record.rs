@@ -2,7 +2,7 @@
 //! are drawn from (one point per CSV row).
 
 use crate::metrics::AgentTick;
-use shared::AgentId;
+use shared::{AgentId, MAX_DYN_PARAMS};
 use std::fmt::Write as _;
 use std::io::{BufWriter, Write};
 
@@ -38,8 +38,8 @@ pub struct AgentSeries {
     pub obs: Vec<[f64; 2]>,
     /// θ̂k_i.
     pub theta_k: Vec<[f64; 2]>,
-    /// θ̂d_i (one Vec of length p per row).
-    pub theta_d: Vec<Vec<f64>>,
+    /// θ̂d_i (p entries per row, kept inline: a row costs no allocation).
+    pub theta_d: Vec<heapless::Vec<f64, MAX_DYN_PARAMS>>,
     /// τ_i.
     pub tau: Vec<[f64; 2]>,
 }
@@ -140,6 +140,16 @@ pub struct Recorder<W: Write> {
     pub series: Series,
 }
 
+/// Appends `,v` for each of `values`, each the shortest decimal that reads back to the same f64
+/// (ryu: ≥ 10 digits where needed, plain or exponent notation as docs/SPEC.md §9 allows; about
+/// five times faster than `{:?}`, the CSV's largest cost).
+fn cells(c: &mut String, b: &mut ryu::Buffer, values: impl IntoIterator<Item = f64>) {
+    for v in values {
+        c.push(',');
+        c.push_str(b.format(v));
+    }
+}
+
 fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     [a[0] - b[0], a[1] - b[1]]
 }
@@ -187,36 +197,38 @@ impl<W: Write> Recorder<W> {
         }
         let l = &mut self.line;
         l.clear();
-        // `{:?}` prints the shortest decimal that reads back to the same f64 (≥ 10 digits where
-        // needed), in plain or exponent notation as docs/SPEC.md §9 allows.
-        let _ = write!(l, "{t:?},{:?},{:?}", xd[0], xd[1]);
+        let mut b = ryu::Buffer::new();
+        l.push_str(b.format(t));
+        cells(l, &mut b, xd);
         let series = &mut self.series;
         series.make_room();
         series.tail = series.rows % series.stride.max(1) != 0;
         series.rows += 1;
         series.t.push(t);
         series.xd.push(xd);
-        let each = |agents: &[AgentTick<'_>], series: &mut [AgentSeries], cells: &mut [String]| {
-            for ((a, s), c) in agents.iter().zip(series).zip(cells) {
-                c.clear();
-                let dx = sub(a.x, xd);
-                let obs = sub(a.xh, a.x);
-                for v in [a.x, dx, obs, a.theta_k] {
-                    let _ = write!(c, ",{:?},{:?}", v[0], v[1]);
+        let each =
+            |agents: &[AgentTick<'_>], series: &mut [AgentSeries], row_cells: &mut [String]| {
+                let mut b = ryu::Buffer::new();
+                for ((a, s), c) in agents.iter().zip(series).zip(row_cells) {
+                    c.clear();
+                    let dx = sub(a.x, xd);
+                    let obs = sub(a.xh, a.x);
+                    for v in [a.x, dx, obs, a.theta_k] {
+                        cells(c, &mut b, v);
+                    }
+                    cells(c, &mut b, a.theta_d.iter().copied());
+                    cells(c, &mut b, a.tau);
+                    s.x.push(a.x);
+                    s.dx.push(dx);
+                    s.dv.push(sub(a.v, xd_dot));
+                    s.obs.push(obs);
+                    s.theta_k.push(a.theta_k);
+                    // At most MAX_DYN_PARAMS by construction (a slice of the telemetry's array).
+                    s.theta_d
+                        .push(a.theta_d.iter().copied().take(MAX_DYN_PARAMS).collect());
+                    s.tau.push(a.tau);
                 }
-                for v in a.theta_d {
-                    let _ = write!(c, ",{v:?}");
-                }
-                let _ = write!(c, ",{:?},{:?}", a.tau[0], a.tau[1]);
-                s.x.push(a.x);
-                s.dx.push(dx);
-                s.dv.push(sub(a.v, xd_dot));
-                s.obs.push(obs);
-                s.theta_k.push(a.theta_k);
-                s.theta_d.push(a.theta_d.to_vec());
-                s.tau.push(a.tau);
-            }
-        };
+            };
         if self.parallel {
             crate::team::split2(&mut series.agents, &mut self.cells, |r, s, c| {
                 each(agents.get(r).unwrap_or_default(), s, c)

@@ -53,7 +53,7 @@ fn pinned(o: &Outcome) -> Value {
                     json!({
                         "x": a.x[r],
                         "theta_k": a.theta_k[r],
-                        "theta_d": a.theta_d[r],
+                        "theta_d": a.theta_d[r].as_slice(),
                         "tau": a.tau[r],
                     })
                 })
