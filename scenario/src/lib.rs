@@ -11,6 +11,7 @@ pub mod file;
 pub mod generate;
 pub mod rng;
 mod source;
+pub use source::field_line;
 mod validate;
 
 use controller::{Circle, Form, Gains, TwoLink};

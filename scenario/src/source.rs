@@ -117,6 +117,16 @@ pub(crate) fn line_of(text: &str, offset: usize) -> usize {
         + 1
 }
 
+/// The line where field `path` (`vary[2].field`) is written in TOML `text`, or, when the text
+/// lacks it, where the longest part of the path is (the table a missing field belongs in);
+/// `None` when nothing of it is there or the text is not TOML. For files with scenario-style
+/// fields that are not scenarios (sweep files).
+pub fn field_line(text: &str, path: &str) -> Option<usize> {
+    let tree = DeTable::parse(text).ok()?;
+    let (depth, span) = deepest(&tree, &segments(path));
+    (depth > 0).then(|| line_of(text, span.start))
+}
+
 /// One scenario text. Its spanned tree is parsed again when a place is looked up: that happens
 /// only on an error, and keeps the tree from borrowing the text.
 #[derive(Debug)]

@@ -20,7 +20,7 @@ pub struct SpecError {
     pub file: String,
     /// The line, when known.
     pub line: Option<usize>,
-    /// The field (`vary[2].uniform`, `samples`, …).
+    /// The field (`vary[2].uniform`: the third `[[vary]]`, 0-based as in scenario errors; `samples`, …).
     pub field: String,
     /// What is wrong.
     pub message: String,
@@ -154,12 +154,6 @@ pub struct Sweep {
     pub grid: Vec<Grid>,
 }
 
-/// The line of the first occurrence of `needle` in `text`.
-fn line_of(text: &str, needle: &str) -> Option<usize> {
-    text.find(needle)
-        .map(|at| text[..at].bytes().filter(|&b| b == b'\n').count() + 1)
-}
-
 impl Sweep {
     /// Reads and checks the sweep file at `path`; its `base` is read relative to its folder.
     pub fn load(path: &Path) -> Result<Self, SpecError> {
@@ -177,7 +171,7 @@ impl Sweep {
     pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Self, SpecError> {
         let err = |field: &str, message: String| SpecError {
             file: file.into(),
-            line: line_of(text, field.split(['[', '.']).next().unwrap_or(field)),
+            line: scenario::field_line(text, field),
             field: field.into(),
             message,
         };
@@ -228,7 +222,7 @@ impl Sweep {
         }
         let mut vary = Vec::new();
         for (i, v) in raw.vary.into_iter().enumerate() {
-            let at = |what: &str| format!("vary[{}].{what}", i + 1);
+            let at = |what: &str| format!("vary[{i}].{what}");
             let range = |what: &str, [lo, hi]: [f64; 2]| {
                 if lo.is_finite() && hi.is_finite() && lo <= hi {
                     Ok((lo, hi))
@@ -273,7 +267,7 @@ impl Sweep {
         }
         let mut grid = Vec::new();
         for (i, g) in raw.grid.into_iter().enumerate() {
-            let at = |what: &str| format!("grid[{}].{what}", i + 1);
+            let at = |what: &str| format!("grid[{i}].{what}");
             if let Some(files) = g.scenarios {
                 if i > 0 || g.field.is_some() || g.values.is_some() || g.factors.is_some() {
                     return Err(err(
@@ -287,7 +281,7 @@ impl Sweep {
                 let mut settings = Vec::new();
                 for (j, f) in files.iter().enumerate() {
                     let path: PathBuf = dir.unwrap_or(Path::new("")).join(f);
-                    let where_ = format!("grid[{}].scenarios[{}]", i + 1, j + 1);
+                    let where_ = format!("grid[{i}].scenarios[{j}]");
                     let text = std::fs::read_to_string(&path).map_err(|e| {
                         err(&where_, format!("cannot read `{}`: {e}", path.display()))
                     })?;

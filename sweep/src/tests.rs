@@ -91,7 +91,11 @@ fn bad_sweep_files_are_refused_at_their_field_and_line() {
         "uniform = [1.0, 3.0]",
         "uniform = [1.0, 3.0]\nnormal = [0.0, 1.0]",
     ));
-    assert_eq!(e.field, "vary[1].field", "{e}");
+    assert_eq!(
+        (e.field.as_str(), e.line),
+        ("vary[0].field", Some(9)),
+        "{e}"
+    );
     assert!(e.message.contains("exactly one"), "{e}");
     let e = refused(&SMALL.replace("agents.*.theta_k0", "agents.*.theta_q0"));
     assert!(e.message.contains("names nothing"), "{e}");
@@ -103,9 +107,17 @@ fn bad_sweep_files_are_refused_at_their_field_and_line() {
     let e = refused(&SMALL.replace("[\"paper\", \"baseline\"]", "[\"paper\", \"paper\"]"));
     assert_eq!(e.field, "controllers");
     let e = refused(&SMALL.replace("factors = [1.0, 2.0]", "factors = []"));
-    assert_eq!(e.field, "grid[1].factors", "{e}");
+    assert_eq!(
+        (e.field.as_str(), e.line),
+        ("grid[0].factors", Some(14)),
+        "{e}"
+    );
     let e = refused(&SMALL.replace("uniform = [1.0, 3.0]", "uniform = [3.0, 1.0]"));
-    assert_eq!(e.field, "vary[1].uniform", "{e}");
+    assert_eq!(
+        (e.field.as_str(), e.line),
+        ("vary[0].uniform", Some(10)),
+        "{e}"
+    );
     let e = refused(&SMALL.replace("field = \"gains.k3\"", "field = \"gains\""));
     assert!(e.message.contains("not a number"), "{e}");
     // 64 grid entries of two settings: 2^64 points, refused instead of overflowing.
@@ -157,9 +169,9 @@ uniform = [1.0, 3.0]
         "[[grid]]\nfield = \"gains.k1\"\nfactors = [1.0, 2.0]\n\n[[grid]]\nscenarios = [\"a.toml\", \"b.toml\"]",
     );
     let e = Sweep::parse(&moved, "moved.toml", Some(&dir)).unwrap_err();
-    assert_eq!(e.field, "grid[2].scenarios", "{e}");
+    assert_eq!(e.field, "grid[1].scenarios", "{e}");
     let missing = text.replace("b.toml", "c.toml");
     let e = Sweep::parse(&missing, "missing.toml", Some(&dir)).unwrap_err();
-    assert_eq!(e.field, "grid[1].scenarios[2]", "{e}");
+    assert_eq!(e.field, "grid[0].scenarios[1]", "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
