@@ -102,12 +102,7 @@ fn from_sweep(dir: &Path, args: &RunArgs) -> Result<(Scenario, FromSweep), Input
         ));
     }
     let (scenario, values) = sweep.scenario(k);
-    let job = sweep::Job {
-        sample: k,
-        point: (k / sweep.samples) as usize,
-        draw: k % sweep.samples,
-        controller: args.controller,
-    };
+    let job = sweep.job(k, args.controller);
     Ok((scenario?, FromSweep { sweep, job, values }))
 }
 
@@ -619,18 +614,7 @@ fn execute(
     let (outcome, hil, mut outputs) = simulate(scenario, args, hil)?;
     if let Some(f) = sample {
         // The sweep's row for this run, computed from this run's outcome.
-        let (status, metrics) = sweep::outcome::metrics(scenario, &outcome);
-        let row = sweep::Row {
-            job: f.job,
-            seed: f.sweep.seed_of(f.job.draw),
-            values: f.values,
-            status,
-            note: match &outcome.ending {
-                sim::Ending::Failed(e) => report::error_chain(e),
-                _ => String::new(),
-            },
-            metrics: Some(metrics),
-        };
+        let row = sweep::outcome::row(&f.sweep, f.job, f.values, scenario, &outcome);
         outputs.write(
             "sweep-row.csv",
             sweep::output::single_row_csv(&f.sweep, &row).as_bytes(),

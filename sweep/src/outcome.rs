@@ -76,28 +76,44 @@ pub struct Row {
 /// Runs `job` of `sweep` in process.
 pub fn run(sweep: &Sweep, job: Job) -> Row {
     let (scenario, values) = sweep.scenario(job.sample);
-    let row = |status, note: String, metrics| Row {
+    let unrun = |status, note: String, values| Row {
         job,
         seed: sweep.seed_of(job.draw),
-        values: values.clone(),
+        values,
         status,
         note,
-        metrics,
+        metrics: None,
     };
     let s = match scenario {
         Ok(s) => s,
-        Err(e) => return row(Status::Invalid, report::error_chain(&e), None),
+        Err(e) => return unrun(Status::Invalid, report::error_chain(&e), values),
     };
     match outcome(&s, job.controller, sweep.float) {
-        Ok(o) => {
-            let (status, m) = metrics(&s, &o);
-            let note = match &o.ending {
-                Ending::Failed(e) => report::error_chain(e),
-                _ => String::new(),
-            };
-            row(status, note, Some(m))
-        }
-        Err(e) => row(Status::Failed, e, None),
+        Ok(o) => row(sweep, job, values, &s, &o),
+        Err(e) => unrun(Status::Failed, e, values),
+    }
+}
+
+/// The row of `job` of `sweep`, whose sample took `values`, from outcome `o` of its scenario
+/// `s` (run here or by `sim-host run --from-sweep`).
+pub fn row(
+    sweep: &Sweep,
+    job: Job,
+    values: Vec<(String, toml::Value)>,
+    s: &scenario::Scenario,
+    o: &Outcome,
+) -> Row {
+    let (status, m) = metrics(s, o);
+    Row {
+        job,
+        seed: sweep.seed_of(job.draw),
+        values,
+        status,
+        note: match &o.ending {
+            Ending::Failed(e) => report::error_chain(e),
+            _ => String::new(),
+        },
+        metrics: Some(m),
     }
 }
 

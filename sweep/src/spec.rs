@@ -369,20 +369,21 @@ impl Sweep {
 
     /// Every run, in order: grid point, then draw, then controller.
     pub fn jobs(&self) -> Vec<Job> {
-        let mut jobs = Vec::new();
-        for point in 0..self.points() {
-            for draw in 0..self.samples {
-                for &controller in &self.controllers {
-                    jobs.push(Job {
-                        sample: point as u64 * self.samples + draw,
-                        point,
-                        draw,
-                        controller,
-                    });
-                }
-            }
+        let samples = self.points() as u64 * self.samples;
+        (0..samples)
+            .flat_map(|k| self.controllers.iter().map(move |&c| self.job(k, c)))
+            .collect()
+    }
+
+    /// The run of sample `sample` (grid point `sample / samples`, draw `sample % samples`)
+    /// with `controller`.
+    pub fn job(&self, sample: u64, controller: ControllerKind) -> Job {
+        Job {
+            sample,
+            point: (sample / self.samples) as usize,
+            draw: sample % self.samples,
+            controller,
         }
-        jobs
     }
 
     /// The settings of grid point `point`, one per grid entry.
