@@ -266,11 +266,14 @@ impl Receiver {
     /// link's shortfall at `k`).
     pub fn deliver(&mut self, k: u64) -> (&[NeighbourSample<f64>], PeerStatus) {
         self.network.deliver(k, self.me, &mut self.delivered);
-        let lags = self.links.iter().zip(&self.delivered);
-        for (short, (Link { edge, newest, .. }, got)) in
+        let lags = self
+            .links
+            .iter()
+            .zip(&self.delivered)
+            .zip(self.network.due(self.me));
+        for (short, ((Link { edge, newest, .. }, got), m)) in
             self.status.shortfall_ticks.iter_mut().zip(lags)
         {
-            let (m, _) = edge.sample_number(k, self.period);
             // Without impairments the rule delivers sample m if it arrived, else the newest
             // older one; an impaired edge may deliver an older one by the scenario's own draw,
             // so there only what had arrived counts.

@@ -22,6 +22,8 @@ struct Route {
     delivered: u64,
     /// The tick of the newest sample delivered so far.
     newest: i64,
+    /// The sample the delay rule named at the last delivery (docs/SPEC.md §5's m; -1 before).
+    due: i64,
     /// Loss, jitter, duplication, outages (`None`: a perfect edge but for the delay).
     impaired: Option<Box<Impaired>>,
 }
@@ -218,6 +220,7 @@ impl Senders<'_> {
             let raw = route.delay.offset + route.delay.amplitude * self.sines[route.omega];
             let (m, clamped) = scenario::sample_number(k, self.period, raw);
             route.clamped += u64::from(clamped);
+            route.due = m;
             let j = route.from.index();
             let got = match &mut route.impaired {
                 None => newest_at_or_before(&self.history[j], self.capacity, m),
@@ -301,6 +304,7 @@ impl Network {
                         max_age: 0.0,
                         delivered: 0,
                         newest: -1,
+                        due: -1,
                         impaired: e.impairment.as_ref().map(|class| {
                             impaired_out[e.from.index()].push((i, r));
                             // Each edge its own stream: the class's seed and the edge.
@@ -357,6 +361,12 @@ impl Network {
         self.update_sines(k);
         let (routes, senders) = self.split();
         senders.deliver(k, &mut routes[receiver.index()], out);
+    }
+
+    /// On each of `receiver`'s links, in link order, the sample number its last delivery was
+    /// due (docs/SPEC.md §5's m: what the rule delivers when it has arrived); -1 before the first.
+    pub fn due(&self, receiver: AgentId) -> impl Iterator<Item = i64> + '_ {
+        self.routes[receiver.index()].iter().map(|r| r.due)
     }
 
     /// [`Network::deliver`] to every receiver, `out[i]` agent i's samples; shared with
