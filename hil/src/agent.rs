@@ -305,9 +305,9 @@ impl Controller {
 
     /// Whether the host is alive ([`AgentPorts::host_alive`]), counting iceoryx2's
     /// allocations apart.
-    fn host_alive(&mut self, ports: &mut AgentPorts, config: &iceoryx2::prelude::Config) -> bool {
+    fn host_alive(&mut self, ports: &mut AgentPorts) -> bool {
         let before = (self.allocations)();
-        let alive = ports.host_alive(config);
+        let alive = ports.host_alive();
         if self.allocations_at_start.is_some() {
             self.status.transport_allocations += (self.allocations)() - before;
         }
@@ -404,11 +404,9 @@ fn serve(
     let (mode, trigger, period_ns) = (args.mode, args.trigger, args.period_ns);
     let mut c = Controller::new(args, allocations, firmware, peers);
     let exit = match (mode, trigger) {
-        (HilMode::Lockstep, _) => on_input(&mut ports, config, &mut c, None),
-        (HilMode::Realtime, Trigger::Event) => {
-            on_input(&mut ports, config, &mut c, Some(period_ns))
-        }
-        (HilMode::Realtime, Trigger::Time) => realtime(&mut ports, config, &mut c, period_ns),
+        (HilMode::Lockstep, _) => on_input(&mut ports, &mut c, None),
+        (HilMode::Realtime, Trigger::Event) => on_input(&mut ports, &mut c, Some(period_ns)),
+        (HilMode::Realtime, Trigger::Time) => realtime(&mut ports, &mut c, period_ns),
     };
     if let Ok(Exit::HostGone) = exit {
         c.firmware_goes_safe();
@@ -446,7 +444,6 @@ fn next_input(ports: &mut AgentPorts, session: shared::Session) -> Option<Input>
 /// against the host's deadline for the tick.
 fn on_input(
     ports: &mut AgentPorts,
-    config: &iceoryx2::prelude::Config,
     c: &mut Controller,
     period_ns: Option<u64>,
 ) -> Result<Exit, AgentError> {
@@ -474,7 +471,7 @@ fn on_input(
         }
         // Only a real time-out (no wake-up at all) makes the agent look for the host: a wake-up
         // for an input already taken in the previous round is normal.
-        if !woken && input.is_none() && !c.host_alive(ports, config) {
+        if !woken && input.is_none() && !c.host_alive(ports) {
             return Ok(Exit::HostGone);
         }
     }
@@ -486,7 +483,6 @@ fn on_input(
 /// moves past its own stalls.
 fn realtime(
     ports: &mut AgentPorts,
-    config: &iceoryx2::prelude::Config,
     c: &mut Controller,
     period_ns: u64,
 ) -> Result<Exit, AgentError> {
@@ -517,7 +513,7 @@ fn realtime(
             }
             _ => {
                 if woke - last_input_ns > HOST_CHECK.as_nanos() as u64 {
-                    if !c.host_alive(ports, config) {
+                    if !c.host_alive(ports) {
                         return Ok(Exit::HostGone);
                     }
                     last_input_ns = woke;

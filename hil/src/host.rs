@@ -430,14 +430,24 @@ impl Hil {
     }
 
     /// Declares agent `id` lost at tick `k`: "process exited" if it did, else `silent`, the
-    /// mode's reason. Kills what is left of it and, when asked to, starts it again.
-    fn lose(&mut self, id: AgentId, k: u64, silent: LostReason) -> Result<(), HilError> {
+    /// mode's reason (with the transport's `error`, if one failed). Kills what is left of it and,
+    /// when asked to, starts it again.
+    fn lose(
+        &mut self,
+        id: AgentId,
+        k: u64,
+        silent: LostReason,
+        error: Option<String>,
+    ) -> Result<(), HilError> {
         let reason = if self.supervisor.exited(id) {
             LostReason::ProcessExited
         } else {
             silent
         };
-        report::say!("agent {id} lost at tick {k}: {reason}");
+        match &error {
+            Some(e) => report::say!("agent {id} lost at tick {k}: {reason}: {e}"),
+            None => report::say!("agent {id} lost at tick {k}: {reason}"),
+        }
         self.supervisor.kill(id);
         // An agent that keeps dying stays lost after MAX_RESTARTS: its plant keeps the brake and
         // the losses recorded stay bounded.
@@ -450,6 +460,7 @@ impl Hil {
             tick: k,
             reason,
             restarted: restart,
+            error,
         });
         self.slots[id.index()].lose();
         if restart {
@@ -522,18 +533,53 @@ impl Hil {
             if !self.slots[i].expected() {
                 continue;
             }
-            let mut input = self.input(m, d);
-            input.sent_ns = sent;
-            let ports = &self.ports.agents[i];
-            ports.input.put(input).map_err(|e| transport(k, m, e))?;
-            // Only a waiting agent is rung: a time-triggered one looks at its board on its own
-            // clock, and unanswered wake-ups would pile up in iceoryx2's event socket until its
-            // notifier fails (and logs, which allocates).
-            if self.ring_agents {
-                ports.wake.ring().map_err(|e| transport(k, m, e))?;
+            // A send that fails loses that agent, not the run (its plant is braked from this
+            // tick); a restarted one gets the tick's input on its new ports.
+            if let Err(e) = self.send_input(k, m, d, sent) {
+                let error = Some(report::error_chain(&e));
+                self.lose(m.agent, k, LostReason::SendFailed, error)
+                    .map_err(|e| transport(k, m, e))?;
+                if self.slots[i].expected() {
+                    self.send_input(k, m, d, sent)
+                        .map_err(|e| transport(k, m, e))?;
+                }
             }
         }
         Ok(sent)
+    }
+
+    /// Sends agent `m.agent` its input of tick `k` (stamped `sent`) and wakes it.
+    fn send_input(
+        &self,
+        k: u64,
+        m: &Measurement<f64>,
+        delivered: &[NeighbourSample<f64>],
+        sent: u64,
+    ) -> Result<(), LinkError> {
+        #[cfg(feature = "fault-injection")]
+        if self
+            .injections
+            .iter()
+            .any(|i| i.kind == crate::inject::Kind::SendFail && i.hits(m.agent, k))
+        {
+            return Err(link::failed(
+                crate::inject::InjectedSendFailure,
+                "publishing",
+            ));
+        }
+        #[cfg(not(feature = "fault-injection"))]
+        let _ = k;
+        let mut input = self.input(m, delivered);
+        input.sent_ns = sent;
+        let ports = &self.ports.agents[m.agent.index()];
+        ports.input.put(input)?;
+        // Only a waiting agent is rung: a time-triggered one looks at its board on its own
+        // clock, and unanswered wake-ups would pile up in iceoryx2's event socket until its
+        // notifier fails (and logs, which allocates).
+        if self.ring_agents {
+            ports.wake.ring()?;
+        }
+        Ok(())
     }
 
     /// Hears every announcement that arrived: the first process of each agent and incarnation is
@@ -668,7 +714,7 @@ impl Hil {
                 _ => {
                     if self.slots[i].expected() && !interrupted {
                         let within_ms = self.opts.timeout.as_millis() as u64;
-                        self.lose(m.agent, k, LostReason::NoAnswer { within_ms })
+                        self.lose(m.agent, k, LostReason::NoAnswer { within_ms }, None)
                             .map_err(|e| transport(k, m, e))?;
                     }
                     self.slots[i].braked(m)
@@ -711,7 +757,7 @@ impl Hil {
                     self.summary.overruns += 1;
                     let (o, f, late) = slot.late(m);
                     if late >= self.opts.lost_after || self.supervisor.exited(m.agent) {
-                        self.lose(m.agent, k, LostReason::Late { ticks: late })
+                        self.lose(m.agent, k, LostReason::Late { ticks: late }, None)
                             .map_err(|e| transport(k, m, e))?;
                     }
                     let slot = &self.slots[i];

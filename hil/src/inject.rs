@@ -61,12 +61,19 @@ pub enum Kind {
     FirmwareDuplicate,
     /// Firmware agent: from this tick on, nothing is sent to the firmware.
     FirmwareSilent,
+    /// Host side: sending the tick's input to the agent fails (as a broken topic would).
+    SendFail,
 }
+
+/// The error of a send that [`Kind::SendFail`] makes fail.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("failed on purpose by the test injection `sendfail`")]
+pub struct InjectedSendFailure;
 
 /// An injection that does not parse.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
-    "{ENV}: `{0}`: expected nan|badid|kill|huge|hugesample|impersonate|from999|negtick|nantau|hugeout|fwkill|fwcorrupt|fwdup|fwsilent:AGENT@TICK[-TICK][,...]"
+    "{ENV}: `{0}`: expected nan|badid|kill|huge|hugesample|impersonate|from999|negtick|nantau|hugeout|fwkill|fwcorrupt|fwdup|fwsilent|sendfail:AGENT@TICK[-TICK][,...]"
 )]
 pub struct InjectError(pub String);
 
@@ -101,6 +108,7 @@ pub fn parse(s: &str) -> Result<Injection, InjectError> {
         "fwcorrupt" => Kind::FirmwareCorrupt,
         "fwdup" => Kind::FirmwareDuplicate,
         "fwsilent" => Kind::FirmwareSilent,
+        "sendfail" => Kind::SendFail,
         _ => return Err(bad()),
     };
     Ok(Injection {

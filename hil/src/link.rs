@@ -966,6 +966,8 @@ pub struct AgentPorts {
     /// The host's wake-up.
     pub host: Ringer,
     transport: Transport,
+    /// On boards (one machine): the host's run lock, whose holder is the host.
+    host_lock: Option<crate::private::HostWatch>,
     /// When it opened its ports, and when an input last came.
     opened_ns: u64,
     last_input_ns: Option<u64>,
@@ -1173,8 +1175,18 @@ impl AgentPorts {
         // Said once the services are there (so that a host hears of a duplicate before its
         // ports fail), and even when they failed; their failure is the one to report.
         let said = ctx(announce.send_copy(me), "announcing");
+        let ports = ports.and_then(|p| {
+            let host_lock = match p.4 {
+                Transport::Boards => Some(ctx(
+                    crate::private::watch_host(&crate::private::folder(), run),
+                    "watching the host's run lock",
+                )?),
+                Transport::Topics => None,
+            };
+            Ok((p, host_lock))
+        });
         match ports {
-            Ok((input, output, waiter, host, transport)) => said.map(|_| Self {
+            Ok(((input, output, waiter, host, transport), host_lock)) => said.map(|_| Self {
                 announce,
                 me,
                 input,
@@ -1182,6 +1194,7 @@ impl AgentPorts {
                 waiter,
                 host,
                 transport,
+                host_lock,
                 opened_ns: timing::now_ns(),
                 last_input_ns: None,
                 announced_ns: timing::now_ns(),
@@ -1238,13 +1251,13 @@ impl AgentPorts {
         self.host_clock.host(local_ns)
     }
 
-    /// Whether the host is still there, asked after a silence: its node is alive (boards), or
+    /// Whether the host is still there, asked after a silence: it holds its run lock (boards), or
     /// (topics: the host may be on another host) it spoke within [`REMOTE_HOST_SILENCE`], or
     /// it has not spoken yet and [`ATTACH_WAIT`] is not over; until the first input the
     /// announcement is said again, since a relayed one can be lost while the link connects.
-    pub fn host_alive(&mut self, config: &Config) -> bool {
+    pub fn host_alive(&mut self) -> bool {
         match self.transport {
-            Transport::Boards => node_alive(config, HOST_NODE),
+            Transport::Boards => self.host_lock.as_mut().is_some_and(|w| w.host_alive()),
             Transport::Topics => {
                 let now = timing::now_ns();
                 match self.last_input_ns {

@@ -139,6 +139,47 @@ pub fn lock(folder: &Path, run: &str) -> Result<RunLock, PrivateError> {
         .ok_or_else(|| PrivateError::Taken(run.to_owned()))
 }
 
+/// An agent's look at its host's run lock, which the host holds while it lives (the kernel lets
+/// go when it dies): asked with a non-blocking `flock` on a descriptor opened once, so that
+/// asking allocates nothing (listing iceoryx2's nodes allocates thousands of times).
+#[derive(Debug)]
+pub struct HostWatch {
+    /// `None` only for the moment a look borrows it.
+    file: Option<File>,
+}
+
+/// Watches the host of run `run` in `folder`, whose lock file it has made already.
+pub fn watch_host(folder: &Path, run: &str) -> Result<HostWatch, PrivateError> {
+    let path = lock_path(folder, run);
+    let file = OpenOptions::new()
+        .read(true)
+        .open(&path)
+        .map_err(io(&path))?;
+    Ok(HostWatch { file: Some(file) })
+}
+
+impl HostWatch {
+    /// Whether a host holds the run's lock (a shared lock cannot be had). An error other than
+    /// "held" (an interrupted call) counts as alive: the next look, 100 ms later, asks again.
+    pub fn host_alive(&mut self) -> bool {
+        let Some(file) = self.file.take() else {
+            return false;
+        };
+        match Flock::lock(file, FlockArg::LockSharedNonblock) {
+            Err((file, _)) => {
+                self.file = Some(file);
+                true
+            }
+            Ok(lock) => {
+                if let Ok(file) = lock.unlock() {
+                    self.file = Some(file);
+                }
+                false
+            }
+        }
+    }
+}
+
 /// A process's share of a run name: every process of a run (its host, each agent, a link)
 /// holds one from before it makes any of the run's files until it is gone (the kernel lets go
 /// when it dies), so that a run with a live process is never swept, not even while its agents
@@ -223,6 +264,23 @@ mod tests {
         drop(held);
         assert!(lock(&dir, "r1").is_ok());
         assert!(runs(&dir).contains(&"r1".to_owned()));
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    /// An agent sees its host alive exactly while the host holds the run lock, as often as it
+    /// looks (a look leaves no lock behind), and a new host of the name alive again.
+    #[test]
+    fn a_host_is_alive_while_it_holds_the_run_lock() {
+        let dir = scratch("watch");
+        ensure(&dir).unwrap();
+        let held = lock(&dir, "r").unwrap();
+        let mut watch = watch_host(&dir, "r").unwrap();
+        assert!(watch.host_alive() && watch.host_alive());
+        drop(held);
+        assert!(!watch.host_alive() && !watch.host_alive());
+        let again = lock(&dir, "r").expect("a look leaves the lock free");
+        assert!(watch.host_alive());
+        drop(again);
         std::fs::remove_dir_all(dir).unwrap();
     }
 

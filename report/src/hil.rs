@@ -21,6 +21,8 @@ pub enum LostReason {
         /// Consecutive late ticks.
         ticks: u32,
     },
+    /// Its input could not be sent (the transport's error is the event's `error`).
+    SendFailed,
 }
 
 impl fmt::Display for LostReason {
@@ -29,6 +31,7 @@ impl fmt::Display for LostReason {
             Self::ProcessExited => write!(f, "process exited"),
             Self::NoAnswer { within_ms } => write!(f, "no answer within {within_ms} ms"),
             Self::Late { ticks } => write!(f, "{ticks} consecutive ticks late"),
+            Self::SendFailed => write!(f, "its input could not be sent"),
         }
     }
 }
@@ -44,6 +47,9 @@ pub struct LostEvent {
     pub reason: LostReason,
     /// Whether it was restarted and rejoined.
     pub restarted: bool,
+    /// The transport's error, for [`LostReason::SendFailed`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// What `summary.json` reports of a hardware-in-the-loop run.

@@ -187,10 +187,13 @@ fn hil(m: &mut String, s: &Summary, h: &HilSummary) {
     for l in &h.lost {
         let _ = writeln!(
             m,
-            "- agent {} lost at tick {}: {}{}",
+            "- agent {} lost at tick {}: {}{}{}",
             l.agent,
             l.tick,
             l.reason,
+            l.error
+                .as_deref()
+                .map_or(String::new(), |e| format!(" ({e})")),
             if l.restarted { " (restarted)" } else { "" }
         );
     }

@@ -395,6 +395,39 @@ fn an_attached_agent_told_another_wait_or_neighbours_than_its_host_is_refused_na
     }
 }
 
+/// A send that fails (as a broken topic would) loses that agent, with the transport's error,
+/// not the run: braked from that tick and recorded, while the others go on.
+#[test]
+fn a_failed_send_loses_that_agent_and_the_run_goes_on() {
+    let (out, s) = injected("sendfail", "sendfail:4@300", "1", &[]);
+    assert_eq!(s["complete"], true, "{}", s["ending"]);
+    let lost = s["hil"]["lost"].as_array().unwrap();
+    assert_eq!(lost.len(), 1, "{lost:?}");
+    let l = &lost[0];
+    assert_eq!(
+        (
+            l["agent"].as_u64(),
+            l["tick"].as_u64(),
+            l["reason"]["kind"].as_str()
+        ),
+        (Some(4), Some(300), Some("send-failed")),
+        "{l}"
+    );
+    assert!(
+        l["error"].as_str().is_some_and(|e| e.contains("sendfail")),
+        "{l}"
+    );
+    assert_eq!(s["faults"][3]["first_tick"], 300);
+    for f in [0, 1, 2, 4, 5] {
+        assert_eq!(s["faults"][f]["ticks"], 0, "agent {}", f + 1);
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("agent 4 lost at tick 300: its input could not be sent ("),
+        "{report}"
+    );
+}
+
 #[test]
 fn a_killed_controller_is_braked_recorded_and_its_neighbours_hold_its_last_sample() {
     let d = temp_dir("kill");

@@ -52,6 +52,10 @@ pub fn ping(
     per_ns: f64,
 ) -> Result<TailReport, Box<dyn std::error::Error>> {
     let config = link::config(run)?;
+    // Held as a host holds them: the pong looks at the run lock to see that its host lives.
+    let folder = hil::private::folder();
+    let _member = hil::private::join(&folder, run)?;
+    let _lock = hil::private::lock(&folder, run)?;
     let node = link::node(&config, "ping")?;
     let mut ports = HostPorts::open(&node, run, 1, waking(wait), &[], report::Neighbours::Host)?;
     let t0 = std::time::Instant::now();

@@ -346,7 +346,8 @@ fn raw(wait: Wait, iterations: u64, per_ns: f64) -> Result<TailReport, Error> {
     let r = ipc::ping(&run, wait, iterations, per_ns);
     let _ = child.wait();
     let config = hil::link::config(&run)?;
-    hil::link::remove_run_files(&config, &run);
+    // Its files in /dev/shm and the lock files the ping held.
+    let _ = hil::link::remove_if_vacant(&config, &run);
     r
 }
 
