@@ -966,7 +966,7 @@ pub struct AgentPorts {
     /// The host's wake-up.
     pub host: Ringer,
     transport: Transport,
-    /// On boards (one machine): the host's run lock, whose holder is the host.
+    /// The host's run lock, whose holder is the host: there exactly on boards (one machine).
     host_lock: Option<crate::private::HostWatch>,
     /// When it opened its ports, and when an input last came.
     opened_ns: u64,
@@ -1158,35 +1158,30 @@ impl AgentPorts {
                     )
                 }
             };
-            let (input, output, transport) = match &services {
+            let (input, output, transport, host_lock) = match &services {
                 Services::Boards { input, output } => (
                     Inbox::open(input, "input")?,
                     Outbox::open(output, "output")?,
                     Transport::Boards,
+                    Some(ctx(
+                        crate::private::watch_host(&crate::private::folder(), run),
+                        "watching the host's run lock",
+                    )?),
                 ),
                 Services::Topics { _input, _output } => (
                     Inbox::subscribe(_input, "input")?,
                     Outbox::publish(_output, "output")?,
                     Transport::Topics,
+                    None,
                 ),
             };
-            Ok::<_, LinkError>((input, output, waiter, host, transport))
+            Ok::<_, LinkError>((input, output, waiter, host, transport, host_lock))
         })();
         // Said once the services are there (so that a host hears of a duplicate before its
         // ports fail), and even when they failed; their failure is the one to report.
         let said = ctx(announce.send_copy(me), "announcing");
-        let ports = ports.and_then(|p| {
-            let host_lock = match p.4 {
-                Transport::Boards => Some(ctx(
-                    crate::private::watch_host(&crate::private::folder(), run),
-                    "watching the host's run lock",
-                )?),
-                Transport::Topics => None,
-            };
-            Ok((p, host_lock))
-        });
         match ports {
-            Ok(((input, output, waiter, host, transport), host_lock)) => said.map(|_| Self {
+            Ok((input, output, waiter, host, transport, host_lock)) => said.map(|_| Self {
                 announce,
                 me,
                 input,
@@ -1256,20 +1251,18 @@ impl AgentPorts {
     /// it has not spoken yet and [`ATTACH_WAIT`] is not over; until the first input the
     /// announcement is said again, since a relayed one can be lost while the link connects.
     pub fn host_alive(&mut self) -> bool {
-        match self.transport {
-            Transport::Boards => self.host_lock.as_mut().is_some_and(|w| w.host_alive()),
-            Transport::Topics => {
-                let now = timing::now_ns();
-                match self.last_input_ns {
-                    Some(t) => now - t < REMOTE_HOST_SILENCE.as_nanos() as u64,
-                    None => {
-                        if now - self.announced_ns >= ANNOUNCE_AGAIN {
-                            let _ = self.announce.send_copy(self.me);
-                            self.announced_ns = now;
-                        }
-                        now - self.opened_ns < ATTACH_WAIT.as_nanos() as u64
-                    }
+        if let Some(lock) = &mut self.host_lock {
+            return lock.host_alive();
+        }
+        let now = timing::now_ns();
+        match self.last_input_ns {
+            Some(t) => now - t < REMOTE_HOST_SILENCE.as_nanos() as u64,
+            None => {
+                if now - self.announced_ns >= ANNOUNCE_AGAIN {
+                    let _ = self.announce.send_copy(self.me);
+                    self.announced_ns = now;
                 }
+                now - self.opened_ns < ATTACH_WAIT.as_nanos() as u64
             }
         }
     }

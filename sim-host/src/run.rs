@@ -82,7 +82,7 @@ fn from_sweep(dir: &Path, args: &RunArgs) -> Result<(Scenario, FromSweep), Input
     let k = args
         .sample
         .expect("clap requires --sample with --from-sweep");
-    let samples = sweep.points() as u64 * sweep.samples;
+    let samples = sweep.total_samples();
     if k >= samples {
         return Err(InputError::flag(
             "--sample",

@@ -369,10 +369,14 @@ impl Sweep {
 
     /// Every run, in order: grid point, then draw, then controller.
     pub fn jobs(&self) -> Vec<Job> {
-        let samples = self.points() as u64 * self.samples;
-        (0..samples)
+        (0..self.total_samples())
             .flat_map(|k| self.controllers.iter().map(move |&c| self.job(k, c)))
             .collect()
+    }
+
+    /// Samples over the whole grid: `samples` draws at each point.
+    pub fn total_samples(&self) -> u64 {
+        self.points() as u64 * self.samples
     }
 
     /// The run of sample `sample` (grid point `sample / samples`, draw `sample % samples`)
