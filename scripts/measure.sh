@@ -5,7 +5,8 @@
 #
 #   bash scripts/measure.sh            everything (about 7 minutes; the realtime run alone is 21 s,
 #                                      latency ipc 40 s, the processor-in-the-loop runs about
-#                                      2.5 minutes); it also rewrites docs/HIL.md's wait table
+#                                      2.5 minutes, the runs across namespaces about a minute);
+#                                      it also rewrites docs/HIL.md's wait table
 #
 # What each figure measures is printed beside it. Needs `bash scripts/setup.sh --tests` for the
 # firmware figures and valgrind for instruction counts (skipped, and said so, when missing).
@@ -16,7 +17,7 @@ command -v python3 >/dev/null || { echo "measure: needs python3 (apt-get install
 target=${CARGO_TARGET_DIR:-target}
 out=results/measure
 mkdir -p "$out"
-cargo build --release -q -p sim-host -p latency
+cargo build --release -q -p sim-host -p latency -p multihost
 bin="$target/release"
 
 json() { python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print(eval(sys.argv[2], {'d': d}))" "$@"; }
@@ -119,6 +120,21 @@ else
     fw="(qemu-system-arm not installed: run bash scripts/setup.sh --tests)"
 fi
 
+# Across two hosts: network namespaces made by scripts/multihost-demo.sh (root only).
+tail3() { json "$1" "'p50 %.0f µs, p99 %.0f µs, p99.9 %.0f µs' % tuple(d['hil']['$2'][k] for k in ['p50_us', 'p99_us', 'p999_us'])"; }
+if bash scripts/multihost-demo.sh --out "$out/mh" >"$out/mh.log" 2>&1; then
+    bash scripts/multihost-demo.sh --same-host --out "$out/mh-same" >"$out/mh-same.log" 2>&1
+    bash scripts/multihost-demo.sh --mode realtime --trigger event --rate 250 --duration 4 --out "$out/mh-rt" >"$out/mh-rt.log" 2>&1
+    for d in mh mh-same mh-rt; do complete "$out/$d"; done
+    mh="lockstep tick round trip $(tail3 "$out/mh/summary.json" tick_round_trip), the 20 s run's loop
+  $(json "$out/mh/summary.json" "'%.1f' % d['wall_time_s']") s, the CSV equal to in-process (one host on the same topics, \`--same-host\`: $(tail3 "$out/mh-same/summary.json" tick_round_trip),
+  $(json "$out/mh-same/summary.json" "'%.1f' % d['wall_time_s']") s); realtime at 250 Hz, event-triggered: input → output $(tail3 "$out/mh-rt/summary.json" input_to_output)"
+elif [ "$?" = 77 ]; then
+    mh="(not measured: network namespaces need root)"
+else
+    echo "measure: multihost-demo failed:" >&2; cat "$out/mh.log" >&2; exit 1
+fi
+
 machine="$(nproc) vCPU, $(awk -F': ' '/model name/ {print $2; exit}' /proc/cpuinfo), $(date -u +%Y-%m-%d)"
 {
 echo "Measured by \`bash scripts/measure.sh\` on: $machine"
@@ -137,4 +153,5 @@ echo "- Realtime 20 s run: host wake-up lateness p99 ${lateness} µs, ${stalls} 
 echo "- 1,024 generated agents in process, the tick shared by $(nproc) CPUs: ${rtf}× real time bare, ${rtfrec}× with"
 echo "  recording; 10,000 agents: ${rtf10k}× and ${rtf10krec}×."
 echo "- Cortex-M4F under QEMU: ${fw}"
+echo "- Across two hosts (network namespaces through sim-link, \`bash scripts/multihost-demo.sh\`): ${mh}"
 } | tee results/numbers.md

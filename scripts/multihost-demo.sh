@@ -9,8 +9,8 @@
 #
 #   bash scripts/multihost-demo.sh [--mode lockstep|realtime] [--duration S] [--out DIR]
 #                                  [--rate HZ] [--trigger time|event] [--neighbours host|peer]
-#                                  [--remote AGENTS] [--kill-agent N] [--kill-link] [--cut]
-#                                  [--at S] [--same-host]
+#                                  [--remote AGENTS] [--scenario FILE] [--kill-agent N]
+#                                  [--kill-link] [--cut] [--kill-host] [--at S] [--same-host]
 #
 # --remote AGENTS (default all): the agents on host B; the others are the host's own, spawned on
 # host A. --neighbours peer (realtime): the agents send their samples to each other themselves,
@@ -19,15 +19,25 @@
 # --same-host runs the same processes on one host, without namespaces or links (the agents
 # reach the host's topics in its own shared memory): the figure to set beside the two hosts'.
 #
-# --kill-agent N / --kill-link / --cut (the veth pair goes down) happen --at S seconds (default
-# 3) after the agents start. Exit 0 only when the run completed and, in lockstep with nothing
-# killed, its timeseries.csv equals the in-process run's byte for byte; exit 77 (and say why)
-# where network namespaces cannot be made (not root). Needs root, iproute2 and util-linux.
+# --scenario FILE: the host, the agents and the in-process reference run it (its network
+# emulator is where extra delay, loss or jitter go: this VM's kernel has no netem).
+#
+# --kill-agent N / --kill-link / --cut (the veth pair goes down) / --kill-host (SIGKILL of the
+# simulation host) happen --at S seconds (default 3) after the agents start. Exit 0 only when
+# the run completed (with --kill-host: when every agent on host B stopped by itself within
+# STOP_BOUND s of the host's death; with --kill-link and --cut, of the cut: they stop once the
+# host has been silent for hil::link::REMOTE_HOST_SILENCE) and, in lockstep with nothing
+# killed, its timeseries.csv equals the in-process run's byte for byte; the agents' stop is
+# printed as "agents on host B stopped S s after the fault". Exit 77 (and say why) where network
+# namespaces cannot be made (not root). Needs root, iproute2 and util-linux.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-mode=lockstep duration="" out="" kill_agent="" kill_link=0 cut=0 at=3 rate="" trigger=time same_host=0
-neighbours=host remote=all
+mode=lockstep duration="" out="" kill_agent="" kill_link=0 cut=0 kill_host=0 at=3 rate="" trigger=time
+same_host=0 neighbours=host remote=all scenario=()
+# How long after a fault that silences the host the agents on host B may take to stop, s
+# (hil::link::REMOTE_HOST_SILENCE, 5 s, plus the VM's pauses).
+STOP_BOUND=15
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode="$2"; shift 2 ;;
@@ -36,6 +46,8 @@ while [ $# -gt 0 ]; do
     --kill-agent) kill_agent="$2"; shift 2 ;;
     --kill-link) kill_link=1; shift ;;
     --cut) cut=1; shift ;;
+    --kill-host) kill_host=1; shift ;;
+    --scenario) scenario=(--scenario "$(realpath "$2")"); shift 2 ;;
     --at) at="$2"; shift 2 ;;
     --rate) rate="$2"; shift 2 ;;
     --trigger) trigger="$2"; shift 2 ;;
@@ -128,12 +140,16 @@ fi
 
 # Host A: the link and the simulation host.
 side "$ns_a" A bash -c '
-  "$1" --run "$2" --listen tcp/10.77.0.1:7447 >"$3/A/link.log" 2>&1 &
+  work="$3"
+  "$1" --run "$2" --listen tcp/10.77.0.1:7447 >"$work/A/link.log" 2>&1 &
   shift 3
-  "$@"
+  "$@" &
+  echo $! >"$work/A/host.pid"
+  wait $!
 ' a "$sim_link" "$run" "$work" \
   "$sim_host" run --mode "$mode" --remote "$remote" --run-name "$run" --token "$token" \
-  ${dur[@]+"${dur[@]}"} ${host_rt[@]+"${host_rt[@]}"} --no-figures --out "$out" >"$work/A/host.log" 2>&1 &
+  ${scenario[@]+"${scenario[@]}"} ${dur[@]+"${dur[@]}"} ${host_rt[@]+"${host_rt[@]}"} --no-figures \
+  --out "$out" >"$work/A/host.log" 2>&1 &
 host_pid=$!
 
 # Host B: the link and the agents, started by hand as the host's message says.
@@ -151,13 +167,16 @@ side "$ns_b" B bash -c '
   done
   # The agents end with the run (or fail on their own); the link may never have seen one.
   wait "${agents[@]}" || true
+  date +%s.%N >"$work/B/agents.done"
   sleep 3
   kill "$link_pid" 2>/dev/null || true
   wait "$link_pid" 2>/dev/null || true
-' b "$sim_link" "$run" "$work" "$sim_host" "$mode" "$token" "$on_b" ${agent_rt[@]+"${agent_rt[@]}"} &
+' b "$sim_link" "$run" "$work" "$sim_host" "$mode" "$token" "$on_b" \
+  ${scenario[@]+"${scenario[@]}"} ${agent_rt[@]+"${agent_rt[@]}"} &
 agents_pid=$!
 
-if [ -n "$kill_agent" ] || [ "$kill_link" = 1 ] || [ "$cut" = 1 ]; then
+silenced=$((kill_link + cut + kill_host))
+if [ -n "$kill_agent" ] || [ "$silenced" != 0 ]; then
   sleep "$at"
   if [ -n "$kill_agent" ]; then
     echo "multihost-demo: SIGKILL agent $kill_agent on host B" >&2
@@ -171,23 +190,43 @@ if [ -n "$kill_agent" ] || [ "$kill_link" = 1 ] || [ "$cut" = 1 ]; then
     echo "multihost-demo: the network between the hosts goes down" >&2
     ip -n "$ns_b" link set "$veth_b" down
   fi
+  if [ "$kill_host" = 1 ]; then
+    echo "multihost-demo: SIGKILL the simulation host on host A" >&2
+    kill -9 "$(cat "$work/A/host.pid")" || true
+  fi
+  fault_at=$(date +%s.%N)
 fi
 
 where="across the two hosts"
 [ "$same_host" = 0 ] || where="on one host, on topics"
 status=0
 wait "$host_pid" || status=$?
+if [ "$silenced" != 0 ]; then
+  # The agents must stop by themselves; past the bound the demo fails (and its trap kills them).
+  deadline=$(awk -v t="$fault_at" -v b="$STOP_BOUND" 'BEGIN { printf "%.3f", t + b }')
+  while [ ! -e "$work/B/agents.done" ] && awk -v d="$deadline" -v n="$(date +%s.%N)" 'BEGIN { exit !(n < d) }'; do
+    sleep 0.1
+  done
+  if [ ! -e "$work/B/agents.done" ]; then
+    echo "multihost-demo: the agents on host B did not stop within $STOP_BOUND s of the fault" >&2
+    exit 1
+  fi
+  echo "multihost-demo: agents on host B stopped $(awk -v t="$fault_at" -v d="$(cat "$work/B/agents.done")" 'BEGIN { printf "%.2f", d - t }') s after the fault"
+fi
 wait "$agents_pid" || true
 for f in A/host.log A/link.log B/link.log; do
   echo "--- host ${f%%/*}: $(basename "$f")" >&2
   tail -n 12 "$work/$f" >&2 || true
 done
-if [ "$status" != 0 ]; then
+if [ "$kill_host" = 1 ]; then
+  # SIGKILL: 137 is the host's expected end; anything else means it ended before the kill.
+  [ "$status" = 137 ] || { echo "multihost-demo: the host exited with $status before it was killed" >&2; exit 1; }
+elif [ "$status" != 0 ]; then
   echo "multihost-demo: the host exited with $status" >&2
   exit 1
 fi
-if [ "$mode" = lockstep ] && [ -z "$kill_agent" ] && [ "$kill_link" = 0 ] && [ "$cut" = 0 ]; then
-  "$sim_host" run --mode in-process ${dur[@]+"${dur[@]}"} --no-figures --out "$work/ref" >/dev/null
+if [ "$mode" = lockstep ] && [ -z "$kill_agent" ] && [ "$silenced" = 0 ]; then
+  "$sim_host" run --mode in-process ${scenario[@]+"${scenario[@]}"} ${dur[@]+"${dur[@]}"} --no-figures --out "$work/ref" >/dev/null
   if cmp -s "$out/timeseries.csv" "$work/ref/timeseries.csv"; then
     echo "multihost-demo: lockstep $where equals the in-process run byte for byte ($(md5sum <"$out/timeseries.csv" | cut -c1-32))"
   else

@@ -1,7 +1,8 @@
 //! Two test hosts on this machine (network namespaces joined by a veth pair, each with its own
 //! /dev/shm): the run's host on one, its six agents on the other, `sim-link` on both
 //! (`scripts/multihost-demo.sh`). Needs root; where namespaces cannot be made, each test says
-//! so and passes without running (the script's exit code 77).
+//! so and passes without running (the script's exit code 77), except under `CI=true`: CI runs
+//! as root, and a skip there would hide that the tests never ran.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -13,13 +14,47 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 /// The script's exit code where namespaces cannot be made.
 const SKIPPED: i32 = 77;
 
+/// The longest a demo may take before it counts as hung, s (the longest here is under a
+/// minute; `timeout` sends SIGTERM, which the script's trap turns into its clean-up).
+const HUNG_AFTER_S: u32 = 600;
+
+/// `timeout`'s exit code when the time ran out.
+const TIMED_OUT: i32 = 124;
+
+/// What a demo printed and, when the host lived to write it, its summary.json.
+struct Demo {
+    stdout: String,
+    summary: Option<serde_json::Value>,
+}
+
+impl Demo {
+    /// The summary, which a run that completed has.
+    fn summary(&self) -> &serde_json::Value {
+        self.summary.as_ref().expect("the host wrote summary.json")
+    }
+
+    /// Seconds from the fault to the last agent on host B stopping, as the script printed it.
+    fn agents_stopped_after_s(&self) -> f64 {
+        let line = self
+            .stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("multihost-demo: agents on host B stopped "))
+            .unwrap_or_else(|| panic!("no stop time printed:\n{}", self.stdout));
+        line.split_whitespace()
+            .next()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("a stop time in seconds: {line}"))
+    }
+}
+
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// `scripts/multihost-demo.sh args`, with this build's `sim-link` and the `sim-host` beside it;
-/// `None` (said on stderr) where it cannot make namespaces.
-fn demo(args: &[&str], out: &Path) -> Option<serde_json::Value> {
+/// `scripts/multihost-demo.sh args`, with this build's `sim-link` and the `sim-host` beside it,
+/// which must exit 0 within [`HUNG_AFTER_S`]; `None` (said on stderr) where it cannot make
+/// namespaces.
+fn demo(args: &[&str], out: &Path) -> Option<Demo> {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let link = PathBuf::from(env!("CARGO_BIN_EXE_sim-link"));
     let host = link.with_file_name("sim-host");
@@ -29,8 +64,9 @@ fn demo(args: &[&str], out: &Path) -> Option<serde_json::Value> {
         host.display()
     );
     let _ = std::fs::remove_dir_all(out);
-    let o = Command::new("bash")
-        .arg("scripts/multihost-demo.sh")
+    let o = Command::new("timeout")
+        .arg(HUNG_AFTER_S.to_string())
+        .args(["bash", "scripts/multihost-demo.sh"])
         .args(args)
         .arg("--out")
         .arg(out)
@@ -38,20 +74,45 @@ fn demo(args: &[&str], out: &Path) -> Option<serde_json::Value> {
         .env("SIM_LINK", &link)
         .current_dir(workspace())
         .output()
-        .expect("bash runs");
+        .expect("timeout and bash run");
     let stderr = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
     if o.status.code() == Some(SKIPPED) {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true but the namespace test cannot run (CI runs it as root):\n{stderr}"
+        );
         eprintln!("SKIPPED: {stderr}");
         return None;
     }
+    assert_ne!(
+        o.status.code(),
+        Some(TIMED_OUT),
+        "multihost-demo {args:?} hung: still running after {HUNG_AFTER_S} s:\n{stdout}\n{stderr}"
+    );
     assert!(
         o.status.success(),
-        "multihost-demo {args:?} failed ({}):\n{}\n{stderr}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout)
+        "multihost-demo {args:?} failed ({}):\n{stdout}\n{stderr}",
+        o.status
     );
-    let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary.json written");
-    Some(serde_json::from_str(&summary).expect("summary.json is JSON"))
+    // The script's trap removes its namespaces (tscA<pid>, tscB<pid>) whatever happened.
+    let list = Command::new("ip")
+        .args(["netns", "list"])
+        .output()
+        .expect("ip runs");
+    let left: Vec<_> = String::from_utf8_lossy(&list.stdout)
+        .lines()
+        .filter(|l| l.starts_with("tscA") || l.starts_with("tscB"))
+        .map(str::to_owned)
+        .collect();
+    assert!(
+        left.is_empty(),
+        "multihost-demo {args:?} left namespaces {left:?}"
+    );
+    let summary = std::fs::read_to_string(out.join("summary.json"))
+        .ok()
+        .map(|s| serde_json::from_str(&s).expect("summary.json is JSON"));
+    Some(Demo { stdout, summary })
 }
 
 fn out_dir(name: &str) -> PathBuf {
@@ -64,8 +125,8 @@ fn out_dir(name: &str) -> PathBuf {
 #[test]
 fn lockstep_across_namespaces_equals_in_process() {
     let out = out_dir("lockstep");
-    let Some(s) = demo(&[], &out) else { return };
-    let hil = &s["hil"];
+    let Some(d) = demo(&[], &out) else { return };
+    let hil = &d.summary()["hil"];
     assert_eq!(hil["lost"], serde_json::json!([]), "nobody lost: {hil}");
     assert_eq!(
         hil["tick_round_trip"]["count"], 20_001,
@@ -79,18 +140,159 @@ fn lockstep_across_namespaces_equals_in_process() {
 #[test]
 fn a_remote_agent_killed_is_lost_and_the_run_completes() {
     let out = out_dir("kill");
-    let Some(s) = demo(&["--duration", "6", "--at", "3", "--kill-agent", "3"], &out) else {
+    let Some(d) = demo(&["--duration", "6", "--at", "3", "--kill-agent", "3"], &out) else {
         return;
     };
+    let s = d.summary();
     assert_eq!(s["ending"], "complete", "{s}");
+    assert_lost_during(s, &[3], 6_000, "no-answer");
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// Every loss of `s` is one of `agents` (each once, in any order), for `reason` (lockstep: no
+/// answer; realtime: late), at a tick inside the run's `ticks`.
+fn assert_lost_during(s: &serde_json::Value, agents: &[u64], ticks: u64, reason: &str) {
     let lost = s["hil"]["lost"].as_array().expect("a list of losses");
-    assert_eq!(lost.len(), 1, "only agent 3 is lost: {lost:?}");
-    assert_eq!(lost[0]["agent"], 3);
-    assert_eq!(lost[0]["reason"]["kind"], "no-answer");
-    let tick = lost[0]["tick"].as_u64().expect("a tick");
+    let mut who: Vec<u64> = lost.iter().filter_map(|l| l["agent"].as_u64()).collect();
+    who.sort_unstable();
+    assert_eq!(who, agents, "the agents lost: {lost:?}");
+    for l in lost {
+        assert_eq!(l["reason"]["kind"], reason, "{l}");
+        let tick = l["tick"].as_u64().expect("a tick");
+        assert!(
+            (1..ticks).contains(&tick),
+            "lost during the run, not at its start or end: {l}"
+        );
+    }
+}
+
+/// The link between the hosts killed (host B's `sim-link`) or the network cut (the veth pair
+/// down): every remote agent is lost, braked and recorded, the run completes on the host, and
+/// the agents, whose host has gone silent, stop by themselves (the script fails if they take
+/// longer than its bound, and the test if the demo hangs).
+#[test]
+fn the_link_killed_or_the_network_cut_loses_every_remote_agent_and_they_stop() {
+    for fault in ["--kill-link", "--cut"] {
+        let out = out_dir(fault.trim_start_matches('-'));
+        let Some(d) = demo(&["--duration", "6", "--at", "3", fault], &out) else {
+            return;
+        };
+        let s = d.summary();
+        assert_eq!(s["ending"], "complete", "{fault}: {s}");
+        assert_lost_during(s, &[1, 2, 3, 4, 5, 6], 6_000, "no-answer");
+        // Lost at one tick: the host saw the link go for all of them at once.
+        let ticks: Vec<_> = s["hil"]["lost"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| l["tick"].clone())
+            .collect();
+        assert!(ticks.windows(2).all(|w| w[0] == w[1]), "{fault}: {ticks:?}");
+        // They stop on the host's silence (5 s), not at once and not never.
+        let stop = d.agents_stopped_after_s();
+        assert!(stop >= 4.0, "{fault}: the agents stopped {stop} s after it");
+        let _ = std::fs::remove_dir_all(out);
+    }
+}
+
+/// The simulation host killed (SIGKILL, mid-run): every agent on the other host stops by
+/// itself once the host has been silent for `REMOTE_HOST_SILENCE` (the script checks the
+/// bound; the host writes no summary: it had no chance to).
+#[test]
+fn the_host_killed_stops_every_remote_agent() {
+    let out = out_dir("kill-host");
+    let Some(d) = demo(&["--duration", "20", "--at", "3", "--kill-host"], &out) else {
+        return;
+    };
+    assert!(d.summary.is_none(), "a killed host wrote a summary");
+    let stop = d.agents_stopped_after_s();
+    assert!(stop >= 4.0, "the agents stopped {stop} s after the host");
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// The realtime rate across the namespaces, Hz: at the scenario's 1 kHz this VM's link answers
+/// late on most ticks (docs/HIL.md) and its pauses make 100 late ticks in a row, a loss; at
+/// 250 Hz a few per cent are late. The rate is the wall clock's: a run keeps the scenario's
+/// 1 ms period, so its simulated seconds take four times as long.
+const REALTIME_RATE: &str = "250";
+
+/// Realtime across the namespaces at [`REALTIME_RATE`], event-triggered: the run completes, the
+/// per-tick latency through the link is reported (input leaving the host to the answer
+/// leaving the agent: one machine, one clock), and a remote agent killed mid-run is lost (late
+/// for 100 ticks: the realtime rule).
+#[test]
+fn realtime_across_namespaces_reports_the_link_latency_and_loses_a_killed_agent() {
+    let out = out_dir("realtime");
+    let args = [
+        "--mode",
+        "realtime",
+        "--trigger",
+        "event",
+        "--rate",
+        REALTIME_RATE,
+        "--duration",
+        "4",
+        "--at",
+        "2",
+        "--kill-agent",
+        "2",
+    ];
+    let Some(d) = demo(&args, &out) else { return };
+    let s = d.summary();
+    assert_eq!(s["ending"], "complete", "{s}");
+    assert_lost_during(s, &[2], 4_000, "late");
+    let l = &s["hil"]["input_to_output"];
+    let (p50, p99) = (l["p50_us"].as_f64().unwrap(), l["p99_us"].as_f64().unwrap());
+    // Through two links and zenoh: tens of µs at the least, and never a negative or absent one.
+    assert!(p50 > 20.0 && p99 >= p50, "{l}");
+    // 4,000 ticks, five agents all along and one for an eighth of them: about 20,500 answers,
+    // of which the late ones (a few per cent) are not measured.
+    assert!(l["count"].as_u64().unwrap() > 15_000, "{l}");
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// Peer to peer across the namespaces at [`REALTIME_RATE`], agents 4-6 on host B and 1-3 on
+/// host A: the agents' samples cross the link agent to agent, every report is believed, and on
+/// every link the sample due had arrived on most ticks (the link adds about a millisecond to
+/// delays of 100 ms or more).
+#[test]
+fn peer_to_peer_across_namespaces_delivers_every_neighbours_samples() {
+    let out = out_dir("peer");
+    let args = [
+        "--mode",
+        "realtime",
+        "--neighbours",
+        "peer",
+        "--remote",
+        "4,5,6",
+        "--rate",
+        REALTIME_RATE,
+        "--duration",
+        "3",
+    ];
+    let Some(d) = demo(&args, &out) else { return };
+    let s = d.summary();
+    assert_eq!(s["ending"], "complete", "{s}");
+    assert_eq!(s["hil"]["lost"], serde_json::json!([]), "{s}");
+    let p = &s["hil"]["peer"];
     assert!(
-        (1..6_000).contains(&tick),
-        "lost during the run, not at its start or end: {tick}"
+        p["refused"].as_array().unwrap().iter().all(|r| r == 0),
+        "{p}"
     );
+    let paper = scenario::Scenario::paper();
+    let links: usize = paper.agents.iter().map(|a| a.neighbours.len()).sum();
+    let edges = p["edges"].as_array().unwrap();
+    assert_eq!(edges.len(), links, "{p}");
+    for e in edges {
+        let (due, short) = (
+            e["due_ticks"].as_u64().unwrap(),
+            e["short_ticks"].as_u64().unwrap(),
+        );
+        // 3,000 ticks; the paper's longest delay reaches back 1.3 s.
+        assert!(due > 1_000 && short * 2 < due, "{e}");
+    }
+    for t in p["transit"].as_array().unwrap() {
+        assert!(t["count"].as_u64().unwrap() > 0, "{p}");
+    }
     let _ = std::fs::remove_dir_all(out);
 }
