@@ -109,6 +109,24 @@ pub struct JointState<F> {
     pub q_dot: [F; 2],
 }
 
+/// |dq| up to which an RK4 stage's angles come from its sub-step's by the addition theorem
+/// ([`Angles::shifted`]): there the series of [`small_sincos`] leave out less than 2^-60 of
+/// the result. A stage is at most one sub-step (h/4 = 0.25 ms) away, so an arm would need
+/// joint rates above 125 rad/s to leave it.
+const SMALL_SHIFT: f64 = 1.0 / 32.0;
+
+/// (sin x, cos x) of a small angle (|x| ≤ [`SMALL_SHIFT`]) by their Taylor series to x⁷ and x⁸,
+/// which need no argument reduction: a few multiplications instead of a `sincos`.
+#[inline]
+fn small_sincos<F: Float>(x: F) -> (F, F) {
+    let z = x * x;
+    let s = x - x * z * (F::of(1.0 / 6.0) - z * (F::of(1.0 / 120.0) - z * F::of(1.0 / 5040.0)));
+    let c = F::of(1.0)
+        - z * (F::of(0.5)
+            - z * (F::of(1.0 / 24.0) - z * (F::of(1.0 / 720.0) - z * F::of(1.0 / 40320.0))));
+    (s, c)
+}
+
 /// sin and cos of q1, q2 and q1 + q2 for one configuration.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Angles<F> {
@@ -124,6 +142,10 @@ impl<F: Float> Angles<F> {
     fn of(q: [F; 2]) -> Self {
         let (s1, c1) = q[0].sincos();
         let (s2, c2) = q[1].sincos();
+        Self::from_joints(s1, c1, s2, c2)
+    }
+
+    fn from_joints(s1: F, c1: F, s2: F, c2: F) -> Self {
         Self {
             s1,
             c1,
@@ -132,6 +154,23 @@ impl<F: Float> Angles<F> {
             s12: s1 * c2 + c1 * s2,
             c12: c1 * c2 - s1 * s2,
         }
+    }
+
+    /// The angles of q + dq from those of q (an RK4 stage's, from its sub-step's): sin(a + b) =
+    /// sin a cos b + cos a sin b with the small dq's [`small_sincos`], which costs a tenth of two
+    /// `sincos`; a dq past [`SMALL_SHIFT`] (or not finite) takes them whole.
+    fn shifted(&self, q: [F; 2], dq: [F; 2]) -> Self {
+        let small = F::of(SMALL_SHIFT);
+        if !dq.iter().all(|&d| d >= -small && d <= small) {
+            return Self::of(add(q, dq));
+        }
+        let ((sd1, cd1), (sd2, cd2)) = (small_sincos(dq[0]), small_sincos(dq[1]));
+        Self::from_joints(
+            self.s1 * cd1 + self.c1 * sd1,
+            self.c1 * cd1 - self.s1 * sd1,
+            self.s2 * cd2 + self.c2 * sd2,
+            self.c2 * cd2 - self.s2 * sd2,
+        )
     }
 }
 
@@ -289,7 +328,7 @@ impl<F: Float> Plant<F> {
             let k1v = self.acceleration_at(&an, q_dot, tau);
             let stage = |dq: [F; 2], dv: [F; 2]| {
                 let v = add(q_dot, dv);
-                (v, self.acceleration_at(&Angles::of(add(q, dq)), v, tau))
+                (v, self.acceleration_at(&an.shifted(q, dq), v, tau))
             };
             let (k2q, k2v) = stage(scale(h * half, k1q), scale(h * half, k1v));
             let (k3q, k3v) = stage(scale(h * half, k2q), scale(h * half, k2v));
@@ -375,6 +414,37 @@ mod tests {
             );
             assert!(libm::fabs(n[1] + n[2]) < 1e-8, "not skew: {n:?}");
         }
+    }
+
+    /// A stage's angles by the addition theorem equal sin and cos taken whole to rounding
+    /// (2e-15: the whole ones round q + dq first, ≤ 1 ulp of |q| ≤ 7); the series' smallest
+    /// term kept, x⁷/5040, is 5e-15 at the largest dq, so dropping any term fails here. Past
+    /// the series' range, or not finite, the angles are taken whole, bit for bit.
+    #[test]
+    fn shifted_angles_equal_the_whole_ones() {
+        let fields = |a: &Angles<f64>| [a.s1, a.c1, a.s2, a.c2, a.s12, a.c12];
+        let mut worst: f64 = 0.0;
+        for i in -19..=19 {
+            let q = [0.37 * f64::from(i), -0.23 * f64::from(i) + 0.1];
+            for j in -8..=8 {
+                let dq = [
+                    SMALL_SHIFT * f64::from(j) / 8.0,
+                    -SMALL_SHIFT * f64::from(j % 5) / 4.0,
+                ];
+                let (by_shift, whole) = (Angles::of(q).shifted(q, dq), Angles::of(add(q, dq)));
+                for (a, b) in fields(&by_shift).into_iter().zip(fields(&whole)) {
+                    worst = worst.max(libm::fabs(a - b));
+                }
+            }
+            for dq in [[2.0 * SMALL_SHIFT, 0.0], [0.0, -0.5], [f64::NAN, 0.0]] {
+                let whole = fields(&Angles::of(add(q, dq))).map(f64::to_bits);
+                assert_eq!(
+                    fields(&Angles::of(q).shifted(q, dq)).map(f64::to_bits),
+                    whole
+                );
+            }
+        }
+        assert!(worst < 2e-15, "{worst:e}");
     }
 
     #[test]
