@@ -31,7 +31,6 @@
 # printed as "agents on host B stopped S s after the fault". Exit 77 (and say why) where network
 # namespaces cannot be made (not root). Needs root, iproute2 and util-linux.
 set -euo pipefail
-cd "$(dirname "$0")/.."
 
 mode=lockstep duration="" out="" kill_agent="" kill_link=0 cut=0 kill_host=0 at=3 rate="" trigger=time
 same_host=0 neighbours=host remote=all scenario=()
@@ -42,12 +41,14 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode="$2"; shift 2 ;;
     --duration) duration="$2"; shift 2 ;;
-    --out) out="$2"; shift 2 ;;
+    --out) out="$(realpath -m "$2")"; shift 2 ;;
     --kill-agent) kill_agent="$2"; shift 2 ;;
     --kill-link) kill_link=1; shift ;;
     --cut) cut=1; shift ;;
     --kill-host) kill_host=1; shift ;;
-    --scenario) scenario=(--scenario "$(realpath "$2")"); shift 2 ;;
+    --scenario)
+      [ -f "$2" ] || { echo "multihost-demo: --scenario $2: no such file" >&2; exit 2; }
+      scenario=(--scenario "$(realpath "$2")"); shift 2 ;;
     --at) at="$2"; shift 2 ;;
     --rate) rate="$2"; shift 2 ;;
     --trigger) trigger="$2"; shift 2 ;;
@@ -57,6 +58,8 @@ while [ $# -gt 0 ]; do
     *) echo "multihost-demo: unknown argument $1" >&2; exit 2 ;;
   esac
 done
+# Paths given are the caller's; everything else is the repository's.
+cd "$(dirname "$0")/.."
 case "$mode" in lockstep|realtime) ;; *) echo "multihost-demo: --mode lockstep or realtime, not $mode" >&2; exit 2 ;; esac
 case "$neighbours" in host|peer) ;; *) echo "multihost-demo: --neighbours host or peer, not $neighbours" >&2; exit 2 ;; esac
 if [ "$neighbours" = peer ] && [ "$mode" != realtime ]; then
@@ -102,7 +105,10 @@ if [ "$same_host" = 1 ]; then
   # One host: one private folder, this machine's /dev/shm, no link.
   side() { shift 2; env XDG_RUNTIME_DIR="$work/A/xdg" "$@"; }
   sim_link=true
-  [ "$cut" = 0 ] || { echo "multihost-demo: --cut needs two hosts" >&2; exit 2; }
+  # No link to kill or cut; a killed host's files would stay in this machine's /dev/shm.
+  if [ "$cut" = 1 ] || [ "$kill_link" = 1 ] || [ "$kill_host" = 1 ]; then
+    echo "multihost-demo: --cut, --kill-link and --kill-host need two hosts" >&2; exit 2
+  fi
 elif ! err=$(ip netns add "$ns_a" 2>&1); then
   echo "multihost-demo: skipped: cannot create network namespaces here ($err); run as root" >&2
   exit 77
@@ -167,7 +173,8 @@ side "$ns_b" B bash -c '
   done
   # The agents end with the run (or fail on their own); the link may never have seen one.
   wait "${agents[@]}" || true
-  date +%s.%N >"$work/B/agents.done"
+  # Written whole, then renamed: a reader never sees it half made.
+  date +%s.%N >"$work/B/agents.done.part" && mv "$work/B/agents.done.part" "$work/B/agents.done"
   sleep 3
   kill "$link_pid" 2>/dev/null || true
   wait "$link_pid" 2>/dev/null || true
@@ -178,6 +185,8 @@ agents_pid=$!
 silenced=$((kill_link + cut + kill_host))
 if [ -n "$kill_agent" ] || [ "$silenced" != 0 ]; then
   sleep "$at"
+  # A run that ended before its fault shows nothing of it.
+  kill -0 "$host_pid" 2>/dev/null || { echo "multihost-demo: the run ended before the fault at $at s: give a longer --duration" >&2; exit 1; }
   if [ -n "$kill_agent" ]; then
     echo "multihost-demo: SIGKILL agent $kill_agent on host B" >&2
     kill -9 "$(cat "$work/B/agent$kill_agent.pid")" || true
@@ -207,11 +216,13 @@ if [ "$silenced" != 0 ]; then
   while [ ! -e "$work/B/agents.done" ] && awk -v d="$deadline" -v n="$(date +%s.%N)" 'BEGIN { exit !(n < d) }'; do
     sleep 0.1
   done
-  if [ ! -e "$work/B/agents.done" ]; then
-    echo "multihost-demo: the agents on host B did not stop within $STOP_BOUND s of the fault" >&2
+  stopped=""
+  [ ! -e "$work/B/agents.done" ] || stopped=$(awk -v t="$fault_at" -v d="$(cat "$work/B/agents.done")" 'BEGIN { printf "%.2f", d - t }')
+  if [ -z "$stopped" ] || awk -v s="$stopped" -v b="$STOP_BOUND" 'BEGIN { exit !(s < 0 || s > b) }'; then
+    echo "multihost-demo: the agents on host B did not stop within $STOP_BOUND s of the fault (${stopped:-still running})" >&2
     exit 1
   fi
-  echo "multihost-demo: agents on host B stopped $(awk -v t="$fault_at" -v d="$(cat "$work/B/agents.done")" 'BEGIN { printf "%.2f", d - t }') s after the fault"
+  echo "multihost-demo: agents on host B stopped $stopped s after the fault"
 fi
 wait "$agents_pid" || true
 for f in A/host.log A/link.log B/link.log; do

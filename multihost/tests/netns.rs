@@ -14,9 +14,9 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 /// The script's exit code where namespaces cannot be made.
 const SKIPPED: i32 = 77;
 
-/// The longest a demo may take before it counts as hung, s (the longest here is under a
-/// minute; `timeout` sends SIGTERM, which the script's trap turns into its clean-up).
-const HUNG_AFTER_S: u32 = 600;
+/// The longest a demo may take before it counts as hung, s (the longest here takes about
+/// 25 s; `timeout` sends SIGTERM, which the script's trap turns into its clean-up).
+const HUNG_AFTER_S: u32 = 180;
 
 /// `timeout`'s exit code when the time ran out.
 const TIMED_OUT: i32 = 124;
@@ -64,6 +64,7 @@ fn demo(args: &[&str], out: &Path) -> Option<Demo> {
         host.display()
     );
     let _ = std::fs::remove_dir_all(out);
+    let before = demo_namespaces();
     let o = Command::new("timeout")
         .arg(HUNG_AFTER_S.to_string())
         .args(["bash", "scripts/multihost-demo.sh"])
@@ -85,6 +86,15 @@ fn demo(args: &[&str], out: &Path) -> Option<Demo> {
         eprintln!("SKIPPED: {stderr}");
         return None;
     }
+    // The script's trap removes its namespaces whatever happened, a failed demo's too.
+    let left: Vec<_> = demo_namespaces()
+        .into_iter()
+        .filter(|n| !before.contains(n))
+        .collect();
+    assert!(
+        left.is_empty(),
+        "multihost-demo {args:?} left namespaces {left:?}:\n{stderr}"
+    );
     assert_ne!(
         o.status.code(),
         Some(TIMED_OUT),
@@ -95,24 +105,27 @@ fn demo(args: &[&str], out: &Path) -> Option<Demo> {
         "multihost-demo {args:?} failed ({}):\n{stdout}\n{stderr}",
         o.status
     );
-    // The script's trap removes its namespaces (tscA<pid>, tscB<pid>) whatever happened.
-    let list = Command::new("ip")
-        .args(["netns", "list"])
-        .output()
-        .expect("ip runs");
-    let left: Vec<_> = String::from_utf8_lossy(&list.stdout)
-        .lines()
-        .filter(|l| l.starts_with("tscA") || l.starts_with("tscB"))
-        .map(str::to_owned)
-        .collect();
-    assert!(
-        left.is_empty(),
-        "multihost-demo {args:?} left namespaces {left:?}"
-    );
     let summary = std::fs::read_to_string(out.join("summary.json"))
         .ok()
         .map(|s| serde_json::from_str(&s).expect("summary.json is JSON"));
     Some(Demo { stdout, summary })
+}
+
+/// The network namespaces the demo makes (tscA<pid>, tscB<pid>) that exist now; none where
+/// `ip` cannot list them.
+fn demo_namespaces() -> Vec<String> {
+    Command::new("ip")
+        .args(["netns", "list"])
+        .output()
+        .map(|o| {
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .filter_map(|l| l.split_whitespace().next())
+                .filter(|n| n.starts_with("tscA") || n.starts_with("tscB"))
+                .map(str::to_owned)
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 fn out_dir(name: &str) -> PathBuf {
@@ -140,12 +153,15 @@ fn lockstep_across_namespaces_equals_in_process() {
 #[test]
 fn a_remote_agent_killed_is_lost_and_the_run_completes() {
     let out = out_dir("kill");
-    let Some(d) = demo(&["--duration", "6", "--at", "3", "--kill-agent", "3"], &out) else {
+    let Some(d) = demo(
+        &["--duration", "10", "--at", "3", "--kill-agent", "3"],
+        &out,
+    ) else {
         return;
     };
     let s = d.summary();
     assert_eq!(s["ending"], "complete", "{s}");
-    assert_lost_during(s, &[3], 6_000, "no-answer");
+    assert_lost_during(s, &[3], 10_000, "no-answer");
     let _ = std::fs::remove_dir_all(out);
 }
 
@@ -174,12 +190,14 @@ fn assert_lost_during(s: &serde_json::Value, agents: &[u64], ticks: u64, reason:
 fn the_link_killed_or_the_network_cut_loses_every_remote_agent_and_they_stop() {
     for fault in ["--kill-link", "--cut"] {
         let out = out_dir(fault.trim_start_matches('-'));
-        let Some(d) = demo(&["--duration", "6", "--at", "3", fault], &out) else {
+        // 20 s: the run must outlast the fault (3 s of wall time) on a faster machine too;
+        // once every agent is lost the host ticks alone, fast.
+        let Some(d) = demo(&["--duration", "20", "--at", "3", fault], &out) else {
             return;
         };
         let s = d.summary();
         assert_eq!(s["ending"], "complete", "{fault}: {s}");
-        assert_lost_during(s, &[1, 2, 3, 4, 5, 6], 6_000, "no-answer");
+        assert_lost_during(s, &[1, 2, 3, 4, 5, 6], 20_000, "no-answer");
         // Lost at one tick: the host saw the link go for all of them at once.
         let ticks: Vec<_> = s["hil"]["lost"]
             .as_array()

@@ -110,9 +110,9 @@ pub struct JointState<F> {
 }
 
 /// |dq| up to which an RK4 stage's angles come from its sub-step's by the addition theorem
-/// ([`Angles::shifted`]): there the series of [`small_sincos`] leave out less than 2^-60 of
-/// the result. A stage is at most one sub-step (h/4 = 0.25 ms) away, so an arm would need
-/// joint rates above 125 rad/s to leave it.
+/// ([`Angles::shifted`]): there the series of [`small_sincos`] leave out less than 2^-63
+/// (absolute; 2^-58 of sin dq). A stage is at most one sub-step (0.25 ms at the paper's 1 ms
+/// period) away, so an arm would need joint rates above 125 rad/s to leave it.
 const SMALL_SHIFT: f64 = 1.0 / 32.0;
 
 /// (sin x, cos x) of a small angle (|x| ≤ [`SMALL_SHIFT`]) by their Taylor series to x⁷ and x⁸,
@@ -416,35 +416,53 @@ mod tests {
         }
     }
 
-    /// A stage's angles by the addition theorem equal sin and cos taken whole to rounding
-    /// (2e-15: the whole ones round q + dq first, ≤ 1 ulp of |q| ≤ 7); the series' smallest
-    /// term kept, x⁷/5040, is 5e-15 at the largest dq, so dropping any term fails here. Past
-    /// the series' range, or not finite, the angles are taken whole, bit for bit.
-    #[test]
-    fn shifted_angles_equal_the_whole_ones() {
-        let fields = |a: &Angles<f64>| [a.s1, a.c1, a.s2, a.c2, a.s12, a.c12];
+    /// The largest difference between a stage's angles by the addition theorem and sin and cos
+    /// taken whole over a grid of |q| ≤ 7 and |dq| ≤ SMALL_SHIFT; past the series' range, or
+    /// not finite, the angles must be taken whole, bit for bit.
+    fn shift_error<F: Float + core::fmt::Debug>(at: fn(f64) -> F, diff: fn(F, F) -> f64) -> f64 {
+        let fields = |a: &Angles<F>| [a.s1, a.c1, a.s2, a.c2, a.s12, a.c12];
         let mut worst: f64 = 0.0;
         for i in -19..=19 {
-            let q = [0.37 * f64::from(i), -0.23 * f64::from(i) + 0.1];
+            let q = [at(0.37 * f64::from(i)), at(-0.23 * f64::from(i) + 0.1)];
             for j in -8..=8 {
                 let dq = [
-                    SMALL_SHIFT * f64::from(j) / 8.0,
-                    -SMALL_SHIFT * f64::from(j % 5) / 4.0,
+                    at(SMALL_SHIFT * f64::from(j) / 8.0),
+                    at(-SMALL_SHIFT * f64::from(j % 5) / 4.0),
                 ];
                 let (by_shift, whole) = (Angles::of(q).shifted(q, dq), Angles::of(add(q, dq)));
                 for (a, b) in fields(&by_shift).into_iter().zip(fields(&whole)) {
-                    worst = worst.max(libm::fabs(a - b));
+                    worst = worst.max(diff(a, b));
                 }
             }
             for dq in [[2.0 * SMALL_SHIFT, 0.0], [0.0, -0.5], [f64::NAN, 0.0]] {
-                let whole = fields(&Angles::of(add(q, dq))).map(f64::to_bits);
-                assert_eq!(
-                    fields(&Angles::of(q).shifted(q, dq)).map(f64::to_bits),
-                    whole
-                );
+                let dq = dq.map(at);
+                let (shifted, whole) = (Angles::of(q).shifted(q, dq), Angles::of(add(q, dq)));
+                for (a, b) in fields(&shifted).into_iter().zip(fields(&whole)) {
+                    // Equal, or both NaN (unordered even against itself).
+                    let nan = |x: F| x.partial_cmp(&x).is_none();
+                    let same = a == b || (nan(a) && nan(b));
+                    assert!(same, "{shifted:?} against {whole:?}");
+                }
             }
         }
+        worst
+    }
+
+    /// In f64 the two agree to 2e-15 (the whole ones round q + dq first: ≤ 1 ulp of |q| ≤ 7).
+    /// The sine's terms x⁵/120 and x⁷/5040 and the cosine's x⁴/24 and x⁶/720 are 4e-8 to
+    /// 5e-15 at the largest dq, so dropping any of them fails here; the cosine's x⁸/40320
+    /// (2e-17, a fifth of an ulp of 1) is below what a test can see.
+    #[test]
+    fn shifted_angles_equal_the_whole_ones() {
+        let worst = shift_error(|x| x, |a: f64, b| libm::fabs(a - b));
         assert!(worst < 2e-15, "{worst:e}");
+    }
+
+    /// In f32 (the firmware's on-board model) to 2e-6: a few ulps of |q| ≤ 7.
+    #[test]
+    fn shifted_angles_equal_the_whole_ones_in_f32() {
+        let worst = shift_error(|x| x as f32, |a: f32, b| f64::from(libm::fabsf(a - b)));
+        assert!(worst < 2e-6, "{worst:e}");
     }
 
     #[test]
