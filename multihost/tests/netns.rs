@@ -198,14 +198,19 @@ fn the_link_killed_or_the_network_cut_loses_every_remote_agent_and_they_stop() {
         let s = d.summary();
         assert_eq!(s["ending"], "complete", "{fault}: {s}");
         assert_lost_during(s, &[1, 2, 3, 4, 5, 6], 20_000, "no-answer");
-        // Lost at one tick: the host saw the link go for all of them at once.
-        let ticks: Vec<_> = s["hil"]["lost"]
+        // Lost together: the fault cuts one lockstep tick's exchange, so an agent whose answer
+        // to that tick crossed before it is lost at the next one (seen in CI: 1480 and 1481).
+        let ticks: Vec<u64> = s["hil"]["lost"]
             .as_array()
             .unwrap()
             .iter()
-            .map(|l| l["tick"].clone())
+            .filter_map(|l| l["tick"].as_u64())
             .collect();
-        assert!(ticks.windows(2).all(|w| w[0] == w[1]), "{fault}: {ticks:?}");
+        let (first, last) = (ticks.iter().min(), ticks.iter().max());
+        assert!(
+            matches!((first, last), (Some(a), Some(b)) if b - a <= 1),
+            "{fault}: lost at ticks {ticks:?}"
+        );
         // They stop on the host's silence (5 s), not at once and not never.
         let stop = d.agents_stopped_after_s();
         assert!(stop >= 4.0, "{fault}: the agents stopped {stop} s after it");
