@@ -239,6 +239,15 @@ fn the_host_killed_stops_every_remote_agent() {
 /// 1 ms period, so its simulated seconds take four times as long.
 const REALTIME_RATE: &str = "250";
 
+/// [`demo`] in realtime at [`REALTIME_RATE`], with `args` besides.
+fn realtime_demo(args: &[&str], out: &Path) -> Option<Demo> {
+    let all: Vec<&str> = ["--mode", "realtime", "--rate", REALTIME_RATE]
+        .into_iter()
+        .chain(args.iter().copied())
+        .collect();
+    demo(&all, out)
+}
+
 /// Realtime across the namespaces at [`REALTIME_RATE`], event-triggered: the run completes, the
 /// per-tick latency through the link is reported (input leaving the host to the answer
 /// leaving the agent: one machine, one clock), and a remote agent killed mid-run is lost (late
@@ -247,12 +256,8 @@ const REALTIME_RATE: &str = "250";
 fn realtime_across_namespaces_reports_the_link_latency_and_loses_a_killed_agent() {
     let out = out_dir("realtime");
     let args = [
-        "--mode",
-        "realtime",
         "--trigger",
         "event",
-        "--rate",
-        REALTIME_RATE,
         "--duration",
         "4",
         "--at",
@@ -260,7 +265,9 @@ fn realtime_across_namespaces_reports_the_link_latency_and_loses_a_killed_agent(
         "--kill-agent",
         "2",
     ];
-    let Some(d) = demo(&args, &out) else { return };
+    let Some(d) = realtime_demo(&args, &out) else {
+        return;
+    };
     let s = d.summary();
     assert_eq!(s["ending"], "complete", "{s}");
     assert_lost_during(s, &[2], 4_000, "late");
@@ -282,18 +289,16 @@ fn realtime_across_namespaces_reports_the_link_latency_and_loses_a_killed_agent(
 fn peer_to_peer_across_namespaces_delivers_every_neighbours_samples() {
     let out = out_dir("peer");
     let args = [
-        "--mode",
-        "realtime",
         "--neighbours",
         "peer",
         "--remote",
         "4,5,6",
-        "--rate",
-        REALTIME_RATE,
         "--duration",
         "3",
     ];
-    let Some(d) = demo(&args, &out) else { return };
+    let Some(d) = realtime_demo(&args, &out) else {
+        return;
+    };
     let s = d.summary();
     assert_eq!(s["ending"], "complete", "{s}");
     assert_eq!(s["hil"]["lost"], serde_json::json!([]), "{s}");
