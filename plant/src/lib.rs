@@ -8,11 +8,11 @@
 
 use core::ops::{Add, Div, Mul, Neg, Sub};
 
-/// The float types the plant runs on (`f32`, `f64`); trigonometry from `libm` in f64 and from the
-/// project's pure-f32 `trig` in f32, so the host and a microcontroller round alike.
+/// The float types the plant runs on (`f32`, `f64`, and [`Lanes`] of f64: several arms side by
+/// side); trigonometry from `libm` in f64 and from the project's pure-f32 `trig` in f32, so the
+/// host and a microcontroller round alike.
 pub trait Float:
     Copy
-    + PartialOrd
     + Add<Output = Self>
     + Sub<Output = Self>
     + Mul<Output = Self>
@@ -25,6 +25,45 @@ pub trait Float:
     fn sincos(self) -> (Self, Self);
     /// sin x.
     fn sin(self) -> Self;
+    /// Per lane, a truth value (`bool` for a plain float).
+    type Mask: Copy;
+    /// Per lane, whether −b ≤ x ≤ b (false for NaN).
+    fn within(self, b: f64) -> Self::Mask;
+    /// Per lane, both.
+    fn both(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    /// Whether every lane holds.
+    fn all(m: Self::Mask) -> bool;
+    /// Whether any lane holds.
+    fn any(m: Self::Mask) -> bool;
+    /// Per lane, `a` where `m` holds, else `b`.
+    fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+}
+
+/// The [`Float`] items a plain float has alike, whatever its width.
+macro_rules! scalar_lanes {
+    () => {
+        type Mask = bool;
+        fn within(self, b: f64) -> bool {
+            let b = Self::of(b);
+            self >= -b && self <= b
+        }
+        fn both(a: bool, b: bool) -> bool {
+            a && b
+        }
+        fn all(m: bool) -> bool {
+            m
+        }
+        fn any(m: bool) -> bool {
+            m
+        }
+        fn select(m: bool, a: Self, b: Self) -> Self {
+            if m {
+                a
+            } else {
+                b
+            }
+        }
+    };
 }
 
 impl Float for f32 {
@@ -37,6 +76,7 @@ impl Float for f32 {
     fn sin(self) -> f32 {
         trig::sincos(self).0
     }
+    scalar_lanes!();
 }
 
 impl Float for f64 {
@@ -48,6 +88,66 @@ impl Float for f64 {
     }
     fn sin(self) -> f64 {
         libm::sin(self)
+    }
+    scalar_lanes!();
+}
+
+/// `N` arms' f64 values side by side, one lane per arm, every operation lane by lane: the same
+/// IEEE operations in the same order as each arm alone, so the same bits ([`advance_all`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lanes<const N: usize>(pub [f64; N]);
+
+/// `Lanes op Lanes`, lane by lane.
+macro_rules! lane_op {
+    ($trait:ident, $fn:ident, $op:tt) => {
+        impl<const N: usize> $trait for Lanes<N> {
+            type Output = Self;
+            #[inline]
+            fn $fn(self, rhs: Self) -> Self {
+                Lanes(core::array::from_fn(|l| self.0[l] $op rhs.0[l]))
+            }
+        }
+    };
+}
+lane_op!(Add, add, +);
+lane_op!(Sub, sub, -);
+lane_op!(Mul, mul, *);
+lane_op!(Div, div, /);
+
+impl<const N: usize> Neg for Lanes<N> {
+    type Output = Self;
+    #[inline]
+    fn neg(self) -> Self {
+        Lanes(self.0.map(|x| -x))
+    }
+}
+
+impl<const N: usize> Float for Lanes<N> {
+    fn of(x: f64) -> Self {
+        Lanes([x; N])
+    }
+    fn sincos(self) -> (Self, Self) {
+        let sc = self.0.map(libm::sincos);
+        (Lanes(sc.map(|p| p.0)), Lanes(sc.map(|p| p.1)))
+    }
+    fn sin(self) -> Self {
+        Lanes(self.0.map(libm::sin))
+    }
+    type Mask = [bool; N];
+    fn within(self, b: f64) -> [bool; N] {
+        self.0.map(|x| x.within(b))
+    }
+    fn both(a: [bool; N], b: [bool; N]) -> [bool; N] {
+        core::array::from_fn(|l| a[l] && b[l])
+    }
+    fn all(m: [bool; N]) -> bool {
+        m.iter().all(|&x| x)
+    }
+    fn any(m: [bool; N]) -> bool {
+        m.iter().any(|&x| x)
+    }
+    fn select(m: [bool; N], a: Self, b: Self) -> Self {
+        Lanes(core::array::from_fn(|l| if m[l] { a.0[l] } else { b.0[l] }))
     }
 }
 
@@ -117,7 +217,7 @@ const SMALL_SHIFT: f64 = 1.0 / 32.0;
 
 /// (sin x, cos x) of a small angle (|x| ≤ [`SMALL_SHIFT`]) by their Taylor series to x⁷ and x⁸,
 /// which need no argument reduction: a few multiplications instead of a `sincos`.
-#[inline]
+#[inline(always)]
 fn small_sincos<F: Float>(x: F) -> (F, F) {
     let z = x * x;
     let s = x - x * z * (F::of(1.0 / 6.0) - z * (F::of(1.0 / 120.0) - z * F::of(1.0 / 5040.0)));
@@ -139,12 +239,14 @@ struct Angles<F> {
 }
 
 impl<F: Float> Angles<F> {
+    #[inline(always)]
     fn of(q: [F; 2]) -> Self {
         let (s1, c1) = q[0].sincos();
         let (s2, c2) = q[1].sincos();
         Self::from_joints(s1, c1, s2, c2)
     }
 
+    #[inline(always)]
     fn from_joints(s1: F, c1: F, s2: F, c2: F) -> Self {
         Self {
             s1,
@@ -159,41 +261,160 @@ impl<F: Float> Angles<F> {
     /// The angles of q + dq from those of q (an RK4 stage's, from its sub-step's): sin(a + b) =
     /// sin a cos b + cos a sin b with the small dq's [`small_sincos`], which costs a tenth of two
     /// `sincos`; a dq past [`SMALL_SHIFT`] (or not finite) takes them whole.
+    ///
+    /// Arms side by side ([`Lanes`]) each take their own way.
+    #[inline(always)]
     fn shifted(&self, q: [F; 2], dq: [F; 2]) -> Self {
-        let small = F::of(SMALL_SHIFT);
-        if !dq.iter().all(|&d| d >= -small && d <= small) {
+        let small = F::both(dq[0].within(SMALL_SHIFT), dq[1].within(SMALL_SHIFT));
+        if !F::any(small) {
             return Self::of(add(q, dq));
         }
         let ((sd1, cd1), (sd2, cd2)) = (small_sincos(dq[0]), small_sincos(dq[1]));
-        Self::from_joints(
+        let series = Self::from_joints(
             self.s1 * cd1 + self.c1 * sd1,
             self.c1 * cd1 - self.s1 * sd1,
             self.s2 * cd2 + self.c2 * sd2,
             self.c2 * cd2 - self.s2 * sd2,
-        )
+        );
+        if F::all(small) {
+            return series;
+        }
+        let whole = Self::of(add(q, dq));
+        let pick = |a, b| F::select(small, a, b);
+        Self {
+            s1: pick(series.s1, whole.s1),
+            c1: pick(series.c1, whole.c1),
+            s2: pick(series.s2, whole.s2),
+            c2: pick(series.c2, whole.c2),
+            s12: pick(series.s12, whole.s12),
+            c12: pick(series.c12, whole.c12),
+        }
     }
 }
 
 /// H(q), the inertia matrix, row-major.
 pub type Mat2<F> = [[F; 2]; 2];
 
+/// What the equations of motion need of an arm: its standard parameters a1..a5.
+#[derive(Clone, Copy, Debug)]
+struct Dynamics<F>([F; 5]);
+
 /// One arm: its parameters (a1..a5 and the tip lengths cached in `F`) and its state.
 #[derive(Clone, Debug)]
 pub struct Plant<F> {
     params: ArmParams,
-    a: [F; 5],
+    dynamics: Dynamics<F>,
     lengths: [F; 2],
     state: JointState<F>,
     /// The trigonometry of `state.q`.
     angles: Angles<F>,
 }
 
+#[inline(always)]
 fn add<F: Float>(x: [F; 2], y: [F; 2]) -> [F; 2] {
     [x[0] + y[0], x[1] + y[1]]
 }
 
+#[inline(always)]
 fn scale<F: Float>(k: F, y: [F; 2]) -> [F; 2] {
     [k * y[0], k * y[1]]
+}
+
+impl<F: Float> Dynamics<F> {
+    /// H(q) = [[a1 + 2 a2 c2, a3 + a2 c2], [a3 + a2 c2, a3]].
+    #[inline(always)]
+    fn inertia(&self, an: &Angles<F>) -> Mat2<F> {
+        let [a1, a2, a3, _, _] = self.0;
+        let two = F::of(2.0);
+        [
+            [a1 + two * a2 * an.c2, a3 + a2 * an.c2],
+            [a3 + a2 * an.c2, a3],
+        ]
+    }
+
+    /// C(q, q̇) in Christoffel form: a2 s2 [[−q̇2, −(q̇1 + q̇2)], [q̇1, 0]].
+    #[inline(always)]
+    fn coriolis(&self, an: &Angles<F>, q_dot: [F; 2]) -> Mat2<F> {
+        let k = self.0[1] * an.s2;
+        [
+            [-k * q_dot[1], -k * (q_dot[0] + q_dot[1])],
+            [k * q_dot[0], F::of(0.0)],
+        ]
+    }
+
+    /// g(q) = [a4 c1 + a5 c12, a5 c12].
+    #[inline(always)]
+    fn gravity(&self, an: &Angles<F>) -> [F; 2] {
+        [self.0[3] * an.c1 + self.0[4] * an.c12, self.0[4] * an.c12]
+    }
+
+    /// q̈ = H⁻¹ (τ − C q̇ − g).
+    #[inline(always)]
+    fn acceleration(&self, an: &Angles<F>, q_dot: [F; 2], tau: [F; 2]) -> [F; 2] {
+        let h = self.inertia(an);
+        let c = self.coriolis(an, q_dot);
+        let g = self.gravity(an);
+        let rhs = [
+            tau[0] - c[0][0] * q_dot[0] - c[0][1] * q_dot[1] - g[0],
+            tau[1] - c[1][0] * q_dot[0] - c[1][1] * q_dot[1] - g[1],
+        ];
+        let inv_det = F::of(1.0) / (h[0][0] * h[1][1] - h[0][1] * h[1][0]);
+        [
+            (h[1][1] * rhs[0] - h[0][1] * rhs[1]) * inv_det,
+            (h[0][0] * rhs[1] - h[1][0] * rhs[0]) * inv_det,
+        ]
+    }
+
+    /// An RK4 stage at (q + dq, q̇ + dv) from a sub-step's (angles of q, q, q̇, τ): its rates
+    /// (q̇ + dv, q̈). A method, not a closure, so that it is inlined wherever `advance` is.
+    #[inline(always)]
+    fn stage(
+        &self,
+        (an, q, q_dot, tau): (&Angles<F>, [F; 2], [F; 2], [F; 2]),
+        dq: [F; 2],
+        dv: [F; 2],
+    ) -> ([F; 2], [F; 2]) {
+        let v = add(q_dot, dv);
+        (v, self.acceleration(&an.shifted(q, dq), v, tau))
+    }
+
+    /// `substeps` classical RK4 steps over `dt` under constant `tau` from (`state`, its `an`).
+    #[inline(always)]
+    fn advance(
+        &self,
+        state: JointState<F>,
+        mut an: Angles<F>,
+        tau: [F; 2],
+        dt: F,
+        substeps: u32,
+    ) -> (JointState<F>, Angles<F>) {
+        let h = dt / F::of(f64::from(substeps));
+        let (half, sixth, two) = (F::of(0.5), F::of(1.0 / 6.0), F::of(2.0));
+        let JointState { mut q, mut q_dot } = state;
+        for sub in 1..=substeps {
+            let k1q = q_dot;
+            let k1v = self.acceleration(&an, q_dot, tau);
+            let at = (&an, q, q_dot, tau);
+            let (k2q, k2v) = self.stage(at, scale(h * half, k1q), scale(h * half, k1v));
+            let (k3q, k3v) = self.stage(at, scale(h * half, k2q), scale(h * half, k2v));
+            let (k4q, k4v) = self.stage(at, scale(h, k3q), scale(h, k3v));
+            let dq: [F; 2] = core::array::from_fn(|d| {
+                h * sixth * (k1q[d] + two * k2q[d] + two * k3q[d] + k4q[d])
+            });
+            for d in 0..2 {
+                q_dot[d] = q_dot[d] + h * sixth * (k1v[d] + two * k2v[d] + two * k3v[d] + k4v[d]);
+            }
+            // The next sub-step's angles by the addition theorem as its stages' are; the last
+            // takes them whole, so nothing carries over from one period to the next.
+            an = if sub == substeps {
+                Angles::of(add(q, dq))
+            } else {
+                an.shifted(q, dq)
+            };
+            q = add(q, dq);
+        }
+        (JointState { q, q_dot }, an)
+    }
 }
 
 impl<F: Float> Plant<F> {
@@ -201,7 +422,7 @@ impl<F: Float> Plant<F> {
     pub fn new(params: ArmParams, q0: [F; 2]) -> Self {
         let [l1, l2] = params.theta_k();
         Self {
-            a: params.standard().map(F::of),
+            dynamics: Dynamics(params.standard().map(F::of)),
             lengths: [F::of(l1), F::of(l2)],
             params,
             state: JointState {
@@ -230,43 +451,23 @@ impl<F: Float> Plant<F> {
 
     /// H(q) = [[a1 + 2 a2 c2, a3 + a2 c2], [a3 + a2 c2, a3]].
     pub fn inertia(&self, q: [F; 2]) -> Mat2<F> {
-        self.inertia_at(&Angles::of(q))
-    }
-
-    fn inertia_at(&self, an: &Angles<F>) -> Mat2<F> {
-        let [a1, a2, a3, _, _] = self.a;
-        let two = F::of(2.0);
-        [
-            [a1 + two * a2 * an.c2, a3 + a2 * an.c2],
-            [a3 + a2 * an.c2, a3],
-        ]
+        self.dynamics.inertia(&Angles::of(q))
     }
 
     /// C(q, q̇) in Christoffel form: a2 s2 [[−q̇2, −(q̇1 + q̇2)], [q̇1, 0]].
     pub fn coriolis(&self, q: [F; 2], q_dot: [F; 2]) -> Mat2<F> {
-        self.coriolis_at(&Angles::of(q), q_dot)
-    }
-
-    fn coriolis_at(&self, an: &Angles<F>, q_dot: [F; 2]) -> Mat2<F> {
-        let k = self.a[1] * an.s2;
-        [
-            [-k * q_dot[1], -k * (q_dot[0] + q_dot[1])],
-            [k * q_dot[0], F::of(0.0)],
-        ]
+        self.dynamics.coriolis(&Angles::of(q), q_dot)
     }
 
     /// g(q) = [a4 c1 + a5 c12, a5 c12].
     pub fn gravity(&self, q: [F; 2]) -> [F; 2] {
-        self.gravity_at(&Angles::of(q))
-    }
-
-    fn gravity_at(&self, an: &Angles<F>) -> [F; 2] {
-        [self.a[3] * an.c1 + self.a[4] * an.c12, self.a[4] * an.c12]
+        self.dynamics.gravity(&Angles::of(q))
     }
 
     /// Potential energy U with ∂U/∂q = g(q).
     pub fn potential(&self, q: [F; 2]) -> F {
-        self.a[3] * q[0].sin() + self.a[4] * (q[0] + q[1]).sin()
+        let a = &self.dynamics.0;
+        a[3] * q[0].sin() + a[4] * (q[0] + q[1]).sin()
     }
 
     /// Total energy ½ q̇ᵀ H q̇ + U.
@@ -281,22 +482,7 @@ impl<F: Float> Plant<F> {
 
     /// q̈ = H⁻¹ (τ − C q̇ − g).
     pub fn acceleration(&self, q: [F; 2], q_dot: [F; 2], tau: [F; 2]) -> [F; 2] {
-        self.acceleration_at(&Angles::of(q), q_dot, tau)
-    }
-
-    fn acceleration_at(&self, an: &Angles<F>, q_dot: [F; 2], tau: [F; 2]) -> [F; 2] {
-        let h = self.inertia_at(an);
-        let c = self.coriolis_at(an, q_dot);
-        let g = self.gravity_at(an);
-        let rhs = [
-            tau[0] - c[0][0] * q_dot[0] - c[0][1] * q_dot[1] - g[0],
-            tau[1] - c[1][0] * q_dot[0] - c[1][1] * q_dot[1] - g[1],
-        ];
-        let inv_det = F::of(1.0) / (h[0][0] * h[1][1] - h[0][1] * h[1][0]);
-        [
-            (h[1][1] * rhs[0] - h[0][1] * rhs[1]) * inv_det,
-            (h[0][0] * rhs[1] - h[1][0] * rhs[0]) * inv_det,
-        ]
+        self.dynamics.acceleration(&Angles::of(q), q_dot, tau)
     }
 
     /// Tool-tip position x = [l1 c1 + L2 c12, l1 s1 + L2 s12], L2 = l2 + l0 (base frame).
@@ -319,28 +505,72 @@ impl<F: Float> Plant<F> {
 
     /// Advances by `dt` under constant torque `tau`, with `substeps` classical RK4 steps.
     pub fn advance(&mut self, tau: [F; 2], dt: F, substeps: u32) {
-        let h = dt / F::of(f64::from(substeps));
-        let (half, sixth, two) = (F::of(0.5), F::of(1.0 / 6.0), F::of(2.0));
-        let JointState { mut q, mut q_dot } = self.state;
-        let mut an = self.angles;
-        for _ in 0..substeps {
-            let k1q = q_dot;
-            let k1v = self.acceleration_at(&an, q_dot, tau);
-            let stage = |dq: [F; 2], dv: [F; 2]| {
-                let v = add(q_dot, dv);
-                (v, self.acceleration_at(&an.shifted(q, dq), v, tau))
+        (self.state, self.angles) =
+            self.dynamics
+                .advance(self.state, self.angles, tau, dt, substeps);
+    }
+}
+
+/// Arms integrated side by side by [`advance_all`]: enough independent work to fill the gaps
+/// in which one arm's RK4 stages wait on each other (a division and a chain of products each).
+pub const LANES: usize = 4;
+
+/// Advances every arm of `plants` by `dt` under its torque `tau(i)` (held constant), with
+/// `substeps` RK4 steps: [`LANES`] arms at a time in one instruction stream ([`Lanes`]), the
+/// rest one by one. Each arm ends in the same bits as its own [`Plant::advance`].
+#[inline(always)]
+pub fn advance_all(
+    plants: &mut [Plant<f64>],
+    mut tau: impl FnMut(usize) -> [f64; 2],
+    dt: f64,
+    substeps: u32,
+) {
+    let done = plants.len() / LANES * LANES;
+    for (g, group) in plants.chunks_exact_mut(LANES).enumerate() {
+        let taus: [[f64; 2]; LANES] = core::array::from_fn(|l| tau(g * LANES + l));
+        let lanes =
+            |f: fn(&Plant<f64>) -> f64| Lanes::<LANES>(core::array::from_fn(|l| f(&group[l])));
+        let dynamics = Dynamics(core::array::from_fn(|p| {
+            Lanes(core::array::from_fn(|l| group[l].dynamics.0[p]))
+        }));
+        let state = JointState {
+            q: [lanes(|a| a.state.q[0]), lanes(|a| a.state.q[1])],
+            q_dot: [lanes(|a| a.state.q_dot[0]), lanes(|a| a.state.q_dot[1])],
+        };
+        let an = Angles {
+            s1: lanes(|a| a.angles.s1),
+            c1: lanes(|a| a.angles.c1),
+            s2: lanes(|a| a.angles.s2),
+            c2: lanes(|a| a.angles.c2),
+            s12: lanes(|a| a.angles.s12),
+            c12: lanes(|a| a.angles.c12),
+        };
+        let tau = [Lanes(taus.map(|t| t[0])), Lanes(taus.map(|t| t[1]))];
+        let (state, an) = dynamics.advance(state, an, tau, Lanes::of(dt), substeps);
+        for (l, p) in group.iter_mut().enumerate() {
+            p.state = JointState {
+                q: state.q.map(|x| x.0[l]),
+                q_dot: state.q_dot.map(|x| x.0[l]),
             };
-            let (k2q, k2v) = stage(scale(h * half, k1q), scale(h * half, k1v));
-            let (k3q, k3v) = stage(scale(h * half, k2q), scale(h * half, k2v));
-            let (k4q, k4v) = stage(scale(h, k3q), scale(h, k3v));
-            for d in 0..2 {
-                q[d] = q[d] + h * sixth * (k1q[d] + two * k2q[d] + two * k3q[d] + k4q[d]);
-                q_dot[d] = q_dot[d] + h * sixth * (k1v[d] + two * k2v[d] + two * k3v[d] + k4v[d]);
-            }
-            an = Angles::of(q);
+            p.angles = Angles::lane(&an, l);
         }
-        self.state = JointState { q, q_dot };
-        self.angles = an;
+    }
+    for (i, p) in plants.iter_mut().enumerate().skip(done) {
+        p.advance(tau(i), dt, substeps);
+    }
+}
+
+impl Angles<f64> {
+    /// Lane `l` of arms side by side.
+    fn lane<const N: usize>(an: &Angles<Lanes<N>>, l: usize) -> Self {
+        Self {
+            s1: an.s1.0[l],
+            c1: an.c1.0[l],
+            s2: an.s2.0[l],
+            c2: an.c2.0[l],
+            s12: an.s12.0[l],
+            c12: an.c12.0[l],
+        }
     }
 }
 
@@ -419,7 +649,10 @@ mod tests {
     /// The largest difference between a stage's angles by the addition theorem and sin and cos
     /// taken whole over a grid of |q| ≤ 7 and |dq| ≤ SMALL_SHIFT; past the series' range, or
     /// not finite, the angles must be taken whole, bit for bit.
-    fn shift_error<F: Float + core::fmt::Debug>(at: fn(f64) -> F, diff: fn(F, F) -> f64) -> f64 {
+    fn shift_error<F: Float + PartialOrd + core::fmt::Debug>(
+        at: fn(f64) -> F,
+        diff: fn(F, F) -> f64,
+    ) -> f64 {
         let fields = |a: &Angles<F>| [a.s1, a.c1, a.s2, a.c2, a.s12, a.c12];
         let mut worst: f64 = 0.0;
         for i in -19..=19 {
@@ -463,6 +696,59 @@ mod tests {
     fn shifted_angles_equal_the_whole_ones_in_f32() {
         let worst = shift_error(|x| x as f32, |a: f32, b| f64::from(libm::fabsf(a - b)));
         assert!(worst < 2e-6, "{worst:e}");
+    }
+
+    /// Arms side by side end in the bits each ends in alone: seven arms (a group of four and
+    /// three alone) of different links, over 40 periods of 50 ms (a sub-step of 12.5 ms takes a
+    /// stage of the fast arms past `SMALL_SHIFT` while the slow ones stay in it, so a group's
+    /// lanes go both ways), one arm's torque NaN from the start.
+    #[test]
+    fn arms_side_by_side_end_in_the_bits_each_ends_in_alone() {
+        let arm = |i: usize| ArmParams {
+            l1: 0.9 + 0.05 * i as f64,
+            m2: 0.4 + 0.1 * i as f64,
+            ..ARM
+        };
+        let arms: [Plant<f64>; 7] = core::array::from_fn(|i| {
+            let mut p = Plant::new(arm(i), [0.3 * i as f64, -0.2]);
+            let fast = i % 2 == 1;
+            p.set_state(JointState {
+                q: [0.3 * i as f64, -0.2],
+                q_dot: if fast { [9.0, -12.0] } else { [0.2, -0.1] },
+            });
+            p
+        });
+        let tau = |i: usize, k: u32| {
+            if i == 2 {
+                [f64::NAN; 2]
+            } else {
+                [f64::from(k % 7) - 3.0, 0.5 * i as f64]
+            }
+        };
+        let (mut together, mut alone) = (arms.clone(), arms);
+        let mut mixed = false;
+        for k in 0..40 {
+            let before = together.clone();
+            advance_all(&mut together, |i| tau(i, k), 0.05, 4);
+            for (i, p) in alone.iter_mut().enumerate() {
+                p.advance(tau(i, k), 0.05, 4);
+            }
+            let bits = |p: &Plant<f64>| {
+                let (s, a) = (p.state, p.angles);
+                [
+                    s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], a.s1, a.c1, a.s2, a.c2, a.s12, a.c12,
+                ]
+                .map(f64::to_bits)
+            };
+            for (i, (a, b)) in together.iter().zip(&alone).enumerate() {
+                assert_eq!(bits(a), bits(b), "arm {i}, period {k}");
+            }
+            // Whether this period's first stage left the series' range on some lanes only.
+            let shift = |p: &Plant<f64>| 0.05 / 8.0 * p.state.q_dot[0].abs() > SMALL_SHIFT;
+            let fast: [bool; LANES] = core::array::from_fn(|l| shift(&before[l]));
+            mixed |= fast.contains(&true) && fast.contains(&false);
+        }
+        assert!(mixed, "no period took a group's lanes both ways");
     }
 
     #[test]

@@ -141,7 +141,7 @@ impl ControllerBank for InProcess {
         // Every share steps its agents; the failure reported is the lowest agent's, as the
         // serial loop's (the run ends with it, so later agents' extra steps are never used).
         let first = std::sync::Mutex::new(None::<(usize, TickError)>);
-        crate::team::split2(&mut self.agents, outputs, |range, agents, outputs| {
+        crate::team::split2(true, &mut self.agents, outputs, |range, agents, outputs| {
             if let Err((i, e)) = step(range, agents, outputs) {
                 let mut f = first
                     .lock()

@@ -109,19 +109,30 @@ pub struct Spread {
 }
 
 impl Spread {
-    fn of(values: impl Iterator<Item = f64>) -> Self {
-        let (mut n, mut sq, mut max) = (0usize, 0.0, 0.0f64);
-        for v in values {
+    /// `K` spreads over one pass, one per column: their sums, each waiting on its last
+    /// addition, go side by side instead of one after the other.
+    fn all_of<const K: usize>(rows: impl Iterator<Item = [f64; K]>) -> SpreadsOf<K> {
+        let (mut n, mut sq, mut max) = (0usize, [0.0; K], [0.0f64; K]);
+        for v in rows {
             n += 1;
-            sq += v * v;
-            max = max.max(v);
+            for c in 0..K {
+                sq[c] += v[c] * v[c];
+                max[c] = max[c].max(v[c]);
+            }
         }
-        Self {
-            rms: if n == 0 { 0.0 } else { (sq / n as f64).sqrt() },
-            max,
-        }
+        SpreadsOf(core::array::from_fn(|c| Self {
+            rms: if n == 0 {
+                0.0
+            } else {
+                (sq[c] / n as f64).sqrt()
+            },
+            max: max[c],
+        }))
     }
 }
+
+/// The spreads of [`Spread::all_of`]'s columns.
+struct SpreadsOf<const K: usize>([Spread; K]);
 
 /// The errors of one tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -254,12 +265,21 @@ impl Metrics {
         } else {
             self.last_errors.synchronization
         };
+        let SpreadsOf([tracking, observer, theta_k, theta_d]) =
+            Spread::all_of(agents.iter().map(|a| {
+                [
+                    norm(a.x, xd),
+                    norm(a.xh, a.x),
+                    dist(&a.theta_k, &self.theta_k),
+                    dist(a.theta_d, &self.theta_d),
+                ]
+            }));
         let e = Errors {
-            tracking: Spread::of(agents.iter().map(|a| norm(a.x, xd))),
-            observer: Spread::of(agents.iter().map(|a| norm(a.xh, a.x))),
+            tracking,
+            observer,
             synchronization,
-            theta_k: Spread::of(agents.iter().map(|a| dist(&a.theta_k, &self.theta_k))),
-            theta_d: Spread::of(agents.iter().map(|a| dist(a.theta_d, &self.theta_d))),
+            theta_k,
+            theta_d,
         };
         for a in agents {
             for j in 0..2 {
@@ -400,7 +420,7 @@ mod tests {
             .flat_map(|i| (i + 1..xs.len()).map(move |j| (i, j)))
             .map(|(i, j)| distance(xs[i], xs[j]))
             .collect();
-        Spread::of(d.into_iter())
+        Spread::all_of(d.into_iter().map(|v| [v])).0[0]
     }
 
     #[test]

@@ -24,8 +24,19 @@ struct Route {
     newest: i64,
     /// The sample the delay rule named at the last delivery (docs/SPEC.md §5's m; -1 before).
     due: i64,
-    /// Loss, jitter, duplication, outages (`None`: a perfect edge but for the delay).
-    impaired: Option<Box<Impaired>>,
+    /// The unclamped delay of that delivery, s.
+    raw: f64,
+    /// Loss, jitter, duplication, outages (`None`: a perfect edge but for the delay): the
+    /// receiver's end of the edge.
+    impaired: Option<Box<Arrival>>,
+}
+
+/// The receiver's end of an impaired edge: which of the sender's [`Outbox::impaired`] fates are
+/// its own, and the sample it holds.
+#[derive(Clone, Debug)]
+struct Arrival {
+    link: usize,
+    held: Option<NeighbourSample<f64>>,
 }
 
 /// What became of one sample on an impaired edge.
@@ -38,8 +49,8 @@ struct Fate {
     jitter: f64,
 }
 
-/// An impaired edge's state: its class, its own random stream, the fate of each recent sample
-/// (a ring like the sender's history) and what it holds.
+/// The sender's end of an impaired edge: its class, its own random stream and the fate of each
+/// recent sample (a ring like the sender's history), drawn as the sample is published.
 #[derive(Clone, Debug)]
 struct Impaired {
     class: Impairment,
@@ -47,7 +58,6 @@ struct Impaired {
     /// Gilbert–Elliott: in the bad state.
     bad: bool,
     fates: Vec<Fate>,
-    held: Option<NeighbourSample<f64>>,
     lost: u64,
     duplicated: u64,
 }
@@ -85,10 +95,16 @@ impl Impaired {
 
     /// The newest sample of `ring` that has arrived (not lost, its send tick s ≤ `m`, and
     /// s + its jitter ≤ `x`, the unrounded (t_k − d)/h of the delivery rule), newer than the one
-    /// held; it becomes the held one.
-    fn arrive(&mut self, ring: &[Slot], capacity: usize, m: i64, x: f64) {
-        let oldest = self
-            .held
+    /// `held`; it becomes the held one.
+    fn arrive(
+        &self,
+        held: &mut Option<NeighbourSample<f64>>,
+        ring: &[Slot],
+        capacity: usize,
+        m: i64,
+        x: f64,
+    ) {
+        let oldest = held
             .map_or(0, |h| h.sent_tick + 1)
             .max(m - capacity as i64 + 1)
             .max(0);
@@ -98,7 +114,7 @@ impl Impaired {
                 ring[s as usize % capacity].0,
             );
             if f.tick == s && sample.sent_tick == s && !f.lost && s as f64 + f.jitter <= x {
-                self.held = Some(sample);
+                *held = Some(sample);
                 return;
             }
         }
@@ -120,6 +136,21 @@ fn newest_at_or_before(ring: &[Slot], capacity: usize, m: i64) -> Option<Neighbo
         .map(|s| s.0)
         .filter(|s| (0..=m).contains(&s.sent_tick))
         .max_by_key(|s| s.sent_tick)
+}
+
+/// Starts loading `slot` into the cache (where the CPU has an instruction for it).
+#[inline]
+fn prefetch(slot: &Slot) {
+    // SAFETY: SSE is part of every x86_64 target; a prefetch reads nothing the program sees and
+    // never faults, and the address is a live reference's.
+    #[cfg(target_arch = "x86_64")]
+    unsafe {
+        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(
+            std::ptr::from_ref(slot).cast(),
+        );
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = slot;
 }
 
 /// One sample of a sender's history on a cache line of its own: a delivery reads one slot of a
@@ -181,8 +212,8 @@ pub struct Network {
     trajectory: Circle<f64>,
     /// Per receiver (by index), its incoming routes in the order of its links.
     routes: Vec<Vec<Route>>,
-    /// Per sender, a ring of its samples indexed by tick modulo `capacity`.
-    history: Vec<Vec<Slot>>,
+    /// Per sender (by index), what it published.
+    outboxes: Vec<Outbox>,
     /// Per sender, x̂_j(0): the prehistory's resting state.
     xh0: Vec<[f64; 2]>,
     capacity: usize,
@@ -191,24 +222,95 @@ pub struct Network {
     omegas: Vec<(f64, f64)>,
     sines: Vec<f64>,
     sines_tick: Option<u64>,
-    /// Per sender, its impaired outgoing edges as (receiver index, route index).
-    impaired_out: Vec<Vec<(usize, usize)>>,
-    /// Per sender, samples published.
-    published: Vec<u64>,
 }
 
-/// What a delivery reads of the network: the senders' histories and the tick's sines.
+/// What one sender published: written by its own publishing only, so senders publish side by
+/// side ([`Network::outboxes`]); deliveries read it.
+#[derive(Clone, Debug)]
+pub struct Outbox {
+    from: AgentId,
+    /// Its samples, a ring indexed by tick modulo the network's capacity.
+    ring: Vec<Slot>,
+    /// Its impaired outgoing edges' sender ends, in the order the receivers' routes name them.
+    impaired: Vec<Impaired>,
+    /// Samples published.
+    published: u64,
+}
+
+/// How samples go into an [`Outbox`]: what every publishing needs of the network.
+#[derive(Clone, Copy, Debug)]
+pub struct Publishing {
+    period: f64,
+    capacity: usize,
+}
+
+impl Publishing {
+    /// Asks the CPU to fetch the slot the outbox's sample of tick `k` goes into: senders publish
+    /// one after the other into rings too large for the cache, each a wait for memory otherwise.
+    pub fn prepare(&self, outbox: &Outbox, k: u64) {
+        prefetch(&outbox.ring[(k % self.capacity as u64) as usize]);
+    }
+
+    /// Records what the outbox's sender sent; refused (and not recorded) unless the sample names
+    /// that sender and has a tick ≥ 0.
+    pub fn publish(
+        &self,
+        outbox: &mut Outbox,
+        sample: NeighbourSample<f64>,
+    ) -> Result<(), Unpublishable> {
+        let from = outbox.from;
+        if sample.from != from {
+            return Err(Unpublishable::WrongSender {
+                from,
+                named: sample.from.get(),
+            });
+        }
+        let tick = usize::try_from(sample.sent_tick)
+            .map_err(|_| Unpublishable::NegativeTick(sample.sent_tick))?;
+        outbox.ring[tick % self.capacity] = Slot(sample);
+        outbox.published += 1;
+        for imp in &mut outbox.impaired {
+            imp.draw(
+                sample.sent_tick,
+                sample.sent_tick as f64 * self.period,
+                self.period,
+                self.capacity,
+            );
+        }
+        Ok(())
+    }
+}
+
+/// What a delivery reads of the network: the senders' outboxes and the tick's sines.
 struct Senders<'a> {
     period: f64,
     trajectory: &'a Circle<f64>,
-    history: &'a [Vec<Slot>],
+    outboxes: &'a [Outbox],
     xh0: &'a [[f64; 2]],
     capacity: usize,
     sines: &'a [f64],
 }
 
 impl Senders<'_> {
-    /// One receiver's samples at tick `k` over its `routes`, into `out` in link order.
+    /// The sample each of `routes` is due at tick `k` (the delay rule), and a request to the CPU
+    /// to fetch its slot: the deliveries that follow read slots spread over every sender's ring,
+    /// which read one by one would each wait for memory.
+    fn plan(&self, k: u64, routes: &mut [Route]) {
+        for route in routes {
+            // Same expression as `Delay::raw`, with the shared sine.
+            let raw = route.delay.offset + route.delay.amplitude * self.sines[route.omega];
+            let (m, clamped) = scenario::sample_number(k, self.period, raw);
+            route.clamped += u64::from(clamped);
+            (route.due, route.raw) = (m, raw);
+            let ring = &self.outboxes[route.from.index()].ring;
+            if let Some(slot) = usize::try_from(m).ok().map(|m| &ring[m % self.capacity]) {
+                prefetch(slot);
+            }
+        }
+    }
+
+    /// One receiver's samples over its `routes` as [`Senders::plan`] left them for tick `k`,
+    /// into `out` in link order.
     fn deliver(&self, k: u64, routes: &mut [Route], out: &mut [NeighbourSample<f64>]) {
         assert!(
             out.len() >= routes.len(),
@@ -216,18 +318,15 @@ impl Senders<'_> {
         );
         let t = k as f64 * self.period;
         for (route, slot) in routes.iter_mut().zip(out.iter_mut()) {
-            // Same expression as `Delay::raw`, with the shared sine.
-            let raw = route.delay.offset + route.delay.amplitude * self.sines[route.omega];
-            let (m, clamped) = scenario::sample_number(k, self.period, raw);
-            route.clamped += u64::from(clamped);
-            route.due = m;
+            let (m, raw) = (route.due, route.raw);
             let j = route.from.index();
+            let outbox = &self.outboxes[j];
             let got = match &mut route.impaired {
-                None => newest_at_or_before(&self.history[j], self.capacity, m),
-                Some(imp) => {
+                None => newest_at_or_before(&outbox.ring, self.capacity, m),
+                Some(a) => {
                     let x = (t - raw.max(0.0)) / self.period;
-                    imp.arrive(&self.history[j], self.capacity, m, x);
-                    imp.held
+                    outbox.impaired[a.link].arrive(&mut a.held, &outbox.ring, self.capacity, m, x);
+                    a.held
                 }
             };
             *slot = match got {
@@ -276,8 +375,22 @@ impl Network {
             .ceil()
             .min((scenario.ticks() + 1) as f64);
         let capacity = delay_ticks as usize + 2 + lead;
-        let n = scenario.agents.len();
-        let mut impaired_out = vec![Vec::new(); n];
+        // Empty slots carry an impossible tick so that they are never selected.
+        let empty = NeighbourSample {
+            sent_tick: i64::MIN,
+            sent_t: f64::NAN,
+            dxh: [f64::NAN; 2],
+            dxh_dot: [f64::NAN; 2],
+            from: AgentId::from_index(0),
+        };
+        let mut outboxes: Vec<Outbox> = AgentId::all(scenario.agents.len())
+            .map(|from| Outbox {
+                from,
+                ring: vec![Slot(empty); capacity],
+                impaired: Vec::new(),
+                published: 0,
+            })
+            .collect();
         let mut omegas: Vec<(f64, f64)> = Vec::new();
         let routes = scenario
             .agents
@@ -286,8 +399,7 @@ impl Network {
             .map(|(i, a)| {
                 a.neighbours
                     .iter()
-                    .enumerate()
-                    .map(|(r, e)| Route {
+                    .map(|e| Route {
                         from: e.from,
                         delay: e.delay,
                         omega: match omegas
@@ -305,11 +417,12 @@ impl Network {
                         delivered: 0,
                         newest: -1,
                         due: -1,
+                        raw: 0.0,
                         impaired: e.impairment.as_ref().map(|class| {
-                            impaired_out[e.from.index()].push((i, r));
+                            let sender = &mut outboxes[e.from.index()].impaired;
                             // Each edge its own stream: the class's seed and the edge.
                             let edge = ((i as u64) << 32) | e.from.index() as u64;
-                            Box::new(Impaired {
+                            sender.push(Impaired {
                                 class: class.clone(),
                                 rng: Rng::new(sample_seed(class.seed, mix(edge))),
                                 bad: false,
@@ -321,35 +434,28 @@ impl Network {
                                     };
                                     capacity
                                 ],
-                                held: None,
                                 lost: 0,
                                 duplicated: 0,
+                            });
+                            Box::new(Arrival {
+                                link: sender.len() - 1,
+                                held: None,
                             })
                         }),
                     })
                     .collect()
             })
             .collect();
-        // Empty slots carry an impossible tick so that they are never selected.
-        let empty = NeighbourSample {
-            sent_tick: i64::MIN,
-            sent_t: f64::NAN,
-            dxh: [f64::NAN; 2],
-            dxh_dot: [f64::NAN; 2],
-            from: AgentId::from_index(0),
-        };
         Self {
             period: scenario.period,
             trajectory: scenario.trajectory,
             routes,
-            history: vec![vec![Slot(empty); capacity]; scenario.agents.len()],
+            outboxes,
             xh0,
             capacity,
             sines: vec![0.0; omegas.len()],
             omegas,
             sines_tick: None,
-            impaired_out,
-            published: vec![0; n],
         }
     }
 
@@ -360,7 +466,9 @@ impl Network {
     pub fn deliver(&mut self, k: u64, receiver: AgentId, out: &mut [NeighbourSample<f64>]) {
         self.update_sines(k);
         let (routes, senders) = self.split();
-        senders.deliver(k, &mut routes[receiver.index()], out);
+        let routes = &mut routes[receiver.index()];
+        senders.plan(k, routes);
+        senders.deliver(k, routes, out);
     }
 
     /// On each of `receiver`'s links, in link order, the sample number its last delivery was
@@ -379,12 +487,15 @@ impl Network {
         self.update_sines(k);
         let (routes, senders) = self.split();
         let each = |routes: &mut [Vec<Route>], out: &mut [Vec<NeighbourSample<f64>>]| {
+            for r in routes.iter_mut() {
+                senders.plan(k, r);
+            }
             for (r, o) in routes.iter_mut().zip(out) {
                 senders.deliver(k, r, o);
             }
         };
         if parallel {
-            crate::team::split2(routes, out, |_, r, o| each(r, o));
+            crate::team::split2(true, routes, out, |_, r, o| each(r, o));
         } else {
             assert_eq!(routes.len(), out.len(), "one delivery buffer per agent");
             each(routes, out);
@@ -409,7 +520,7 @@ impl Network {
             Senders {
                 period: self.period,
                 trajectory: &self.trajectory,
-                history: &self.history,
+                outboxes: &self.outboxes,
                 xh0: &self.xh0,
                 capacity: self.capacity,
                 sines: &self.sines,
@@ -424,31 +535,23 @@ impl Network {
         from: AgentId,
         sample: NeighbourSample<f64>,
     ) -> Result<(), Unpublishable> {
-        let ring = self
-            .history
+        let (outboxes, publishing) = self.outboxes();
+        let outbox = outboxes
             .get_mut(from.index())
             .ok_or(Unpublishable::UnknownSender(from))?;
-        if sample.from != from {
-            return Err(Unpublishable::WrongSender {
-                from,
-                named: sample.from.get(),
-            });
-        }
-        let tick = usize::try_from(sample.sent_tick)
-            .map_err(|_| Unpublishable::NegativeTick(sample.sent_tick))?;
-        ring[tick % self.capacity] = Slot(sample);
-        self.published[from.index()] += 1;
-        for &(i, r) in &self.impaired_out[from.index()] {
-            if let Some(imp) = self.routes[i][r].impaired.as_mut() {
-                imp.draw(
-                    sample.sent_tick,
-                    sample.sent_tick as f64 * self.period,
-                    self.period,
-                    self.capacity,
-                );
-            }
-        }
-        Ok(())
+        publishing.publish(outbox, sample)
+    }
+
+    /// Every sender's outbox, in agent order, and how to publish into one: senders that publish
+    /// side by side (each its own outbox) leave the same network as one after the other.
+    pub fn outboxes(&mut self) -> (&mut [Outbox], Publishing) {
+        (
+            &mut self.outboxes,
+            Publishing {
+                period: self.period,
+                capacity: self.capacity,
+            },
+        )
     }
 
     /// Per-edge statistics after `ticks` delivered ticks.
@@ -458,15 +561,19 @@ impl Network {
             .iter()
             .enumerate()
             .flat_map(|(i, rs)| {
-                rs.iter().map(move |r| EdgeStats {
-                    to: AgentId::from_index(i),
-                    from: r.from,
-                    clamped_fraction: r.clamped as f64 / ticks,
-                    max_age: r.max_age,
-                    sent: self.published[r.from.index()],
-                    delivered: r.delivered,
-                    lost: r.impaired.as_ref().map_or(0, |m| m.lost),
-                    duplicated: r.impaired.as_ref().map_or(0, |m| m.duplicated),
+                rs.iter().map(move |r| {
+                    let outbox = &self.outboxes[r.from.index()];
+                    let imp = r.impaired.as_ref().map(|a| &outbox.impaired[a.link]);
+                    EdgeStats {
+                        to: AgentId::from_index(i),
+                        from: r.from,
+                        clamped_fraction: r.clamped as f64 / ticks,
+                        max_age: r.max_age,
+                        sent: outbox.published,
+                        delivered: r.delivered,
+                        lost: imp.map_or(0, |m| m.lost),
+                        duplicated: imp.map_or(0, |m| m.duplicated),
+                    }
                 })
             })
             .collect()

@@ -132,9 +132,11 @@ pub struct Recorder<W: Write> {
     csv: BufWriter<W>,
     every: u64,
     line: String,
-    /// Per agent, its columns of the current row (formatted apart, in shares on the worker team
-    /// when `parallel`, then joined in agent order: the same bytes either way).
+    /// Per agent, its columns of the current row and its fault column (formatted apart, in
+    /// shares on the worker team when `parallel`, then joined in agent order: the same bytes
+    /// either way).
     cells: Vec<String>,
+    fault_cells: Vec<String>,
     parallel: bool,
     /// The rows so far.
     pub series: Series,
@@ -166,6 +168,7 @@ impl<W: Write> Recorder<W> {
             cells: (0..n)
                 .map(|_| String::with_capacity(64 * (10 + p)))
                 .collect(),
+            fault_cells: (0..n).map(|_| String::with_capacity(8)).collect(),
             parallel: n >= crate::bank::PARALLEL_FROM,
             series: Series {
                 agents: vec![AgentSeries::default(); n],
@@ -206,41 +209,53 @@ impl<W: Write> Recorder<W> {
         series.rows += 1;
         series.t.push(t);
         series.xd.push(xd);
-        let each =
-            |agents: &[AgentTick<'_>], series: &mut [AgentSeries], row_cells: &mut [String]| {
-                let mut b = ryu::Buffer::new();
-                for ((a, s), c) in agents.iter().zip(series).zip(row_cells) {
-                    c.clear();
-                    let dx = sub(a.x, xd);
-                    let obs = sub(a.xh, a.x);
-                    for v in [a.x, dx, obs, a.theta_k] {
-                        cells(c, &mut b, v);
-                    }
-                    cells(c, &mut b, a.theta_d.iter().copied());
-                    cells(c, &mut b, a.tau);
-                    s.x.push(a.x);
-                    s.dx.push(dx);
-                    s.dv.push(sub(a.v, xd_dot));
-                    s.obs.push(obs);
-                    s.theta_k.push(a.theta_k);
-                    // At most MAX_DYN_PARAMS by construction (a slice of the telemetry's array).
-                    s.theta_d
-                        .push(a.theta_d.iter().copied().take(MAX_DYN_PARAMS).collect());
-                    s.tau.push(a.tau);
+        let each = |r: std::ops::Range<usize>,
+                    series: &mut [AgentSeries],
+                    row_cells: &mut [String],
+                    fault_cells: &mut [String]| {
+            let mut b = ryu::Buffer::new();
+            for (f, c) in faults
+                .get(r.clone())
+                .unwrap_or_default()
+                .iter()
+                .zip(fault_cells)
+            {
+                c.clear();
+                let _ = write!(c, ",{}", f.bits());
+            }
+            let agents = agents.get(r).unwrap_or_default();
+            for ((a, s), c) in agents.iter().zip(series).zip(row_cells) {
+                c.clear();
+                let dx = sub(a.x, xd);
+                let obs = sub(a.xh, a.x);
+                for v in [a.x, dx, obs, a.theta_k] {
+                    cells(c, &mut b, v);
                 }
-            };
-        if self.parallel {
-            crate::team::split2(&mut series.agents, &mut self.cells, |r, s, c| {
-                each(agents.get(r).unwrap_or_default(), s, c)
-            });
-        } else {
-            each(agents, &mut series.agents, &mut self.cells);
-        }
+                cells(c, &mut b, a.theta_d.iter().copied());
+                cells(c, &mut b, a.tau);
+                s.x.push(a.x);
+                s.dx.push(dx);
+                s.dv.push(sub(a.v, xd_dot));
+                s.obs.push(obs);
+                s.theta_k.push(a.theta_k);
+                // At most MAX_DYN_PARAMS by construction (a slice of the telemetry's array).
+                s.theta_d
+                    .push(a.theta_d.iter().copied().take(MAX_DYN_PARAMS).collect());
+                s.tau.push(a.tau);
+            }
+        };
+        crate::team::split3(
+            self.parallel,
+            &mut series.agents,
+            &mut self.cells,
+            &mut self.fault_cells,
+            each,
+        );
         for c in &self.cells[..agents.len().min(self.cells.len())] {
             l.push_str(c);
         }
-        for f in faults {
-            let _ = write!(l, ",{}", f.bits());
+        for c in &self.fault_cells[..faults.len().min(self.fault_cells.len())] {
+            l.push_str(c);
         }
         l.push('\n');
         self.csv.write_all(l.as_bytes())

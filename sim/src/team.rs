@@ -174,27 +174,51 @@ impl<T> Base<T> {
 }
 
 /// Runs `f(range, &mut a[range], &mut b[range])` over shares of `a` and `b` (of equal length) on
-/// the team, or over the whole on the caller when the team is busy (another caller, or a nested
-/// call from inside a job) or has no workers.
+/// the team when `shared`, else (or when the team is busy: another caller, or a nested call from
+/// inside a job; or has no workers) over the whole on the caller.
 pub fn split2<A: Send, B: Send>(
+    shared: bool,
     a: &mut [A],
     b: &mut [B],
     f: impl Fn(Range<usize>, &mut [A], &mut [B]) + Sync,
 ) {
-    assert_eq!(a.len(), b.len(), "the split slices have one item per agent");
+    // A slice of `()` takes no memory.
+    let mut none = vec![(); a.len()];
+    split3(shared, a, b, &mut none, |r, a, b, _| f(r, a, b));
+}
+
+/// [`split2`] over three slices of equal length.
+pub fn split3<A: Send, B: Send, C: Send>(
+    shared: bool,
+    a: &mut [A],
+    b: &mut [B],
+    c: &mut [C],
+    f: impl Fn(Range<usize>, &mut [A], &mut [B], &mut [C]) + Sync,
+) {
     let n = a.len();
+    assert!(
+        b.len() == n && c.len() == n,
+        "the split slices have one item per agent"
+    );
+    if !shared {
+        return f(0..n, a, b, c);
+    }
     let team = Team::global();
     let parts = team.parts();
-    let (pa, pb) = (Base(a.as_mut_ptr()), Base(b.as_mut_ptr()));
+    let (pa, pb, pc) = (
+        Base(a.as_mut_ptr()),
+        Base(b.as_mut_ptr()),
+        Base(c.as_mut_ptr()),
+    );
     let job = |part: usize| {
         let r = share(n, part, parts);
-        // SAFETY: `share` gives each part a disjoint range within `0..n`; `a` and `b` are
+        // SAFETY: `share` gives each part a disjoint range within `0..n`; the slices are
         // borrowed mutably for this whole call, which returns only when every part is done.
-        let (sa, sb) = unsafe { (pa.items(&r), pb.items(&r)) };
-        f(r, sa, sb);
+        let (sa, sb, sc) = unsafe { (pa.items(&r), pb.items(&r), pc.items(&r)) };
+        f(r, sa, sb, sc);
     };
     if !team.run(&job) {
-        f(0..n, a, b);
+        f(0..n, a, b, c);
     }
 }
 
@@ -208,7 +232,7 @@ mod tests {
             let mut a = vec![0u32; n];
             let mut b: Vec<usize> = (0..n).collect();
             for round in 1..=50u32 {
-                split2(&mut a, &mut b, |r, sa, sb| {
+                split2(true, &mut a, &mut b, |r, sa, sb| {
                     for ((x, y), i) in sa.iter_mut().zip(sb.iter()).zip(r) {
                         assert_eq!(*y, i, "the slices line up with the range");
                         *x += 1;
@@ -229,13 +253,13 @@ mod tests {
             let mut a = vec![0u32; 100];
             let mut b = vec![0u8; 100];
             let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                split2(&mut a, &mut b, |range, sa, _| {
+                split2(true, &mut a, &mut b, |range, sa, _| {
                     assert!(!range.contains(&bad), "share with item {bad} fails");
                     sa.iter_mut().for_each(|x| *x = 1);
                 })
             }));
             assert!(r.is_err(), "item {bad}: the panic reaches the caller");
-            split2(&mut a, &mut b, |_, sa, _| {
+            split2(true, &mut a, &mut b, |_, sa, _| {
                 sa.iter_mut().for_each(|x| *x = 2)
             });
             assert!(

@@ -55,15 +55,50 @@ fn shared_ticks_equal_the_serial_ticks_bit_for_bit() {
 /// whether the ticks are shared or not.
 #[test]
 fn shared_recording_equals_the_serial_recording_byte_for_byte() {
-    let s = large(0.3);
+    assert_recordings_equal(&large(0.3));
+}
+
+/// The same over an impaired network: senders publish in shares, each drawing its own edges'
+/// losses, bursts, jitter and duplicates, which the receivers' deliveries then read.
+#[test]
+fn shared_publishing_over_impaired_edges_equals_the_serial_byte_for_byte() {
+    let mut s = large(0.3);
+    let class = scenario::Impairment {
+        loss: Some(0.1),
+        burst: Some(scenario::Burst {
+            good_to_bad: 0.05,
+            bad_to_good: 0.3,
+            loss_good: 0.0,
+            loss_bad: 0.8,
+        }),
+        jitter: Some(0.004),
+        duplicate: Some(0.05),
+        outages: vec![[0.1, 0.15]],
+        seed: 3,
+    };
+    for e in s.agents.iter_mut().flat_map(|a| &mut a.neighbours) {
+        e.impairment = Some(class.clone());
+    }
+    let lost = assert_recordings_equal(&s);
+    assert!(lost > 1000, "the impairments lose samples ({lost})");
+}
+
+/// Asserts that `s` records the same bytes, metrics and edge statistics shared and serial;
+/// the samples its network lost.
+fn assert_recordings_equal(s: &scenario::Scenario) -> u64 {
     let csv = |parallel: bool| {
-        let mut bank = InProcess::new(&s, ControllerKind::Paper, FloatType::F64).unwrap();
+        let mut bank = InProcess::new(s, ControllerKind::Paper, FloatType::F64).unwrap();
         if !parallel {
             bank = bank.serial();
         }
         let mut out = Vec::new();
-        let o = sim::simulate(&s, &mut bank, &mut out, |_| true).unwrap();
-        (out, format!("{:?} {:?}", o.metrics.latest(), o.edge_stats))
+        let o = sim::simulate(s, &mut bank, &mut out, |_| true).unwrap();
+        let lost = o.edge_stats.iter().map(|e| e.lost).sum::<u64>();
+        (
+            out,
+            format!("{:?} {:?}", o.metrics.latest(), o.edge_stats),
+            lost,
+        )
     };
     let (serial, shared) = (csv(false), csv(true));
     assert!(serial.0.len() > 100_000, "a real recording");
@@ -71,5 +106,6 @@ fn shared_recording_equals_the_serial_recording_byte_for_byte() {
         serial.0 == shared.0,
         "the shared CSV differs from the serial one"
     );
-    assert_eq!(serial.1, shared.1, "the metrics differ");
+    assert_eq!(serial.1, shared.1, "the metrics or edge statistics differ");
+    serial.2
 }
