@@ -20,3 +20,18 @@ pub use tick::{simulate, simulate_in_process, Ending, FaultLog, Outcome, SimErro
 /// The host's arm: the `plant` crate's arm in f64 (RK4 with a zero-order-hold torque). Only the
 /// host simulates it; agents never see its parameters.
 pub type Plant = plant::Plant<f64>;
+
+/// Starts loading the cache line at `p` (where the CPU has an instruction for it): for the tick's
+/// reads and writes that land all over memory much larger than the cache (senders' histories,
+/// recorded series), asked for ahead of the work that uses them.
+#[inline]
+pub(crate) fn prefetch<T>(p: *const T) {
+    // SAFETY: SSE is part of every x86_64 target; a prefetch reads nothing the program sees and
+    // never faults, whatever the address.
+    #[cfg(target_arch = "x86_64")]
+    unsafe {
+        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(p.cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}

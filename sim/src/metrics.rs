@@ -211,6 +211,10 @@ pub struct Metrics {
     /// Each agent's previous torque, and Σ |τ_i(k) − τ_i(k−1)|² over the second half of the run.
     prev_tau: Vec<[f64; 2]>,
     chatter: (f64, u64),
+    /// Per agent, this tick's ‖Δx‖, ‖Δ̃x‖, ‖θ̃k‖ and ‖θ̃d‖ (computed in shares on the worker team
+    /// when `parallel` and the graph is large, summed in agent order: the same bits either way).
+    norms: Vec<[f64; 4]>,
+    parallel: bool,
     /// Checkpoints reached so far.
     pub checkpoints: Vec<Checkpoint>,
 }
@@ -244,8 +248,16 @@ impl Metrics {
             pairs: PairScratch::default(),
             prev_tau: Vec::new(),
             chatter: (0.0, 0),
+            norms: Vec::new(),
+            parallel: true,
             checkpoints: Vec::new(),
         }
+    }
+
+    /// The same metrics computed on the calling thread only.
+    pub fn serial(mut self) -> Self {
+        self.parallel = false;
+        self
     }
 
     /// Adds tick `k` with desired position `xd`.
@@ -265,15 +277,23 @@ impl Metrics {
         } else {
             self.last_errors.synchronization
         };
-        let SpreadsOf([tracking, observer, theta_k, theta_d]) =
-            Spread::all_of(agents.iter().map(|a| {
-                [
+        let n = agents.len();
+        let (true_k, true_d) = (self.theta_k, &self.theta_d);
+        let each = |r: std::ops::Range<usize>, out: &mut [[f64; 4]], _: &mut [()]| {
+            for (o, a) in out.iter_mut().zip(&agents[r]) {
+                *o = [
                     norm(a.x, xd),
                     norm(a.xh, a.x),
-                    dist(&a.theta_k, &self.theta_k),
-                    dist(a.theta_d, &self.theta_d),
-                ]
-            }));
+                    dist(&a.theta_k, &true_k),
+                    dist(a.theta_d, true_d),
+                ];
+            }
+        };
+        self.norms.resize(n, [0.0; 4]);
+        let shared = self.parallel && n >= crate::bank::PARALLEL_FROM;
+        crate::team::split2(shared, &mut self.norms, &mut vec![(); n], each);
+        let SpreadsOf([tracking, observer, theta_k, theta_d]) =
+            Spread::all_of(self.norms.iter().copied());
         let e = Errors {
             tracking,
             observer,

@@ -138,21 +138,6 @@ fn newest_at_or_before(ring: &[Slot], capacity: usize, m: i64) -> Option<Neighbo
         .max_by_key(|s| s.sent_tick)
 }
 
-/// Starts loading `slot` into the cache (where the CPU has an instruction for it).
-#[inline]
-fn prefetch(slot: &Slot) {
-    // SAFETY: SSE is part of every x86_64 target; a prefetch reads nothing the program sees and
-    // never faults, and the address is a live reference's.
-    #[cfg(target_arch = "x86_64")]
-    unsafe {
-        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(
-            std::ptr::from_ref(slot).cast(),
-        );
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = slot;
-}
-
 /// One sample of a sender's history on a cache line of its own: a delivery reads one slot of a
 /// ring it did not read last tick (a cache miss per edge in a large scenario), and an unaligned
 /// 56-byte sample would straddle two lines three times in four.
@@ -248,7 +233,7 @@ impl Publishing {
     /// Asks the CPU to fetch the slot the outbox's sample of tick `k` goes into: senders publish
     /// one after the other into rings too large for the cache, each a wait for memory otherwise.
     pub fn prepare(&self, outbox: &Outbox, k: u64) {
-        prefetch(&outbox.ring[(k % self.capacity as u64) as usize]);
+        crate::prefetch(&outbox.ring[(k % self.capacity as u64) as usize]);
     }
 
     /// Records what the outbox's sender sent; refused (and not recorded) unless the sample names
@@ -304,7 +289,7 @@ impl Senders<'_> {
             (route.due, route.raw) = (m, raw);
             let ring = &self.outboxes[route.from.index()].ring;
             if let Some(slot) = usize::try_from(m).ok().map(|m| &ring[m % self.capacity]) {
-                prefetch(slot);
+                crate::prefetch(slot);
             }
         }
     }

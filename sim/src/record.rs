@@ -59,6 +59,20 @@ pub fn series_rows(agents: usize) -> usize {
 }
 
 impl AgentSeries {
+    /// Prefetches where each series' next row goes.
+    fn prefetch_ends(&self) {
+        fn end<T>(v: &[T]) {
+            crate::prefetch(v.as_ptr().wrapping_add(v.len()));
+        }
+        end(&self.x);
+        end(&self.dx);
+        end(&self.dv);
+        end(&self.obs);
+        end(&self.theta_k);
+        end(&self.theta_d);
+        end(&self.tau);
+    }
+
     fn keep(&mut self, f: impl Fn(usize) -> bool) {
         fn retain<T>(v: &mut Vec<T>, f: &impl Fn(usize) -> bool) {
             let mut i = 0;
@@ -222,6 +236,11 @@ impl<W: Write> Recorder<W> {
             {
                 c.clear();
                 let _ = write!(c, ",{}", f.bits());
+            }
+            // Each agent's series were last touched a row ago: ask for the lines the pushes
+            // below write before formatting the cells.
+            for s in &*series {
+                s.prefetch_ends();
             }
             let agents = agents.get(r).unwrap_or_default();
             for ((a, s), c) in agents.iter().zip(series).zip(row_cells) {

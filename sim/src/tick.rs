@@ -423,9 +423,6 @@ pub fn simulate<W: Write>(
         scenario.agents.len(),
         scenario.n_theta_d(),
     )?;
-    if !bank.shares_ticks() {
-        recorder = recorder.serial();
-    }
     let mut metrics = Metrics::new(
         scenario.period,
         scenario.plant.theta_k(),
@@ -434,6 +431,10 @@ pub fn simulate<W: Write>(
         u64::from(scenario.record_every),
         scenario.ticks(),
     );
+    if !bank.shares_ticks() {
+        recorder = recorder.serial();
+        metrics = metrics.serial();
+    }
     let started = Instant::now();
     let ending = run(&mut sim, bank, &mut recorder, &mut metrics, on_tick)?;
     let wall_s = started.elapsed().as_secs_f64();
