@@ -90,9 +90,16 @@ text[start + 1:end] = rows
 open(sys.argv[2], "w").write("\n".join(text))
 PY
 
-"$bin/latency" scale --agents 1024 --seconds 2 --json "$out/scale.json" >/dev/null
-rtf=$(json "$out/scale.json" "'%.1f' % d[0]['real_time_factor']")
-rtfrec=$(json "$out/scale.json" "'%.1f' % d[0]['recorded_real_time_factor']")
+# Five runs: this VM's speed drifts by up to 1.5× over minutes, so one run says little; the median
+# and the range are printed.
+for i in 1 2 3 4 5; do
+    "$bin/latency" scale --agents 1024 --seconds 2 --json "$out/scale-$i.json" >/dev/null
+done
+spread() { # the median and range of field $1 over the five runs
+    python3 -c "import json,statistics,sys; v=[json.load(open(f'$out/scale-{i}.json'))[0][sys.argv[1]] for i in range(1,6)]; print(f'{statistics.median(v):.1f}× (five 2 s runs: {min(v):.1f}–{max(v):.1f}×)')" "$1"
+}
+rtf=$(spread real_time_factor)
+rtfrec=$(spread recorded_real_time_factor)
 "$bin/latency" scale --agents 10000 --seconds 0.5 --json "$out/scale10k.json" >/dev/null
 rtf10k=$(json "$out/scale10k.json" "'%.2f' % d[0]['real_time_factor']")
 rtf10krec=$(json "$out/scale10k.json" "'%.2f' % d[0]['recorded_real_time_factor']")
@@ -150,7 +157,7 @@ echo "  ${hil6event} µs); in the 20 s run ${ticklock} µs. One agent: ${hil1} �
 echo "  Realtime, six agents at 1 kHz, input → output p50: ${rtevent} µs event-triggered, ${rttime} µs time-triggered."
 echo "  Allocations after start-up in every HIL process, transport included: ${allocs}."
 echo "- Realtime 20 s run: host wake-up lateness p99 ${lateness} µs, ${stalls} VM stalls counted apart."
-echo "- 1,024 generated agents in process, the tick shared by $(nproc) CPUs: ${rtf}× real time bare, ${rtfrec}× with"
+echo "- 1,024 generated agents in process, the tick shared by $(nproc) CPUs: ${rtf} real time bare, ${rtfrec} with"
 echo "  recording; 10,000 agents: ${rtf10k}× and ${rtf10krec}×."
 echo "- Cortex-M4F under QEMU: ${fw}"
 echo "- Across two hosts (network namespaces through sim-link, \`bash scripts/multihost-demo.sh\`): ${mh}"
