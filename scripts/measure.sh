@@ -96,7 +96,7 @@ for i in 1 2 3 4 5; do
     "$bin/latency" scale --agents 1024 --seconds 2 --json "$out/scale-$i.json" >/dev/null
 done
 spread() { # the median and range of field $1 over the five runs
-    python3 -c "import json,statistics,sys; v=[json.load(open(f'$out/scale-{i}.json'))[0][sys.argv[1]] for i in range(1,6)]; print(f'{statistics.median(v):.1f}× (five 2 s runs: {min(v):.1f}–{max(v):.1f}×)')" "$1"
+    python3 -c "import json,statistics,sys; v=[json.load(open(f'$out/scale-{i}.json'))[0][sys.argv[1]] for i in range(1,6)]; print(f'{statistics.median(v):.1f}× (five 2 s runs: {min(v):.2f}–{max(v):.2f}×)')" "$1"
 }
 rtf=$(spread real_time_factor)
 rtfrec=$(spread recorded_real_time_factor)

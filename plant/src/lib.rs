@@ -25,38 +25,39 @@ pub trait Float:
     fn sincos(self) -> (Self, Self);
     /// sin x.
     fn sin(self) -> Self;
-    /// Per lane, a truth value (`bool` for a plain float).
+    /// Per lane, a truth value (`bool` for a plain float). The `mask_` names keep clear of the
+    /// `select` and friends a generic caller's other float traits (simba's) bring.
     type Mask: Copy;
     /// Per lane, whether −b ≤ x ≤ b (false for NaN).
-    fn within(self, b: f64) -> Self::Mask;
+    fn mask_within(self, b: f64) -> Self::Mask;
     /// Per lane, both.
-    fn both(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    fn mask_and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
     /// Whether every lane holds.
-    fn all(m: Self::Mask) -> bool;
+    fn mask_all(m: Self::Mask) -> bool;
     /// Whether any lane holds.
-    fn any(m: Self::Mask) -> bool;
+    fn mask_any(m: Self::Mask) -> bool;
     /// Per lane, `a` where `m` holds, else `b`.
-    fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+    fn mask_select(m: Self::Mask, a: Self, b: Self) -> Self;
 }
 
 /// The [`Float`] items a plain float has alike, whatever its width.
 macro_rules! scalar_lanes {
     () => {
         type Mask = bool;
-        fn within(self, b: f64) -> bool {
+        fn mask_within(self, b: f64) -> bool {
             let b = Self::of(b);
             self >= -b && self <= b
         }
-        fn both(a: bool, b: bool) -> bool {
+        fn mask_and(a: bool, b: bool) -> bool {
             a && b
         }
-        fn all(m: bool) -> bool {
+        fn mask_all(m: bool) -> bool {
             m
         }
-        fn any(m: bool) -> bool {
+        fn mask_any(m: bool) -> bool {
             m
         }
-        fn select(m: bool, a: Self, b: Self) -> Self {
+        fn mask_select(m: bool, a: Self, b: Self) -> Self {
             if m {
                 a
             } else {
@@ -134,19 +135,19 @@ impl<const N: usize> Float for Lanes<N> {
         Lanes(self.0.map(libm::sin))
     }
     type Mask = [bool; N];
-    fn within(self, b: f64) -> [bool; N] {
-        self.0.map(|x| x.within(b))
+    fn mask_within(self, b: f64) -> [bool; N] {
+        self.0.map(|x| x.mask_within(b))
     }
-    fn both(a: [bool; N], b: [bool; N]) -> [bool; N] {
+    fn mask_and(a: [bool; N], b: [bool; N]) -> [bool; N] {
         core::array::from_fn(|l| a[l] && b[l])
     }
-    fn all(m: [bool; N]) -> bool {
+    fn mask_all(m: [bool; N]) -> bool {
         m.iter().all(|&x| x)
     }
-    fn any(m: [bool; N]) -> bool {
+    fn mask_any(m: [bool; N]) -> bool {
         m.iter().any(|&x| x)
     }
-    fn select(m: [bool; N], a: Self, b: Self) -> Self {
+    fn mask_select(m: [bool; N], a: Self, b: Self) -> Self {
         Lanes(core::array::from_fn(|l| if m[l] { a.0[l] } else { b.0[l] }))
     }
 }
@@ -265,8 +266,11 @@ impl<F: Float> Angles<F> {
     /// Arms side by side ([`Lanes`]) each take their own way.
     #[inline(always)]
     fn shifted(&self, q: [F; 2], dq: [F; 2]) -> Self {
-        let small = F::both(dq[0].within(SMALL_SHIFT), dq[1].within(SMALL_SHIFT));
-        if !F::any(small) {
+        let small = F::mask_and(
+            dq[0].mask_within(SMALL_SHIFT),
+            dq[1].mask_within(SMALL_SHIFT),
+        );
+        if !F::mask_any(small) {
             return Self::of(add(q, dq));
         }
         let ((sd1, cd1), (sd2, cd2)) = (small_sincos(dq[0]), small_sincos(dq[1]));
@@ -276,11 +280,11 @@ impl<F: Float> Angles<F> {
             self.s2 * cd2 + self.c2 * sd2,
             self.c2 * cd2 - self.s2 * sd2,
         );
-        if F::all(small) {
+        if F::mask_all(small) {
             return series;
         }
         let whole = Self::of(add(q, dq));
-        let pick = |a, b| F::select(small, a, b);
+        let pick = |a, b| F::mask_select(small, a, b);
         Self {
             s1: pick(series.s1, whole.s1),
             c1: pick(series.c1, whole.c1),
@@ -698,23 +702,32 @@ mod tests {
         assert!(worst < 2e-6, "{worst:e}");
     }
 
-    /// Arms side by side end in the bits each ends in alone: seven arms (a group of four and
-    /// three alone) of different links, over 40 periods of 50 ms (a sub-step of 12.5 ms takes a
-    /// stage of the fast arms past `SMALL_SHIFT` while the slow ones stay in it, so a group's
-    /// lanes go both ways), one arm's torque NaN from the start.
+    /// Arms side by side end in the bits each ends in alone: fifteen arms of different links
+    /// (three groups of four and three alone) over 40 periods of 50 ms, where a sub-step of
+    /// 12.5 ms takes the stages of an arm faster than 5 rad/s past `SMALL_SHIFT`: the first
+    /// group mixes fast and slow arms and one arm's torque is NaN, the second starts slow, the
+    /// third fast; every way a group can go (all lanes in the series' range, none, some) is
+    /// seen.
     #[test]
     fn arms_side_by_side_end_in_the_bits_each_ends_in_alone() {
-        let arm = |i: usize| ArmParams {
-            l1: 0.9 + 0.05 * i as f64,
-            m2: 0.4 + 0.1 * i as f64,
-            ..ARM
+        let fast = |i: usize| match i {
+            0..=3 => i % 2 == 1,
+            4..=7 => false,
+            8..=11 => true,
+            _ => i % 2 == 0,
         };
-        let arms: [Plant<f64>; 7] = core::array::from_fn(|i| {
-            let mut p = Plant::new(arm(i), [0.3 * i as f64, -0.2]);
-            let fast = i % 2 == 1;
+        let arms: [Plant<f64>; 15] = core::array::from_fn(|i| {
+            let mut p = Plant::new(
+                ArmParams {
+                    l1: 0.9 + 0.05 * i as f64,
+                    m2: 0.4 + 0.1 * i as f64,
+                    ..ARM
+                },
+                [0.0; 2],
+            );
             p.set_state(JointState {
                 q: [0.3 * i as f64, -0.2],
-                q_dot: if fast { [9.0, -12.0] } else { [0.2, -0.1] },
+                q_dot: if fast(i) { [9.0, -12.0] } else { [0.2, -0.1] },
             });
             p
         });
@@ -725,30 +738,105 @@ mod tests {
                 [f64::from(k % 7) - 3.0, 0.5 * i as f64]
             }
         };
+        let bits = |p: &Plant<f64>| {
+            let (s, a) = (p.state, p.angles);
+            [
+                s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], a.s1, a.c1, a.s2, a.c2, a.s12, a.c12,
+            ]
+            .map(f64::to_bits)
+        };
         let (mut together, mut alone) = (arms.clone(), arms);
-        let mut mixed = false;
+        // (all in range, none, some) seen for a group's first stage.
+        let mut seen = [false; 3];
         for k in 0..40 {
-            let before = together.clone();
+            for group in together[..12].chunks(LANES) {
+                let small = group.iter().filter(|p| {
+                    let s = p.state();
+                    0.05 / 8.0 * s.q_dot[0].abs().max(s.q_dot[1].abs()) <= SMALL_SHIFT
+                });
+                seen[match small.count() {
+                    LANES => 0,
+                    0 => 1,
+                    _ => 2,
+                }] = true;
+            }
             advance_all(&mut together, |i| tau(i, k), 0.05, 4);
             for (i, p) in alone.iter_mut().enumerate() {
                 p.advance(tau(i, k), 0.05, 4);
             }
-            let bits = |p: &Plant<f64>| {
-                let (s, a) = (p.state, p.angles);
-                [
-                    s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], a.s1, a.c1, a.s2, a.c2, a.s12, a.c12,
-                ]
-                .map(f64::to_bits)
-            };
             for (i, (a, b)) in together.iter().zip(&alone).enumerate() {
                 assert_eq!(bits(a), bits(b), "arm {i}, period {k}");
             }
-            // Whether this period's first stage left the series' range on some lanes only.
-            let shift = |p: &Plant<f64>| 0.05 / 8.0 * p.state.q_dot[0].abs() > SMALL_SHIFT;
-            let fast: [bool; LANES] = core::array::from_fn(|l| shift(&before[l]));
-            mixed |= fast.contains(&true) && fast.contains(&false);
         }
-        assert!(mixed, "no period took a group's lanes both ways");
+        assert_eq!(
+            seen, [true; 3],
+            "(all, none, some) lanes in the series' range"
+        );
+    }
+
+    /// RK4 with sin and cos taken whole at every stage, from the public q̈.
+    fn whole_rk4<F: Float>(p: &Plant<F>, s: JointState<F>, dt: F, n: u32) -> JointState<F> {
+        let (h, two, sixth) = (dt / F::of(f64::from(n)), F::of(2.0), F::of(1.0 / 6.0));
+        let (mut q, mut v) = (s.q, s.q_dot);
+        let tau = [F::of(0.0); 2];
+        for _ in 0..n {
+            let f = |dq: [F; 2], dv: [F; 2], k: F| {
+                let (qs, vs) = (add(q, scale(k, dq)), add(v, scale(k, dv)));
+                (vs, p.acceleration(qs, vs, tau))
+            };
+            let (k1q, k1v) = f([F::of(0.0); 2], [F::of(0.0); 2], F::of(0.0));
+            let (k2q, k2v) = f(k1q, k1v, h * F::of(0.5));
+            let (k3q, k3v) = f(k2q, k2v, h * F::of(0.5));
+            let (k4q, k4v) = f(k3q, k3v, h);
+            for d in 0..2 {
+                q[d] = q[d] + h * sixth * (k1q[d] + two * k2q[d] + two * k3q[d] + k4q[d]);
+                v[d] = v[d] + h * sixth * (k1v[d] + two * k2v[d] + two * k3v[d] + k4v[d]);
+            }
+        }
+        JointState { q, q_dot: v }
+    }
+
+    /// The largest difference of q and q̇ between `advance` and [`whole_rk4`], each from the
+    /// other's state of the period before, over 2,000 periods of 1 ms (4 sub-steps) of an arm
+    /// swinging freely at several rad/s: what the shifted angles add per period. Asserts that
+    /// every period ends on the angles of its q, bit for bit.
+    fn drift_per_period<F: Float + PartialOrd>(abs: fn(F) -> f64) -> f64 {
+        let mut p = Plant::<F>::new(ARM, [F::of(0.3), F::of(-1.2)]);
+        p.set_state(JointState {
+            q: [F::of(0.3), F::of(-1.2)],
+            q_dot: [F::of(6.0), F::of(-9.0)],
+        });
+        let mut worst: f64 = 0.0;
+        for _ in 0..2_000 {
+            let whole = whole_rk4(&p, p.state(), F::of(1e-3), 4);
+            p.advance([F::of(0.0); 2], F::of(1e-3), 4);
+            let s = p.state();
+            // A period ends on angles taken whole: nothing carries over to the next.
+            assert!(
+                p.angles == Angles::of(s.q),
+                "the period's end angles are not q's"
+            );
+            for d in 0..2 {
+                worst = worst.max(abs(s.q[d] - whole.q[d]));
+                worst = worst.max(abs(s.q_dot[d] - whole.q_dot[d]));
+            }
+        }
+        worst
+    }
+
+    /// In f64 a period with the shifted angles ends within 1e-14 of one with every stage's
+    /// angles whole (rounding: q̇ of ≈ 10 rad/s carries ulps of 2e-15).
+    #[test]
+    fn shifted_angles_keep_each_period_with_the_whole_ones() {
+        let worst = drift_per_period::<f64>(libm::fabs);
+        assert!(worst < 1e-14, "{worst:e}");
+    }
+
+    /// In f32 (the firmware's on-board model) within 5e-6 (a few ulps of q̇).
+    #[test]
+    fn shifted_angles_keep_each_period_with_the_whole_ones_in_f32() {
+        let worst = drift_per_period::<f32>(|x| f64::from(libm::fabsf(x)));
+        assert!(worst < 5e-6, "{worst:e}");
     }
 
     #[test]

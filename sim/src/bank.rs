@@ -51,7 +51,8 @@ pub trait ControllerBank {
         faults: &mut [Faults],
     ) -> Result<(), TickError>;
 
-    /// Whether the host may share its own per-agent work (the plants) with the worker team:
+    /// Whether the host may share its own per-agent work (measuring, deliveries, publishing, the
+    /// plants, the recording's per-agent parts) with the worker team:
     /// only when the controllers run here too. A HIL bank's agent processes need the CPUs a
     /// polling worker would take.
     fn shares_ticks(&self) -> bool {
@@ -65,7 +66,7 @@ pub struct InProcess {
     parallel: bool,
 }
 
-/// From this many agents on, a tick's per-agent work (controller steps, plant integration) is
+/// From this many agents on, a tick's per-agent work (every phase, [`crate::team`]) is
 /// shared with [`crate::team`]'s workers: below it, a tick is shorter than sharing it costs. The
 /// results are the same bits either way: each agent's work depends only on its own inputs.
 pub const PARALLEL_FROM: usize = 64;

@@ -26,12 +26,12 @@ pub type Plant = plant::Plant<f64>;
 /// recorded series), asked for ahead of the work that uses them.
 #[inline]
 pub(crate) fn prefetch<T>(p: *const T) {
-    // SAFETY: SSE is part of every x86_64 target; a prefetch reads nothing the program sees and
-    // never faults, whatever the address.
-    #[cfg(target_arch = "x86_64")]
+    // SAFETY: the target has SSE (the cfg); a prefetch reads nothing the program sees and never
+    // faults, whatever the address.
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse"))]
     unsafe {
         core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(p.cast());
     }
-    #[cfg(not(target_arch = "x86_64"))]
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "sse")))]
     let _ = p;
 }

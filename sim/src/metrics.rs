@@ -279,7 +279,7 @@ impl Metrics {
         };
         let n = agents.len();
         let (true_k, true_d) = (self.theta_k, &self.theta_d);
-        let each = |r: std::ops::Range<usize>, out: &mut [[f64; 4]], _: &mut [()]| {
+        let each = |r: std::ops::Range<usize>, out: &mut [[f64; 4]]| {
             for (o, a) in out.iter_mut().zip(&agents[r]) {
                 *o = [
                     norm(a.x, xd),
@@ -291,7 +291,7 @@ impl Metrics {
         };
         self.norms.resize(n, [0.0; 4]);
         let shared = self.parallel && n >= crate::bank::PARALLEL_FROM;
-        crate::team::split2(shared, &mut self.norms, &mut vec![(); n], each);
+        crate::team::split(shared, &mut self.norms, each);
         let SpreadsOf([tracking, observer, theta_k, theta_d]) =
             Spread::all_of(self.norms.iter().copied());
         let e = Errors {

@@ -212,7 +212,7 @@ pub struct Network {
 /// What one sender published: written by its own publishing only, so senders publish side by
 /// side ([`Network::outboxes`]); deliveries read it.
 #[derive(Clone, Debug)]
-pub struct Outbox {
+pub(crate) struct Outbox {
     from: AgentId,
     /// Its samples, a ring indexed by tick modulo the network's capacity.
     ring: Vec<Slot>,
@@ -224,21 +224,21 @@ pub struct Outbox {
 
 /// How samples go into an [`Outbox`]: what every publishing needs of the network.
 #[derive(Clone, Copy, Debug)]
-pub struct Publishing {
+pub(crate) struct Publishing {
     period: f64,
-    capacity: usize,
 }
 
 impl Publishing {
     /// Asks the CPU to fetch the slot the outbox's sample of tick `k` goes into: senders publish
     /// one after the other into rings too large for the cache, each a wait for memory otherwise.
-    pub fn prepare(&self, outbox: &Outbox, k: u64) {
-        crate::prefetch(&outbox.ring[(k % self.capacity as u64) as usize]);
+    pub(crate) fn prepare(&self, outbox: &Outbox, k: u64) {
+        let ring = &outbox.ring;
+        crate::prefetch(&ring[(k % ring.len() as u64) as usize]);
     }
 
     /// Records what the outbox's sender sent; refused (and not recorded) unless the sample names
     /// that sender and has a tick ≥ 0.
-    pub fn publish(
+    pub(crate) fn publish(
         &self,
         outbox: &mut Outbox,
         sample: NeighbourSample<f64>,
@@ -252,14 +252,16 @@ impl Publishing {
         }
         let tick = usize::try_from(sample.sent_tick)
             .map_err(|_| Unpublishable::NegativeTick(sample.sent_tick))?;
-        outbox.ring[tick % self.capacity] = Slot(sample);
+        // Every ring (and every fates ring) has the network's capacity.
+        let capacity = outbox.ring.len();
+        outbox.ring[tick % capacity] = Slot(sample);
         outbox.published += 1;
         for imp in &mut outbox.impaired {
             imp.draw(
                 sample.sent_tick,
                 sample.sent_tick as f64 * self.period,
                 self.period,
-                self.capacity,
+                capacity,
             );
         }
         Ok(())
@@ -479,12 +481,7 @@ impl Network {
                 senders.deliver(k, r, o);
             }
         };
-        if parallel {
-            crate::team::split2(true, routes, out, |_, r, o| each(r, o));
-        } else {
-            assert_eq!(routes.len(), out.len(), "one delivery buffer per agent");
-            each(routes, out);
-        }
+        crate::team::split2(parallel, routes, out, |_, r, o| each(r, o));
     }
 
     /// sin(ω t_k + φ) of every delay class, once per tick.
@@ -529,12 +526,11 @@ impl Network {
 
     /// Every sender's outbox, in agent order, and how to publish into one: senders that publish
     /// side by side (each its own outbox) leave the same network as one after the other.
-    pub fn outboxes(&mut self) -> (&mut [Outbox], Publishing) {
+    pub(crate) fn outboxes(&mut self) -> (&mut [Outbox], Publishing) {
         (
             &mut self.outboxes,
             Publishing {
                 period: self.period,
-                capacity: self.capacity,
             },
         )
     }

@@ -166,6 +166,11 @@ fn cells(c: &mut String, b: &mut ryu::Buffer, values: impl IntoIterator<Item = f
     }
 }
 
+/// The items of `s` in `r`, as many as `s` has.
+fn part<'a, T>(s: &'a [T], r: &std::ops::Range<usize>) -> &'a [T] {
+    &s[r.start.min(s.len())..r.end.min(s.len())]
+}
+
 fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     [a[0] - b[0], a[1] - b[1]]
 }
@@ -228,12 +233,7 @@ impl<W: Write> Recorder<W> {
                     row_cells: &mut [String],
                     fault_cells: &mut [String]| {
             let mut b = ryu::Buffer::new();
-            for (f, c) in faults
-                .get(r.clone())
-                .unwrap_or_default()
-                .iter()
-                .zip(fault_cells)
-            {
+            for (f, c) in part(faults, &r).iter().zip(fault_cells) {
                 c.clear();
                 let _ = write!(c, ",{}", f.bits());
             }
@@ -242,7 +242,7 @@ impl<W: Write> Recorder<W> {
             for s in &*series {
                 s.prefetch_ends();
             }
-            let agents = agents.get(r).unwrap_or_default();
+            let agents = part(agents, &r);
             for ((a, s), c) in agents.iter().zip(series).zip(row_cells) {
                 c.clear();
                 let dx = sub(a.x, xd);

@@ -1,8 +1,10 @@
-//! A team of worker threads for a tick's per-agent work (controller steps, plant integration) in
-//! large scenarios: the caller and one worker per other CPU each take a contiguous share of the
-//! agents. Workers poll a generation counter for [`SPIN`] after each job before they park, so a
-//! tick's two hand-overs cost a few µs instead of two cross-core wake-ups (≈ 50 µs each on the
-//! project's VM: rayon's fork-join made a 1,024-agent tick slower, 791 against 691 µs).
+//! A team of worker threads for a tick's per-agent work in large scenarios (measuring,
+//! deliveries, controller steps, publishing, plant integration, the recording's per-agent parts):
+//! the caller and one worker per other CPU each take a contiguous share of the agents, the same
+//! share in every phase, so an agent's data stay in one CPU's cache. Workers poll a generation
+//! counter for [`SPIN`] after each job before they park, so a hand-over costs a few µs instead of
+//! a cross-core wake-up (≈ 50 µs on the project's VM: rayon's fork-join made a 1,024-agent tick
+//! slower, 791 against 691 µs).
 //!
 //! Each agent's work depends only on its own inputs, so the results are the same bits whatever
 //! the split (tested against the serial loop). One process-wide team; a caller that finds it busy
@@ -173,6 +175,13 @@ impl<T> Base<T> {
     }
 }
 
+/// [`split2`] over one slice.
+pub fn split<A: Send>(shared: bool, a: &mut [A], f: impl Fn(Range<usize>, &mut [A]) + Sync) {
+    // A slice of `()` takes no memory.
+    let mut none = vec![(); a.len()];
+    split2(shared, a, &mut none, |r, a, _| f(r, a));
+}
+
 /// Runs `f(range, &mut a[range], &mut b[range])` over shares of `a` and `b` (of equal length) on
 /// the team when `shared`, else (or when the team is busy: another caller, or a nested call from
 /// inside a job; or has no workers) over the whole on the caller.
@@ -217,9 +226,21 @@ pub fn split3<A: Send, B: Send, C: Send>(
         let (sa, sb, sc) = unsafe { (pa.items(&r), pb.items(&r), pc.items(&r)) };
         f(r, sa, sb, sc);
     };
-    if !team.run(&job) {
+    if team.run(&job) {
+        SHARED.with(|c| c.set(c.get() + 1));
+    } else {
         f(0..n, a, b, c);
     }
+}
+
+std::thread_local! {
+    static SHARED: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+/// Jobs this thread has shared with the team so far: lets a test see that its run was shared
+/// (the team is process-wide, and a caller that finds it busy does its work alone).
+pub fn shared_jobs() -> u64 {
+    SHARED.with(std::cell::Cell::get)
 }
 
 #[cfg(test)]

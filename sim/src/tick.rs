@@ -6,7 +6,7 @@ use crate::bank::{idle_output, initial_tips, ControllerBank, InProcess, TickErro
 use crate::metrics::{AgentTick, Metrics};
 use crate::network::{EdgeStats, Network, Outbox};
 use crate::record::{Recorder, Series};
-use crate::team::{split2, split3};
+use crate::team::{split, split2, split3};
 use crate::Plant;
 use scenario::Scenario;
 use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput};
@@ -274,7 +274,7 @@ impl Simulation {
         let n = self.plants.len();
         let mut ticks = vec![idle; n];
         // In the tick's shares: each agent's plant and output are on the CPU that made them.
-        let fill = |r: std::ops::Range<usize>, ticks: &mut [AgentTick<'s>], _: &mut [()]| {
+        let fill = |r: std::ops::Range<usize>, ticks: &mut [AgentTick<'s>]| {
             let (plants, outputs) = (&self.plants[r.clone()], &self.outputs[r]);
             for ((t, pl), o) in ticks.iter_mut().zip(plants).zip(outputs) {
                 *t = AgentTick {
@@ -287,7 +287,7 @@ impl Simulation {
                 };
             }
         };
-        split2(self.parallel, &mut ticks, &mut vec![(); n], fill);
+        split(self.parallel, &mut ticks, fill);
         ticks
     }
 }

@@ -14,6 +14,15 @@ fn large(duration: f64) -> scenario::Scenario {
     generate(&g).unwrap().1
 }
 
+/// Held by each test while it runs: the team is process-wide and a caller that finds it busy
+/// works alone, so tests sharing it at once would mostly compare the serial run with itself.
+static TEAM: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn team() -> std::sync::MutexGuard<'static, ()> {
+    TEAM.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// Every plant's state and every output, tick by tick, of `ticks` ticks.
 fn trace(parallel: bool, ticks: u64) -> Vec<u64> {
     let s = large(1.0);
@@ -23,6 +32,7 @@ fn trace(parallel: bool, ticks: u64) -> Vec<u64> {
         bank = bank.serial();
     }
     let mut bits = Vec::new();
+    let jobs = sim::team::shared_jobs();
     for _ in 0..ticks {
         let outputs = sim.tick(&mut bank).unwrap().to_vec();
         sim.integrate();
@@ -38,11 +48,23 @@ fn trace(parallel: bool, ticks: u64) -> Vec<u64> {
             );
         }
     }
+    assert_shared(parallel, jobs);
     bits
+}
+
+/// A shared run did share its work (see [`TEAM`]).
+fn assert_shared(parallel: bool, jobs_before: u64) {
+    if parallel && std::thread::available_parallelism().map_or(1, |n| n.get()) > 1 {
+        assert!(
+            sim::team::shared_jobs() > jobs_before,
+            "the shared run shared nothing with the team"
+        );
+    }
 }
 
 #[test]
 fn shared_ticks_equal_the_serial_ticks_bit_for_bit() {
+    let _team = team();
     let (serial, shared) = (trace(false, 300), trace(true, 300));
     assert_eq!(serial.len(), shared.len());
     assert!(
@@ -83,22 +105,29 @@ fn shared_publishing_over_impaired_edges_equals_the_serial_byte_for_byte() {
     assert!(lost > 1000, "the impairments lose samples ({lost})");
 }
 
-/// Asserts that `s` records the same bytes, metrics and edge statistics shared and serial;
-/// the samples its network lost.
+/// Asserts that `s` records the same bytes, metrics, edge statistics and per-agent counts
+/// (faults, saturated and projected ticks) shared and serial; the samples its network lost.
 fn assert_recordings_equal(s: &scenario::Scenario) -> u64 {
+    let _team = team();
     let csv = |parallel: bool| {
         let mut bank = InProcess::new(s, ControllerKind::Paper, FloatType::F64).unwrap();
         if !parallel {
             bank = bank.serial();
         }
         let mut out = Vec::new();
+        let jobs = sim::team::shared_jobs();
         let o = sim::simulate(s, &mut bank, &mut out, |_| true).unwrap();
+        assert_shared(parallel, jobs);
         let lost = o.edge_stats.iter().map(|e| e.lost).sum::<u64>();
-        (
-            out,
-            format!("{:?} {:?}", o.metrics.latest(), o.edge_stats),
-            lost,
-        )
+        let books = format!(
+            "{:?} {:?} {:?} {:?} {:?}",
+            o.metrics.latest(),
+            o.edge_stats,
+            o.faults,
+            o.saturated_ticks,
+            o.projected_ticks
+        );
+        (out, books, lost)
     };
     let (serial, shared) = (csv(false), csv(true));
     assert!(serial.0.len() > 100_000, "a real recording");
@@ -106,6 +135,9 @@ fn assert_recordings_equal(s: &scenario::Scenario) -> u64 {
         serial.0 == shared.0,
         "the shared CSV differs from the serial one"
     );
-    assert_eq!(serial.1, shared.1, "the metrics or edge statistics differ");
+    assert_eq!(
+        serial.1, shared.1,
+        "the metrics, edge statistics or per-agent counts differ"
+    );
     serial.2
 }
