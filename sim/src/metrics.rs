@@ -212,7 +212,7 @@ pub struct Metrics {
     prev_tau: Vec<[f64; 2]>,
     chatter: (f64, u64),
     /// Per agent, this tick's ‖Δx‖, ‖Δ̃x‖, ‖θ̃k‖ and ‖θ̃d‖ (computed in shares on the worker team
-    /// when `parallel` and the graph is large, summed in agent order: the same bits either way).
+    /// when `parallel`, [`Metrics::shared`], summed in agent order: the same bits either way).
     norms: Vec<[f64; 4]>,
     parallel: bool,
     /// Checkpoints reached so far.
@@ -249,14 +249,15 @@ impl Metrics {
             prev_tau: Vec::new(),
             chatter: (0.0, 0),
             norms: Vec::new(),
-            parallel: true,
+            parallel: false,
             checkpoints: Vec::new(),
         }
     }
 
-    /// The same metrics computed on the calling thread only.
-    pub fn serial(mut self) -> Self {
-        self.parallel = false;
+    /// The same metrics with the per-agent norms computed in shares on the worker team when
+    /// `shared` (as the run's bank shares its ticks, [`crate::ControllerBank::shares_ticks`]).
+    pub fn shared(mut self, shared: bool) -> Self {
+        self.parallel = shared;
         self
     }
 
@@ -290,8 +291,7 @@ impl Metrics {
             }
         };
         self.norms.resize(n, [0.0; 4]);
-        let shared = self.parallel && n >= crate::bank::PARALLEL_FROM;
-        crate::team::split(shared, &mut self.norms, each);
+        crate::team::split(self.parallel, &mut self.norms, each);
         let SpreadsOf([tracking, observer, theta_k, theta_d]) =
             Spread::all_of(self.norms.iter().copied());
         let e = Errors {

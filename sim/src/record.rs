@@ -147,8 +147,8 @@ pub struct Recorder<W: Write> {
     every: u64,
     line: String,
     /// Per agent, its columns of the current row and its fault column (formatted apart, in
-    /// shares on the worker team when `parallel`, then joined in agent order: the same bytes
-    /// either way).
+    /// shares on the worker team when `parallel`, [`Recorder::shared`], then joined in agent
+    /// order: the same bytes either way).
     cells: Vec<String>,
     fault_cells: Vec<String>,
     parallel: bool,
@@ -188,7 +188,7 @@ impl<W: Write> Recorder<W> {
                 .map(|_| String::with_capacity(64 * (10 + p)))
                 .collect(),
             fault_cells: (0..n).map(|_| String::with_capacity(8)).collect(),
-            parallel: n >= crate::bank::PARALLEL_FROM,
+            parallel: false,
             series: Series {
                 agents: vec![AgentSeries::default(); n],
                 stride: 1,
@@ -197,9 +197,10 @@ impl<W: Write> Recorder<W> {
         })
     }
 
-    /// The same recorder formatting every row on the calling thread.
-    pub fn serial(mut self) -> Self {
-        self.parallel = false;
+    /// The same recorder formatting each row's cells in shares on the worker team when
+    /// `shared` (as the run's bank shares its ticks, [`crate::ControllerBank::shares_ticks`]).
+    pub fn shared(mut self, shared: bool) -> Self {
+        self.parallel = shared;
         self
     }
 

@@ -431,10 +431,9 @@ pub fn simulate<W: Write>(
         u64::from(scenario.record_every),
         scenario.ticks(),
     );
-    if !bank.shares_ticks() {
-        recorder = recorder.serial();
-        metrics = metrics.serial();
-    }
+    // The bank decides whether a tick is shared; the recording follows it.
+    let shared = bank.shares_ticks();
+    (recorder, metrics) = (recorder.shared(shared), metrics.shared(shared));
     let started = Instant::now();
     let ending = run(&mut sim, bank, &mut recorder, &mut metrics, on_tick)?;
     let wall_s = started.elapsed().as_secs_f64();
