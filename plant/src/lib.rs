@@ -517,7 +517,10 @@ impl<F: Float> Plant<F> {
 
 /// Arms integrated side by side by [`advance_all`]: enough independent work to fill the gaps
 /// in which one arm's RK4 stages wait on each other (a division and a chain of products each).
-pub const LANES: usize = 4;
+/// Eight: two 256-bit registers per value with AVX2 (the host's build, `sim::tick::advance_all`)
+/// integrated 1,024 arms in 88–99 µs per period against 112–144 µs with four; sixteen took
+/// 114–120 µs (three alternating runs each, 2026-12-15).
+pub const LANES: usize = 8;
 
 /// Advances every arm of `plants` by `dt` under its torque `tau(i)` (held constant), with
 /// `substeps` RK4 steps: [`LANES`] arms at a time in one instruction stream ([`Lanes`]), the
@@ -702,21 +705,21 @@ mod tests {
         assert!(worst < 2e-6, "{worst:e}");
     }
 
-    /// Arms side by side end in the bits each ends in alone: fifteen arms of different links
-    /// (three groups of four and three alone) over 40 periods of 50 ms, where a sub-step of
+    /// Arms side by side end in the bits each ends in alone: arms of different links (three
+    /// groups of [`LANES`] and three alone) over 40 periods of 50 ms, where a sub-step of
     /// 12.5 ms takes the stages of an arm faster than 5 rad/s past `SMALL_SHIFT`: the first
     /// group mixes fast and slow arms and one arm's torque is NaN, the second starts slow, the
     /// third fast; every way a group can go (all lanes in the series' range, none, some) is
     /// seen.
     #[test]
     fn arms_side_by_side_end_in_the_bits_each_ends_in_alone() {
-        let fast = |i: usize| match i {
-            0..=3 => i % 2 == 1,
-            4..=7 => false,
-            8..=11 => true,
+        let fast = |i: usize| match i / LANES {
+            0 => i % 2 == 1,
+            1 => false,
+            2 => true,
             _ => i % 2 == 0,
         };
-        let arms: [Plant<f64>; 15] = core::array::from_fn(|i| {
+        let arms: [Plant<f64>; 3 * LANES + 3] = core::array::from_fn(|i| {
             let mut p = Plant::new(
                 ArmParams {
                     l1: 0.9 + 0.05 * i as f64,
@@ -749,7 +752,7 @@ mod tests {
         // (all in range, none, some) seen for a group's first stage.
         let mut seen = [false; 3];
         for k in 0..40 {
-            for group in together[..12].chunks(LANES) {
+            for group in together[..3 * LANES].chunks(LANES) {
                 let small = group.iter().filter(|p| {
                     let s = p.state();
                     0.05 / 8.0 * s.q_dot[0].abs().max(s.q_dot[1].abs()) <= SMALL_SHIFT

@@ -20,6 +20,36 @@ fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 }
 
+/// Drops points that cannot be vertices of the convex hull of `points` (Akl–Toussaint): those
+/// strictly inside the polygon of the extreme points in eight directions. A cluster of agents
+/// leaves the hull's sort a few dozen points instead of all of them.
+fn drop_inner_points(points: &mut Vec<[f64; 2]>) {
+    // The directions x, x + y, y, y − x; the largest of each and then the smallest go round
+    // counter-clockwise (east, north-east, north, north-west, west, ...).
+    let key = |p: [f64; 2]| [p[0], p[0] + p[1], p[1], p[1] - p[0]];
+    let Some(&first) = points.first() else {
+        return;
+    };
+    let k = key(first);
+    let mut hi: [(f64, [f64; 2]); 4] = core::array::from_fn(|d| (k[d], first));
+    let mut lo = hi;
+    for &p in points.iter() {
+        let k = key(p);
+        for d in 0..4 {
+            if k[d] > hi[d].0 {
+                hi[d] = (k[d], p);
+            }
+            if k[d] < lo[d].0 {
+                lo[d] = (k[d], p);
+            }
+        }
+    }
+    let polygon = [hi[0], hi[1], hi[2], hi[3], lo[0], lo[1], lo[2], lo[3]].map(|(_, p)| p);
+    // Strictly left of every edge: inside whatever the polygon's shape (each edge then turns
+    // about the point one way, so it winds round it), and on no edge.
+    points.retain(|&p| !(0..8).all(|e| cross(polygon[e], polygon[(e + 1) % 8], p) > 0.0));
+}
+
 /// The synchronization error at one instant: ‖x_i − x_j‖ over all pairs i < j of the positions
 /// `xs`, RMS and maximum, in O(N log N): the RMS from Σ_{i<j} ‖x_i − x_j‖² = N Σ_i ‖x_i − x̄‖²,
 /// the maximum as the diameter of the points' convex hull (rotating calipers), which is the
@@ -50,6 +80,7 @@ pub fn synchronization(xs: impl Iterator<Item = [f64; 2]>, s: &mut PairScratch) 
         };
     }
     let rms = (2.0 * ss / (nf - 1.0)).sqrt();
+    drop_inner_points(&mut s.sorted);
     // Andrew's monotone chain: the hull counter-clockwise, without collinear points.
     s.sorted
         .sort_unstable_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
@@ -74,7 +105,8 @@ pub fn synchronization(xs: impl Iterator<Item = [f64; 2]>, s: &mut PairScratch) 
     }
     let h = hull.len();
     let max = match h {
-        0 | 1 => distance(s.sorted[0], s.sorted[n - 1]),
+        // The extreme points are never dropped: at least one point is left.
+        0 | 1 => distance(s.sorted[0], s.sorted[s.sorted.len() - 1]),
         2 => distance(hull[0], hull[1]),
         _ => {
             // Rotating calipers: for each hull edge, the vertex farthest from its line.
@@ -190,6 +222,15 @@ pub struct Convergence {
     pub synchronization: Option<f64>,
 }
 
+/// One agent's part of a tick's metrics.
+#[derive(Clone, Copy, Debug, Default)]
+struct AgentRow {
+    /// ‖Δx_i‖, ‖Δ̃x_i‖, ‖θ̃k_i‖, ‖θ̃d_i‖, |τ_i,1|, |τ_i,2|.
+    columns: [f64; 6],
+    /// |τ_i(k) − τ_i(k−1)|².
+    tau_step: f64,
+}
+
 /// Accumulates metrics tick by tick.
 #[derive(Clone, Debug)]
 pub struct Metrics {
@@ -201,6 +242,7 @@ pub struct Metrics {
     /// checkpoints and at the last tick; other ticks keep the previous value.
     sync_every: u64,
     last_run_tick: u64,
+    /// Largest |τ_i| per joint so far.
     peak_tau: [f64; 2],
     /// Per threshold, the last tick whose (tracking, observer, sync) max was at or above it.
     last_above: [[Option<u64>; 3]; 3],
@@ -211,9 +253,9 @@ pub struct Metrics {
     /// Each agent's previous torque, and Σ |τ_i(k) − τ_i(k−1)|² over the second half of the run.
     prev_tau: Vec<[f64; 2]>,
     chatter: (f64, u64),
-    /// Per agent, this tick's ‖Δx‖, ‖Δ̃x‖, ‖θ̃k‖ and ‖θ̃d‖ (computed in shares on the worker team
-    /// when `parallel`, [`Metrics::shared`], summed in agent order: the same bits either way).
-    norms: Vec<[f64; 4]>,
+    /// Per agent, this tick's part (computed in shares on the worker team when `parallel`,
+    /// [`Metrics::shared`], summed in agent order: the same bits either way).
+    rows: Vec<AgentRow>,
     parallel: bool,
     /// Checkpoints reached so far.
     pub checkpoints: Vec<Checkpoint>,
@@ -248,7 +290,7 @@ impl Metrics {
             pairs: PairScratch::default(),
             prev_tau: Vec::new(),
             chatter: (0.0, 0),
-            norms: Vec::new(),
+            rows: Vec::new(),
             parallel: false,
             checkpoints: Vec::new(),
         }
@@ -279,21 +321,30 @@ impl Metrics {
             self.last_errors.synchronization
         };
         let n = agents.len();
+        let chatter = 2 * k >= self.last_run_tick && self.prev_tau.len() == n;
         let (true_k, true_d) = (self.theta_k, &self.theta_d);
-        let each = |r: std::ops::Range<usize>, out: &mut [[f64; 4]]| {
-            for (o, a) in out.iter_mut().zip(&agents[r]) {
-                *o = [
-                    norm(a.x, xd),
-                    norm(a.xh, a.x),
-                    dist(&a.theta_k, &true_k),
-                    dist(a.theta_d, true_d),
-                ];
+        let each = |r: std::ops::Range<usize>, rows: &mut [AgentRow], prev: &mut [[f64; 2]]| {
+            for ((o, p), a) in rows.iter_mut().zip(prev).zip(&agents[r]) {
+                let d = [a.tau[0] - p[0], a.tau[1] - p[1]];
+                *o = AgentRow {
+                    columns: [
+                        norm(a.x, xd),
+                        norm(a.xh, a.x),
+                        dist(&a.theta_k, &true_k),
+                        dist(a.theta_d, true_d),
+                        a.tau[0].abs(),
+                        a.tau[1].abs(),
+                    ],
+                    tau_step: d[0] * d[0] + d[1] * d[1],
+                };
+                *p = a.tau;
             }
         };
-        self.norms.resize(n, [0.0; 4]);
-        crate::team::split(self.parallel, &mut self.norms, each);
-        let SpreadsOf([tracking, observer, theta_k, theta_d]) =
-            Spread::all_of(self.norms.iter().copied());
+        self.rows.resize(n, AgentRow::default());
+        self.prev_tau.resize(n, [0.0; 2]);
+        crate::team::split2(self.parallel, &mut self.rows, &mut self.prev_tau, each);
+        let SpreadsOf([tracking, observer, theta_k, theta_d, tau_1, tau_2]) =
+            Spread::all_of(self.rows.iter().map(|r| r.columns));
         let e = Errors {
             tracking,
             observer,
@@ -301,20 +352,16 @@ impl Metrics {
             theta_k,
             theta_d,
         };
-        for a in agents {
-            for j in 0..2 {
-                self.peak_tau[j] = self.peak_tau[j].max(a.tau[j].abs());
+        self.peak_tau = [
+            self.peak_tau[0].max(tau_1.max),
+            self.peak_tau[1].max(tau_2.max),
+        ];
+        if chatter {
+            for r in &self.rows {
+                self.chatter.0 += r.tau_step;
             }
+            self.chatter.1 += n as u64;
         }
-        if 2 * k >= self.last_run_tick && self.prev_tau.len() == agents.len() {
-            for (a, p) in agents.iter().zip(&self.prev_tau) {
-                let d = [a.tau[0] - p[0], a.tau[1] - p[1]];
-                self.chatter.0 += d[0] * d[0] + d[1] * d[1];
-                self.chatter.1 += 1;
-            }
-        }
-        self.prev_tau.clear();
-        self.prev_tau.extend(agents.iter().map(|a| a.tau));
         let maxima = [e.tracking.max, e.observer.max, e.synchronization.max];
         if self.non_finite.is_none()
             && !maxima
@@ -459,6 +506,16 @@ mod tests {
             vec![[1.0, 2.0], [1.0, 2.0]],
             vec![[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]],
             vec![[0.5, 0.5]; 7],
+            // Ties in every direction and collinear points on the hull's edges.
+            (0..100)
+                .map(|i| [f64::from(i % 10), f64::from(i / 10)])
+                .collect(),
+            (0..40)
+                .map(|i| {
+                    let (side, t) = (i / 10, 0.1 * f64::from(i % 10));
+                    [[t, 0.0], [1.0, t], [1.0 - t, 1.0], [0.0, 1.0 - t]][side as usize]
+                })
+                .collect(),
         ];
         for n in [2, 3, 5, 6, 17, 100, 1000] {
             // A cluster near the circle (as agents are), a wide spread, points on a circle.

@@ -145,10 +145,12 @@ impl Series {
 pub struct Recorder<W: Write> {
     csv: BufWriter<W>,
     every: u64,
+    /// The row's start: `t` and x_d.
     line: String,
-    /// Per agent, its columns of the current row and its fault column (formatted apart, in
-    /// shares on the worker team when `parallel`, [`Recorder::shared`], then joined in agent
-    /// order: the same bytes either way).
+    /// The current row's agent columns and fault columns, formatted in shares (on the worker
+    /// team when `parallel`, [`Recorder::shared`]): a share's go into the strings of its first
+    /// agent, the others stay empty, and all are written in agent order, so the bytes are the
+    /// same whatever the split and a row is copied once, into the CSV.
     cells: Vec<String>,
     fault_cells: Vec<String>,
     parallel: bool,
@@ -157,9 +159,9 @@ pub struct Recorder<W: Write> {
 }
 
 /// Appends `,v` for each of `values`, each the shortest decimal that reads back to the same f64
-/// (ryu: ≥ 10 digits where needed, plain or exponent notation as docs/SPEC.md §9 allows; about
-/// five times faster than `{:?}`, the CSV's largest cost).
-fn cells(c: &mut String, b: &mut ryu::Buffer, values: impl IntoIterator<Item = f64>) {
+/// (`zmij`: ≥ 10 digits where needed, plain or exponent notation as docs/SPEC.md §9 allows; about
+/// seven times faster than `{:?}`, the CSV's largest cost).
+fn cells(c: &mut String, b: &mut zmij::Buffer, values: impl IntoIterator<Item = f64>) {
     for v in values {
         c.push(',');
         c.push_str(b.format(v));
@@ -183,11 +185,10 @@ impl<W: Write> Recorder<W> {
         Ok(Self {
             csv,
             every: u64::from(every),
-            line: String::with_capacity(64 * (n * (10 + p) + 3)),
-            cells: (0..n)
-                .map(|_| String::with_capacity(64 * (10 + p)))
-                .collect(),
-            fault_cells: (0..n).map(|_| String::with_capacity(8)).collect(),
+            line: String::with_capacity(64),
+            // A share's strings grow to its size in the first rows and keep it.
+            cells: vec![String::new(); n],
+            fault_cells: vec![String::new(); n],
             parallel: false,
             series: Series {
                 agents: vec![AgentSeries::default(); n],
@@ -220,7 +221,7 @@ impl<W: Write> Recorder<W> {
         }
         let l = &mut self.line;
         l.clear();
-        let mut b = ryu::Buffer::new();
+        let mut b = zmij::Buffer::new();
         l.push_str(b.format(t));
         cells(l, &mut b, xd);
         let series = &mut self.series;
@@ -233,10 +234,20 @@ impl<W: Write> Recorder<W> {
                     series: &mut [AgentSeries],
                     row_cells: &mut [String],
                     fault_cells: &mut [String]| {
-            let mut b = ryu::Buffer::new();
-            for (f, c) in part(faults, &r).iter().zip(fault_cells) {
-                c.clear();
-                let _ = write!(c, ",{}", f.bits());
+            // The split may differ from the last row's (a busy team leaves it to the caller).
+            row_cells
+                .iter_mut()
+                .chain(&mut *fault_cells)
+                .for_each(String::clear);
+            let (Some(c), Some(fc)) = (row_cells.first_mut(), fault_cells.first_mut()) else {
+                return;
+            };
+            let (mut c, mut fc) = (std::mem::take(c), std::mem::take(fc));
+            let mut b = zmij::Buffer::new();
+            let mut d = itoa::Buffer::new();
+            for f in part(faults, &r) {
+                fc.push(',');
+                fc.push_str(d.format(f.bits()));
             }
             // Each agent's series were last touched a row ago: ask for the lines the pushes
             // below write before formatting the cells.
@@ -244,15 +255,14 @@ impl<W: Write> Recorder<W> {
                 s.prefetch_ends();
             }
             let agents = part(agents, &r);
-            for ((a, s), c) in agents.iter().zip(series).zip(row_cells) {
-                c.clear();
+            for (a, s) in agents.iter().zip(series) {
                 let dx = sub(a.x, xd);
                 let obs = sub(a.xh, a.x);
                 for v in [a.x, dx, obs, a.theta_k] {
-                    cells(c, &mut b, v);
+                    cells(&mut c, &mut b, v);
                 }
-                cells(c, &mut b, a.theta_d.iter().copied());
-                cells(c, &mut b, a.tau);
+                cells(&mut c, &mut b, a.theta_d.iter().copied());
+                cells(&mut c, &mut b, a.tau);
                 s.x.push(a.x);
                 s.dx.push(dx);
                 s.dv.push(sub(a.v, xd_dot));
@@ -263,6 +273,7 @@ impl<W: Write> Recorder<W> {
                     .push(a.theta_d.iter().copied().take(MAX_DYN_PARAMS).collect());
                 s.tau.push(a.tau);
             }
+            (row_cells[0], fault_cells[0]) = (c, fc);
         };
         crate::team::split3(
             self.parallel,
@@ -271,14 +282,11 @@ impl<W: Write> Recorder<W> {
             &mut self.fault_cells,
             each,
         );
-        for c in &self.cells[..agents.len().min(self.cells.len())] {
-            l.push_str(c);
+        self.csv.write_all(l.as_bytes())?;
+        for c in self.cells.iter().chain(&self.fault_cells) {
+            self.csv.write_all(c.as_bytes())?;
         }
-        for c in &self.fault_cells[..faults.len().min(self.fault_cells.len())] {
-            l.push_str(c);
-        }
-        l.push('\n');
-        self.csv.write_all(l.as_bytes())
+        self.csv.write_all(b"\n")
     }
 
     /// Flushes the CSV (every row recorded so far is complete on disk).
@@ -337,6 +345,61 @@ mod tests {
         assert_eq!(v[7], 1e-300 - (0.1 + 0.2), "obs = x̂ − x");
         assert_eq!(v[9], std::f64::consts::PI);
         assert_eq!(v[14], 1e20);
+    }
+
+    /// A row's bytes do not depend on how it was split, nor on how the row before it was: a
+    /// shared row leaves its cells in the strings of its shares' first agents, which a row done
+    /// alone (the team busy) must not write again.
+    #[test]
+    fn rows_are_the_same_bytes_whatever_each_row_s_split() {
+        let thd: Vec<[f64; 2]> = (0..5)
+            .map(|i| [0.1 * i as f64, 1.0 / (i + 3) as f64])
+            .collect();
+        let agents: Vec<AgentTick<'_>> = (0..5)
+            .map(|i| AgentTick {
+                x: [i as f64 / 7.0, 0.3],
+                v: [0.0; 2],
+                xh: [1.0 / (i + 1) as f64, -0.2],
+                theta_k: [1.5, i as f64],
+                theta_d: &thd[i],
+                tau: [2.0 * i as f64, -1.0],
+            })
+            .collect();
+        let faults: Vec<shared::Faults> = (0..5)
+            .map(|i| shared::Faults::from_bits_truncate(i))
+            .collect();
+        let record = |split: &dyn Fn(u64) -> bool| {
+            let (mut buf, mut shared_first_row) = (Vec::new(), false);
+            let mut r = Recorder::new(&mut buf, 1, 5, 2).unwrap();
+            for k in 0..4 {
+                r.parallel = split(k);
+                let before = crate::team::shared_jobs();
+                let t = k as f64 * 1e-3;
+                r.tick(k, t, [0.5, 0.6], [0.0; 2], &agents, &faults)
+                    .unwrap();
+                shared_first_row |= k == 0 && crate::team::shared_jobs() > before;
+            }
+            r.flush().unwrap();
+            drop(r);
+            (buf, shared_first_row)
+        };
+        let (alone, _) = record(&|_| false);
+        // The team is process-wide: a test beside this one may hold it, so try until a shared
+        // row was followed by one done alone (on one CPU no row is ever shared).
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let mut seen = cpus == 1;
+        for _ in 0..100 {
+            let (toggled, shared) = record(&|k| k % 2 == 0);
+            assert_eq!(
+                String::from_utf8(toggled).unwrap(),
+                String::from_utf8(alone.clone()).unwrap()
+            );
+            seen |= shared;
+            if seen {
+                break;
+            }
+        }
+        assert!(seen, "no row was ever shared");
     }
 
     #[test]

@@ -11,6 +11,7 @@ use crate::Plant;
 use scenario::Scenario;
 use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput};
 use std::io::Write;
+use std::mem::MaybeUninit;
 use std::time::Instant;
 
 /// The host's world: true plants, the network, and the buffers of one tick.
@@ -263,38 +264,35 @@ impl Simulation {
         // The scenario's parameter count, not the telemetry's: an agent that never answered has
         // idle telemetry, and every CSV row keeps its columns.
         let p = self.scenario.n_theta_d();
-        let idle = AgentTick {
-            x: [0.0; 2],
-            v: [0.0; 2],
-            xh: [0.0; 2],
-            theta_k: [0.0; 2],
-            theta_d: &[],
-            tau: [0.0; 2],
-        };
         let n = self.plants.len();
-        let mut ticks = vec![idle; n];
-        // In the tick's shares: each agent's plant and output are on the CPU that made them.
-        let fill = |r: std::ops::Range<usize>, ticks: &mut [AgentTick<'s>]| {
+        assert_eq!(self.outputs.len(), n, "an output per plant");
+        // Written in the tick's shares, each agent's on the CPU that made its plant and output,
+        // without first filling the whole vector on this one.
+        let mut ticks = Vec::with_capacity(n);
+        let fill = |r: std::ops::Range<usize>, ticks: &mut [MaybeUninit<AgentTick<'s>>]| {
             let (plants, outputs) = (&self.plants[r.clone()], &self.outputs[r]);
             for ((t, pl), o) in ticks.iter_mut().zip(plants).zip(outputs) {
-                *t = AgentTick {
+                t.write(AgentTick {
                     x: pl.tip(),
                     v: pl.tip_velocity(),
                     xh: o.telemetry.xh,
                     theta_k: o.telemetry.theta_k,
                     theta_d: &o.telemetry.theta_d[..p],
                     tau: o.command.tau,
-                };
+                });
             }
         };
-        split(self.parallel, &mut ticks, fill);
+        split(self.parallel, &mut ticks.spare_capacity_mut()[..n], fill);
+        // SAFETY: the shares cover 0..n, and each wrote every item of its own (its plants and
+        // outputs are as many: n of each, asserted above).
+        unsafe { ticks.set_len(n) };
         ticks
     }
 }
 
 /// [`plant::advance_all`], built for AVX2 as well and run so where the CPU has it: a group of
-/// four arms' lanes then fills one 256-bit register instead of two 128-bit ones (the
-/// integration ≈ 1.7× as fast on the project's VM). The same IEEE operations in the same order (Rust
+/// [`plant::LANES`] arms' lanes then fills 256-bit registers instead of 128-bit ones (with four
+/// lanes the integration was ≈ 1.7× as fast on the project's VM). The same IEEE operations in the same order (Rust
 /// never fuses a multiply and an add by itself), so the same bits (tested).
 pub fn advance_all(
     plants: &mut [Plant],
@@ -479,11 +477,11 @@ mod tests {
     use plant::JointState;
 
     /// The host's integration (AVX2 where the CPU has it) ends every arm in the bits of its own
-    /// `Plant::advance`: nine arms (two groups of four and one alone), some fast enough that a
+    /// `Plant::advance`: two groups of `plant::LANES` arms and one alone, some fast enough that a
     /// 50 ms period's stages leave the series' range of the stage angles, over 40 periods.
     #[test]
     fn the_host_integration_ends_every_arm_in_the_bits_it_ends_in_alone() {
-        let arms: Vec<Plant> = (0..9)
+        let arms: Vec<Plant> = (0..2 * plant::LANES + 1)
             .map(|i| {
                 let mut p = Plant::new(scenario::Scenario::paper().plant, [0.2 * i as f64, 0.4]);
                 let w = if i % 3 == 0 { 10.0 } else { 0.3 };
