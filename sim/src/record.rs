@@ -365,9 +365,7 @@ mod tests {
                 tau: [2.0 * i as f64, -1.0],
             })
             .collect();
-        let faults: Vec<shared::Faults> = (0..5)
-            .map(|i| shared::Faults::from_bits_truncate(i))
-            .collect();
+        let faults: Vec<shared::Faults> = (0..5).map(shared::Faults::from_bits_truncate).collect();
         let record = |split: &dyn Fn(u64) -> bool| {
             let (mut buf, mut shared_first_row) = (Vec::new(), false);
             let mut r = Recorder::new(&mut buf, 1, 5, 2).unwrap();
