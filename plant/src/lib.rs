@@ -8,6 +8,8 @@
 
 use core::ops::{Add, Div, Mul, Neg, Sub};
 
+mod sincos;
+
 /// The float types the plant runs on (`f32`, `f64`, and [`Lanes`] of f64: several arms side by
 /// side); trigonometry from `libm` in f64 and from the project's pure-f32 `trig` in f32, so the
 /// host and a microcontroller round alike.
@@ -127,9 +129,11 @@ impl<const N: usize> Float for Lanes<N> {
     fn of(x: f64) -> Self {
         Lanes([x; N])
     }
+    // Inlined into the caller's build (the host's AVX2 copy of `advance_all`).
+    #[inline(always)]
     fn sincos(self) -> (Self, Self) {
-        let sc = self.0.map(libm::sincos);
-        (Lanes(sc.map(|p| p.0)), Lanes(sc.map(|p| p.1)))
+        let (s, c) = sincos::sincos(self.0);
+        (Lanes(s), Lanes(c))
     }
     fn sin(self) -> Self {
         Lanes(self.0.map(libm::sin))

@@ -211,7 +211,13 @@ pub struct Network {
 
 /// What one sender published: written by its own publishing only, so senders publish side by
 /// side ([`Network::outboxes`]); deliveries read it.
+///
+/// Its first cache line holds what deliveries read and nobody writes after the start (where the
+/// ring and the impaired edges are), the count that publishing bumps every tick a line of its
+/// own: a receiver on another CPU then finds the line it reads still in its cache instead of
+/// fetching it from the sender's CPU for every route, every tick.
 #[derive(Clone, Debug)]
+#[repr(C, align(64))]
 pub(crate) struct Outbox {
     from: AgentId,
     /// Its samples, a ring indexed by tick modulo the network's capacity.
@@ -219,8 +225,13 @@ pub(crate) struct Outbox {
     /// Its impaired outgoing edges' sender ends, in the order the receivers' routes name them.
     impaired: Vec<Impaired>,
     /// Samples published.
-    published: u64,
+    published: Published,
 }
+
+/// [`Outbox::published`], on a cache line of its own.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(align(64))]
+struct Published(u64);
 
 /// How samples go into an [`Outbox`]: what every publishing needs of the network.
 #[derive(Clone, Copy, Debug)]
@@ -255,7 +266,7 @@ impl Publishing {
         // Every ring (and every fates ring) has the network's capacity.
         let capacity = outbox.ring.len();
         outbox.ring[tick % capacity] = Slot(sample);
-        outbox.published += 1;
+        outbox.published.0 += 1;
         for imp in &mut outbox.impaired {
             imp.draw(
                 sample.sent_tick,
@@ -375,7 +386,7 @@ impl Network {
                 from,
                 ring: vec![Slot(empty); capacity],
                 impaired: Vec::new(),
-                published: 0,
+                published: Published::default(),
             })
             .collect();
         let mut omegas: Vec<(f64, f64)> = Vec::new();
@@ -550,7 +561,7 @@ impl Network {
                         from: r.from,
                         clamped_fraction: r.clamped as f64 / ticks,
                         max_age: r.max_age,
-                        sent: outbox.published,
+                        sent: outbox.published.0,
                         delivered: r.delivered,
                         lost: imp.map_or(0, |m| m.lost),
                         duplicated: imp.map_or(0, |m| m.duplicated),

@@ -160,7 +160,7 @@ pub struct Recorder<W: Write> {
 
 /// Appends `,v` for each of `values`, each the shortest decimal that reads back to the same f64
 /// (`zmij`: ≥ 10 digits where needed, plain or exponent notation as docs/SPEC.md §9 allows; about
-/// seven times faster than `{:?}`, the CSV's largest cost).
+/// six times faster than `{:?}`, the CSV's largest cost).
 fn cells(c: &mut String, b: &mut zmij::Buffer, values: impl IntoIterator<Item = f64>) {
     for v in values {
         c.push(',');
