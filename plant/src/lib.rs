@@ -523,12 +523,14 @@ impl<F: Float> Plant<F> {
 /// in which one arm's RK4 stages wait on each other (a division and a chain of products each).
 /// Eight: two 256-bit registers per value with AVX2 (the host's build, `sim::tick::advance_all`)
 /// integrated 1,024 arms in 88–99 µs per period against 112–144 µs with four; sixteen took
-/// 114–120 µs (three alternating runs each, 2026-12-15).
+/// 114–120 µs (three alternating runs each, 2026-12-15). What is left of a slice goes four
+/// side by side, then one by one (the paper's six arms: four and two).
 pub const LANES: usize = 8;
 
 /// Advances every arm of `plants` by `dt` under its torque `tau(i)` (held constant), with
-/// `substeps` RK4 steps: [`LANES`] arms at a time in one instruction stream ([`Lanes`]), the
-/// rest one by one. Each arm ends in the same bits as its own [`Plant::advance`].
+/// `substeps` RK4 steps: [`LANES`] arms at a time in one instruction stream ([`Lanes`]), then
+/// half as many, the rest one by one. Each arm ends in the same bits as its own
+/// [`Plant::advance`].
 #[inline(always)]
 pub fn advance_all(
     plants: &mut [Plant<f64>],
@@ -536,38 +538,56 @@ pub fn advance_all(
     dt: f64,
     substeps: u32,
 ) {
-    let done = plants.len() / LANES * LANES;
-    for (g, group) in plants.chunks_exact_mut(LANES).enumerate() {
-        let taus: [[f64; 2]; LANES] = core::array::from_fn(|l| tau(g * LANES + l));
-        let lanes =
-            |f: fn(&Plant<f64>) -> f64| Lanes::<LANES>(core::array::from_fn(|l| f(&group[l])));
-        let dynamics = Dynamics(core::array::from_fn(|p| {
-            Lanes(core::array::from_fn(|l| group[l].dynamics.0[p]))
-        }));
-        let state = JointState {
-            q: [lanes(|a| a.state.q[0]), lanes(|a| a.state.q[1])],
-            q_dot: [lanes(|a| a.state.q_dot[0]), lanes(|a| a.state.q_dot[1])],
-        };
-        let an = Angles {
-            s1: lanes(|a| a.angles.s1),
-            c1: lanes(|a| a.angles.c1),
-            s2: lanes(|a| a.angles.s2),
-            c2: lanes(|a| a.angles.c2),
-            s12: lanes(|a| a.angles.s12),
-            c12: lanes(|a| a.angles.c12),
-        };
-        let tau = [Lanes(taus.map(|t| t[0])), Lanes(taus.map(|t| t[1]))];
-        let (state, an) = dynamics.advance(state, an, tau, Lanes::of(dt), substeps);
-        for (l, p) in group.iter_mut().enumerate() {
-            p.state = JointState {
-                q: state.q.map(|x| x.0[l]),
-                q_dot: state.q_dot.map(|x| x.0[l]),
-            };
-            p.angles = Angles::lane(&an, l);
-        }
+    let mut first = 0;
+    let mut groups = plants.chunks_exact_mut(LANES);
+    for group in &mut groups {
+        let taus = core::array::from_fn(|l| tau(first + l));
+        advance_side_by_side::<LANES>(group, taus, dt, substeps);
+        first += LANES;
     }
-    for (i, p) in plants.iter_mut().enumerate().skip(done) {
-        p.advance(tau(i), dt, substeps);
+    let mut halves = groups.into_remainder().chunks_exact_mut(LANES / 2);
+    for group in &mut halves {
+        let taus = core::array::from_fn(|l| tau(first + l));
+        advance_side_by_side::<{ LANES / 2 }>(group, taus, dt, substeps);
+        first += LANES / 2;
+    }
+    for (i, p) in halves.into_remainder().iter_mut().enumerate() {
+        p.advance(tau(first + i), dt, substeps);
+    }
+}
+
+/// The `N` arms of `group` under the torques `taus`, side by side in [`Lanes`].
+#[inline(always)]
+fn advance_side_by_side<const N: usize>(
+    group: &mut [Plant<f64>],
+    taus: [[f64; 2]; N],
+    dt: f64,
+    substeps: u32,
+) {
+    let lanes = |f: fn(&Plant<f64>) -> f64| Lanes::<N>(core::array::from_fn(|l| f(&group[l])));
+    let dynamics = Dynamics(core::array::from_fn(|p| {
+        Lanes(core::array::from_fn(|l| group[l].dynamics.0[p]))
+    }));
+    let state = JointState {
+        q: [lanes(|a| a.state.q[0]), lanes(|a| a.state.q[1])],
+        q_dot: [lanes(|a| a.state.q_dot[0]), lanes(|a| a.state.q_dot[1])],
+    };
+    let an = Angles {
+        s1: lanes(|a| a.angles.s1),
+        c1: lanes(|a| a.angles.c1),
+        s2: lanes(|a| a.angles.s2),
+        c2: lanes(|a| a.angles.c2),
+        s12: lanes(|a| a.angles.s12),
+        c12: lanes(|a| a.angles.c12),
+    };
+    let tau = [Lanes(taus.map(|t| t[0])), Lanes(taus.map(|t| t[1]))];
+    let (state, an) = dynamics.advance(state, an, tau, Lanes::of(dt), substeps);
+    for (l, p) in group.iter_mut().enumerate() {
+        p.state = JointState {
+            q: state.q.map(|x| x.0[l]),
+            q_dot: state.q_dot.map(|x| x.0[l]),
+        };
+        p.angles = Angles::lane(&an, l);
     }
 }
 
@@ -710,7 +730,7 @@ mod tests {
     }
 
     /// Arms side by side end in the bits each ends in alone: arms of different links (three
-    /// groups of [`LANES`] and three alone) over 40 periods of 50 ms, where a sub-step of
+    /// groups of [`LANES`], one of half as many and three alone) over 40 periods of 50 ms, where a sub-step of
     /// 12.5 ms takes the stages of an arm faster than 5 rad/s past `SMALL_SHIFT`: the first
     /// group mixes fast and slow arms and one arm's torque is NaN, the second starts slow, the
     /// third fast; every way a group can go (all lanes in the series' range, none, some) is
@@ -723,7 +743,7 @@ mod tests {
             2 => true,
             _ => i % 2 == 0,
         };
-        let arms: [Plant<f64>; 3 * LANES + 3] = core::array::from_fn(|i| {
+        let arms: [Plant<f64>; 3 * LANES + LANES / 2 + 3] = core::array::from_fn(|i| {
             let mut p = Plant::new(
                 ArmParams {
                     l1: 0.9 + 0.05 * i as f64,

@@ -477,11 +477,12 @@ mod tests {
     use plant::JointState;
 
     /// The host's integration (AVX2 where the CPU has it) ends every arm in the bits of its own
-    /// `Plant::advance`: two groups of `plant::LANES` arms and one alone, some fast enough that a
+    /// `Plant::advance`: two groups of `plant::LANES` arms, one of half as many and one alone,
+    /// some fast enough that a
     /// 50 ms period's stages leave the series' range of the stage angles, over 40 periods.
     #[test]
     fn the_host_integration_ends_every_arm_in_the_bits_it_ends_in_alone() {
-        let arms: Vec<Plant> = (0..2 * plant::LANES + 1)
+        let arms: Vec<Plant> = (0..2 * plant::LANES + plant::LANES / 2 + 1)
             .map(|i| {
                 let mut p = Plant::new(scenario::Scenario::paper().plant, [0.2 * i as f64, 0.4]);
                 let w = if i % 3 == 0 { 10.0 } else { 0.3 };
