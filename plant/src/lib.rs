@@ -730,11 +730,11 @@ mod tests {
     }
 
     /// Arms side by side end in the bits each ends in alone: arms of different links (three
-    /// groups of [`LANES`], one of half as many and three alone) over 40 periods of 50 ms, where a sub-step of
-    /// 12.5 ms takes the stages of an arm faster than 5 rad/s past `SMALL_SHIFT`: the first
-    /// group mixes fast and slow arms and one arm's torque is NaN, the second starts slow, the
-    /// third fast; every way a group can go (all lanes in the series' range, none, some) is
-    /// seen.
+    /// groups of [`LANES`], one of half as many and three alone) over 40 periods of 50 ms, where
+    /// a sub-step of 12.5 ms takes the stages of an arm faster than 5 rad/s past `SMALL_SHIFT`:
+    /// the first group mixes fast and slow arms and one arm's torque is NaN, the second starts
+    /// slow, the third fast; every way a group can go (all lanes in the series' range, none,
+    /// some) is seen.
     #[test]
     fn arms_side_by_side_end_in_the_bits_each_ends_in_alone() {
         let fast = |i: usize| match i / LANES {

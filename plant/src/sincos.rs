@@ -23,12 +23,14 @@ const C5: f64 = f64::from_bits(0x3e21_ee9e_bdb4_b1c4);
 const C6: f64 = f64::from_bits(0xbda8_fae9_be88_38d4);
 
 /// The high word of |x|'s bits, as libm compares it.
+#[inline(always)]
 fn high(x: f64) -> u32 {
     (x.to_bits() >> 32) as u32 & 0x7fff_ffff
 }
 
 /// How many π/2 libm takes off |x| in the few-operation cases (0, 1 or 2), `None` where it
 /// does something else.
+#[inline(always)]
 fn quarter_turns(x: f64) -> Option<u32> {
     match high(x) {
         0x3e46_a09e..=0x3fe9_21fb => Some(0),
@@ -103,7 +105,8 @@ mod tests {
     #[test]
     fn lanes_are_libm_bit_for_bit() {
         let (mut lanes, mut filled, mut checked) = ([0.0f64; 8], 0, 0u32);
-        let mut check = |x: f64| {
+        // Fills a group of lanes; checks it when full; how many lanes wait in the next group.
+        let mut check = |x: f64| -> usize {
             lanes[filled] = x;
             filled += 1;
             if filled == lanes.len() {
@@ -120,6 +123,7 @@ mod tests {
                 filled = 0;
                 checked += 8;
             }
+            filled
         };
         let boundaries = [
             0x3e46_a09e_u32, // 2^-27 √2
@@ -157,6 +161,8 @@ mod tests {
             let unit = (seed >> 11) as f64 / (1u64 << 53) as f64;
             check(3.0 * core::f64::consts::PI * (2.0 * unit - 1.0));
         }
-        assert!(checked > 1_000_000);
+        // The last group's empty lanes.
+        while check(0.5) != 0 {}
+        assert!(checked >= 1_000_000 + 6 * 3 * 6 * 2 + 7);
     }
 }

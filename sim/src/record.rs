@@ -347,6 +347,31 @@ mod tests {
         assert_eq!(v[14], 1e20);
     }
 
+    /// The CSV's numbers, byte for byte (docs/ERRATA.md): a formatter's update that changed any
+    /// of them would change every recorded file.
+    #[test]
+    fn numbers_print_as_the_errata_say() {
+        let values = [
+            (0.1 + 0.2, "0.30000000000000004"),
+            (1e-5, "0.00001"),
+            (9.9e-6, "9.9e-6"),
+            (-2.5e-7, "-2.5e-7"),
+            (123.0, "123.0"),
+            (1e15, "1000000000000000.0"),
+            (1e16, "1e+16"),
+            (1e20, "1e+20"),
+            (-0.0, "-0.0"),
+            (5e-324, "5e-324"),
+            (f64::NAN, "NaN"),
+            (f64::INFINITY, "inf"),
+            (f64::NEG_INFINITY, "-inf"),
+        ];
+        let mut c = String::new();
+        cells(&mut c, &mut zmij::Buffer::new(), values.map(|(v, _)| v));
+        let expected: String = values.iter().map(|(_, s)| format!(",{s}")).collect();
+        assert_eq!(c, expected);
+    }
+
     /// A row's bytes do not depend on how it was split, nor on how the row before it was: a
     /// shared row leaves its cells in the strings of its shares' first agents, which a row done
     /// alone (the team busy) must not write again.

@@ -184,7 +184,9 @@ pub fn split<A: Send>(shared: bool, a: &mut [A], f: impl Fn(Range<usize>, &mut [
 
 /// Runs `f(range, &mut a[range], &mut b[range])` over shares of `a` and `b` (of equal length) on
 /// the team when `shared`, else (or when the team is busy: another caller, or a nested call from
-/// inside a job; or has no workers) over the whole on the caller.
+/// inside a job; or has no workers) over the whole on the caller. Either way, when it returns the
+/// ranges `f` was called on partition `0..len` (each item once), which `unsafe` callers rely on
+/// (`Simulation::agent_ticks`); a panicking share panics here after all are done.
 pub fn split2<A: Send, B: Send>(
     shared: bool,
     a: &mut [A],

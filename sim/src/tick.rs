@@ -292,8 +292,8 @@ impl Simulation {
 
 /// [`plant::advance_all`], built for AVX2 as well and run so where the CPU has it: a group of
 /// [`plant::LANES`] arms' lanes then fills 256-bit registers instead of 128-bit ones (with four
-/// lanes the integration was ≈ 1.7× as fast on the project's VM). The same IEEE operations in the same order (Rust
-/// never fuses a multiply and an add by itself), so the same bits (tested).
+/// lanes the integration was ≈ 1.7× as fast on the project's VM). The same IEEE operations in
+/// the same order (Rust never fuses a multiply and an add by itself), so the same bits (tested).
 pub fn advance_all(
     plants: &mut [Plant],
     tau: impl FnMut(usize) -> [f64; 2],
@@ -478,8 +478,8 @@ mod tests {
 
     /// The host's integration (AVX2 where the CPU has it) ends every arm in the bits of its own
     /// `Plant::advance`: two groups of `plant::LANES` arms, one of half as many and one alone,
-    /// some fast enough that a
-    /// 50 ms period's stages leave the series' range of the stage angles, over 40 periods.
+    /// some fast enough that a 50 ms period's stages leave the series' range of the stage
+    /// angles, over 40 periods.
     #[test]
     fn the_host_integration_ends_every_arm_in_the_bits_it_ends_in_alone() {
         let arms: Vec<Plant> = (0..2 * plant::LANES + plant::LANES / 2 + 1)
