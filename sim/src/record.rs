@@ -159,8 +159,8 @@ pub struct Recorder<W: Write> {
 }
 
 /// Appends `,v` for each of `values`, each the shortest decimal that reads back to the same f64
-/// (`zmij`: ≥ 10 digits where needed, plain or exponent notation as docs/SPEC.md §9 allows; about
-/// six times faster than `{:?}`, the CSV's largest cost).
+/// (`zmij`: ≥ 10 digits where needed, plain or exponent notation as docs/SPEC.md §9 allows; over
+/// six times as fast as `{:?}`; the CSV's largest cost).
 fn cells(c: &mut String, b: &mut zmij::Buffer, values: impl IntoIterator<Item = f64>) {
     for v in values {
         c.push(',');
