@@ -85,6 +85,8 @@ pub(crate) fn sincos<const N: usize>(x: [f64; N]) -> ([f64; N], [f64; N]) {
         sin[l] = if q >= 2 { -a } else { a };
         cos[l] = if q == 1 || q == 2 { -b } else { b };
     }
+    // Such lanes are rare: one branch for the group (without it the 1,024-agent bare tick took
+    // 411–456 against 377–410 µs in five alternating runs).
     if turns.iter().any(Option::is_none) {
         for l in 0..N {
             if turns[l].is_none() {

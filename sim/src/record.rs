@@ -147,15 +147,21 @@ pub struct Recorder<W: Write> {
     every: u64,
     /// The row's start: `t` and x_d.
     line: String,
-    /// The current row's agent columns and fault columns, formatted in shares (on the worker
-    /// team when `parallel`, [`Recorder::shared`]): a share's go into the strings of its first
-    /// agent, the others stay empty, and all are written in agent order, so the bytes are the
+    /// Per agent, a part of the current row, formatted in shares (on the worker team when
+    /// `parallel`, [`Recorder::shared`]): a share's cells all go into its first agent's part,
+    /// the others stay empty, and the parts are written in agent order, so the bytes are the
     /// same whatever the split and a row is copied once, into the CSV.
-    cells: Vec<String>,
-    fault_cells: Vec<String>,
+    parts: Vec<RowPart>,
     parallel: bool,
     /// The rows so far.
     pub series: Series,
+}
+
+/// Some agents' columns of a row and their fault columns (which follow every agent's columns).
+#[derive(Clone, Debug, Default)]
+struct RowPart {
+    cells: String,
+    faults: String,
 }
 
 /// Appends `,v` for each of `values`, each the shortest decimal that reads back to the same f64
@@ -187,8 +193,7 @@ impl<W: Write> Recorder<W> {
             every: u64::from(every),
             line: String::with_capacity(64),
             // A share's strings grow to its size in the first rows and keep it.
-            cells: vec![String::new(); n],
-            fault_cells: vec![String::new(); n],
+            parts: vec![RowPart::default(); n],
             parallel: false,
             series: Series {
                 agents: vec![AgentSeries::default(); n],
@@ -230,61 +235,58 @@ impl<W: Write> Recorder<W> {
         series.rows += 1;
         series.t.push(t);
         series.xd.push(xd);
-        let each = |r: std::ops::Range<usize>,
-                    series: &mut [AgentSeries],
-                    row_cells: &mut [String],
-                    fault_cells: &mut [String]| {
-            // The split may differ from the last row's (a busy team leaves it to the caller).
-            row_cells
-                .iter_mut()
-                .chain(&mut *fault_cells)
-                .for_each(String::clear);
-            let (Some(c), Some(fc)) = (row_cells.first_mut(), fault_cells.first_mut()) else {
-                return;
-            };
-            let (mut c, mut fc) = (std::mem::take(c), std::mem::take(fc));
-            let mut b = zmij::Buffer::new();
-            let mut d = itoa::Buffer::new();
-            for f in part(faults, &r) {
-                fc.push(',');
-                fc.push_str(d.format(f.bits()));
-            }
-            // Each agent's series were last touched a row ago: ask for the lines the pushes
-            // below write before formatting the cells.
-            for s in &*series {
-                s.prefetch_ends();
-            }
-            let agents = part(agents, &r);
-            for (a, s) in agents.iter().zip(series) {
-                let dx = sub(a.x, xd);
-                let obs = sub(a.xh, a.x);
-                for v in [a.x, dx, obs, a.theta_k] {
-                    cells(&mut c, &mut b, v);
+        let each =
+            |r: std::ops::Range<usize>, series: &mut [AgentSeries], parts: &mut [RowPart]| {
+                // The split may differ from the last row's (a busy team leaves it to the caller).
+                for p in &mut *parts {
+                    p.cells.clear();
+                    p.faults.clear();
                 }
-                cells(&mut c, &mut b, a.theta_d.iter().copied());
-                cells(&mut c, &mut b, a.tau);
-                s.x.push(a.x);
-                s.dx.push(dx);
-                s.dv.push(sub(a.v, xd_dot));
-                s.obs.push(obs);
-                s.theta_k.push(a.theta_k);
-                // At most MAX_DYN_PARAMS by construction (a slice of the telemetry's array).
-                s.theta_d
-                    .push(a.theta_d.iter().copied().take(MAX_DYN_PARAMS).collect());
-                s.tau.push(a.tau);
-            }
-            (row_cells[0], fault_cells[0]) = (c, fc);
-        };
-        crate::team::split3(
-            self.parallel,
-            &mut series.agents,
-            &mut self.cells,
-            &mut self.fault_cells,
-            each,
-        );
+                let Some(RowPart {
+                    cells: c,
+                    faults: fc,
+                }) = parts.first_mut()
+                else {
+                    return;
+                };
+                let mut b = zmij::Buffer::new();
+                let mut d = itoa::Buffer::new();
+                for f in part(faults, &r) {
+                    fc.push(',');
+                    fc.push_str(d.format(f.bits()));
+                }
+                // Each agent's series were last touched a row ago: ask for the lines the pushes
+                // below write before formatting the cells.
+                for s in &*series {
+                    s.prefetch_ends();
+                }
+                let agents = part(agents, &r);
+                for (a, s) in agents.iter().zip(series) {
+                    let dx = sub(a.x, xd);
+                    let obs = sub(a.xh, a.x);
+                    for v in [a.x, dx, obs, a.theta_k] {
+                        cells(c, &mut b, v);
+                    }
+                    cells(c, &mut b, a.theta_d.iter().copied());
+                    cells(c, &mut b, a.tau);
+                    s.x.push(a.x);
+                    s.dx.push(dx);
+                    s.dv.push(sub(a.v, xd_dot));
+                    s.obs.push(obs);
+                    s.theta_k.push(a.theta_k);
+                    // At most MAX_DYN_PARAMS by construction (a slice of the telemetry's array).
+                    s.theta_d
+                        .push(a.theta_d.iter().copied().take(MAX_DYN_PARAMS).collect());
+                    s.tau.push(a.tau);
+                }
+            };
+        crate::team::split2(self.parallel, &mut series.agents, &mut self.parts, each);
         self.csv.write_all(l.as_bytes())?;
-        for c in self.cells.iter().chain(&self.fault_cells) {
-            self.csv.write_all(c.as_bytes())?;
+        for p in &self.parts {
+            self.csv.write_all(p.cells.as_bytes())?;
+        }
+        for p in &self.parts {
+            self.csv.write_all(p.faults.as_bytes())?;
         }
         self.csv.write_all(b"\n")
     }
@@ -373,7 +375,7 @@ mod tests {
     }
 
     /// A row's bytes do not depend on how it was split, nor on how the row before it was: a
-    /// shared row leaves its cells in the strings of its shares' first agents, which a row done
+    /// shared row leaves its cells in the parts of its shares' first agents, which a row done
     /// alone (the team busy) must not write again.
     #[test]
     fn rows_are_the_same_bytes_whatever_each_row_s_split() {
