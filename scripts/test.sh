@@ -4,6 +4,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --tests
-cargo test --workspace --release
+cargo test --workspace --release --no-fail-fast
 # The benchmarks must keep building (criterion targets are not built by `cargo test`).
 cargo bench -p benches --no-run

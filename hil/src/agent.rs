@@ -71,6 +71,29 @@ pub enum AgentError {
     /// The user's private folder, where the firmware's link socket goes.
     #[error("the private run folder")]
     Private(#[source] crate::private::PrivateError),
+    /// The host runs another scenario than the one this process loaded (another file, overlay,
+    /// sweep sample or duration, or another build of sim-host).
+    #[error("agent {agent}: the host runs another scenario (digest {host:016x}) than this process loaded (`{name}`, digest {own:016x}): start the agent with the host's scenario flags (--scenario, --duration, --from-sweep/--sample), as the host prints them")]
+    OtherScenario {
+        /// The agent.
+        agent: AgentId,
+        /// The scenario this process loaded, by name.
+        name: String,
+        /// The host's digest.
+        host: u64,
+        /// This process's digest.
+        own: u64,
+    },
+    /// The host's inputs carry another token than this process was given.
+    #[error("agent {agent}: the host of run `{run}` runs under another token than --token {token}: this process is not of that run and leaves (start it with the token the host prints)")]
+    WrongToken {
+        /// The agent.
+        agent: AgentId,
+        /// The run.
+        run: String,
+        /// The token this process was given.
+        token: u64,
+    },
     /// The firmware or its link.
     #[error("agent {agent}: the firmware")]
     Firmware {
@@ -130,6 +153,7 @@ impl Controller {
         peers: Option<Peers>,
     ) -> Self {
         let session = args.session;
+        let scenario = args.scenario.digest();
         Self {
             args,
             core: Core::Waiting,
@@ -140,6 +164,7 @@ impl Controller {
             status: AgentStatus {
                 session,
                 pid: std::process::id(),
+                scenario,
                 ..AgentStatus::default()
             },
             allocations,
@@ -148,6 +173,41 @@ impl Controller {
             #[cfg(feature = "fault-injection")]
             injections: crate::inject::from_env().unwrap_or_default(),
         }
+    }
+
+    /// Refuses to step on an input of another run (this process was started with a mistyped
+    /// `--token`, and holding the agent's ports it keeps the right process out) or for another
+    /// scenario than this process loaded: answers once, with its own session and digest, so
+    /// that the host names the process and the reason, and fails.
+    fn check_input(&mut self, ports: &AgentPorts, input: &Input) -> Result<(), AgentError> {
+        let (agent, own) = (self.args.agent, self.status.scenario);
+        let why = if input.session.token != self.args.session.token {
+            AgentError::WrongToken {
+                agent,
+                run: self.args.run.clone(),
+                token: self.args.session.token,
+            }
+        } else if input.scenario != own {
+            AgentError::OtherScenario {
+                agent,
+                name: self.args.scenario.name.clone(),
+                host: input.scenario,
+                own,
+            }
+        } else {
+            return Ok(());
+        };
+        let mut held = sim::bank::idle_output(agent);
+        held.command.tick = input.measurement.tick;
+        self.status.sequence += 1;
+        self.status.faults = Faults::NO_CONTROLLER;
+        let out = Output {
+            output: held,
+            status: self.status,
+        };
+        // The answer is a courtesy to the host: the refusal stands whether it arrives or not.
+        let _ = self.send(ports, out, input.sent_ns);
+        Err(why)
     }
 
     /// The output for `input` (taken at `host_ns` on the host's clock): the core's, or on a
@@ -323,6 +383,7 @@ impl Controller {
     ) -> Result<(), LinkError> {
         out.status.input_sent_ns = input_sent_ns;
         out.status.sent_ns = ports.host_time(now_ns());
+        out.status.stale_inputs = ports.stale_inputs();
         let before = (self.allocations)();
         if let (Some(p), true) = (&self.peers, out.status.faults.publishes()) {
             p.publish(out.output.sample, out.status.sent_ns)?;
@@ -431,10 +492,13 @@ fn boot(args: &AgentArgs, image: &std::path::Path) -> Result<Firmware, AgentErro
     Firmware::boot(image, socket, Some(args.agent.index() % cpus)).map_err(fail)
 }
 
-/// The input written since the last look, if it is of this process's session (an input of
-/// another session, from a host that does not know this process, is dropped).
+/// The input written since the last look, if it is of this process's session or of another
+/// run's token (which [`Controller::check_input`] refuses); an input for another incarnation
+/// of this agent (its successor's) is dropped.
 fn next_input(ports: &mut AgentPorts, session: shared::Session) -> Option<Input> {
-    ports.take_input().filter(|i| i.session == session)
+    ports
+        .take_input()
+        .filter(|i| i.session == session || i.session.token != session.token)
 }
 
 /// Steps on every input as soon as it arrives: lockstep, and realtime with `--trigger event`.
@@ -455,6 +519,7 @@ fn on_input(
         let woken = ports.wait(HOST_CHECK)?;
         let input = next_input(ports, c.args.session);
         if let Some(input) = input {
+            c.check_input(ports, &input)?;
             if input.stop != 0 {
                 return Ok(Exit::Stopped);
             }
@@ -486,21 +551,23 @@ fn realtime(
     c: &mut Controller,
     period_ns: u64,
 ) -> Result<Exit, AgentError> {
-    let mut last_tick: Option<u64> = None;
     let mut deadline = now_ns() + period_ns;
     let mut last_input_ns = now_ns();
     loop {
         sleep_until(deadline);
         let woke = now_ns();
         let newest = next_input(ports, c.args.session);
-        if newest.is_some_and(|i| i.stop != 0) {
-            return Ok(Exit::Stopped);
+        if let Some(input) = &newest {
+            c.check_input(ports, input)?;
+            if input.stop != 0 {
+                return Ok(Exit::Stopped);
+            }
         }
         match newest {
-            Some(input) if last_tick.is_none_or(|t| input.measurement.tick > t) => {
+            // Only a newer input is taken (link::Freshness): each tick is stepped once.
+            Some(input) => {
                 last_input_ns = woke;
                 let tick = input.measurement.tick;
-                last_tick = Some(tick);
                 let mut out = c.handle(&input, ports.host_time(woke))?;
                 // The agent's own schedule: half a period after the host's, on the host's epoch
                 // (which the host moves past its stalls).
@@ -511,7 +578,7 @@ fn realtime(
                 // Never asleep for more than two periods, whatever the input says.
                 deadline = schedule.deadline(tick + 1).min(now_ns() + 2 * period_ns);
             }
-            _ => {
+            None => {
                 if woke - last_input_ns > HOST_CHECK.as_nanos() as u64 {
                     if !c.host_alive(ports) {
                         return Ok(Exit::HostGone);
@@ -586,6 +653,7 @@ mod tests {
             sent_ns: 0,
             epoch_ns: 0,
             session: c.args.session,
+            scenario: s.digest(),
         }
     }
 

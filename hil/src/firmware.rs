@@ -74,12 +74,65 @@ pub fn default_image() -> PathBuf {
         .clone()
 }
 
+/// Largest firmware image read, bytes (the `pil` image is about 1 MB with its debug info).
+pub const MAX_IMAGE_BYTES: u64 = 64 << 20;
+
+/// Checks that `path` is a firmware image QEMU's Cortex-M machines can boot: a regular file
+/// (read through the program's one gate for files), an ELF executable for 32-bit ARM, little
+/// endian. Anything else would boot into a lockup that looks like a silent firmware.
+pub fn check_image(path: &Path) -> Result<(), FirmwareError> {
+    let bytes = gate::bytes(path, MAX_IMAGE_BYTES).map_err(|cause| match cause {
+        gate::ReadError::Io(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            FirmwareError::NoImage(path.to_path_buf())
+        }
+        cause => FirmwareError::Unreadable {
+            path: path.to_path_buf(),
+            cause,
+        },
+    })?;
+    let not = |what| {
+        Err(FirmwareError::NotArm {
+            path: path.to_path_buf(),
+            what,
+        })
+    };
+    // e_ident: magic, class (1: 32-bit), data (1: little endian); e_type (2: executable);
+    // e_machine (40: ARM).
+    match bytes.get(..20) {
+        None => not("shorter than an ELF header"),
+        Some(h) if h[..4] != *b"\x7fELF" => not("no ELF magic"),
+        Some(h) if h[4] != 1 => not("not 32-bit"),
+        Some(h) if h[5] != 1 => not("not little endian"),
+        Some(h) if u16::from_le_bytes([h[16], h[17]]) != 2 => not("not an executable"),
+        Some(h) if u16::from_le_bytes([h[18], h[19]]) != 40 => not("not for ARM"),
+        Some(_) => Ok(()),
+    }
+}
+
 /// Why the firmware cannot be used (the agent process then exits: the host loses the agent).
 #[derive(Debug, thiserror::Error)]
 pub enum FirmwareError {
     /// The image does not exist or is not a file.
     #[error("firmware image {}: not found (build it: cd controller/firmware && cargo build --release; or pass --firmware-image)", .0.display())]
     NoImage(PathBuf),
+    /// The image cannot be read (not a regular file, too large).
+    #[error("firmware image {}", path.display())]
+    Unreadable {
+        /// The image.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        cause: gate::ReadError,
+    },
+    /// The image is not a 32-bit little-endian ARM ELF executable (QEMU would boot it into a
+    /// lockup).
+    #[error("firmware image {}: not a 32-bit little-endian ARM ELF executable ({what})", path.display())]
+    NotArm {
+        /// The image.
+        path: PathBuf,
+        /// What it is instead.
+        what: &'static str,
+    },
     /// The scenario needs a controller the firmware does not have.
     #[error("agent {agent}: the firmware runs the `masses` parameterization only, the scenario asks for `standard`")]
     Parameterization {
@@ -210,9 +263,7 @@ impl Firmware {
     /// byte); on one CPU those wake-ups cost a third of what they cost across CPUs on this VM
     /// (measured: 3.2 vs 10.5 ms per tick).
     pub fn boot(image: &Path, socket: PathBuf, cpu: Option<usize>) -> Result<Self, FirmwareError> {
-        if !image.is_file() {
-            return Err(FirmwareError::NoImage(image.to_path_buf()));
-        }
+        check_image(image)?;
         let _ = std::fs::remove_file(&socket);
         let start = |what: &str| {
             let what = what.to_owned();

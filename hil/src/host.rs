@@ -231,6 +231,8 @@ pub struct Hil {
     period_s: f64,
     n_theta_d: usize,
     bounds: controller::Plausible<f64>,
+    /// The digest of the scenario the host runs: every input carries it, every output must.
+    scenario: u64,
     schedule: Schedule,
     interrupted: &'static AtomicBool,
     /// Whether the agents wait for a wake-up (lockstep, event-triggered realtime).
@@ -339,6 +341,8 @@ impl Hil {
                 processes: waking.cores.processes,
                 agent_allocations: vec![0; agents],
                 rejected_outputs: vec![0; agents],
+                believed_outputs: vec![0; agents],
+                stale_inputs: vec![0; agents],
                 agent_transport_allocations: vec![0; agents],
                 neighbours: opts.agents.neighbours,
                 ..HilSummary::default()
@@ -353,6 +357,7 @@ impl Hil {
             period_s: scenario.period,
             n_theta_d: scenario.n_theta_d(),
             bounds: scenario.plausible,
+            scenario: scenario.digest(),
             interrupted,
             ring_agents,
             timings: Timings::default(),
@@ -466,6 +471,8 @@ impl Hil {
         if restart {
             self.slots[id.index()].restart();
             let incarnation = self.slots[id.index()].incarnation();
+            // The old ports' count of stale outputs would go with them.
+            self.summary.stale_outputs += self.ports.agents[id.index()].output.stale();
             self.ports.agents[id.index()].renew(&self.node, id, incarnation)?;
             self.spawn(id, incarnation)?;
             self.wait_connected(id, CONNECT_SPAWNED)?;
@@ -487,6 +494,7 @@ impl Hil {
         }
         input.epoch_ns = self.schedule.epoch_ns();
         input.session = self.session(m.agent);
+        input.scenario = self.scenario;
         #[cfg(feature = "fault-injection")]
         for inj in &self.injections {
             use crate::inject::Kind;
@@ -593,7 +601,7 @@ impl Hil {
             let reason = match AgentId::new(id).filter(|i| i.index() < self.slots.len()) {
                 None => Some(RefusedBecause::UnknownAgent),
                 Some(_) if a.session.token != self.opts.agents.token => {
-                    Some(RefusedBecause::ForeignSession)
+                    Some(RefusedBecause::WrongToken)
                 }
                 Some(agent) => {
                     let slot = &mut self.slots[agent.index()];
@@ -646,6 +654,7 @@ impl Hil {
                     period: self.period_s,
                     n_theta_d: self.n_theta_d,
                     session: session_of(&self.opts, &self.slots[i]),
+                    scenario: self.scenario,
                     bounds: self.bounds,
                     peer_links: self.peer.as_ref().map(|_| self.links[i]),
                 };
@@ -657,6 +666,9 @@ impl Hil {
                     Ok(()) => {
                         // Only a checked output's own figures are believed.
                         let st = &o.status;
+                        self.summary.believed_outputs[i] += 1;
+                        let stale = &mut self.summary.stale_inputs[i];
+                        *stale = (*stale).max(st.stale_inputs);
                         self.timings
                             .input_to_output
                             .record(st.sent_ns.saturating_sub(st.input_sent_ns));
@@ -786,6 +798,13 @@ impl Hil {
                 .filter_map(|(id, f)| f.as_ref().map(|f| f.summary(id)))
                 .collect(),
             peer: self.peer.as_ref().map(PeerFigures::summary),
+            stale_outputs: self.summary.stale_outputs
+                + self
+                    .ports
+                    .agents
+                    .iter()
+                    .map(|p| p.output.stale())
+                    .sum::<u64>(),
             ..self.summary.clone()
         }
     }
@@ -853,6 +872,7 @@ impl Drop for Hil {
         for (i, id) in AgentId::all(self.slots.len()).enumerate() {
             let mut stop = link::blank_input(id);
             stop.session = self.session(id);
+            stop.scenario = self.scenario;
             stop.stop = 1;
             let _ = self.ports.agents[i].input.put(stop);
             let _ = self.ports.agents[i].wake.ring();

@@ -19,6 +19,8 @@ pub struct Expected {
     pub n_theta_d: usize,
     /// The session the agent's current process belongs to.
     pub session: shared::Session,
+    /// The digest of the host's scenario ([`scenario::Scenario::digest`]).
+    pub scenario: u64,
     /// The scenario's bounds on what an agent may send its neighbours (Δx̂, Δx̂̇).
     pub bounds: controller::Plausible<f64>,
     /// Peer to peer (`--neighbours peer`): the agent's number of links, what its peer report
@@ -65,9 +67,18 @@ pub fn sample_values(
 /// Checks every field of `o` against `e`; the first thing wrong.
 pub fn inspect(o: &Output, e: &Expected) -> Result<(), BadOutput> {
     let (c, s, t) = (&o.output.command, &o.output.sample, &o.output.telemetry);
+    if o.status.session.token != e.session.token {
+        return Err(BadOutput::WrongToken { pid: o.status.pid });
+    }
     if o.status.session != e.session {
         return Err(BadOutput::ForeignSession {
             incarnation: o.status.session.incarnation,
+        });
+    }
+    if o.status.scenario != e.scenario {
+        return Err(BadOutput::OtherScenario {
+            pid: o.status.pid,
+            digest: o.status.scenario,
         });
     }
     let bits = o.status.faults.bits();
@@ -170,6 +181,7 @@ mod tests {
                 incarnation: 1,
                 reserved: 0,
             },
+            scenario: 0xfeed,
             bounds: controller::Plausible {
                 position: 10.0,
                 rate: 100.0,
@@ -189,6 +201,8 @@ mod tests {
             output,
             status: AgentStatus {
                 session: expected().session,
+                scenario: expected().scenario,
+                pid: 77,
                 ..AgentStatus::default()
             },
         }
@@ -202,7 +216,14 @@ mod tests {
     #[test]
     fn every_wrong_field_is_named() {
         type Breakage = fn(&mut Output);
-        let cases: [(Breakage, BadOutput); 14] = [
+        let cases: [(Breakage, BadOutput); 15] = [
+            (
+                |o| o.status.scenario = 0xbeef,
+                BadOutput::OtherScenario {
+                    pid: 77,
+                    digest: 0xbeef,
+                },
+            ),
             (
                 |o| o.output.command.tau[0] = -1e300,
                 BadOutput::Implausible {
@@ -223,7 +244,7 @@ mod tests {
             ),
             (
                 |o| o.status.session.token = 8,
-                BadOutput::ForeignSession { incarnation: 1 },
+                BadOutput::WrongToken { pid: 77 },
             ),
             (
                 |o| o.status.session.incarnation = 0,

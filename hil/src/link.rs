@@ -464,11 +464,79 @@ where
     )
 }
 
+/// Where a message stands in its sender's sequence: the session that sent it and a number
+/// that grows with every message of that session. A reader takes a value only if it is newer
+/// than the last one it took ([`Freshness`]).
+pub trait Sequenced {
+    /// The sending session.
+    fn session(&self) -> shared::Session;
+    /// The message's number in that session.
+    fn sequence(&self) -> u64;
+}
+
+impl Sequenced for Input {
+    fn session(&self) -> shared::Session {
+        self.session
+    }
+
+    /// The tick; a stop is newer than every tick (it carries the blank tick 0).
+    fn sequence(&self) -> u64 {
+        if self.stop != 0 {
+            u64::MAX
+        } else {
+            self.measurement.tick
+        }
+    }
+}
+
+impl Sequenced for Output {
+    fn session(&self) -> shared::Session {
+        self.status.session
+    }
+
+    fn sequence(&self) -> u64 {
+        self.status.sequence
+    }
+}
+
+/// The freshness rule every reader applies: a value is news only if it comes from another
+/// session than the last one taken, or from the same session with a larger sequence number.
+/// iceoryx2 0.10's blackboard `get` reads the entry's generation before its value, so a write
+/// landing during a `get` leaves the reader holding the new value under the old generation: the
+/// next "is it newer" check says yes and the same value is read again (seen thousands of times
+/// in millions of reads with a writer at full speed). Counting what is refused shows it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Freshness {
+    last: Option<(shared::Session, u64)>,
+    stale: u64,
+}
+
+impl Freshness {
+    /// Whether `v` is news; if it is, it becomes the last value taken, else it is counted.
+    pub fn admit(&mut self, v: &impl Sequenced) -> bool {
+        let (session, sequence) = (v.session(), v.sequence());
+        let news = self.last.is_none_or(|(s, q)| s != session || sequence > q);
+        if news {
+            self.last = Some((session, sequence));
+        } else {
+            self.stale += 1;
+        }
+        news
+    }
+
+    /// Values refused as not newer than the last one taken.
+    pub fn stale(&self) -> u64 {
+        self.stale
+    }
+}
+
 /// The latest value of a board's entry or a topic, taken once: [`Inbox::take`] answers only
-/// what was written since it last looked. A board's read copies the value out and never
-/// allocates; a topic's receive does (iceoryx2 0.10).
-pub struct Inbox<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
+/// what was written since it last looked and is newer than what it answered before
+/// ([`Freshness`]). A board's read copies the value out and never allocates; a topic's receive
+/// does (iceoryx2 0.10).
+pub struct Inbox<T: Copy + std::fmt::Debug + ZeroCopySend + Sequenced + 'static> {
     end: InEnd<T>,
+    fresh: Freshness,
 }
 
 enum InEnd<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
@@ -480,7 +548,7 @@ enum InEnd<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
     Topic(Subscriber<Ipc, T, ()>),
 }
 
-impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
+impl<T: Copy + std::fmt::Debug + ZeroCopySend + Sequenced + 'static> Inbox<T> {
     fn open(board: &Board, what: &str) -> Result<Self, LinkError> {
         let reader = ctx(board.reader_builder().create(), format!("{what} reader"))?;
         let entry = ctx(reader.entry::<T>(&ENTRY), format!("{what} entry"))?;
@@ -492,6 +560,7 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
                 seen,
                 _reader: reader,
             },
+            fresh: Freshness::default(),
         })
     }
 
@@ -502,10 +571,11 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
         )?;
         Ok(Self {
             end: InEnd::Topic(sub),
+            fresh: Freshness::default(),
         })
     }
 
-    /// Whether [`Inbox::take`] would answer a value (without taking it).
+    /// Whether [`Inbox::take`] may answer a value (without taking it).
     fn has_new(&self) -> bool {
         match &self.end {
             InEnd::Board { entry, seen, .. } => !entry.is_up_to_date(seen),
@@ -513,8 +583,9 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
         }
     }
 
-    /// The value written since the last take, if any (only the newest). A topic's receive that
-    /// fails counts as nothing new: the caller's time-outs decide what silence means.
+    /// The value written since the last take, if any (only the newest) and if it is newer than
+    /// the last one taken. A topic's receive that fails counts as nothing new: the caller's
+    /// time-outs decide what silence means.
     pub fn take(&mut self) -> Option<T> {
         self.take_where(|_| true)
     }
@@ -528,19 +599,25 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Inbox<T> {
                     return None;
                 }
                 *seen = entry.get();
-                Some(**seen).filter(keep)
+                let value = **seen;
+                (keep(&value) && self.fresh.admit(&value)).then_some(value)
             }
             InEnd::Topic(sub) => {
                 let mut newest = None;
                 while let Ok(Some(sample)) = sub.receive() {
                     let value = *sample.payload();
-                    if keep(&value) {
+                    if keep(&value) && self.fresh.admit(&value) {
                         newest = Some(value);
                     }
                 }
                 newest
             }
         }
+    }
+
+    /// Values read and refused as not newer than the last one taken ([`Freshness`]).
+    pub fn stale(&self) -> u64 {
+        self.fresh.stale()
     }
 }
 
@@ -696,6 +773,7 @@ pub fn blank_input(id: AgentId) -> Input {
         sent_ns: 0,
         epoch_ns: 0,
         session: shared::Session::default(),
+        scenario: 0,
     }
 }
 
@@ -1231,6 +1309,11 @@ impl AgentPorts {
         input
     }
 
+    /// Inputs refused as not newer than the last one taken ([`Freshness`]).
+    pub fn stale_inputs(&self) -> u64 {
+        self.input.stale()
+    }
+
     /// A time of the host's clock (an input's `epoch_ns`) in this process's.
     pub fn local_time(&self, host_ns: u64) -> u64 {
         self.host_clock.local(host_ns)
@@ -1340,6 +1423,97 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_reader_takes_only_values_newer_than_the_last_it_took() {
+        let id = AgentId::from_index(0);
+        let input = |token, incarnation, tick| {
+            let mut i = blank_input(id);
+            i.session = Session {
+                token,
+                incarnation,
+                reserved: 0,
+            };
+            i.measurement.tick = tick;
+            i
+        };
+        let mut f = Freshness::default();
+        assert!(f.admit(&input(7, 0, 0)), "the first value");
+        assert!(!f.admit(&input(7, 0, 0)), "the same value again");
+        assert!(f.admit(&input(7, 0, 1)));
+        assert!(!f.admit(&input(7, 0, 0)), "an older one");
+        assert!(
+            f.admit(&input(7, 1, 0)),
+            "another incarnation starts afresh"
+        );
+        assert!(f.admit(&input(8, 1, 0)), "another token too");
+        let mut stop = input(8, 1, 0);
+        stop.stop = 1;
+        assert!(f.admit(&stop), "a stop is newer than any tick");
+        assert_eq!(f.stale(), 2);
+        let mut o = blank_output(id);
+        o.status.sequence = 3;
+        let mut g = Freshness::default();
+        assert!(g.admit(&o) && !g.admit(&o));
+        o.status.sequence = 4;
+        assert!(g.admit(&o));
+    }
+
+    /// iceoryx2 0.10's blackboard can hand a reader the value it read before (it reads the
+    /// generation before the value): with a writer at full speed on another thread, a reader
+    /// that took everything it was handed saw thousands of repeats in millions of reads. An
+    /// inbox answers each value once, in order.
+    #[test]
+    fn a_board_read_while_written_at_full_speed_answers_each_value_once_in_order() {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let run = format!("unit-fresh-{}", std::process::id());
+        let config = config(&run).unwrap();
+        let reader_node = node(&config, "reader").unwrap();
+        let id = AgentId::from_index(0);
+        let board = create_board(&reader_node, id, 0, "input", blank_input(id)).unwrap();
+        let mut rx = Inbox::<Input>::open(&board, "input").unwrap();
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let writer = {
+            let (stop, config) = (stop.clone(), config.clone());
+            std::thread::spawn(move || {
+                let node = node(&config, "writer").unwrap();
+                let board = open_board(&node, id, 0, "input").unwrap().unwrap();
+                let tx = Outbox::<Input>::open(&board, "input").unwrap();
+                let mut i = blank_input(id);
+                i.session.token = 1;
+                let mut k = 0;
+                while !stop.load(Ordering::Relaxed) {
+                    k += 1;
+                    i.measurement.tick = k;
+                    i.measurement.t = k as f64;
+                    tx.put(i).unwrap();
+                }
+                k
+            })
+        };
+        let (mut last, mut taken) = (0, 0u64);
+        // Bounded in reads and in time (a loaded machine reads slower, the property holds all
+        // the same).
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(20);
+        for _ in 0..50_000_000u64 {
+            if taken >= 1_000_000 || std::time::Instant::now() > until {
+                break;
+            }
+            if let Some(i) = rx.take() {
+                let k = i.measurement.tick;
+                assert!(k > last, "tick {k} after tick {last}");
+                assert_eq!(i.measurement.t, k as f64, "a torn value");
+                (last, taken) = (k, taken + 1);
+            }
+        }
+        stop.store(true, Ordering::Relaxed);
+        let written = writer.join().unwrap();
+        assert!(taken > 0 && last <= written);
+        eprintln!(
+            "{taken} values taken of {written} written, {} repeats refused",
+            rx.stale()
+        );
+    }
+
     /// Every message crosses iceoryx2 shared memory unchanged, bit for bit.
     #[test]
     fn every_message_round_trips_through_shared_memory() {
@@ -1366,6 +1540,7 @@ mod tests {
                 incarnation: 2,
                 reserved: 0,
             },
+            scenario: 0x0123_4567_89ab_cdef,
         };
         let output = Output {
             output: StepOutput {
@@ -1396,6 +1571,8 @@ mod tests {
                 transport_allocations: 2,
                 input_sent_ns: 5,
                 sent_ns: 6,
+                stale_inputs: 8,
+                scenario: u64::MAX - 1,
                 session: Session {
                     token: u64::MAX - 3,
                     incarnation: 4,

@@ -33,8 +33,8 @@ pub struct AgentCommand {
     pub controller: ControllerKind,
     /// The cores' float type.
     pub float: FloatType,
-    /// The scenario file (`None`: the built-in paper scenario).
-    pub scenario_file: Option<PathBuf>,
+    /// Where the host's scenario came from: its agents are told the same.
+    pub scenario: ScenarioSource,
     /// Ask for SCHED_FIFO and mlockall.
     pub rt: bool,
     /// The run's session token ([`shared::Session`]).
@@ -49,6 +49,41 @@ pub struct AgentCommand {
     /// topics, and watched by their answers only, since their processes and iceoryx2 nodes are
     /// not this machine's.
     pub remote: Vec<AgentId>,
+}
+
+/// Where a run's scenario came from, as the host was told (paths absolute): what its agent
+/// processes are told, so that each reads the same scenario (they check its digest).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ScenarioSource {
+    /// The scenario file (`None`: the built-in paper scenario).
+    pub file: Option<PathBuf>,
+    /// `--duration`.
+    pub duration: Option<f64>,
+    /// A sweep's folder and sample (`--from-sweep`, `--sample`).
+    pub from_sweep: Option<(PathBuf, u64)>,
+}
+
+impl ScenarioSource {
+    /// The flags that say it.
+    fn args(&self) -> Vec<OsString> {
+        let mut args = Vec::new();
+        if let Some(f) = &self.file {
+            args.extend([OsString::from("--scenario"), f.into()]);
+        }
+        if let Some(d) = self.duration {
+            // `Display` of an f64 reads back as the same number.
+            args.extend([OsString::from("--duration"), d.to_string().into()]);
+        }
+        if let Some((dir, k)) = &self.from_sweep {
+            args.extend([
+                OsString::from("--from-sweep"),
+                dir.into(),
+                "--sample".into(),
+                k.to_string().into(),
+            ]);
+        }
+        args
+    }
 }
 
 impl AgentCommand {
@@ -90,9 +125,7 @@ impl AgentCommand {
         .iter()
         .map(OsString::from)
         .collect();
-        if let Some(f) = &self.scenario_file {
-            args.extend([OsString::from("--scenario"), f.into()]);
-        }
+        args.extend(self.scenario.args());
         if self.rt {
             args.push("--rt".into());
         }

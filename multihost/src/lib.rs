@@ -71,6 +71,15 @@ pub enum LinkProcessError {
         #[source]
         cause: zenoh::Error,
     },
+    /// The zenoh configuration file could not be read.
+    #[error("{}", path.display())]
+    ZenohConfigFile {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        cause: gate::ReadError,
+    },
     /// The zenoh configuration file.
     #[error("{}: not a zenoh configuration", path.display())]
     ZenohConfig {
@@ -126,10 +135,20 @@ pub fn namespace(run: &str) -> String {
 /// The zenoh configuration of the link: the file's, or a peer with multicast and gossip
 /// scouting off (only the endpoints given are reached); then the endpoints and the run's
 /// namespace.
+/// Largest zenoh configuration file read, bytes.
+pub const MAX_ZENOH_CONFIG: u64 = 1 << 20;
+
 pub fn zenoh_config(opts: &LinkOptions) -> Result<zenoh::Config, LinkProcessError> {
     let mut c = match &opts.zenoh_config {
         Some(path) => {
-            zenoh::Config::from_file(path).map_err(|cause| LinkProcessError::ZenohConfig {
+            // Read through the program's one gate for files it reads, then parsed as JSON5.
+            let text = gate::text(path, MAX_ZENOH_CONFIG).map_err(|cause| {
+                LinkProcessError::ZenohConfigFile {
+                    path: path.clone(),
+                    cause,
+                }
+            })?;
+            zenoh::Config::from_json5(&text).map_err(|cause| LinkProcessError::ZenohConfig {
                 path: path.clone(),
                 cause,
             })?
@@ -331,8 +350,28 @@ mod tests {
         o.zenoh_config = Some("/nonexistent/zenoh.json5".into());
         assert!(matches!(
             zenoh_config(&o),
+            Err(LinkProcessError::ZenohConfigFile { .. })
+        ));
+        // Through the gate: never read without end.
+        o.zenoh_config = Some("/dev/zero".into());
+        assert!(matches!(
+            zenoh_config(&o),
+            Err(LinkProcessError::ZenohConfigFile {
+                cause: gate::ReadError::NotRegular(gate::Kind::CharDevice),
+                ..
+            })
+        ));
+        let file = std::env::temp_dir().join(format!("zenoh-{}.json5", std::process::id()));
+        std::fs::write(&file, "{ mode: \"client\" }").unwrap();
+        o.zenoh_config = Some(file.clone());
+        let c = zenoh_config(&o).unwrap();
+        assert_eq!(c.get_json("mode").unwrap(), r#""client""#);
+        std::fs::write(&file, "{ mode: ").unwrap();
+        assert!(matches!(
+            zenoh_config(&o),
             Err(LinkProcessError::ZenohConfig { .. })
         ));
+        std::fs::remove_file(file).unwrap();
         o.zenoh_config = None;
         o.run = "no spaces".into();
         let stop = AtomicBool::new(false);

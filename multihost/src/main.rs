@@ -76,6 +76,7 @@ fn main() -> ExitCode {
             match e {
                 multihost::LinkProcessError::RunName(_)
                 | multihost::LinkProcessError::Endpoint { .. }
+                | multihost::LinkProcessError::ZenohConfigFile { .. }
                 | multihost::LinkProcessError::ZenohConfig { .. } => ExitCode::from(2),
                 _ => ExitCode::FAILURE,
             }

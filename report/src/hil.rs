@@ -92,6 +92,14 @@ pub struct HilSummary {
     pub lost: Vec<LostEvent>,
     /// Per agent, outputs the host refused ([`BadOutput`]).
     pub rejected_outputs: Vec<u64>,
+    /// Per agent, outputs the host checked and believed: 0 for an agent that never controlled
+    /// its arm (the run then exits non-zero).
+    pub believed_outputs: Vec<u64>,
+    /// Outputs the host read again that were not newer than the last one it took, refused
+    /// (a blackboard can hand a reader the same value twice; docs/HIL.md).
+    pub stale_outputs: u64,
+    /// Per agent, the inputs it read again and refused for the same reason (as it reported).
+    pub stale_inputs: Vec<u64>,
     /// Per agent, the first refused output (later ones are only counted).
     pub first_rejections: Vec<Rejection>,
     /// Processes that announced themselves as an agent and were not admitted.
@@ -177,7 +185,10 @@ pub struct RefusedProcess {
 pub enum RefusedBecause {
     /// Another process already is that agent in this session: a duplicate.
     Duplicate,
-    /// It was started for another session (a wrong token, an old incarnation).
+    /// It was started with another run's token (a mistyped `--token`): it is told so by the
+    /// first input it reads, and leaves.
+    WrongToken,
+    /// It was started for another incarnation of the agent (an old process).
     ForeignSession,
     /// It names an agent the run does not have.
     UnknownAgent,
@@ -261,8 +272,13 @@ pub enum BadOutput {
         /// The count sent.
         got: u8,
     },
-    /// Another session's output: a stale process of an earlier incarnation, or a process that
-    /// does not know the run's token.
+    /// The output of a process started with another run's token (a mistyped `--token`): it
+    /// leaves once it has answered.
+    WrongToken {
+        /// The process.
+        pid: u32,
+    },
+    /// Another incarnation's output: a stale process of an earlier one.
     ForeignSession {
         /// The incarnation it claims.
         incarnation: u32,
@@ -271,6 +287,14 @@ pub enum BadOutput {
     Faults {
         /// The bits sent.
         bits: u32,
+    },
+    /// The agent process loaded another scenario than the host runs (it refuses to step and
+    /// exits, saying so).
+    OtherScenario {
+        /// The process.
+        pid: u32,
+        /// The digest of the scenario it loaded.
+        digest: u64,
     },
 }
 
@@ -287,7 +311,15 @@ impl fmt::Display for BadOutput {
             Self::Faults { bits } => write!(f, "fault flags {bits:#x} an agent cannot raise"),
             Self::ForeignSession { incarnation } => write!(
                 f,
-                "another session's output (incarnation {incarnation}, or a wrong token)"
+                "another incarnation's output (incarnation {incarnation})"
+            ),
+            Self::WrongToken { pid } => write!(
+                f,
+                "process {pid} was started with another token than this run's (a mistyped --token?)"
+            ),
+            Self::OtherScenario { pid, digest } => write!(
+                f,
+                "process {pid} loaded another scenario (digest {digest:016x}) than this host runs"
             ),
         }
     }

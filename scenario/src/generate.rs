@@ -78,7 +78,9 @@ pub fn scenario_file(g: &Generate) -> Result<ScenarioFile, GenerateError> {
     if g.agents > crate::MAX_AGENTS {
         return Err(GenerateError::TooManyAgents(g.agents));
     }
-    if 1 + g.chords > MAX_NEIGHBOURS || g.chords + 1 >= g.agents {
+    // Checked: `--chords` is any number a user types (usize::MAX + 1 would wrap to 0).
+    let links = g.chords.checked_add(1);
+    if links.is_none_or(|n| n > MAX_NEIGHBOURS || n >= g.agents) {
         return Err(GenerateError::TooManyChords {
             chords: g.chords,
             agents: g.agents,
@@ -256,5 +258,15 @@ mod tests {
             duration: 1.0
         })
         .is_err());
+        // One past the largest number would wrap to no chords at all.
+        assert!(matches!(
+            scenario_toml(&Generate {
+                agents: 100,
+                chords: usize::MAX,
+                seed: 1,
+                duration: 1.0
+            }),
+            Err(GenerateError::TooManyChords { .. })
+        ));
     }
 }

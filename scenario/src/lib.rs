@@ -62,9 +62,9 @@ pub struct ScenarioError {
     pub field: String,
     /// What is wrong.
     pub message: String,
-    /// The file system's error, when a file could not be read.
+    /// Why a file could not be read.
     #[source]
-    pub cause: Option<std::sync::Arc<std::io::Error>>,
+    pub cause: Option<std::sync::Arc<gate::ReadError>>,
 }
 
 /// Which dynamic parameterization the controllers use (`docs/SPEC.md` §2).
@@ -334,34 +334,34 @@ pub fn known_geometry(p: &ArmParams) -> TwoLink<f64> {
     }
 }
 
-/// Largest scenario file read, bytes (a 1,024-agent generated scenario is about 0.3 MB).
-pub const MAX_SCENARIO_BYTES: u64 = 64 << 20;
+/// Whether a name or label can go as it is into the terminal, CSV cells and report.md: not
+/// empty, no control character (a terminal escape, a newline), no `|` (a Markdown table's cell
+/// separator), `,` or `"` (a CSV cell's), no path separator. The message says what is wrong.
+pub fn plain_text(s: &str) -> Result<(), String> {
+    if s.trim().is_empty() {
+        return Err("is empty".into());
+    }
+    match s
+        .chars()
+        .find(|c| c.is_control() || matches!(c, '|' | ',' | '"' | '/' | '\\'))
+    {
+        Some(c) => Err(format!(
+            "holds {c:?}: use letters, digits, spaces and punctuation other than | , \" / \\"
+        )),
+        None => Ok(()),
+    }
+}
 
-/// The text of `path`, refused past [`MAX_SCENARIO_BYTES`] and unless it is a regular file (a
-/// FIFO would block the open, `/dev/zero` never end).
-fn read_bounded(path: &Path) -> std::io::Result<String> {
-    use std::io::Read;
-    if !std::fs::metadata(path)?.is_file() {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            "not a regular file",
-        ));
-    }
-    let mut text = String::new();
-    std::fs::File::open(path)?
-        .take(MAX_SCENARIO_BYTES + 1)
-        .read_to_string(&mut text)?;
-    if text.len() as u64 > MAX_SCENARIO_BYTES {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidData,
-            format!("larger than {MAX_SCENARIO_BYTES} bytes"),
-        ));
-    }
-    Ok(text)
+/// Largest scenario file read, bytes (a 1,024-agent generated scenario is about 0.3 MB).
+pub const MAX_SCENARIO_BYTES: u64 = gate::MAX_TEXT;
+
+/// The text of `path`, through the program's one gate for files it reads ([`gate`]).
+fn read_bounded(path: &Path) -> Result<String, gate::ReadError> {
+    gate::text(path, MAX_SCENARIO_BYTES)
 }
 
 /// A file that cannot be read at all.
-fn unreadable(file: &Path, e: std::io::Error) -> ScenarioError {
+fn unreadable(file: &Path, e: gate::ReadError) -> ScenarioError {
     ScenarioError {
         file: file.display().to_string(),
         line: None,
@@ -539,6 +539,15 @@ impl Scenario {
         self.duration = duration;
         self.checkpoints.retain(|&c| c <= duration);
         Ok(self)
+    }
+
+    /// A digest of everything the scenario says: [`gate::digest`] of its `Debug` form, which
+    /// prints every field, every float exactly (shortest round trip). A host and its agents
+    /// compare digests to know that they run the same scenario, however each came by it.
+    pub fn digest(&self) -> u64 {
+        let mut d = gate::Digest::default();
+        std::fmt::Write::write_fmt(&mut d, format_args!("{self:?}")).expect("a digest takes all");
+        d.0
     }
 
     /// Number of ticks after t = 0: the run computes ticks 0..=ticks() and integrates

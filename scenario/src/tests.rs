@@ -373,11 +373,13 @@ fn a_file_without_end_a_fifo_or_a_huge_file_is_refused_not_read_forever() {
     let cause = |p: &std::path::Path| {
         let e = Scenario::load(p).unwrap_err();
         assert!(e.to_string().contains(&p.display().to_string()), "{e}");
-        std::error::Error::source(&e)
-            .map(|c| c.to_string())
-            .unwrap_or_default()
+        e.cause.expect("the gate's error")
     };
-    assert!(cause(std::path::Path::new("/dev/zero")).contains("not a regular file"));
+    let not_regular = |p: &std::path::Path, kind: gate::Kind| match &*cause(p) {
+        gate::ReadError::NotRegular(k) => assert_eq!(*k, kind),
+        other => panic!("{other:?}"),
+    };
+    not_regular(std::path::Path::new("/dev/zero"), gate::Kind::CharDevice);
     let dir = std::env::temp_dir().join(format!("scenario-fifo-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let fifo = dir.join("s.toml");
@@ -387,17 +389,24 @@ fn a_file_without_end_a_fifo_or_a_huge_file_is_refused_not_read_forever() {
         .status()
         .unwrap();
     assert!(made.success());
-    assert!(
-        cause(&fifo).contains("not a regular file"),
-        "no writer, no block"
-    );
+    // No writer, no block.
+    not_regular(&fifo, gate::Kind::Fifo);
     // Sparse: no disk, but past the limit.
     let huge = dir.join("huge.toml");
     std::fs::File::create(&huge)
         .unwrap()
         .set_len(crate::MAX_SCENARIO_BYTES + 1)
         .unwrap();
-    assert!(cause(&huge).contains("larger than"));
+    assert!(matches!(&*cause(&huge), gate::ReadError::TooLarge { .. }));
+    // An overlay's base goes through the same gate.
+    let overlay = dir.join("overlay.toml");
+    std::fs::write(&overlay, "base = \"/dev/zero\"\n").unwrap();
+    let e = Scenario::load(&overlay).unwrap_err();
+    assert_eq!(e.field, "base", "{e}");
+    assert!(matches!(
+        e.cause.as_deref(),
+        Some(gate::ReadError::NotRegular(gate::Kind::CharDevice))
+    ));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -539,4 +548,25 @@ fn impairment_classes_are_read_checked_and_named_where_wrong() {
     assert_eq!(e.field, "impairments.wan.jitter", "{e}");
     let e = error_of(&with("los = 0.1", ""));
     assert!(e.message.contains("los"), "{e}");
+}
+
+#[test]
+fn the_digest_follows_every_field_and_only_them() {
+    let paper = Scenario::paper();
+    assert_eq!(paper.digest(), Scenario::paper().digest(), "deterministic");
+    let text = paper_with("", "");
+    assert_eq!(
+        Scenario::parse(&text, "copy.toml").unwrap().digest(),
+        paper.digest(),
+        "the same scenario read from another file"
+    );
+    let shorter = Scenario::paper().with_duration(2.0).unwrap();
+    assert_ne!(shorter.digest(), paper.digest(), "the duration");
+    let mut gain = Scenario::paper();
+    gain.agents[5].neighbours[0].weight =
+        f64::from_bits(gain.agents[5].neighbours[0].weight.to_bits() + 1);
+    assert_ne!(gain.digest(), paper.digest(), "one ulp of one weight");
+    let mut name = Scenario::paper();
+    name.name.push('x');
+    assert_ne!(name.digest(), paper.digest(), "the name");
 }

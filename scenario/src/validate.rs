@@ -325,6 +325,9 @@ fn theta_k_box(raw: &ScenarioFile) -> Result<Option<controller::KinematicBox<f64
 
 /// Validates a whole file.
 pub(crate) fn scenario(raw: ScenarioFile) -> Result<Scenario> {
+    if let Err(m) = crate::plain_text(&raw.name) {
+        return invalid("name", m);
+    }
     let (duration, period) = timing(&raw)?;
 
     let substeps = count(raw.substeps, "substeps", crate::MAX_SUBSTEPS)?;

@@ -372,6 +372,8 @@ pub struct AgentInput<F> {
     pub epoch_ns: u64,
     /// The session this input belongs to.
     pub session: Session,
+    /// The digest of the scenario the host runs: an agent that loaded another refuses to step.
+    pub scenario: u64,
 }
 
 impl<F: Copy> AgentInput<F> {
@@ -412,6 +414,11 @@ pub struct AgentStatus {
     pub input_sent_ns: u64,
     /// When this output was published (CLOCK_MONOTONIC, ns).
     pub sent_ns: u64,
+    /// Inputs read again that were not newer than the last one taken, refused (a blackboard can
+    /// hand a reader the same value twice; docs/HIL.md).
+    pub stale_inputs: u64,
+    /// The digest of the scenario the agent loaded (the host refuses another than its own).
+    pub scenario: u64,
     /// The session of the agent process (echoed from its command line).
     pub session: Session,
     /// The firmware's figures when the agent's controller runs on a (simulated)

@@ -1,6 +1,6 @@
 //! `sim-host agent`: one controller process of a HIL run.
 
-use crate::cli::{fail, load, AgentArgs, InputError};
+use crate::cli::{fail, AgentArgs, InputError};
 use hil::agent::Exit;
 use shared::AgentId;
 use std::process::ExitCode;
@@ -10,8 +10,9 @@ const HOST_GONE: u8 = 3;
 
 /// Runs one agent until its host stops the run or dies.
 pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
-    let scenario = match load(cli.scenario.as_deref()) {
-        Ok(s) => s,
+    // Read as the host reads it: the host checks the digest at every tick.
+    let scenario = match crate::run::scenario(&cli.source, cli.controller, cli.float) {
+        Ok((s, _)) => s,
         Err(e) => return fail(&e, 2),
     };
     let Some(agent) = AgentId::new(cli.agent).filter(|a| a.index() < scenario.agents.len()) else {
@@ -31,7 +32,9 @@ pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
         return fail(&e, 2);
     }
     if cli.rt {
-        for n in timing::make_realtime(timing::AGENT_PRIORITY, None) {
+        // Its own CPU, not the host's: the host's pinning and policy are not inherited.
+        let cpu = timing::agent_cpu(agent.index(), timing::online_cpus());
+        for n in timing::make_realtime(timing::AGENT_PRIORITY, Some(cpu)) {
             report::say!("agent {agent}: --rt: {n}");
         }
     }
@@ -63,6 +66,11 @@ pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
             report::say!("agent {agent}: the host is gone; stopped publishing, exiting");
             ExitCode::from(HOST_GONE)
         }
+        // Started with another scenario than its host's: bad input, as a wrong flag is.
+        Err(
+            e @ (hil::agent::AgentError::OtherScenario { .. }
+            | hil::agent::AgentError::WrongToken { .. }),
+        ) => fail(&e, 2),
         Err(e) => {
             report::say!("agent {agent}: error: {}", report::error_chain(&e));
             ExitCode::FAILURE

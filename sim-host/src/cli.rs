@@ -41,15 +41,31 @@ enum Command {
     },
 }
 
-/// `sim-host run`.
-#[derive(clap::Args, Debug)]
-pub struct RunArgs {
+/// Where a run's scenario comes from: the same flags on `run` and on `agent`, so that a host
+/// hands its agents exactly what it read (and each side's digest of it must match the other's).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ScenarioArgs {
     /// Scenario file (TOML); the built-in paper scenario when omitted.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Simulated duration in seconds (overrides the scenario's).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Reproduce sample `--sample K` of the sweep in this folder (its own sweep.toml and
+    /// base.toml) instead of `--scenario`; `run` writes sweep-row.csv next to the usual outputs.
+    #[arg(long, value_name = "DIR", requires = "sample")]
+    pub from_sweep: Option<PathBuf>,
+    /// With `--from-sweep`: the sample number (the `sample` column of sweep.csv).
+    #[arg(long, value_name = "K", requires = "from_sweep")]
+    pub sample: Option<u64>,
+}
+
+/// `sim-host run`.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// The scenario.
+    #[command(flatten)]
+    pub source: ScenarioArgs,
     /// The paper's controller or the γ = 1 baseline ("controller 1").
     #[arg(long, value_enum, default_value_t = ControllerKind::Paper)]
     pub controller: ControllerKind,
@@ -114,13 +130,6 @@ pub struct RunArgs {
     /// 8N1), as AGENT=PORT (e.g. `1=/dev/ttyUSB0`); once per such agent.
     #[arg(long, value_name = "AGENT=PORT")]
     pub firmware_serial: Vec<String>,
-    /// Reproduce sample `--sample K` of the sweep in this folder (its own sweep.toml and
-    /// base.toml) instead of `--scenario`; writes sweep-row.csv next to the usual outputs.
-    #[arg(long, value_name = "DIR", requires = "sample")]
-    pub from_sweep: Option<PathBuf>,
-    /// With `--from-sweep`: the sample number (the `sample` column of sweep.csv).
-    #[arg(long, value_name = "K", requires = "from_sweep")]
-    pub sample: Option<u64>,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -142,9 +151,9 @@ pub struct AgentArgs {
     /// Which agent (1-based).
     #[arg(long)]
     pub agent: u16,
-    /// The scenario the host runs (the built-in paper scenario when omitted).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// The scenario the host runs, given as the host was given it (the host prints the flags).
+    #[command(flatten)]
+    pub source: ScenarioArgs,
     /// The paper's controller or the γ = 1 baseline.
     #[arg(long, value_enum, default_value_t = ControllerKind::Paper)]
     pub controller: ControllerKind,
@@ -222,6 +231,9 @@ pub struct GenerateArgs {
     /// Output file.
     #[arg(long)]
     out: PathBuf,
+    /// Replace `--out` if it exists.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Bad input: a flag or a file. Exit code 2, before any output is touched.
@@ -259,6 +271,34 @@ pub enum InputError {
     /// A sweep file that cannot be used.
     #[error(transparent)]
     Sweep(#[from] sweep::SpecError),
+    /// A file the program reads, refused by the gate ([`gate`]).
+    #[error("{}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        cause: gate::ReadError,
+    },
+    /// A firmware image that cannot be booted.
+    #[error("{flag}")]
+    Firmware {
+        /// The flag that named it.
+        flag: &'static str,
+        /// Why.
+        #[source]
+        cause: hil::firmware::FirmwareError,
+    },
+    /// A file a sweep's folder keeps that is not as the sweep wrote it.
+    #[error("{}:{line}: {message}", path.display())]
+    Kept {
+        /// The list of the kept files' digests.
+        path: PathBuf,
+        /// Its line.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 impl InputError {
@@ -292,11 +332,9 @@ fn generate(g: GenerateArgs) -> Result<(), InputError> {
         seed: g.seed,
         duration: g.duration,
     };
+    crate::outputs::check_file(&g.out, g.force)?;
     let (text, s) = scenario::generate::generate(&spec)?;
-    std::fs::write(&g.out, text).map_err(|cause| InputError::File {
-        path: g.out.clone(),
-        cause,
-    })?;
+    crate::outputs::write_file(&g.out, text.as_bytes())?;
     report::say!(
         "wrote {} ({} agents, {} edges)",
         g.out.display(),

@@ -15,5 +15,10 @@ use timing::CountingAllocator;
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 fn main() -> std::process::ExitCode {
+    // iceoryx2 warns at length (kilobytes of its internal state) about what this program
+    // reports itself in one line (a refused process, a port taken): its errors only, unless
+    // IOX2_LOG_LEVEL asks for more.
+    use iceoryx2::prelude::{set_log_level_from_env_or, LogLevel};
+    set_log_level_from_env_or(LogLevel::Error);
     cli::main(CountingAllocator::count)
 }

@@ -30,6 +30,12 @@ pub enum OutputError {
     /// A non-empty folder without a manifest: not one of this program's runs.
     #[error("--out {}: the folder is not empty and holds no sim-host run (no {MANIFEST}); give --force to write into it anyway", .0.display())]
     Foreign(PathBuf),
+    /// An output file that exists, without `--force`.
+    #[error("{}: exists; give --force to replace it", .0.display())]
+    Exists(PathBuf),
+    /// An output file's path names a folder.
+    #[error("{}: is a folder, not a file", .0.display())]
+    FolderNotFile(PathBuf),
     /// A path that should be this program's is a link (planted, or the user's own).
     #[error("{}: is a link; refusing to write through it", .0.display())]
     Link(PathBuf),
@@ -163,6 +169,68 @@ fn creatable(dir: &Path) -> Result<(), OutputError> {
     }
 }
 
+/// Checks a single output file's path before anything starts: nothing there, or (with `force`)
+/// a file or a link to replace; never a folder; its folder one this user may write into.
+pub fn check_file(path: &Path, force: bool) -> Result<(), OutputError> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.is_dir() => Err(OutputError::FolderNotFile(path.to_path_buf())),
+        Ok(_) if !force => Err(OutputError::Exists(path.to_path_buf())),
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            let parent = match path.parent() {
+                Some(p) if !p.as_os_str().is_empty() => p,
+                _ => Path::new("."),
+            };
+            match std::fs::metadata(parent) {
+                Ok(m) if m.is_dir() => {
+                    use nix::unistd::{access, AccessFlags};
+                    access(parent, AccessFlags::W_OK | AccessFlags::X_OK)
+                        .map_err(|e| io(parent)(std::io::Error::from_raw_os_error(e as i32)))
+                }
+                Ok(_) => Err(OutputError::NotAFolder(parent.to_path_buf())),
+                Err(e) => Err(io(parent)(e)),
+            }
+        }
+        Err(e) => Err(io(path)(e)),
+    }
+}
+
+/// Writes a single output file (checked by [`check_file`]): under a fresh temporary name beside
+/// it, created exclusively, then renamed into place, so a link there is replaced, never written
+/// through, and a reader never sees half a file.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| OutputError::FolderNotFile(path.to_path_buf()))?;
+    let tmp = path.with_file_name(format!(
+        ".{}.{}.tmp",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let _ = std::fs::remove_file(&tmp);
+    let mut f = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)
+        .map_err(io(&tmp))?;
+    let written = f.write_all(bytes).and_then(|()| f.sync_all());
+    drop(f);
+    if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, path)) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(path)(e));
+    }
+    Ok(())
+}
+
+/// Makes sure `dir`, a folder inside the output folder, is one: created if missing, refused if
+/// it is a link (planted, or the user's own).
+fn folder(dir: &Path) -> Result<(), OutputError> {
+    if std::fs::symlink_metadata(dir).is_ok_and(|m| m.is_symlink()) {
+        return Err(OutputError::Link(dir.to_path_buf()));
+    }
+    std::fs::create_dir_all(dir).map_err(io(dir))
+}
+
 /// An output folder being written.
 #[derive(Debug)]
 pub struct Outputs {
@@ -219,6 +287,9 @@ impl Outputs {
     pub fn create(&self, name: &str) -> Result<(File, Staged), OutputError> {
         let name = PathBuf::from(name);
         let tmp = self.dir.join(self.temporary(&name));
+        if let Some(parent) = tmp.parent() {
+            folder(parent)?;
+        }
         let _ = std::fs::remove_file(&tmp);
         let file = OpenOptions::new()
             .write(true)
@@ -232,10 +303,7 @@ impl Outputs {
     pub fn commit(&mut self, staged: Staged) -> Result<(), OutputError> {
         let to = self.dir.join(&staged.name);
         if let Some(parent) = to.parent() {
-            if std::fs::symlink_metadata(parent).is_ok_and(|m| m.is_symlink()) {
-                return Err(OutputError::Link(parent.to_path_buf()));
-            }
-            std::fs::create_dir_all(parent).map_err(io(parent))?;
+            folder(parent)?;
         }
         std::fs::rename(&staged.tmp, &to).map_err(io(&to))?;
         self.written.push(staged.name);

@@ -2,7 +2,7 @@
 //! iceoryx2), runs the tick loop, then writes the outputs. Outputs are touched only once the
 //! controllers are running, so a rejected run leaves a previous run's files alone.
 
-use crate::cli::{fail, load, InputError, RunArgs};
+use crate::cli::{fail, load, InputError, RunArgs, ScenarioArgs};
 use crate::outputs::{OutputError, Outputs};
 use hil::supervisor::AgentCommand;
 use hil::{Hil, HilError, HilMode, HilOptions, RunFiles};
@@ -10,7 +10,7 @@ use report::{Neighbours, RunSetup, Summary};
 use scenario::Scenario;
 use shared::AgentId;
 use sim::agents::BuildError;
-use sim::{ControllerBank, InProcess, Outcome};
+use sim::{ControllerBank, ControllerKind, FloatType, InProcess, Outcome};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -58,19 +58,26 @@ fn output_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
 }
 
 /// A sample of a sweep being reproduced (`--from-sweep DIR --sample K`).
-struct FromSweep {
+pub(crate) struct FromSweep {
     sweep: sweep::Sweep,
     job: sweep::Job,
     values: Vec<(String, toml::Value)>,
 }
 
-/// Sample `args.sample` of the sweep in `dir`, as the sweep ran it: its scenario and which run
-/// of the sweep this is. Flags that would change the run are refused.
-fn from_sweep(dir: &Path, args: &RunArgs) -> Result<(Scenario, FromSweep), InputError> {
+/// Sample `src.sample` of the sweep in `dir`, as the sweep ran it with `controller` in
+/// `float`: its scenario and which run of the sweep this is. Flags that would change the run
+/// are refused.
+fn from_sweep(
+    dir: &Path,
+    src: &ScenarioArgs,
+    controller: ControllerKind,
+    float: FloatType,
+) -> Result<(Scenario, FromSweep), InputError> {
+    crate::sweep::check_kept(dir)?;
     let sweep = sweep::Sweep::load(&dir.join(crate::sweep::SPEC_FILE))?;
     for (flag, given) in [
-        ("--scenario", args.scenario.is_some()),
-        ("--duration", args.duration.is_some()),
+        ("--scenario", src.scenario.is_some()),
+        ("--duration", src.duration.is_some()),
     ] {
         if given {
             return Err(InputError::flag(
@@ -79,7 +86,7 @@ fn from_sweep(dir: &Path, args: &RunArgs) -> Result<(Scenario, FromSweep), Input
             ));
         }
     }
-    let k = args
+    let k = src
         .sample
         .expect("clap requires --sample with --from-sweep");
     let samples = sweep.total_samples();
@@ -89,34 +96,40 @@ fn from_sweep(dir: &Path, args: &RunArgs) -> Result<(Scenario, FromSweep), Input
             format!("{k}: the sweep has samples 0..{}", samples - 1),
         ));
     }
-    if !sweep.controllers.contains(&args.controller) {
+    if !sweep.controllers.contains(&controller) {
         return Err(InputError::flag(
             "--controller",
             "this sweep did not run that controller",
         ));
     }
-    if sweep.float != args.float {
+    if sweep.float != float {
         return Err(InputError::flag(
             "--float",
             format!("the sweep ran {}", hil::flag_value(&sweep.float)),
         ));
     }
     let (scenario, values) = sweep.scenario(k);
-    let job = sweep.job(k, args.controller);
+    let job = sweep.job(k, controller);
     Ok((scenario?, FromSweep { sweep, job, values }))
 }
 
-/// The scenario with `--duration` applied, or a sweep's sample.
-fn scenario(args: &RunArgs) -> Result<(Scenario, Option<FromSweep>), InputError> {
-    if let Some(dir) = &args.from_sweep {
-        return from_sweep(dir, args).map(|(s, f)| (s, Some(f)));
+/// The scenario `src` names (a file, or the built-in paper scenario, with `--duration`
+/// applied; or a sweep's sample, run with `controller` in `float`): the one home of reading a
+/// run's scenario, for the host and its agent processes alike.
+pub(crate) fn scenario(
+    src: &ScenarioArgs,
+    controller: ControllerKind,
+    float: FloatType,
+) -> Result<(Scenario, Option<FromSweep>), InputError> {
+    if let Some(dir) = &src.from_sweep {
+        return from_sweep(dir, src, controller, float).map(|(s, f)| (s, Some(f)));
     }
-    plain_scenario(args).map(|s| (s, None))
+    plain_scenario(src).map(|s| (s, None))
 }
 
-fn plain_scenario(args: &RunArgs) -> Result<Scenario, InputError> {
-    let scenario = load(args.scenario.as_deref())?;
-    let Some(d) = args.duration else {
+fn plain_scenario(src: &ScenarioArgs) -> Result<Scenario, InputError> {
+    let scenario = load(src.scenario.as_deref())?;
+    let Some(d) = src.duration else {
         return Ok(scenario);
     };
     let all = scenario.checkpoints.clone();
@@ -352,6 +365,16 @@ fn hil_options(
         }
         (w, _) => w.unwrap_or_default(),
     };
+    let cores = hil::wake::Cores::for_run(scenario.agents.len());
+    if args.rt && wait == report::Wait::Busy && cores.oversubscribed() {
+        return Err(InputError::flag(
+            "--wait",
+            format!(
+                "busy with --rt: {} processes on {} CPUs; SCHED_FIFO spinners that share a CPU never let each other run (the agents would be lost at once): use --wait spin-then-wait or event, or run without --rt",
+                cores.processes, cores.available
+            ),
+        ));
+    }
     if !remote.is_empty() && args.restart_faulted {
         return Err(InputError::flag(
             "--restart-faulted",
@@ -376,21 +399,27 @@ fn hil_options(
         .firmware_image
         .clone()
         .unwrap_or_else(hil::firmware::default_image);
-    if !firmware.is_empty() && !firmware_image.is_file() {
-        return Err(InputError::flag(
-            "--firmware-image",
-            format!(
-                "{}: no such file; build the firmware (cd controller/firmware && cargo build --release) or give its path",
-                firmware_image.display()
-            ),
-        ));
+    if !firmware.is_empty() {
+        hil::firmware::check_image(&firmware_image).map_err(|cause| InputError::Firmware {
+            flag: "--firmware-image",
+            cause,
+        })?;
     }
-    let scenario_file = match &args.scenario {
-        Some(p) => Some(std::fs::canonicalize(p).map_err(|cause| InputError::File {
+    let absolute = |p: &PathBuf| {
+        std::fs::canonicalize(p).map_err(|cause| InputError::File {
             path: p.clone(),
             cause,
-        })?),
-        None => None,
+        })
+    };
+    // The agents are told where the host's scenario came from, and check its digest.
+    let src = &args.source;
+    let scenario_source = hil::supervisor::ScenarioSource {
+        file: src.scenario.as_ref().map(absolute).transpose()?,
+        duration: src.duration,
+        from_sweep: match (&src.from_sweep, src.sample) {
+            (Some(dir), Some(k)) => Some((absolute(dir)?, k)),
+            _ => None,
+        },
     };
     Ok(Some(HilOptions {
         agents: AgentCommand {
@@ -403,7 +432,7 @@ fn hil_options(
             neighbours: args.neighbours.unwrap_or_default(),
             controller: args.controller,
             float: args.float,
-            scenario_file,
+            scenario: scenario_source,
             rt: args.rt,
             firmware,
             firmware_image,
@@ -660,16 +689,60 @@ fn conclude(summary: &Summary, out: &Path) -> ExitCode {
         );
     }
     report::say!("wrote {}", out.display());
+    let never = summary
+        .hil
+        .as_ref()
+        .map(never_controlled)
+        .unwrap_or_default();
+    if !never.is_empty() {
+        report::say!(
+            "error: agent(s) {} never controlled their arm: no output of theirs was believed (see summary.json `hil`: lost, first_rejections, refused_processes)",
+            never.join(", ")
+        );
+        return ExitCode::FAILURE;
+    }
     ExitCode::SUCCESS
+}
+
+/// `--out` is not the folder of the sweep `--from-sweep` reproduces: its own summary.json and
+/// report.md would be replaced by one sample's.
+fn not_the_sweep(args: &RunArgs) -> Result<(), InputError> {
+    let Some(dir) = &args.source.from_sweep else {
+        return Ok(());
+    };
+    let same = match (std::fs::canonicalize(dir), std::fs::canonicalize(&args.out)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if same {
+        return Err(InputError::flag(
+            "--out",
+            format!(
+                "{} is the sweep's own folder (--from-sweep): its summary.json and report.md would be replaced; give another folder",
+                args.out.display()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The agents of a HIL run none of whose outputs the host believed.
+fn never_controlled(hil: &report::HilSummary) -> Vec<String> {
+    AgentId::all(hil.believed_outputs.len())
+        .zip(&hil.believed_outputs)
+        .filter(|(_, &n)| n == 0)
+        .map(|(id, _)| id.to_string())
+        .collect()
 }
 
 /// `sim-host run`: exit 0 for a complete run, 1 for one that failed after starting, 2 for bad
 /// input.
 /// `allocations` reads the process's allocation counter.
 pub fn main(args: RunArgs, allocations: fn() -> u64) -> ExitCode {
-    let checked = scenario(&args)
+    let checked = scenario(&args.source, args.controller, args.float)
         .and_then(|(s, f)| hil_options(&s, &args, allocations).map(|h| (s, h, f)))
         .and_then(|c| {
+            not_the_sweep(&args)?;
             crate::outputs::check(&args.out, args.force)?;
             Ok(c)
         });

@@ -24,16 +24,141 @@ enum SweepError {
     Threads(#[from] rayon::ThreadPoolBuildError),
 }
 
-/// The sweep file `spec` as its folder keeps it: `base` pointing at the folder's `base.toml`.
-fn kept_spec(spec: &Path) -> Result<String, InputError> {
-    let text = std::fs::read_to_string(spec).map_err(|cause| InputError::File {
-        path: spec.to_path_buf(),
+/// The folder, inside a sweep's, that keeps its grid's whole scenarios (`LABEL.toml` each).
+pub const GRID_FOLDER: &str = "grid";
+/// The digests of the files a sweep's folder keeps, one `DIGEST FILE` line each: a kept file
+/// edited since is refused by `run --from-sweep`.
+pub const DIGESTS_FILE: &str = "sweep.digests";
+
+/// The files a sweep's folder keeps to be reproduced alone, by name: `sweep.toml` (the sweep
+/// file as it was read, its `base` pointing at `base.toml` and its grid's scenarios at
+/// `grid/LABEL.toml`), the merged base, each grid scenario merged, and their digests.
+fn kept_files(sweep: &Sweep) -> Vec<(String, String)> {
+    let mut t: toml::Table = toml::from_str(&sweep.text).expect("the sweep file was parsed before");
+    t.insert("base".into(), toml::Value::String(BASE_FILE.into()));
+    let mut files = vec![(
+        BASE_FILE.to_string(),
+        toml::to_string(&sweep.base).expect("a TOML table serializes"),
+    )];
+    let scenarios: Vec<(String, String)> = sweep
+        .grid
+        .iter()
+        .flat_map(|g| &g.settings)
+        .filter_map(|s| match s {
+            sweep::spec::Setting::Scenario { name, table } => Some((
+                format!("{GRID_FOLDER}/{name}.toml"),
+                toml::to_string(table.as_ref()).expect("a TOML table serializes"),
+            )),
+            _ => None,
+        })
+        .collect();
+    if let Some(grid) = t.get_mut("grid").and_then(|g| g.as_array_mut()) {
+        if let Some(first) = grid.first_mut().and_then(|g| g.as_table_mut()) {
+            if first.contains_key("scenarios") {
+                let names = scenarios
+                    .iter()
+                    .map(|(f, _)| toml::Value::String(f.clone()));
+                first.insert("scenarios".into(), toml::Value::Array(names.collect()));
+            }
+        }
+    }
+    files.push((
+        SPEC_FILE.to_string(),
+        toml::to_string(&t).expect("a TOML table serializes"),
+    ));
+    files.extend(scenarios);
+    let digests: String = files
+        .iter()
+        .map(|(name, text)| format!("{:016x} {name}\n", gate::digest(text.as_bytes())))
+        .collect();
+    files.push((DIGESTS_FILE.to_string(), digests));
+    files
+}
+
+/// Every file a sweep's folder `dir` keeps is as the sweep wrote it (its digest in
+/// [`DIGESTS_FILE`]): `run --from-sweep` refuses an edited one, which would make another run
+/// than the sweep's row.
+pub fn check_kept(dir: &Path) -> Result<(), InputError> {
+    let list = dir.join(DIGESTS_FILE);
+    let text = gate::text(&list, gate::MAX_TEXT).map_err(|cause| InputError::Read {
+        path: list.clone(),
         cause,
     })?;
-    let mut t: toml::Table = toml::from_str(&text).expect("the sweep file was parsed before");
-    t.insert("base".into(), toml::Value::String(BASE_FILE.into()));
-    Ok(toml::to_string(&t).expect("a TOML table serializes"))
+    for (n, line) in text.lines().enumerate() {
+        let bad = |message: String| InputError::Kept {
+            path: list.clone(),
+            line: n + 1,
+            message,
+        };
+        let (digest, name) = line
+            .split_once(' ')
+            .ok_or_else(|| bad("expected `DIGEST FILE`".into()))?;
+        let kept = Path::new(name);
+        if kept.is_absolute()
+            || kept
+                .components()
+                .any(|c| c == std::path::Component::ParentDir)
+        {
+            return Err(bad(format!("`{name}` is not a file of the folder")));
+        }
+        let path = dir.join(kept);
+        let bytes = gate::bytes(&path, gate::MAX_TEXT).map_err(|cause| InputError::Read {
+            path: path.clone(),
+            cause,
+        })?;
+        if format!("{:016x}", gate::digest(&bytes)) != digest {
+            return Err(bad(format!(
+                "{} was changed since the sweep wrote it: run the sweep again (or restore the file)",
+                path.display()
+            )));
+        }
+    }
+    Ok(())
 }
+
+/// `--out` is not the folder of the sweep file itself (its `sweep.toml` and `base.toml`
+/// would replace the user's).
+fn not_the_spec_folder(args: &SweepArgs) -> Result<(), InputError> {
+    let spec_dir = args.spec.parent().map(|p| {
+        if p.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            p
+        }
+    });
+    let same = match (
+        spec_dir.map(std::fs::canonicalize),
+        std::fs::canonicalize(&args.out),
+    ) {
+        (Some(Ok(a)), Ok(b)) => a == b,
+        _ => false,
+    };
+    if same {
+        return Err(InputError::flag(
+            "--out",
+            format!(
+                "{} holds the sweep file: its {SPEC_FILE} and {BASE_FILE} would be replaced; give another folder",
+                args.out.display()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The threads `--jobs` asks for: 0 for one per CPU, else at most [`MAX_JOBS`].
+fn threads(jobs: usize) -> Result<usize, InputError> {
+    match jobs {
+        0 => Ok(std::thread::available_parallelism().map_or(1, |n| n.get())),
+        1..=MAX_JOBS => Ok(jobs),
+        _ => Err(InputError::flag(
+            "--jobs",
+            format!("{jobs}: at most {MAX_JOBS} threads (0: one per CPU)"),
+        )),
+    }
+}
+
+/// Most threads a sweep runs on.
+pub const MAX_JOBS: usize = 256;
 
 /// `sim-host sweep`: exit 0 when every run was made (whatever their outcomes), 1 when the
 /// outputs could not be written, 2 for bad input.
@@ -41,14 +166,15 @@ pub fn main(args: SweepArgs) -> ExitCode {
     let checked = Sweep::load(&args.spec)
         .map_err(InputError::from)
         .and_then(|s| {
+            not_the_spec_folder(&args)?;
             crate::outputs::check(&args.out, args.force)?;
-            Ok((kept_spec(&args.spec)?, s))
+            Ok((threads(args.jobs)?, s))
         });
-    let (kept, sweep) = match checked {
+    let (threads, sweep) = match checked {
         Ok(c) => c,
         Err(e) => return fail(&e, 2),
     };
-    match execute(&sweep, &kept, &args) {
+    match execute(&sweep, threads, &args) {
         Ok(summary) => {
             let bad: usize = summary
                 .groups
@@ -70,14 +196,9 @@ pub fn main(args: SweepArgs) -> ExitCode {
 
 fn execute(
     sweep: &Sweep,
-    kept: &str,
+    threads: usize,
     args: &SweepArgs,
 ) -> Result<sweep::output::Summary, SweepError> {
-    let threads = if args.jobs == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        args.jobs
-    };
     let total = sweep.jobs().len() as u64;
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
@@ -112,9 +233,9 @@ fn execute(
         "report.md",
         sweep::output::markdown(&summary, &figures).as_bytes(),
     )?;
-    outputs.write(SPEC_FILE, kept.as_bytes())?;
-    let base = toml::to_string(&sweep.base).expect("a TOML table serializes");
-    outputs.write(BASE_FILE, base.as_bytes())?;
+    for (name, text) in kept_files(sweep) {
+        outputs.write(&name, text.as_bytes())?;
+    }
     outputs.finish()?;
     Ok(summary)
 }

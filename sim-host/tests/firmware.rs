@@ -413,6 +413,7 @@ fn a_killed_host_leaves_the_firmware_to_go_safe_and_stops_its_agent() {
 fn bad_firmware_flags_are_refused_naming_the_flag() {
     let out = temp_dir("pilflags").join("out");
     let out = out.to_str().unwrap();
+    let host_elf = common::exe();
     for (args, says) in [
         (vec!["--firmware", "7"], "--firmware"),
         (vec!["--firmware", "1,1"], "listed twice"),
@@ -434,6 +435,15 @@ fn bad_firmware_flags_are_refused_naming_the_flag() {
         (
             vec!["--firmware", "1", "--firmware-image", "/nonexistent/pil"],
             "/nonexistent/pil",
+        ),
+        // Not an ARM image: QEMU would boot it into a lockup.
+        (
+            vec!["--firmware", "1", "--firmware-image", host_elf],
+            "not for ARM",
+        ),
+        (
+            vec!["--firmware", "1", "--firmware-image", "/dev/zero"],
+            "a character device",
         ),
     ] {
         let mut all = vec!["run", "--out", out];

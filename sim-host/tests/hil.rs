@@ -1202,3 +1202,265 @@ fn an_impaired_network_is_the_same_in_lockstep_and_counted_per_edge() {
         assert!(e["max_age"].as_f64().unwrap() > 1.0, "the outage: {e}");
     }
 }
+
+/// Every way a scenario reaches a host (built in, a file, an overlay, a sweep's sample, a
+/// generated file) reaches its agent processes the same, in both modes: each side checks the
+/// other's digest at every tick, every agent controls, and in lockstep the run equals the
+/// in-process one byte for byte (a sweep's sample run in lockstep once ran the built-in
+/// scenario's controllers: 8.6e-3 m tracking error against the sweep row's 5.3e-3).
+#[test]
+fn every_way_a_scenario_reaches_the_host_reaches_its_agents_in_both_modes() {
+    let d = temp_dir("ways");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let overlay = d.join("overlay.toml");
+    std::fs::write(
+        &overlay,
+        format!(
+            "base = {:?}\nname = \"overlay\"\n[gains]\nalpha = 3.0\n",
+            shipped.join("paper.toml").to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let generated = d.join("generated.toml");
+    run_ok(&[
+        "generate",
+        "--agents",
+        "7",
+        "--chords",
+        "1",
+        "--duration",
+        "0.2",
+        "--out",
+        generated.to_str().unwrap(),
+    ]);
+    let spec = d.join("sweep.toml");
+    std::fs::write(
+        &spec,
+        "name = \"ways\"\nsamples = 2\nseed = 5\nduration = 0.2\n[[vary]]\nfield = \"agents.*.theta_k0\"\nuniform = [1.0, 3.0]\n",
+    )
+    .unwrap();
+    let sweep = d.join("sweep");
+    run_ok(&[
+        "sweep",
+        "--spec",
+        spec.to_str().unwrap(),
+        "--no-figures",
+        "--out",
+        sweep.to_str().unwrap(),
+    ]);
+    let chain = shipped.join("paper-chain-rule.toml");
+    let ways: [(&str, Vec<&str>); 5] = [
+        ("built-in", vec!["--duration", "0.2"]),
+        (
+            "file",
+            vec!["--duration", "0.2", "--scenario", chain.to_str().unwrap()],
+        ),
+        (
+            "overlay",
+            vec!["--duration", "0.2", "--scenario", overlay.to_str().unwrap()],
+        ),
+        ("generated", vec!["--scenario", generated.to_str().unwrap()]),
+        (
+            "from-sweep",
+            vec!["--from-sweep", sweep.to_str().unwrap(), "--sample", "1"],
+        ),
+    ];
+    for (way, source) in &ways {
+        let run_in = |mode: &str| {
+            let out = d.join(format!("{way}-{mode}"));
+            let mut a = vec![
+                "run",
+                "--mode",
+                mode,
+                "--no-figures",
+                "--out",
+                out.to_str().unwrap(),
+            ];
+            if mode == "realtime" {
+                // Slow enough for eight processes on a loaded 2-CPU machine: what is asserted
+                // is that every agent controls, not how fast.
+                a.extend(["--rate", "100"]);
+            }
+            a.extend(source);
+            run_ok(&a);
+            out
+        };
+        let reference = run_in("in-process");
+        for mode in ["lockstep", "realtime"] {
+            let out = run_in(mode);
+            let s = summary(&out);
+            assert_eq!(s["hil"]["lost"], serde_json::json!([]), "{way} {mode}");
+            let believed = s["hil"]["believed_outputs"].as_array().unwrap();
+            assert!(
+                believed.iter().all(|n| n.as_u64() > Some(0)),
+                "{way} {mode}: {believed:?}"
+            );
+            if mode == "lockstep" {
+                assert!(
+                    std::fs::read(out.join("timeseries.csv")).unwrap()
+                        == std::fs::read(reference.join("timeseries.csv")).unwrap(),
+                    "{way}: lockstep differs from in-process"
+                );
+            }
+            if *way == "from-sweep" {
+                let row = |o: &Path| std::fs::read_to_string(o.join("sweep-row.csv")).unwrap();
+                assert_eq!(row(&out), row(&reference), "{way} {mode}: the sweep's row");
+            }
+        }
+    }
+}
+
+/// An agent started by hand with another scenario than its host's refuses to step, says so
+/// and leaves; the host names it, and a run in which an agent never controlled exits non-zero
+/// (with every output written).
+#[test]
+fn an_agent_with_another_scenario_is_refused_and_named_and_the_run_fails() {
+    let d = temp_dir("otherscenario");
+    let run_name = format!("otherscen-{}", std::process::id());
+    let out = d.join("out");
+    let chain = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/paper-chain-rule.toml"
+    );
+    let host = Command::new(exe())
+        .args(["run", "--attach", "--token", "42", "--run-name", &run_name])
+        .args([
+            "--scenario",
+            chain,
+            "--duration",
+            "0.3",
+            "--no-figures",
+            "--out",
+        ])
+        .arg(&out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Agents 2..6 with the host's scenario, agent 1 with the built-in one.
+    let mut agents: Vec<Child> = (1..=6)
+        .map(|i| {
+            let mut c = Command::new(exe());
+            c.args([
+                "agent",
+                "--run",
+                &run_name,
+                "--agent",
+                &i.to_string(),
+                "--token",
+                "42",
+            ]);
+            if i != 1 {
+                c.args(["--scenario", chain, "--duration", "0.3"]);
+            }
+            c.stderr(Stdio::piped()).spawn().unwrap()
+        })
+        .collect();
+    let host = host.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&host.stderr);
+    assert_eq!(host.status.code(), Some(1), "{said}");
+    assert!(said.contains("agent 1 output of tick 0 refused"), "{said}");
+    assert!(said.contains("loaded another scenario"), "{said}");
+    assert!(said.contains("agent(s) 1 never controlled"), "{said}");
+    let first = agents.remove(0).wait_with_output().unwrap();
+    let told = String::from_utf8_lossy(&first.stderr);
+    assert_eq!(first.status.code(), Some(2), "{told}");
+    assert!(told.contains("the host runs another scenario"), "{told}");
+    for a in agents {
+        assert!(a.wait_with_output().unwrap().status.success());
+    }
+    let s = summary(&out);
+    assert_eq!(s["hil"]["believed_outputs"][0], 0);
+    assert!(out.join("timeseries.csv").is_file(), "the run is recorded");
+}
+
+/// An agent started by hand with a mistyped token holds the agent's ports: it is told so by
+/// the first input and leaves (exit 2); the host names the refused process and, as its agent
+/// never controlled, exits non-zero.
+#[test]
+fn an_agent_with_a_mistyped_token_is_told_and_leaves_and_the_host_says_so() {
+    let d = temp_dir("wrongtoken");
+    let run_name = format!("wrongtok-{}", std::process::id());
+    let out = d.join("out");
+    let host = Command::new(exe())
+        .args(["run", "--attach", "--token", "42", "--run-name", &run_name])
+        .args(["--duration", "0.3", "--no-figures", "--out"])
+        .arg(&out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut agents: Vec<Child> = (1..=6)
+        .map(|i| {
+            Command::new(exe())
+                .args(["agent", "--run", &run_name, "--agent", &i.to_string()])
+                .args([
+                    "--token",
+                    if i == 1 { "43" } else { "42" },
+                    "--duration",
+                    "0.3",
+                ])
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let host = host.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&host.stderr);
+    assert_eq!(host.status.code(), Some(1), "{said}");
+    assert!(said.contains("agent(s) 1 never controlled"), "{said}");
+    assert!(
+        said.contains("with another token than this run's"),
+        "{said}"
+    );
+    let wrong = agents.remove(0).wait_with_output().unwrap();
+    let told = String::from_utf8_lossy(&wrong.stderr);
+    assert_eq!(wrong.status.code(), Some(2), "{told}");
+    assert!(
+        told.contains("runs under another token than --token 43"),
+        "{told}"
+    );
+    for a in agents {
+        let _ = a.wait_with_output();
+    }
+    let s = summary(&out);
+    assert_eq!(s["hil"]["believed_outputs"][0], 0);
+    assert!(s["hil"]["believed_outputs"][1].as_u64() > Some(0));
+}
+
+/// `--rt` with `--wait busy` on fewer CPUs than processes would starve the agents (SCHED_FIFO
+/// spinners sharing a CPU): refused with the reason. With a waiting strategy the agents get
+/// their own CPU and policy (not the host's, inherited) and none is lost.
+#[test]
+fn rt_refuses_busy_waits_it_cannot_serve_and_loses_no_agent_otherwise() {
+    let d = temp_dir("rt");
+    let out = d.join("out");
+    let cpus = std::thread::available_parallelism().unwrap().get();
+    let o = common::run(&[
+        "run",
+        "--rt",
+        "--wait",
+        "busy",
+        "--duration",
+        "0.2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    if cpus < 7 {
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("busy with --rt: 7 processes on"), "{err}");
+    }
+    run_ok(&[
+        "run",
+        "--rt",
+        "--wait",
+        "event",
+        "--duration",
+        "0.2",
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let s = summary(&out);
+    assert_eq!(s["hil"]["lost"], serde_json::json!([]));
+    assert_same_as_in_process(&d, &out, "0.2", "--rt changed the run");
+}

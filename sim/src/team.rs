@@ -114,8 +114,15 @@ impl Team {
         // The workers use `f` until they count themselves done: wait for them even if our own
         // share panics, and only then let the panic go on.
         let own = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(0)));
+        let since = Instant::now();
         while s.done.load(Ordering::Acquire) < self.workers.len() {
-            std::hint::spin_loop();
+            // A worker that is not running (a VM pause, a real-time process on its CPU) is not
+            // waited for at full spin: after SPIN the caller yields its CPU between looks.
+            if since.elapsed() > SPIN {
+                std::thread::yield_now();
+            } else {
+                std::hint::spin_loop();
+            }
         }
         let worker_panicked = s.panicked.swap(false, Ordering::Relaxed);
         drop(guard);

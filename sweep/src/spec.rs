@@ -24,7 +24,13 @@ pub struct SpecError {
     pub field: String,
     /// What is wrong.
     pub message: String,
+    /// Why a file could not be read (the spec, its base or a grid scenario).
+    #[source]
+    pub cause: Option<std::sync::Arc<gate::ReadError>>,
 }
+
+/// Largest sweep file read, bytes.
+pub const MAX_SPEC_BYTES: u64 = gate::MAX_TEXT;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -131,6 +137,8 @@ pub struct Job {
 /// A checked sweep.
 #[derive(Clone, Debug)]
 pub struct Sweep {
+    /// Its file's text, as read (and checked): what the sweep's folder keeps.
+    pub text: String,
     /// Its name.
     pub name: String,
     /// The base scenario's merged table.
@@ -158,11 +166,12 @@ impl Sweep {
     /// Reads and checks the sweep file at `path`; its `base` is read relative to its folder.
     pub fn load(path: &Path) -> Result<Self, SpecError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SpecError {
+        let text = gate::text(path, MAX_SPEC_BYTES).map_err(|e| SpecError {
             file: file.clone(),
             line: None,
             field: "(file)".into(),
-            message: format!("cannot read: {e}"),
+            message: e.to_string(),
+            cause: Some(std::sync::Arc::new(e)),
         })?;
         Self::parse(&text, &file, path.parent())
     }
@@ -174,13 +183,24 @@ impl Sweep {
             line: scenario::field_line(text, field),
             field: field.into(),
             message,
+            cause: None,
+        };
+        // A file the spec names, through the program's one gate for files it reads.
+        let read = |field: &str, path: &Path| {
+            gate::text(path, scenario::MAX_SCENARIO_BYTES).map_err(|e| SpecError {
+                message: format!("`{}` {e}", path.display()),
+                cause: Some(std::sync::Arc::new(e)),
+                ..err(field, String::new())
+            })
         };
         let raw: SpecFile = toml::from_str(text).map_err(|e| SpecError {
             file: file.into(),
             line: e.span().map(|s| text[..s.start].matches('\n').count() + 1),
             field: "(toml)".into(),
             message: e.message().trim().to_string(),
+            cause: None,
         })?;
+        scenario::plain_text(&raw.name).map_err(|m| err("name", m))?;
         let (base, base_name) = match &raw.base {
             None => (
                 scenario::merged_table(scenario::PAPER_TOML, scenario::PAPER_NAME, None),
@@ -188,8 +208,7 @@ impl Sweep {
             ),
             Some(b) => {
                 let path: PathBuf = dir.unwrap_or(Path::new("")).join(b);
-                let t = std::fs::read_to_string(&path)
-                    .map_err(|e| err("base", format!("cannot read `{}`: {e}", path.display())))?;
+                let t = read("base", &path)?;
                 let name = path.display().to_string();
                 (scenario::merged_table(&t, &name, path.parent()), name)
             }
@@ -282,9 +301,7 @@ impl Sweep {
                 for (j, f) in files.iter().enumerate() {
                     let path: PathBuf = dir.unwrap_or(Path::new("")).join(f);
                     let where_ = format!("grid[{i}].scenarios[{j}]");
-                    let text = std::fs::read_to_string(&path).map_err(|e| {
-                        err(&where_, format!("cannot read `{}`: {e}", path.display()))
-                    })?;
+                    let text = read(&where_, &path)?;
                     let name = path.display().to_string();
                     let mut table = scenario::merged_table(&text, &name, path.parent())
                         .map_err(|e| err(&where_, e.to_string()))?;
@@ -296,6 +313,19 @@ impl Sweep {
                     let label = path
                         .file_stem()
                         .map_or(f.clone(), |s| s.to_string_lossy().into_owned());
+                    // The label names the scenario in sweep.csv and its file in the sweep's
+                    // folder (`grid/LABEL.toml`): one per scenario, and plain text.
+                    scenario::plain_text(&label)
+                        .map_err(|m| err(&where_, format!("`{label}`: {m}")))?;
+                    if settings
+                        .iter()
+                        .any(|s| matches!(s, Setting::Scenario { name, .. } if *name == label))
+                    {
+                        return Err(err(
+                            &where_,
+                            format!("a second scenario named `{label}` (labels are file names without their folder and `.toml`; rename one)"),
+                        ));
+                    }
                     settings.push(Setting::Scenario {
                         name: label,
                         table: Box::new(table),
@@ -333,6 +363,7 @@ impl Sweep {
             grid.push(Grid { field, settings });
         }
         let sweep = Self {
+            text: text.to_owned(),
             name: raw.name,
             base,
             base_name,

@@ -213,22 +213,48 @@ pub const AGENT_PRIORITY: i32 = 70;
 /// The CPU a host's loop is pinned to with `--rt`.
 pub const HOST_CPU: usize = 0;
 
-/// Asks for SCHED_FIFO at `priority`, locks memory and pins to `cpu`; says what worked.
-pub fn make_realtime(priority: i32, cpu: Option<usize>) -> Vec<String> {
-    let mut notes = Vec::new();
+/// The CPUs online on this machine: not this process's affinity, which a process started by a
+/// pinned host inherits.
+pub fn online_cpus() -> usize {
+    // SAFETY: sysconf reads a system value; no pointers.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    usize::try_from(n).ok().filter(|&n| n > 0).unwrap_or(1)
+}
+
+/// The CPU agent `index` (0-based) is pinned to with `--rt` on a machine of `cpus` CPUs: the
+/// CPUs after the host's ([`HOST_CPU`]) in turn, or the only one there is.
+pub fn agent_cpu(index: usize, cpus: usize) -> usize {
+    if cpus <= 1 {
+        return 0;
+    }
+    (HOST_CPU + 1 + index % (cpus - 1)) % cpus
+}
+
+/// SCHED_FIFO at `priority` for the calling thread, not inherited by the processes it starts.
+fn fifo(priority: i32) -> std::io::Result<()> {
     let param = libc::sched_param {
         sched_priority: priority,
     };
     // nix has no wrapper for sched_setscheduler.
-    // SAFETY: a plain syscall on the calling process with a valid parameter struct.
-    let fifo = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    notes.push(if fifo == 0 {
-        format!("SCHED_FIFO priority {priority}: on")
+    // SAFETY: a plain syscall on the calling thread with a valid parameter struct.
+    let r = unsafe {
+        libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &param)
+    };
+    if r == 0 {
+        Ok(())
     } else {
-        format!(
-            "SCHED_FIFO: not permitted ({})",
-            std::io::Error::last_os_error()
-        )
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// Asks for SCHED_FIFO at `priority`, locks memory and pins to `cpu`; says what worked. The
+/// policy is not inherited (SCHED_RESET_ON_FORK): a process this one starts runs as an
+/// ordinary one, on every CPU it had, until it asks for its own.
+pub fn make_realtime(priority: i32, cpu: Option<usize>) -> Vec<String> {
+    let mut notes = Vec::new();
+    notes.push(match fifo(priority) {
+        Ok(()) => format!("SCHED_FIFO priority {priority}: on"),
+        Err(e) => format!("SCHED_FIFO: not permitted ({e})"),
     });
     use nix::sys::mman::{mlockall, MlockAllFlags};
     notes.push(
@@ -287,6 +313,49 @@ unsafe impl std::alloc::GlobalAlloc for CountingAllocator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The scheduling policy field of a `/proc/…/stat` text (the 41st field; the command name
+    /// in parentheses may hold spaces).
+    fn policy(stat: &str) -> u32 {
+        let after = &stat[stat.rfind(')').expect("stat has the command") + 2..];
+        after
+            .split(' ')
+            .nth(38)
+            .expect("41 fields")
+            .parse()
+            .unwrap()
+    }
+
+    #[test]
+    fn a_realtime_thread_starts_ordinary_processes() {
+        std::thread::spawn(|| {
+            if let Err(e) = fifo(1) {
+                // Not root, no CAP_SYS_NICE: nothing to inherit.
+                eprintln!("skipped: SCHED_FIFO not permitted here ({e})");
+                return;
+            }
+            let own = std::fs::read_to_string("/proc/thread-self/stat").unwrap();
+            assert_eq!(policy(&own), libc::SCHED_FIFO as u32, "{own}");
+            let child = std::process::Command::new("cat")
+                .arg("/proc/self/stat")
+                .output()
+                .unwrap();
+            let stat = String::from_utf8(child.stdout).unwrap();
+            assert_eq!(policy(&stat), libc::SCHED_OTHER as u32, "{stat}");
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn agents_are_pinned_beside_the_host() {
+        assert_eq!(agent_cpu(0, 1), 0);
+        assert_eq!(agent_cpu(5, 1), 0);
+        assert!((0..6).all(|i| agent_cpu(i, 2) == 1));
+        let on4: Vec<usize> = (0..6).map(|i| agent_cpu(i, 4)).collect();
+        assert_eq!(on4, [1, 2, 3, 1, 2, 3]);
+        assert!(online_cpus() >= 1);
+    }
 
     #[test]
     fn sleeping_to_an_absolute_deadline_never_wakes_early() {

@@ -38,6 +38,8 @@ pub fn pong(run: &str, wait: Wait) -> Result<(), Box<dyn std::error::Error>> {
                 return Ok(());
             }
             out.output.command.tick = input.measurement.tick;
+            // Readers take only newer outputs (hil::link::Freshness), as an agent numbers them.
+            out.status.sequence += 1;
             ports.output.put(out)?;
             ports.host.ring()?;
         }

@@ -405,20 +405,20 @@ fn hil_run(r: HilRun) -> Result<HilFigures, Error> {
         )
         .into());
     }
+    // The agents read the scenario as the host's flags say (they check its digest).
+    let duration = r.ticks as f64 * Scenario::paper().period;
     match r.agents {
         6 => {
-            let mut s = Scenario::paper();
-            s.duration = r.ticks as f64 * s.period;
-            run_hil(&s, None, exe, r)
+            let s = Scenario::paper().with_duration(duration)?;
+            run_hil(&s, None, duration, exe, r)
         }
         1 => {
             // The agent processes load the scenario from a file: write the reduced one.
             let path =
                 std::env::temp_dir().join(format!("bench-one-agent-{}.toml", std::process::id()));
             std::fs::write(&path, one_agent_toml()).map_err(file_error(&path))?;
-            let mut s = Scenario::load(&path)?;
-            s.duration = r.ticks as f64 * s.period;
-            let out = run_hil(&s, Some(path.clone()), exe, r);
+            let s = Scenario::load(&path)?.with_duration(duration)?;
+            let out = run_hil(&s, Some(path.clone()), duration, exe, r);
             let _ = std::fs::remove_file(path);
             out
         }
@@ -438,6 +438,7 @@ fn one_agent_toml() -> String {
 fn run_hil(
     s: &Scenario,
     file: Option<PathBuf>,
+    duration: f64,
     exe: PathBuf,
     r: HilRun,
 ) -> Result<HilFigures, Error> {
@@ -455,7 +456,11 @@ fn run_hil(
             neighbours: report::Neighbours::Host,
             controller: ControllerKind::Paper,
             float: FloatType::F64,
-            scenario_file: file,
+            scenario: hil::supervisor::ScenarioSource {
+                file,
+                duration: Some(duration),
+                from_sweep: None,
+            },
             rt: false,
             token: hil::host::new_token()?,
             firmware: Vec::new(),

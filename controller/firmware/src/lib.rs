@@ -14,6 +14,24 @@ pub mod board;
 
 use core::fmt::Write;
 
+/// Sleeps until the next interrupt unless `ready()` holds already. The check and the `wfi` run
+/// with interrupts masked: an interrupt that lands between them stays pending, and a pending
+/// interrupt ends `wfi` even while masked, so the core never sleeps past the event it checked
+/// for (with interrupts on it would sleep until the next one, a period late). The interrupt is
+/// taken as soon as they are unmasked again.
+pub fn sleep_unless(ready: impl FnOnce() -> bool) {
+    let enabled = cortex_m::register::primask::read().is_active();
+    cortex_m::interrupt::disable();
+    if !ready() {
+        cortex_m::asm::wfi();
+    }
+    if enabled {
+        // SAFETY: restores the state found on entry, where interrupts were enabled; no critical
+        // section of the caller's spans this call.
+        unsafe { cortex_m::interrupt::enable() };
+    }
+}
+
 /// SysTick at 1 kHz and the tick count its interrupt keeps.
 pub mod clock {
     use crate::board::CLOCK_HZ;
@@ -50,11 +68,11 @@ pub mod clock {
     /// Waits (asleep) for the next tick after `seen`; returns it.
     pub fn wait_after(seen: u32) -> u32 {
         loop {
+            crate::sleep_unless(|| ticks() != seen);
             let now = ticks();
             if now != seen {
                 return now;
             }
-            cortex_m::asm::wfi();
         }
     }
 

@@ -27,6 +27,31 @@ pub fn run_injected(inject: &str, args: &[&str]) -> Output {
         .expect("sim-host runs")
 }
 
+/// Runs `sim-host` with `args`, stdin from `stdin`, killed (and the test failed) if it has not
+/// ended within `limit`: for input that could make a careless reader wait forever.
+pub fn run_within(args: &[&str], stdin: std::process::Stdio, limit: std::time::Duration) -> Output {
+    let mut child = Command::new(exe())
+        .args(args)
+        .stdin(stdin)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("sim-host runs");
+    let until = std::time::Instant::now() + limit;
+    while child.try_wait().expect("waitable").is_none() {
+        if std::time::Instant::now() > until {
+            let _ = child.kill();
+            let o = child.wait_with_output().expect("killed");
+            panic!(
+                "sim-host {args:?} still ran after {limit:?}:\n{}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().expect("ended")
+}
+
 /// [`run`], asserting success.
 pub fn run_ok(args: &[&str]) -> Output {
     check_ok(args, run(args))

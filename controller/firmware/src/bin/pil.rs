@@ -39,10 +39,10 @@ fn main() -> ! {
         }
         let now = clock::ticks();
         if now == seen {
-            // Asleep until the next byte or tick. (Polling for the rest of a frame instead was
-            // measured slower under QEMU: the spinning CPU thread competes with QEMU's I/O
-            // thread, which delivers the bytes.)
-            cortex_m::asm::wfi();
+            // Asleep until the next byte or tick, unless one came since the looks above.
+            // (Polling for the rest of a frame instead was measured slower under QEMU: the
+            // spinning CPU thread competes with QEMU's I/O thread, which delivers the bytes.)
+            firmware::sleep_unless(|| board::pending() || clock::ticks() != seen);
             continue;
         }
         // Ticks missed since the last one: the previous tick's work overran.

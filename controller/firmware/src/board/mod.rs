@@ -30,6 +30,11 @@ fn received_in(cs: critical_section::CriticalSection, b: u8) {
     let _ = RX.borrow_ref_mut(cs).push_back(b);
 }
 
+/// Whether a received byte waits in the queue.
+pub fn pending() -> bool {
+    critical_section::with(|cs| !RX.borrow_ref(cs).is_empty())
+}
+
 /// The next received byte, if any.
 pub fn receive() -> Option<u8> {
     critical_section::with(|cs| RX.borrow_ref_mut(cs).pop_front())
