@@ -68,12 +68,15 @@ pub enum AgentError {
     /// The transport to the host.
     #[error(transparent)]
     Link(#[from] LinkError),
+    /// `/dev/shm` has no room for this process's files.
+    #[error(transparent)]
+    ShmFull(link::ShmFull),
     /// The user's private folder, where the firmware's link socket goes.
     #[error("the private run folder")]
     Private(#[source] crate::private::PrivateError),
-    /// The host runs another scenario than the one this process loaded (another file, overlay,
-    /// sweep sample or duration, or another build of sim-host).
-    #[error("agent {agent}: the host runs another scenario (digest {host:016x}) than this process loaded (`{name}`, digest {own:016x}): start the agent with the host's scenario flags (--scenario, --duration, --from-sweep/--sample), as the host prints them")]
+    /// The host runs another scenario, controller or float type than this process (another
+    /// file, overlay, sweep sample or duration, `--controller`, `--float`, or another build).
+    #[error("agent {agent}: the host runs another scenario, controller or float type (digest {host:016x}) than this process (`{name}`, digest {own:016x}): start the agent with the host's flags (--scenario, --duration, --from-sweep/--sample, --controller, --float), as the host prints them")]
     OtherScenario {
         /// The agent.
         agent: AgentId,
@@ -153,7 +156,7 @@ impl Controller {
         peers: Option<Peers>,
     ) -> Self {
         let session = args.session;
-        let scenario = args.scenario.digest();
+        let scenario = link::run_digest(&args.scenario, args.controller, args.float);
         Self {
             args,
             core: Core::Waiting,
@@ -437,6 +440,9 @@ fn serve(
         }
         None => None,
     };
+    // Its own files: checked before any is made (an agent whose page cannot be backed dies of
+    // SIGBUS, naming nothing).
+    link::check_shm_space(link::SHM_PER_AGENT).map_err(AgentError::ShmFull)?;
     let node = link::node(config, &link::agent_node(args.agent))?;
     // An agent started before its host creates the run's first files: private from the start.
     ctx(
@@ -653,7 +659,7 @@ mod tests {
             sent_ns: 0,
             epoch_ns: 0,
             session: c.args.session,
-            scenario: s.digest(),
+            scenario: link::run_digest(s, c.args.controller, c.args.float),
         }
     }
 

@@ -61,6 +61,9 @@ pub enum HilError {
     /// A file of the run belongs to another user.
     #[error(transparent)]
     ForeignFile(#[from] link::ForeignFile),
+    /// `/dev/shm` has too little room for the run.
+    #[error(transparent)]
+    ShmFull(#[from] link::ShmFull),
     /// The user's private folder is not safe, or cannot be written.
     #[error("the private run folder")]
     Private(#[source] private::PrivateError),
@@ -106,7 +109,7 @@ impl HilError {
         match self {
             #[cfg(feature = "fault-injection")]
             Self::Injection(_) => true,
-            Self::AnotherHost(_) => true,
+            Self::AnotherHost(_) | Self::ShmFull(_) => true,
             _ => false,
         }
     }
@@ -231,7 +234,7 @@ pub struct Hil {
     period_s: f64,
     n_theta_d: usize,
     bounds: controller::Plausible<f64>,
-    /// The digest of the scenario the host runs: every input carries it, every output must.
+    /// What the host runs ([`link::run_digest`]): every input carries it, every output must.
     scenario: u64,
     schedule: Schedule,
     interrupted: &'static AtomicBool,
@@ -289,10 +292,12 @@ impl Hil {
             e => HilError::Private(e),
         })?;
         let cleaned = link::clean_dead_nodes(&config);
+        // After the dead runs' leftovers are gone, before anything of this run is made.
+        let swept = sweep_dead_runs(&run);
+        link::check_shm_space(link::shm_needed(agents))?;
         if cleaned > 0 {
             report::say!("removed the resources of {cleaned} dead node(s) of run `{run}`");
         }
-        let swept = sweep_dead_runs(&run);
         if swept > 0 {
             report::say!("removed the leftovers of {swept} dead run(s)");
         }
@@ -330,6 +335,7 @@ impl Hil {
             .collect();
         let ring_agents =
             opts.agents.mode == HilMode::Lockstep || opts.agents.trigger == report::Trigger::Event;
+        let digest = link::run_digest(scenario, opts.agents.controller, opts.agents.float);
         let mut hil = Self {
             summary: HilSummary {
                 run,
@@ -357,7 +363,7 @@ impl Hil {
             period_s: scenario.period,
             n_theta_d: scenario.n_theta_d(),
             bounds: scenario.plausible,
-            scenario: scenario.digest(),
+            scenario: digest,
             interrupted,
             ring_agents,
             timings: Timings::default(),

@@ -214,6 +214,45 @@ pub fn remove_run_files(config: &Config, run: &str) -> usize {
         .count()
 }
 
+/// Where iceoryx2 keeps a run's shared memory.
+pub const SHM: &str = "/dev/shm";
+
+/// What one run takes in [`SHM`] besides its agents', bytes: its management segments and the
+/// host's services (measured: 224 KiB for the paper's six agents, 51 files; this bound has
+/// room for topics and peer services).
+const SHM_BASE: u64 = 128 << 10;
+/// What each agent adds, bytes.
+pub const SHM_PER_AGENT: u64 = 64 << 10;
+
+/// The space in [`SHM`] a run of `agents` agents needs (its host's part and its agents').
+pub fn shm_needed(agents: usize) -> u64 {
+    SHM_BASE + SHM_PER_AGENT * agents as u64
+}
+
+/// [`SHM`] has too little room: a process that touched a page of a file it could not back
+/// would die of SIGBUS, naming nothing.
+#[derive(Debug, thiserror::Error)]
+#[error("{SHM} has {free} bytes free, the run needs about {needed}: free some (`df {SHM}`; stale `tsc_*` files of dead runs go with the next run of this user) or give the tmpfs more room")]
+pub struct ShmFull {
+    /// Bytes free for this user.
+    pub free: u64,
+    /// Bytes needed.
+    pub needed: u64,
+}
+
+/// Checks before anything of the run is made that [`SHM`] has `needed` bytes free.
+pub fn check_shm_space(needed: u64) -> Result<(), ShmFull> {
+    // Where /dev/shm cannot be looked at, iceoryx2's own error will say so.
+    let Ok(st) = nix::sys::statvfs::statvfs(SHM) else {
+        return Ok(());
+    };
+    let free = st.blocks_available().saturating_mul(st.fragment_size());
+    if free < needed {
+        return Err(ShmFull { free, needed });
+    }
+    Ok(())
+}
+
 /// A file of the run that another user owns (planted before the run started).
 #[derive(Debug, thiserror::Error)]
 #[error("{}: a file of this run belongs to another user (uid {owner}); refusing to use it", path.display())]
@@ -462,6 +501,23 @@ where
             .open(),
         || format!("opening service `{name}`"),
     )
+}
+
+/// What a host and each of its agents must agree on to run the same controllers: the scenario
+/// ([`scenario::Scenario::digest`]), the controller and the float type. Every input carries the
+/// host's, every output the agent's; either side refuses the other's if they differ.
+pub fn run_digest(
+    scenario: &scenario::Scenario,
+    controller: sim::ControllerKind,
+    float: sim::FloatType,
+) -> u64 {
+    let mut d = gate::Digest::default();
+    d.update(&scenario.digest().to_le_bytes());
+    // The names the command line uses: the same words on both sides, whatever the build.
+    d.update(crate::flag_value(&controller).as_bytes());
+    d.update(b"/");
+    d.update(crate::flag_value(&float).as_bytes());
+    d.0
 }
 
 /// Where a message stands in its sender's sequence: the session that sent it and a number
@@ -1424,6 +1480,33 @@ mod tests {
     }
 
     #[test]
+    fn the_shared_memory_a_run_needs_grows_with_its_agents_and_is_checked() {
+        assert!(shm_needed(6) >= 224 << 10, "the paper's run, measured");
+        assert_eq!(shm_needed(7) - shm_needed(6), SHM_PER_AGENT);
+        assert!(check_shm_space(0).is_ok());
+        let e = check_shm_space(u64::MAX).unwrap_err();
+        assert_eq!(e.needed, u64::MAX);
+        assert!(e.to_string().starts_with("/dev/shm has "), "{e}");
+    }
+
+    #[test]
+    fn the_run_digest_tells_scenario_controller_and_float_apart() {
+        use sim::{ControllerKind::*, FloatType::*};
+        let paper = scenario::Scenario::paper();
+        let shorter = paper.clone().with_duration(1.0).unwrap();
+        let all = [
+            run_digest(&paper, Paper, F64),
+            run_digest(&paper, Baseline, F64),
+            run_digest(&paper, Paper, F32),
+            run_digest(&shorter, Paper, F64),
+        ];
+        for (i, a) in all.iter().enumerate() {
+            assert!(all[..i].iter().all(|b| b != a), "{all:x?}");
+        }
+        assert_eq!(run_digest(&paper, Paper, F64), all[0], "deterministic");
+    }
+
+    #[test]
     fn a_reader_takes_only_values_newer_than_the_last_it_took() {
         let id = AgentId::from_index(0);
         let input = |token, incarnation, tick| {
@@ -1507,11 +1590,11 @@ mod tests {
         }
         stop.store(true, Ordering::Relaxed);
         let written = writer.join().unwrap();
+        let stale = rx.stale();
+        drop((rx, board, reader_node));
+        remove_run_files(&config, &run);
         assert!(taken > 0 && last <= written);
-        eprintln!(
-            "{taken} values taken of {written} written, {} repeats refused",
-            rx.stale()
-        );
+        eprintln!("{taken} values taken of {written} written, {stale} repeats refused");
     }
 
     /// Every message crosses iceoryx2 shared memory unchanged, bit for bit.

@@ -10,7 +10,7 @@
 use crate::link::{self, Ipc, LinkError};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
+use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::PathBuf;
 use std::rc::Rc;
 use std::sync::atomic::{fence, AtomicU32, Ordering};
@@ -79,6 +79,14 @@ pub enum DoorbellError {
         #[source]
         cause: std::io::Error,
     },
+    /// Not sealed against a change of size: not the memory the host of this run made (a
+    /// same-user process could shrink it under the mapping and kill every process of the run
+    /// with SIGBUS).
+    #[error("{}: not this run's doorbells (not sealed against shrinking and growing)", path.display())]
+    Unsealed {
+        /// The file.
+        path: PathBuf,
+    },
     /// Not the file the host of this run made: another owner, or another size.
     #[error("{}: not this run's doorbells (owner uid {owner}, {size} bytes; expected ours, {expected} bytes)", path.display())]
     Foreign {
@@ -93,12 +101,22 @@ pub enum DoorbellError {
     },
 }
 
-/// The doorbells of a run: one per agent (index = agent index) and the host's (the last), in a
-/// shared-memory file named with the run's prefix, so that the run's clean-up removes it.
+/// The doorbells of a run: one per agent (index = agent index) and the host's (the last), in
+/// memory sealed against any change of size (a `memfd` with `F_SEAL_SHRINK | F_SEAL_GROW`), so
+/// that no process can shrink it under another's mapping (a touch past the end of a file is
+/// SIGBUS). The host makes it; the processes of the run find it through a link in `/dev/shm`
+/// named with the run's prefix (so that the run's clean-up removes it) to the host's descriptor,
+/// `/proc/HOST/fd/N`, and refuse anything unsealed.
 pub struct Doorbells {
     lines: *const Line,
     count: usize,
+    /// The memory's descriptor, kept open for as long as it is mapped (the host's is the one
+    /// the link names).
+    _file: std::fs::File,
 }
+
+/// The seals the doorbells carry: their size is fixed for good.
+const SEALS: libc::c_int = libc::F_SEAL_SHRINK | libc::F_SEAL_GROW | libc::F_SEAL_SEAL;
 
 impl Doorbells {
     /// The file of run `run`'s doorbells.
@@ -111,41 +129,56 @@ impl Doorbells {
     }
 
     /// Makes run `run`'s doorbells for `agents` agents (the host, which holds the run's lock:
-    /// a file left by a killed host of the same name is replaced).
+    /// a link left by a killed host of the same name is replaced).
     pub fn create(run: &str, agents: usize) -> Result<Self, DoorbellError> {
+        use std::os::fd::{AsRawFd, FromRawFd};
         let path = Self::path(run);
         let io = |cause| DoorbellError::Io {
             path: path.clone(),
             cause,
         };
+        let name = std::ffi::CString::new(format!("{}doorbells", link::run_prefix(run)))
+            .expect("a run prefix has no NUL");
+        // SAFETY: a valid C string and flags; the descriptor returned is ours alone.
+        let fd = unsafe {
+            libc::memfd_create(name.as_ptr(), libc::MFD_CLOEXEC | libc::MFD_ALLOW_SEALING)
+        };
+        if fd < 0 {
+            return Err(io(std::io::Error::last_os_error()));
+        }
+        // SAFETY: `fd` was just made and is owned by nothing else.
+        let file = unsafe { std::fs::File::from_raw_fd(fd) };
+        file.set_len(Self::bytes(agents)).map_err(io)?;
+        // A memfd is made 0777: the user's alone, as every file of the run.
+        file.set_permissions(std::fs::Permissions::from_mode(0o600))
+            .map_err(io)?;
+        // SAFETY: F_ADD_SEALS on our own memfd, with seal bits.
+        if unsafe { libc::fcntl(file.as_raw_fd(), libc::F_ADD_SEALS, SEALS) } != 0 {
+            return Err(io(std::io::Error::last_os_error()));
+        }
         match std::fs::remove_file(&path) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(e)),
             _ => {}
         }
-        let file = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create_new(true)
-            .mode(0o600)
-            .custom_flags(libc::O_NOFOLLOW)
-            .open(&path)
-            .map_err(io)?;
-        file.set_len(Self::bytes(agents)).map_err(io)?;
-        Self::map(&file, agents).map_err(io)
+        let target = format!("/proc/{}/fd/{fd}", std::process::id());
+        std::os::unix::fs::symlink(&target, &path).map_err(io)?;
+        Self::map(file, agents).map_err(io)
     }
 
-    /// Opens run `run`'s doorbells (an agent): the file must be this user's and of the size
-    /// `agents` agents give.
+    /// Opens run `run`'s doorbells (an agent): the memory must be this user's, of the size
+    /// `agents` agents give, and sealed against any change of size.
     pub fn open(run: &str, agents: usize) -> Result<Self, DoorbellError> {
+        use std::os::fd::AsRawFd;
         let path = Self::path(run);
         let io = |cause| DoorbellError::Io {
             path: path.clone(),
             cause,
         };
+        // Through the host's link to its descriptor (a file of the same size but unsealed, or
+        // someone else's, is refused below).
         let file = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
-            .custom_flags(libc::O_NOFOLLOW)
             .open(&path)
             .map_err(io)?;
         let meta = file.metadata().map_err(io)?;
@@ -159,10 +192,16 @@ impl Doorbells {
                 expected,
             });
         }
-        Self::map(&file, agents).map_err(io)
+        // SAFETY: F_GET_SEALS on a descriptor we own; no pointers.
+        let seals = unsafe { libc::fcntl(file.as_raw_fd(), libc::F_GET_SEALS) };
+        let fixed = libc::F_SEAL_SHRINK | libc::F_SEAL_GROW;
+        if seals < 0 || seals & fixed != fixed {
+            return Err(DoorbellError::Unsealed { path });
+        }
+        Self::map(file, agents).map_err(io)
     }
 
-    fn map(file: &std::fs::File, agents: usize) -> std::io::Result<Self> {
+    fn map(file: std::fs::File, agents: usize) -> std::io::Result<Self> {
         use std::os::fd::AsRawFd;
         let len = Self::bytes(agents) as usize;
         // SAFETY: a fresh shared mapping of the whole file, which outlives no one: unmapped on drop.
@@ -182,6 +221,7 @@ impl Doorbells {
         Ok(Self {
             lines: p.cast(),
             count: agents + 1,
+            _file: file,
         })
     }
 
@@ -428,6 +468,43 @@ mod tests {
         }
         drop(bells);
         std::fs::remove_file(Doorbells::path(&r)).unwrap();
+    }
+
+    /// A same-user process that shrinks the doorbells under the host's mapping would kill it
+    /// with SIGBUS at its next ring: the memory is sealed, the shrink refused, and a file put
+    /// in the link's place, unsealed, is refused.
+    #[test]
+    fn the_doorbells_cannot_be_shrunk_or_swapped_for_an_unsealed_file() {
+        let r = run("seal");
+        let bells = Doorbells::create(&r, 2).unwrap();
+        let peer = std::fs::OpenOptions::new()
+            .write(true)
+            .open(Doorbells::path(&r))
+            .unwrap();
+        let shrink = peer.set_len(0).unwrap_err();
+        assert_eq!(shrink.raw_os_error(), Some(libc::EPERM), "{shrink}");
+        assert_eq!(
+            peer.set_len(4096).unwrap_err().raw_os_error(),
+            Some(libc::EPERM)
+        );
+        bells.ring(0);
+        bells.ring(bells.host());
+        // The memory is private to the user.
+        let mode = std::fs::metadata(Doorbells::path(&r))
+            .unwrap()
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o777, 0o600);
+        drop(bells);
+        // An ordinary file of the right size where the link was: refused.
+        let path = Doorbells::path(&r);
+        std::fs::remove_file(&path).unwrap();
+        std::fs::write(&path, vec![0u8; Doorbells::bytes(2) as usize]).unwrap();
+        assert!(matches!(
+            Doorbells::open(&r, 2),
+            Err(DoorbellError::Unsealed { .. })
+        ));
+        std::fs::remove_file(path).unwrap();
     }
 
     #[test]

@@ -288,8 +288,8 @@ pub enum BadOutput {
         /// The bits sent.
         bits: u32,
     },
-    /// The agent process loaded another scenario than the host runs (it refuses to step and
-    /// exits, saying so).
+    /// The agent process runs another scenario, controller or float type than the host (it
+    /// refuses to step and exits, saying so).
     OtherScenario {
         /// The process.
         pid: u32,
@@ -319,7 +319,7 @@ impl fmt::Display for BadOutput {
             ),
             Self::OtherScenario { pid, digest } => write!(
                 f,
-                "process {pid} loaded another scenario (digest {digest:016x}) than this host runs"
+                "process {pid} runs another scenario, controller or float type (digest {digest:016x}) than this host"
             ),
         }
     }

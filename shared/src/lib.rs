@@ -372,7 +372,8 @@ pub struct AgentInput<F> {
     pub epoch_ns: u64,
     /// The session this input belongs to.
     pub session: Session,
-    /// The digest of the scenario the host runs: an agent that loaded another refuses to step.
+    /// The digest of what the host runs (scenario, controller, float type): an agent that
+    /// runs another refuses to step.
     pub scenario: u64,
 }
 
@@ -417,7 +418,8 @@ pub struct AgentStatus {
     /// Inputs read again that were not newer than the last one taken, refused (a blackboard can
     /// hand a reader the same value twice; docs/HIL.md).
     pub stale_inputs: u64,
-    /// The digest of the scenario the agent loaded (the host refuses another than its own).
+    /// The digest of what the agent runs (scenario, controller, float type): the host refuses
+    /// another than its own.
     pub scenario: u64,
     /// The session of the agent process (echoed from its command line).
     pub session: Session,

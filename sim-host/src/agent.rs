@@ -69,7 +69,8 @@ pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
         // Started with another scenario than its host's: bad input, as a wrong flag is.
         Err(
             e @ (hil::agent::AgentError::OtherScenario { .. }
-            | hil::agent::AgentError::WrongToken { .. }),
+            | hil::agent::AgentError::WrongToken { .. }
+            | hil::agent::AgentError::ShmFull(_)),
         ) => fail(&e, 2),
         Err(e) => {
             report::say!("agent {agent}: error: {}", report::error_chain(&e));

@@ -1359,12 +1359,16 @@ fn an_agent_with_another_scenario_is_refused_and_named_and_the_run_fails() {
     let said = String::from_utf8_lossy(&host.stderr);
     assert_eq!(host.status.code(), Some(1), "{said}");
     assert!(said.contains("agent 1 output of tick 0 refused"), "{said}");
-    assert!(said.contains("loaded another scenario"), "{said}");
+    assert!(
+        said.contains("runs another scenario, controller or float type"),
+        "{said}"
+    );
     assert!(said.contains("agent(s) 1 never controlled"), "{said}");
     let first = agents.remove(0).wait_with_output().unwrap();
     let told = String::from_utf8_lossy(&first.stderr);
     assert_eq!(first.status.code(), Some(2), "{told}");
     assert!(told.contains("the host runs another scenario"), "{told}");
+
     for a in agents {
         assert!(a.wait_with_output().unwrap().status.success());
     }
@@ -1463,4 +1467,48 @@ fn rt_refuses_busy_waits_it_cannot_serve_and_loses_no_agent_otherwise() {
     let s = summary(&out);
     assert_eq!(s["hil"]["lost"], serde_json::json!([]));
     assert_same_as_in_process(&d, &out, "0.2", "--rt changed the run");
+}
+
+/// A `/dev/shm` with too little room is refused up front, naming it and the room needed (exit
+/// 2), by the host and by an agent alike; before, a full one killed the host with SIGBUS (rc
+/// 135, no message). Needs root for a mount namespace with a small tmpfs on `/dev/shm`; skipped
+/// without, saying so, except under `CI=true`.
+#[test]
+fn a_dev_shm_without_room_is_refused_naming_it_before_anything_is_made() {
+    if !nix::unistd::getuid().is_root() {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true but this test needs root (CI runs as root)"
+        );
+        eprintln!("skipped: needs root for a mount namespace");
+        return;
+    }
+    let d = temp_dir("shmfull");
+    let out = d.join("out");
+    for (size, args) in [
+        (
+            "128k",
+            format!(
+                "run --duration 0.1 --no-figures --out {}",
+                out.to_str().unwrap()
+            ),
+        ),
+        ("8k", "agent --run shmfull --agent 1 --token 1".to_string()),
+    ] {
+        let script = format!(
+            "mount -t tmpfs -o size={size} tmpfs /dev/shm && exec {} {args}",
+            exe()
+        );
+        let o = Command::new("unshare")
+            .args(["--mount", "--propagation", "private", "sh", "-c", &script])
+            .output()
+            .expect("unshare is installed (bash scripts/setup.sh --tests)");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args}: {err}");
+        assert!(
+            err.contains("/dev/shm has") && err.contains("the run needs about"),
+            "{args}: {err}"
+        );
+    }
+    assert!(!out.exists(), "nothing was written");
 }
