@@ -179,7 +179,7 @@ side "$ns_b" B bash -c '
   kill "$link_pid" 2>/dev/null || true
   wait "$link_pid" 2>/dev/null || true
 ' b "$sim_link" "$run" "$work" "$sim_host" "$mode" "$token" "$on_b" \
-  ${scenario[@]+"${scenario[@]}"} ${agent_rt[@]+"${agent_rt[@]}"} &
+  ${scenario[@]+"${scenario[@]}"} ${dur[@]+"${dur[@]}"} ${agent_rt[@]+"${agent_rt[@]}"} &
 agents_pid=$!
 
 silenced=$((kill_link + cut + kill_host))

@@ -131,6 +131,26 @@ fn flock(path: &Path, how: FlockArg) -> Result<Option<Flock<File>>, PrivateError
     )))
 }
 
+/// A lock of the user's on something other than a run (an output folder, a run's link):
+/// held while it lives; the kernel lets go when the process dies.
+#[derive(Debug)]
+pub struct Held {
+    _lock: Flock<File>,
+}
+
+/// Takes the lock `name` of kind `kind` (its own folder inside the user's private folder,
+/// apart from the runs' locks, which a sweep of dead runs looks at); [`PrivateError::Taken`]
+/// (naming `name`) when another live process holds it.
+pub fn hold(kind: &str, name: &str) -> Result<Held, PrivateError> {
+    let private = folder();
+    ensure(&private)?;
+    let dir = private.join(kind);
+    ensure(&dir)?;
+    flock(&dir.join(format!("{name}.lock")), FlockArg::LockExclusiveNonblock)?
+        .map(|lock| Held { _lock: lock })
+        .ok_or_else(|| PrivateError::Taken(name.to_owned()))
+}
+
 /// Takes run `run`'s lock in `folder`, atomically; [`PrivateError::Taken`] when a live host has
 /// it. The caller is a [`Member`] of the run already.
 pub fn lock(folder: &Path, run: &str) -> Result<RunLock, PrivateError> {

@@ -8,6 +8,7 @@
 //! services are seen), a name filter ([`hil::link::relayed`]: the blackboards and anything else
 //! stay), and zenoh's namespace `sim-host/<run>` (two runs on one network never meet). It stops
 //! by itself once the run's processes on this host are gone, and removes what the run left.
+#![forbid(unsafe_code)]
 
 use hil::link::{self, LinkError};
 use iceoryx2::node::NodeView;
@@ -71,6 +72,12 @@ pub enum LinkProcessError {
         #[source]
         cause: zenoh::Error,
     },
+    /// Another link of this run is running on this host (as this user).
+    #[error("another sim-link of run `{0}` is running on this host")]
+    AnotherLink(String),
+    /// The user's private folder, where the links' locks are.
+    #[error("the private folder")]
+    Private(#[source] hil::private::PrivateError),
     /// The zenoh configuration file could not be read.
     #[error("{}", path.display())]
     ZenohConfigFile {
@@ -235,6 +242,11 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
     if !link::valid_run_name(&opts.run) {
         return Err(LinkProcessError::RunName(opts.run.clone()));
     }
+    // One link per run and host: a second would relay every sample twice.
+    let _one = hil::private::hold("links", &opts.run).map_err(|e| match e {
+        hil::private::PrivateError::Taken(run) => LinkProcessError::AnotherLink(run),
+        e => LinkProcessError::Private(e),
+    })?;
     let zc = zenoh_config(opts)?;
     let mut config = link::config(&opts.run)?;
     mirror_defaults(&mut config);
@@ -335,6 +347,19 @@ mod tests {
         assert_eq!(get("connect/endpoints"), r#"["tcp/10.1.0.2:7447"]"#);
         assert_eq!(get("scouting/multicast/enabled"), "false");
         assert_eq!(get("mode"), r#""peer""#);
+    }
+
+    /// A second link of one run on one host would relay every sample twice: refused.
+    #[test]
+    fn a_second_link_of_a_run_is_refused() {
+        let mut o = opts(&[], &[]);
+        o.run = format!("unit-twolinks-{}", std::process::id());
+        let _first = hil::private::hold("links", &o.run).unwrap();
+        let stop = AtomicBool::new(false);
+        assert!(matches!(
+            run(&o, &stop),
+            Err(LinkProcessError::AnotherLink(r)) if r == o.run
+        ));
     }
 
     /// A bad endpoint is named with its flag; a missing configuration file with its path.

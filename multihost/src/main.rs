@@ -1,5 +1,6 @@
 //! `sim-link`: the link process of a run whose agents are on other hosts (docs/HIL.md,
 //! "Across hosts"). Start one on each host, before or after the run's own processes.
+#![forbid(unsafe_code)]
 
 use clap::Parser;
 use multihost::{LinkOptions, Stopped};
@@ -75,6 +76,7 @@ fn main() -> ExitCode {
             report::say!("error: {}", report::error_chain(&e));
             match e {
                 multihost::LinkProcessError::RunName(_)
+                | multihost::LinkProcessError::AnotherLink(_)
                 | multihost::LinkProcessError::Endpoint { .. }
                 | multihost::LinkProcessError::ZenohConfigFile { .. }
                 | multihost::LinkProcessError::ZenohConfig { .. } => ExitCode::from(2),

@@ -1,6 +1,7 @@
 //! What a run reports: `summary.json` ([`Summary`], one naming rule for every enum: kebab-case),
 //! `report.md` ([`markdown`]) and, with the `figures` feature, the PNG figures ([`figures`]).
 #![warn(missing_docs)]
+#![forbid(unsafe_code)]
 
 #[cfg(feature = "figures")]
 pub mod figures;

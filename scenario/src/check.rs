@@ -26,6 +26,12 @@ pub struct EdgeFinding {
     pub rate_bound: f64,
     /// d̄ used for the γ's.
     pub dbar: f64,
+    /// Fraction of the run's ticks at which a sample of the run is due (before, the delay
+    /// reaches back past tick 0 and the receiver holds the prehistory).
+    pub due_fraction: f64,
+    /// Expected fraction of the samples sent that arrive: the impairment's loss (independent,
+    /// bursty in its stationary state, outages over the run) taken away.
+    pub arriving_fraction: f64,
     /// γ_ij,1.
     pub gamma1: f64,
     /// γ_ij,2.
@@ -146,6 +152,13 @@ pub enum Warning {
         /// det Ĵ(θ̂k(0), q(0)).
         det: f64,
     },
+    /// These edges (almost) never deliver a sample of the run: their delay reaches past the
+    /// run's start for most of it, or their impairment loses nearly every sample (receiver,
+    /// sender, the expected fraction of ticks with a fresh sample).
+    RarelyDelivers {
+        /// The edges.
+        edges: Vec<(AgentId, AgentId, f64)>,
+    },
     /// A controller period past the stable region of the paper's gains.
     LongPeriod {
         /// h, s.
@@ -180,6 +193,19 @@ impl std::fmt::Display for Warning {
                 f,
                 "agent {agent} starts with det Ĵ(θ̂k(0), q(0)) = {det:.2e}: close to singular, its first ticks may be refused or its torques large"
             ),
+            Self::RarelyDelivers { edges } => {
+                let list: Vec<String> = edges
+                    .iter()
+                    .map(|(i, j, p)| format!("({i},{j}): {:.1} %", 100.0 * p))
+                    .collect();
+                write!(
+                    f,
+                    "{} edges deliver a sample of the run at fewer than {:.0} % of the ticks (a delay past the run's start, or a loss near 1): {}",
+                    edges.len(),
+                    100.0 * RARELY,
+                    list.join(" ")
+                )
+            }
             Self::LongPeriod { period } => write!(
                 f,
                 "controller period h = {period} s: with the paper's gains the loop is only about 2x inside its stability limit at h = 1 ms; near 2 ms it no longer converges (docs/SPEC.md §7)"
@@ -190,6 +216,34 @@ impl std::fmt::Display for Warning {
 
 /// A start with |det Ĵ| below this draws [`Warning::NearSingularStart`].
 pub const NEAR_SINGULAR: f64 = 1e-2;
+
+/// An edge that delivers a fresh sample at fewer than this fraction of the ticks draws
+/// [`Warning::RarelyDelivers`].
+pub const RARELY: f64 = 0.05;
+
+/// The expected fraction of an edge's samples that `i` lets arrive over a run of `duration` s:
+/// independent loss, the bursty chain in its stationary state (bad with probability
+/// p_gb / (p_gb + p_bg)), and the outages' share of the run.
+fn arriving(i: Option<&crate::Impairment>, duration: f64) -> f64 {
+    let Some(i) = i else { return 1.0 };
+    let independent = 1.0 - i.loss.unwrap_or(0.0);
+    let burst = i.burst.map_or(1.0, |b| {
+        let to_bad = b.good_to_bad + b.bad_to_good;
+        let bad = if to_bad > 0.0 { b.good_to_bad / to_bad } else { 0.0 };
+        1.0 - (bad * b.loss_bad + (1.0 - bad) * b.loss_good)
+    });
+    let out: f64 = i
+        .outages
+        .iter()
+        .map(|[a, b]| (b.min(duration) - a.max(0.0)).max(0.0))
+        .sum();
+    let outage = if duration > 0.0 {
+        (1.0 - out / duration).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    independent * burst * outage
+}
 
 /// A period longer than this draws [`Warning::LongPeriod`], s.
 pub const LONG_PERIOD: f64 = 1.5e-3;
@@ -226,6 +280,14 @@ fn warnings(
         if det.abs() < NEAR_SINGULAR {
             w.push(Warning::NearSingularStart { agent: a.id, det });
         }
+    }
+    let rare: Vec<(AgentId, AgentId, f64)> = edges
+        .iter()
+        .map(|f| (f.to, f.from, f.due_fraction * f.arriving_fraction))
+        .filter(|&(_, _, p)| p < RARELY)
+        .collect();
+    if !rare.is_empty() {
+        w.push(Warning::RarelyDelivers { edges: rare });
     }
     if scenario.period > LONG_PERIOD {
         w.push(Warning::LongPeriod {
@@ -267,12 +329,15 @@ pub fn check_ticks(scenario: &Scenario, ticks: u64) -> Findings {
         .edges()
         .map(|(to, e)| {
             let (mut lo, mut hi, mut clamped, mut seen) = (f64::INFINITY, 0.0f64, 0u64, 0u64);
+            let mut due = 0u64;
             for k in (0..=ticks).step_by(stride as usize) {
                 let t = k as f64 * scenario.period;
                 let d = e.delay.at(t);
                 lo = lo.min(d);
                 hi = hi.max(d);
-                clamped += u64::from(e.sample_number(k, scenario.period).1);
+                let (sample, was_clamped) = e.sample_number(k, scenario.period);
+                clamped += u64::from(was_clamped);
+                due += u64::from(sample >= 0);
                 seen += 1;
             }
             let (gamma1, gamma2) = e.gammas();
@@ -287,6 +352,8 @@ pub fn check_ticks(scenario: &Scenario, ticks: u64) -> Findings {
                 dbar: e.dbar,
                 gamma1,
                 gamma2,
+                due_fraction: due as f64 / seen as f64,
+                arriving_fraction: arriving(e.impairment.as_ref(), scenario.duration),
             }
         })
         .collect();

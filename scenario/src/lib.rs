@@ -5,6 +5,7 @@
 //! The paper's scenario (`docs/SPEC.md` §5–6) is `scenarios/paper.toml`, compiled in as
 //! [`PAPER_TOML`]: the one home of the paper's numbers.
 #![warn(missing_docs)]
+#![forbid(unsafe_code)]
 
 pub mod check;
 pub mod file;

@@ -570,3 +570,35 @@ fn the_digest_follows_every_field_and_only_them() {
     name.name.push('x');
     assert_ne!(name.digest(), paper.digest(), "the name");
 }
+
+#[test]
+fn check_warns_of_edges_that_almost_never_deliver() {
+    let rare = |s: &Scenario| {
+        crate::check::check(s)
+            .warnings
+            .into_iter()
+            .find_map(|w| match w {
+                crate::check::Warning::RarelyDelivers { edges } => Some(edges),
+                _ => None,
+            })
+            .unwrap_or_default()
+    };
+    assert!(rare(&Scenario::paper()).is_empty(), "the paper's edges deliver");
+    // Nearly every sample lost on agent 1's first edge (from agent 2).
+    let lossy = paper_with("[[agents]]\nid = 1", "[impairments.wan]\nloss = 0.99\n\n[[agents]]\nid = 1")
+        .replacen(
+            "{ from = 2, weight = 0.5, delay = \"x\" }",
+            "{ from = 2, weight = 0.5, delay = \"x\", impair = \"wan\" }",
+            1,
+        );
+    let s = Scenario::parse(&lossy, "lossy.toml").unwrap();
+    let edges = rare(&s);
+    assert_eq!(edges.len(), 1, "{edges:?}");
+    assert_eq!((edges[0].0.get(), edges[0].1.get()), (1, 2));
+    assert!(edges[0].2 < 0.011, "{edges:?}");
+    // A run shorter than its delays: no sample of the run is ever due.
+    let short = Scenario::paper().with_duration(0.05).unwrap();
+    assert_eq!(rare(&short).len(), short.edges().count());
+    let text = crate::check::check(&short).render(&short);
+    assert!(text.contains("deliver a sample of the run at fewer than 5 %"), "{text}");
+}

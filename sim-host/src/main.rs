@@ -1,5 +1,6 @@
 //! `sim-host`: see `sim-host --help`. The binary only: parsing flags, wiring the crates
 //! (scenario → sim → hil → report) and printing.
+#![forbid(unsafe_code)]
 
 mod agent;
 mod cli;

@@ -27,6 +27,15 @@ pub enum OutputError {
         /// Its nearest existing ancestor.
         parent: PathBuf,
     },
+    /// The user's private folder, where the output folders' locks are.
+    #[error("the private folder for the output locks")]
+    Private(#[source] hil::private::PrivateError),
+    /// `--out` exists but this user may not write into it.
+    #[error("--out {}: this user may not write into it", .0.display())]
+    Unwritable(PathBuf),
+    /// Another process of this program is writing into the same output folder.
+    #[error("--out {}: another sim-host (run or sweep) is writing into this folder", .0.display())]
+    Busy(PathBuf),
     /// A non-empty folder without a manifest: not one of this program's runs.
     #[error("--out {}: the folder is not empty and holds no sim-host run (no {MANIFEST}); give --force to write into it anyway", .0.display())]
     Foreign(PathBuf),
@@ -59,6 +68,12 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
 
 /// The top-level names this program writes (the manifest itself aside).
 const WRITTEN: [&str; 4] = ["timeseries.csv", "summary.json", "report.md", FIGURES];
+
+/// The folders a run or a sweep writes inside its output folder (the figures, a sweep's grid
+/// scenarios): each must be a real folder, not a link.
+pub const FOLDERS: [&str; 2] = [FIGURES, GRID];
+/// The folder of a sweep's kept grid scenarios, inside its output folder.
+pub const GRID: &str = "grid";
 
 /// Whether `name` is one this program writes, under its own or its temporary name.
 fn is_ours(name: &str) -> bool {
@@ -115,6 +130,44 @@ fn is_temporary(f: &Path) -> bool {
         .is_some()
 }
 
+/// Takes `dir`'s lock for as long as the returned value lives: one writer per output folder (two
+/// runs or sweeps into one `--out` would mix their files). Named after the folder's absolute
+/// path (the folder itself may not exist yet), in the user's private folder.
+pub fn lock(dir: &Path) -> Result<hil::private::Held, OutputError> {
+    let absolute = absolute(dir);
+    let name = format!(
+        "{:016x}",
+        gate::digest(absolute.as_os_str().as_encoded_bytes())
+    );
+    hil::private::hold("outputs", &name).map_err(|e| match e {
+        hil::private::PrivateError::Taken(_) => OutputError::Busy(dir.to_path_buf()),
+        e => OutputError::Private(e),
+    })
+}
+
+/// The absolute form of `dir`, which may not exist yet: its nearest existing ancestor made
+/// canonical, the rest appended.
+fn absolute(dir: &Path) -> PathBuf {
+    let mut rest = Vec::new();
+    let mut at = dir.to_path_buf();
+    loop {
+        if let Ok(c) = std::fs::canonicalize(if at.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            &at
+        }) {
+            return rest.iter().rev().fold(c, |p: PathBuf, r| p.join(r));
+        }
+        match (at.file_name().map(|n| n.to_owned()), at.parent()) {
+            (Some(name), Some(parent)) => {
+                rest.push(name);
+                at = parent.to_path_buf();
+            }
+            _ => return dir.to_path_buf(),
+        }
+    }
+}
+
 /// Checks `--out` before anything starts: a folder that does not exist yet, an empty one, one of
 /// this program's runs, or (with `force`) any folder.
 pub fn check(dir: &Path, force: bool) -> Result<(), OutputError> {
@@ -132,6 +185,18 @@ pub fn check(dir: &Path, force: bool) -> Result<(), OutputError> {
     };
     if !meta.is_dir() {
         return Err(OutputError::NotAFolder(dir.to_path_buf()));
+    }
+    // Found now, not after the whole run: a folder this user cannot write into, a link where
+    // one of the program's folders goes.
+    use nix::unistd::{access, AccessFlags};
+    if access(dir, AccessFlags::W_OK | AccessFlags::X_OK).is_err() {
+        return Err(OutputError::Unwritable(dir.to_path_buf()));
+    }
+    for f in FOLDERS {
+        let path = dir.join(f);
+        if std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_symlink()) {
+            return Err(OutputError::Link(path));
+        }
     }
     let empty = std::fs::read_dir(dir).map_err(io(dir))?.next().is_none();
     if empty || force || dir.join(MANIFEST).is_file() {

@@ -743,10 +743,11 @@ pub fn main(args: RunArgs, allocations: fn() -> u64) -> ExitCode {
         .and_then(|(s, f)| hil_options(&s, &args, allocations).map(|h| (s, h, f)))
         .and_then(|c| {
             not_the_sweep(&args)?;
+            let lock = crate::outputs::lock(&args.out)?;
             crate::outputs::check(&args.out, args.force)?;
-            Ok(c)
+            Ok((c, lock))
         });
-    let (scenario, hil, sample) = match checked {
+    let ((scenario, hil, sample), _lock) = match checked {
         Ok(c) => c,
         Err(e) => return fail(&e, 2),
     };

@@ -6,12 +6,16 @@ use crate::cli::{fail, InputError, SweepArgs};
 use crate::outputs::{OutputError, Outputs};
 use std::path::Path;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use sweep::Sweep;
 
 /// The sweep file a sweep's folder keeps (its `base` is the folder's `base.toml`).
 pub const SPEC_FILE: &str = "sweep.toml";
 /// The base scenario a sweep's folder keeps, merged.
 pub const BASE_FILE: &str = "base.toml";
+
+/// Set by Ctrl-C (SIGINT) or SIGTERM: no further run of the sweep starts.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 /// A sweep that started and then could not write its outputs (exit code 1).
 #[derive(Debug, thiserror::Error)]
@@ -24,8 +28,6 @@ enum SweepError {
     Threads(#[from] rayon::ThreadPoolBuildError),
 }
 
-/// The folder, inside a sweep's, that keeps its grid's whole scenarios (`LABEL.toml` each).
-pub const GRID_FOLDER: &str = "grid";
 /// The digests of the files a sweep's folder keeps, one `DIGEST FILE` line each: a kept file
 /// edited since is refused by `run --from-sweep`.
 pub const DIGESTS_FILE: &str = "sweep.digests";
@@ -46,7 +48,7 @@ fn kept_files(sweep: &Sweep) -> Vec<(String, String)> {
         .flat_map(|g| &g.settings)
         .filter_map(|s| match s {
             sweep::spec::Setting::Scenario { name, table } => Some((
-                format!("{GRID_FOLDER}/{name}.toml"),
+                format!("{}/{name}.toml", crate::outputs::GRID),
                 toml::to_string(table.as_ref()).expect("a TOML table serializes"),
             )),
             _ => None,
@@ -167,14 +169,24 @@ pub fn main(args: SweepArgs) -> ExitCode {
         .map_err(InputError::from)
         .and_then(|s| {
             not_the_spec_folder(&args)?;
+            let lock = crate::outputs::lock(&args.out)?;
             crate::outputs::check(&args.out, args.force)?;
-            Ok((threads(args.jobs)?, s))
+            Ok((threads(args.jobs)?, s, lock))
         });
-    let (threads, sweep) = match checked {
+    let (threads, sweep, _lock) = match checked {
         Ok(c) => c,
         Err(e) => return fail(&e, 2),
     };
     match execute(&sweep, threads, &args) {
+        Ok(summary) if !summary.complete => {
+            report::say!(
+                "error: sweep interrupted; the {} runs made are in {} ({} not made, summary marked partial)",
+                summary.runs,
+                args.out.display(),
+                summary.not_run
+            );
+            ExitCode::FAILURE
+        }
         Ok(summary) => {
             let bad: usize = summary
                 .groups
@@ -210,7 +222,12 @@ fn execute(
     );
     bar.set_message(format!("sweep {}", sweep.name));
     let started = std::time::Instant::now();
-    let rows = sweep::run_all(sweep, threads, &|| bar.inc(1))?;
+    // Ctrl-C or SIGTERM: the runs under way finish, the rest are not made, and what was made is
+    // written (the summary marked partial).
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
+    let rows = sweep::run_all(sweep, threads, &|| bar.inc(1), &|| {
+        !INTERRUPTED.load(Ordering::SeqCst)
+    })?;
     bar.finish_and_clear();
     let wall_s = started.elapsed().as_secs_f64();
     let mut outputs = Outputs::prepare(&args.out)?;

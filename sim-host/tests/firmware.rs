@@ -439,7 +439,7 @@ fn bad_firmware_flags_are_refused_naming_the_flag() {
         // Not an ARM image: QEMU would boot it into a lockup.
         (
             vec!["--firmware", "1", "--firmware-image", host_elf],
-            "not for ARM",
+            "not a 32-bit little-endian ARM ELF executable",
         ),
         (
             vec!["--firmware", "1", "--firmware-image", "/dev/zero"],

@@ -347,3 +347,86 @@ fn names_and_labels_that_would_break_a_terminal_or_a_table_are_refused() {
         );
     }
 }
+
+/// An output folder that cannot be written into, or a link where the program's figures go, is
+/// found before the first tick (exit 2), not after the whole run.
+#[test]
+fn an_output_folder_that_cannot_take_the_outputs_is_refused_before_the_run() {
+    let d = temp_dir("outcheck");
+    let out = d.join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join(".sim-host-run"), "").unwrap();
+    std::os::unix::fs::symlink(&d, out.join("figures")).unwrap();
+    let o = run(&["run", "--mode", "in-process", "--out", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("figures: is a link"), "{err}");
+    if !nix::unistd::getuid().is_root() {
+        eprintln!("skipped the read-only folder: needs root for a mount namespace");
+        return;
+    }
+    // Read-only (even root cannot write there): a tmpfs mounted so in a namespace of our own.
+    let ro = d.join("ro");
+    std::fs::create_dir(&ro).unwrap();
+    let script = format!(
+        "mount -t tmpfs -o ro tmpfs {ro} && exec {} run --mode in-process --out {ro}",
+        common::exe(),
+        ro = ro.display()
+    );
+    let o = std::process::Command::new("unshare")
+        .args(["--mount", "--propagation", "private", "sh", "-c", &script])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("may not write into it"), "{err}");
+}
+
+/// A sweep interrupted (SIGINT) keeps every run it made, marks its summary partial and exits
+/// 1; while it runs, a second sweep or run into the same folder is refused.
+#[test]
+fn an_interrupted_sweep_keeps_its_rows_and_a_second_writer_is_refused_meanwhile() {
+    let d = temp_dir("interrupt");
+    let spec = d.join("long.toml");
+    // Thousands of runs of 1 s: minutes of work, interrupted after a moment.
+    std::fs::write(
+        &spec,
+        "name = \"long\"\nsamples = 5000\nseed = 3\nduration = 1.0\n[[vary]]\nfield = \"agents.*.theta_k0\"\nuniform = [1.0, 3.0]\n",
+    )
+    .unwrap();
+    let out = d.join("out");
+    let child = std::process::Command::new(common::exe())
+        .args(["sweep", "--spec", spec.to_str().unwrap(), "--no-figures", "--out"])
+        .arg(&out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    for second in [
+        vec!["sweep", "--spec", spec.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        vec!["run", "--mode", "in-process", "--out", out.to_str().unwrap()],
+    ] {
+        let o = run(&second);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{second:?}: {err}");
+        assert!(err.contains("another sim-host"), "{second:?}: {err}");
+    }
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        nix::sys::signal::Signal::SIGINT,
+    )
+    .unwrap();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("sweep interrupted"), "{err}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["complete"], false);
+    let (made, not) = (s["runs"].as_u64().unwrap(), s["not_run"].as_u64().unwrap());
+    assert!(made > 0 && not > 0 && made + not == 5000, "{made} + {not}");
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 5000, "a row for every run, made or not");
+    assert_eq!(csv.matches(",not-run,").count() as u64, not);
+    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("**PARTIAL**"));
+}

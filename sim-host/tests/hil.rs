@@ -76,6 +76,19 @@ impl ByHand {
         extra: &[&str],
         must_live: impl Fn(usize) -> bool,
     ) {
+        let (status, said) = self.host(dir, run_name, out, extra, must_live);
+        assert!(status.success(), "sim-host run {extra:?} failed:\n{said}");
+    }
+
+    /// [`ByHand::host_ok`] without asking for success: how the host ended, and what it said.
+    fn host(
+        &mut self,
+        dir: &Path,
+        run_name: &str,
+        out: &Path,
+        extra: &[&str],
+        must_live: impl Fn(usize) -> bool,
+    ) -> (std::process::ExitStatus, String) {
         let log = dir.join("host.stderr");
         let args = [
             ["run", "--attach", "--token", "42", "--run-name", run_name].as_slice(),
@@ -91,8 +104,7 @@ impl ByHand {
         let said = || std::fs::read_to_string(&log).unwrap_or_default();
         loop {
             if let Some(status) = host.try_wait().unwrap() {
-                assert!(status.success(), "sim-host {args:?} failed:\n{}", said());
-                return;
+                return (status, said());
             }
             for (i, (agent, _)) in self.agents.iter_mut().enumerate() {
                 if let Some(status) = agent.try_wait().unwrap().filter(|s| !s.success()) {
@@ -276,7 +288,8 @@ fn assert_no_allocations_after_start_up(s: &serde_json::Value) {
 fn attached_agents_started_by_hand_give_the_same_run() {
     let d = temp_dir("attach");
     let run_name = format!("attach-{}", std::process::id());
-    let mut agents = agents_by_hand(&d, &run_name, |_| "42", &[]);
+    // The host's scenario flags, as it prints them: the agents check its digest.
+    let mut agents = agents_by_hand(&d, &run_name, |_| "42", &["--duration", "1"]);
     let out = d.join("attached");
     agents.host_ok(&d, &run_name, &out, &["--duration", "1"], |_| true);
     assert_same_as_in_process(&d, &out, "1", "equals the in-process run");
@@ -317,7 +330,7 @@ fn a_duplicate_on_topics_is_refused_and_its_outputs_are_never_taken() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let agents = agents_by_hand(&d, &run_name, |_| "42", &["--wait", "event"]);
+    let agents = agents_by_hand(&d, &run_name, |_| "42", &["--wait", "event", "--duration", "20"]);
     // Started once the others are: the host has admitted agent 3's first process by then.
     wait_for_agents(&run_name);
     std::thread::sleep(Duration::from_millis(300));
@@ -1060,10 +1073,18 @@ fn an_agent_of_another_session_is_never_believed() {
     let d = temp_dir("session");
     let run_name = format!("session-{}", std::process::id());
     // Agent 3 does not know the run's token (a stale process, or one started for another run).
-    let mut agents = agents_by_hand(&d, &run_name, |i| if i == 3 { "43" } else { "42" }, &[]);
-    let out = d.join("out");
     let extra = ["--agent-timeout-ms", "300", "--duration", "0.5"];
-    agents.host_ok(&d, &run_name, &out, &extra, |i| i != 3);
+    let mut agents = agents_by_hand(
+        &d,
+        &run_name,
+        |i| if i == 3 { "43" } else { "42" },
+        &extra[2..],
+    );
+    let out = d.join("out");
+    // Agent 3 never controlled: the run says so with exit code 1, everything recorded.
+    let (status, said) = agents.host(&d, &run_name, &out, &extra, |i| i != 3);
+    assert_eq!(status.code(), Some(1), "{said}");
+    assert!(said.contains("agent(s) 3 never controlled"), "{said}");
     let s = summary(&out);
     let lost = &s["hil"]["lost"];
     assert_eq!(lost.as_array().unwrap().len(), 1, "{lost}");

@@ -9,6 +9,7 @@
 //! - [`outcome`]: one sample's run and its metrics.
 //! - [`stats`]: distributions per group, paired signed-rank comparisons.
 //! - [`output`]: `sweep.csv`, `summary.json`, `report.md` and the figures.
+#![forbid(unsafe_code)]
 
 pub mod outcome;
 pub mod output;
@@ -21,11 +22,14 @@ pub use scenario::rng;
 pub use spec::{Job, SpecError, Sweep};
 
 /// Runs every job of `sweep` on `threads` threads (0: one per CPU); `done` is called after each
-/// run (from any thread). The rows come back in job order, whatever order they ran in.
+/// run (from any thread). A job that starts once `go_on` says no is not run ([`Status::NotRun`]):
+/// an interrupted sweep keeps every run it finished. The rows come back in job order, whatever
+/// order they ran in.
 pub fn run_all(
     sweep: &Sweep,
     threads: usize,
     done: &(dyn Fn() + Sync),
+    go_on: &(dyn Fn() -> bool + Sync),
 ) -> Result<Vec<Row>, rayon::ThreadPoolBuildError> {
     use rayon::prelude::*;
     let jobs = sweep.jobs();
@@ -35,6 +39,9 @@ pub fn run_all(
     Ok(pool.install(|| {
         jobs.into_par_iter()
             .map(|job| {
+                if !go_on() {
+                    return outcome::not_run(sweep, job);
+                }
                 let row = outcome::run(sweep, job);
                 done();
                 row

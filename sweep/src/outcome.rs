@@ -23,6 +23,8 @@ pub enum Status {
     Invalid,
     /// Its controllers could not be built, or a tick failed (its metrics are those up to there).
     Failed,
+    /// Not run: the sweep was interrupted (Ctrl-C or SIGTERM) before it came to this run.
+    NotRun,
 }
 
 /// The errors of a run at one checkpoint, m.
@@ -71,6 +73,18 @@ pub struct Row {
     pub note: String,
     /// The metrics (`None` for `invalid` and `failed`).
     pub metrics: Option<Metrics>,
+}
+
+/// The row of a `job` of `sweep` that an interrupted sweep did not come to.
+pub fn not_run(sweep: &Sweep, job: Job) -> Row {
+    Row {
+        job,
+        seed: sweep.seed_of(job.draw),
+        values: Vec::new(),
+        status: Status::NotRun,
+        note: "the sweep was interrupted before this run".into(),
+        metrics: None,
+    }
 }
 
 /// Runs `job` of `sweep` in process.

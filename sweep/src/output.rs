@@ -137,6 +137,7 @@ fn row_line(
         Status::Diverged => "diverged",
         Status::Invalid => "invalid",
         Status::Failed => "failed",
+        Status::NotRun => "not-run",
     };
     let mut cells = vec![
         r.job.sample.to_string(),
@@ -239,6 +240,11 @@ pub struct Summary {
     pub groups: Vec<Group>,
     /// Paired comparisons (two or more controllers).
     pub comparisons: Vec<Comparison>,
+    /// Every run was made: `false` for an interrupted sweep (its rows `not-run` are counted in
+    /// `not_run`, and in no group).
+    pub complete: bool,
+    /// Runs the sweep did not come to.
+    pub not_run: usize,
 }
 
 fn end(r: &Row, f: fn(&crate::outcome::AtCheckpoint) -> f64) -> Option<f64> {
@@ -259,6 +265,7 @@ pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summ
         sweep.jobs().len(),
         "one row per job, in job order"
     );
+    let not_run = rows.iter().filter(|r| r.status == Status::NotRun).count();
     let mut groups = Vec::new();
     let mut comparisons = Vec::new();
     for point in 0..sweep.points() {
@@ -273,7 +280,7 @@ pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summ
             groups.push(Group {
                 point: sweep.point_label(point),
                 controller: controller_name(c),
-                runs: g.clone().count(),
+                runs: g.clone().filter(|r| r.status != Status::NotRun).count(),
                 ok: count(Status::Ok),
                 diverged: count(Status::Diverged),
                 invalid: count(Status::Invalid),
@@ -318,11 +325,13 @@ pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summ
         samples: sweep.samples,
         seed: sweep.seed,
         points: sweep.points(),
-        runs: rows.len(),
+        runs: rows.len() - not_run,
         threads,
         wall_s,
         groups,
         comparisons,
+        complete: not_run == 0,
+        not_run,
     }
 }
 
@@ -338,6 +347,13 @@ fn s(v: Option<f64>) -> String {
 pub fn markdown(sum: &Summary, figures: &[String]) -> String {
     let mut m = String::new();
     let _ = writeln!(m, "# Sweep `{}`\n", sum.name);
+    if !sum.complete {
+        let _ = writeln!(
+            m,
+            "**PARTIAL**: interrupted; {} runs were not made (`not-run` in sweep.csv), and the figures below are of the {} that were.\n",
+            sum.not_run, sum.runs
+        );
+    }
     let _ = writeln!(
         m,
         "Base scenario `{}`; {} draws per grid point, seed {}; {} grid point(s); {} runs on {} threads in {:.1} s.\n",

@@ -61,8 +61,8 @@ fn a_sample_draws_the_same_values_every_time_and_the_same_at_every_grid_point() 
 #[test]
 fn rows_do_not_depend_on_the_number_of_threads() {
     let s = small();
-    let one = run_all(&s, 1, &|| {}).unwrap();
-    let two = run_all(&s, 2, &|| {}).unwrap();
+    let one = run_all(&s, 1, &|| {}, &|| true).unwrap();
+    let two = run_all(&s, 2, &|| {}, &|| true).unwrap();
     assert_eq!(one, two);
     assert!(
         one.iter().all(|r| r.status == Status::Ok),
@@ -77,7 +77,7 @@ fn a_draw_that_makes_an_invalid_scenario_is_a_row_not_an_abort() {
     // θ̂k = 0 makes Ĵ singular at the start: refused as a scenario, recorded as invalid.
     let text = SMALL.replace("uniform = [1.0, 3.0]", "uniform = [0.0, 0.0]");
     let s = Sweep::parse(&text, "singular.toml", None).unwrap();
-    let rows = run_all(&s, 2, &|| {}).unwrap();
+    let rows = run_all(&s, 2, &|| {}, &|| true).unwrap();
     assert_eq!(rows.len(), 12);
     assert!(rows
         .iter()
@@ -174,4 +174,27 @@ uniform = [1.0, 3.0]
     let e = Sweep::parse(&missing, "missing.toml", Some(&dir)).unwrap_err();
     assert_eq!(e.field, "grid[0].scenarios[1]", "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn an_interrupted_sweep_keeps_the_runs_it_made_and_says_it_is_partial() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let s = small();
+    let asked = AtomicUsize::new(0);
+    let rows = run_all(&s, 1, &|| {}, &|| asked.fetch_add(1, Ordering::Relaxed) < 5).unwrap();
+    assert_eq!(rows.len(), 12, "a row for every job");
+    let made = rows.iter().filter(|r| r.status == Status::Ok).count();
+    assert_eq!(made, 5);
+    assert!(rows
+        .iter()
+        .filter(|r| r.status == Status::NotRun)
+        .all(|r| r.metrics.is_none()));
+    let sum = crate::output::summary(&s, &rows, 1, 0.0);
+    assert!(!sum.complete);
+    assert_eq!((sum.runs, sum.not_run), (5, 7));
+    assert_eq!(sum.groups.iter().map(|g| g.runs).sum::<usize>(), 5);
+    assert!(crate::output::markdown(&sum, &[]).contains("**PARTIAL**"));
+    assert_eq!(crate::output::csv(&s, &rows).matches(",not-run,").count(), 7);
+    let all = run_all(&s, 1, &|| {}, &|| true).unwrap();
+    assert!(crate::output::summary(&s, &all, 1, 0.0).complete);
 }

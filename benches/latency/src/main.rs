@@ -11,6 +11,7 @@
 //! - `scale`: the in-process tick cost against the number of agents (generated scenarios).
 //!
 //! Every subcommand prints a markdown table and writes its figures as JSON (`--json`).
+#![forbid(unsafe_code)]
 
 mod ipc;
 mod semaphore;
