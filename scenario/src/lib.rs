@@ -378,7 +378,18 @@ pub fn merged_table(
     file: &str,
     dir: Option<&Path>,
 ) -> Result<toml::Table, ScenarioError> {
-    Scenario::layers(file, text.to_owned(), dir).map(|(_, merged, _)| merged)
+    merged_table_with(text, file, dir, &read_bounded)
+}
+
+/// [`merged_table`] with each `base` read by `read_base` instead of from the filesystem (see
+/// [`Scenario::parse_with`]).
+pub fn merged_table_with(
+    text: &str,
+    file: &str,
+    dir: Option<&Path>,
+    read_base: &dyn Fn(&Path) -> std::io::Result<String>,
+) -> Result<toml::Table, ScenarioError> {
+    Scenario::layers(file, text.to_owned(), dir, read_base).map(|(_, merged, _)| merged)
 }
 
 impl Scenario {
@@ -398,17 +409,39 @@ impl Scenario {
     /// Reads and validates a scenario file; an overlay's `base` is read relative to its folder.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let text = read_bounded(path).map_err(|e| unreadable(path, e))?;
-        Self::read(&path.display().to_string(), text, path.parent())
+        Self::read(
+            &path.display().to_string(),
+            text,
+            path.parent(),
+            &read_bounded,
+        )
     }
 
     /// Parses and validates scenario text; `file` names it in errors. An overlay's `base` is
     /// read relative to the current directory.
     pub fn parse(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        Self::read(file, text.to_owned(), None)
+        Self::read(file, text.to_owned(), None, &read_bounded)
     }
 
-    fn read(file: &str, text: String, dir: Option<&Path>) -> Result<Self, ScenarioError> {
-        let (sources, merged, overlaid) = Self::layers(file, text, dir)?;
+    /// [`Scenario::parse`] with an overlay's `base` (the path as written, and a base's own base
+    /// relative to its folder) read by `read_base` instead of from the filesystem: scenario text
+    /// checked where no file may be opened (the fuzz targets, which give their bases from
+    /// memory).
+    pub fn parse_with(
+        text: &str,
+        file: &str,
+        read_base: &dyn Fn(&Path) -> std::io::Result<String>,
+    ) -> Result<Self, ScenarioError> {
+        Self::read(file, text.to_owned(), None, read_base)
+    }
+
+    fn read(
+        file: &str,
+        text: String,
+        dir: Option<&Path>,
+        read_base: &dyn Fn(&Path) -> std::io::Result<String>,
+    ) -> Result<Self, ScenarioError> {
+        let (sources, merged, overlaid) = Self::layers(file, text, dir, read_base)?;
         let sources = Sources(sources);
         let place = |e: validate::Invalid| {
             let p = sources.locate(&e.field);
@@ -461,12 +494,14 @@ impl Scenario {
     }
 
     /// The overlay chain from `file` down to a file without `base` (most specific first), the
-    /// merged table, and whether there was more than one file.
+    /// merged table, and whether there was more than one file; each `base` is read by
+    /// `read_base`.
     #[allow(clippy::type_complexity)]
     fn layers(
         file: &str,
         text: String,
         dir: Option<&Path>,
+        read_base: &dyn Fn(&Path) -> std::io::Result<String>,
     ) -> Result<(Vec<Source>, toml::Table, bool), ScenarioError> {
         let (mut file, mut text, mut dir) = (file.to_owned(), text, dir.map(Path::to_path_buf));
         let mut sources: Vec<Source> = Vec::new();
@@ -508,7 +543,7 @@ impl Scenario {
                 )));
             }
             let path: PathBuf = dir.as_deref().unwrap_or(Path::new("")).join(name);
-            text = read_bounded(&path).map_err(|e| ScenarioError {
+            text = read_base(&path).map_err(|e| ScenarioError {
                 cause: Some(std::sync::Arc::new(e)),
                 ..bad(format!("cannot read base `{}`", path.display()))
             })?;

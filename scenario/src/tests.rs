@@ -253,6 +253,22 @@ fn a_missing_base_or_a_cycle_is_refused() {
 }
 
 #[test]
+fn parse_with_reads_the_bases_it_is_given_and_no_file() {
+    let bases = |p: &std::path::Path| match p.to_str() {
+        Some("paper.toml") => Ok(PAPER_TOML.to_string()),
+        _ => Err(std::io::ErrorKind::NotFound.into()),
+    };
+    let s =
+        Scenario::parse_with("base = \"paper.toml\"\nname = \"o\"\n", "o.toml", &bases).unwrap();
+    assert_eq!(s.name, "o");
+    assert_eq!(s.agents, Scenario::paper().agents);
+    // The file is there (tests run in the crate's folder), but only `bases` is asked.
+    let e =
+        Scenario::parse_with("base = \"../scenarios/paper.toml\"\n", "o.toml", &bases).unwrap_err();
+    assert_eq!((e.field.as_str(), e.line), ("base", Some(1)), "{e}");
+}
+
+#[test]
 fn the_shipped_scenarios_all_load() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
     let mut n = 0;

@@ -67,6 +67,11 @@ struct GridFile {
     scenarios: Option<Vec<String>>,
 }
 
+/// What merges a scenario's text (its file's name, the folder its `base` is relative to) with
+/// its bases into one table: [`scenario::merged_table`], or one that reads no file.
+type Merge<'a> =
+    dyn Fn(&str, &str, Option<&Path>) -> Result<toml::Table, scenario::ScenarioError> + 'a;
+
 /// How one `[[vary]]` field is drawn, per sample and per number it names.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Dist {
@@ -169,6 +174,38 @@ impl Sweep {
 
     /// Checks sweep text `text` (named `file` in errors); `base` is relative to `dir`.
     pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Self, SpecError> {
+        Self::read(
+            text,
+            file,
+            dir,
+            &|p| std::fs::read_to_string(p),
+            &scenario::merged_table,
+        )
+    }
+
+    /// [`Sweep::parse`] with every file it names (`base`, `grid.scenarios` and their own bases)
+    /// read by `read` instead of from the filesystem: sweep text checked where no file may be
+    /// opened (the fuzz targets, which give the scenarios from memory).
+    pub fn parse_with(
+        text: &str,
+        file: &str,
+        dir: Option<&Path>,
+        read: &dyn Fn(&Path) -> std::io::Result<String>,
+    ) -> Result<Self, SpecError> {
+        Self::read(text, file, dir, read, &|t, f, d| {
+            scenario::merged_table_with(t, f, d, read)
+        })
+    }
+
+    /// [`Sweep::parse`] with the sweep's own files read by `read` and each scenario's table
+    /// merged by `merged`.
+    fn read(
+        text: &str,
+        file: &str,
+        dir: Option<&Path>,
+        read: &dyn Fn(&Path) -> std::io::Result<String>,
+        merged: &Merge<'_>,
+    ) -> Result<Self, SpecError> {
         let err = |field: &str, message: String| SpecError {
             file: file.into(),
             line: scenario::field_line(text, field),
@@ -183,15 +220,15 @@ impl Sweep {
         })?;
         let (base, base_name) = match &raw.base {
             None => (
-                scenario::merged_table(scenario::PAPER_TOML, scenario::PAPER_NAME, None),
+                merged(scenario::PAPER_TOML, scenario::PAPER_NAME, None),
                 scenario::PAPER_NAME.to_string(),
             ),
             Some(b) => {
                 let path: PathBuf = dir.unwrap_or(Path::new("")).join(b);
-                let t = std::fs::read_to_string(&path)
+                let t = read(&path)
                     .map_err(|e| err("base", format!("cannot read `{}`: {e}", path.display())))?;
                 let name = path.display().to_string();
-                (scenario::merged_table(&t, &name, path.parent()), name)
+                (merged(&t, &name, path.parent()), name)
             }
         };
         let mut base = base.map_err(|e| err("base", e.to_string()))?;
@@ -282,11 +319,11 @@ impl Sweep {
                 for (j, f) in files.iter().enumerate() {
                     let path: PathBuf = dir.unwrap_or(Path::new("")).join(f);
                     let where_ = format!("grid[{i}].scenarios[{j}]");
-                    let text = std::fs::read_to_string(&path).map_err(|e| {
+                    let text = read(&path).map_err(|e| {
                         err(&where_, format!("cannot read `{}`: {e}", path.display()))
                     })?;
                     let name = path.display().to_string();
-                    let mut table = scenario::merged_table(&text, &name, path.parent())
+                    let mut table = merged(&text, &name, path.parent())
                         .map_err(|e| err(&where_, e.to_string()))?;
                     // Every drawn field must be there in each scenario, as in the base.
                     for v in &vary {

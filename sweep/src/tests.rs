@@ -175,3 +175,29 @@ uniform = [1.0, 3.0]
     assert_eq!(e.field, "grid[0].scenarios[1]", "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn parse_with_reads_every_file_through_its_reader() {
+    let files = |p: &std::path::Path| match p.to_str() {
+        Some("s/paper.toml") => Ok(scenario::PAPER_TOML.to_string()),
+        Some("s/chain.toml") => Ok("base = \"paper.toml\"\nform = \"chain-rule\"\n".into()),
+        _ => Err(std::io::ErrorKind::NotFound.into()),
+    };
+    let text = "name = \"t\"\nsamples = 1\nseed = 1\nbase = \"chain.toml\"\n\n[[grid]]\nscenarios = [\"paper.toml\", \"chain.toml\"]\n";
+    let dir = std::path::Path::new("s");
+    let s = Sweep::parse_with(text, "t.toml", Some(dir), &files).unwrap();
+    assert_eq!(
+        s.base["form"].as_str(),
+        Some("chain-rule"),
+        "the base's own base merged"
+    );
+    assert_eq!(s.points(), 2);
+    let e = Sweep::parse_with(
+        &text.replace("chain.toml\"\n\n", "none.toml\"\n\n"),
+        "t.toml",
+        Some(dir),
+        &files,
+    )
+    .unwrap_err();
+    assert_eq!(e.field, "base", "{e}");
+}
