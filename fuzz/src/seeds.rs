@@ -184,7 +184,71 @@ fn answers(events: &[Event]) -> Vec<FromTarget> {
     out
 }
 
-/// `corpus/<target>/<seed>` → bytes.
+/// A sweep with every kind of draw and of grid entry the shipped sweeps leave out or use, over
+/// the built-in paper scenario (no `base`).
+const SWEEP_EVERY_KIND: &str = r#"# Every kind of draw and grid entry, over the built-in paper scenario.
+name = "every-kind"
+samples = 4
+seed = 7
+duration = 0.5
+controllers = ["paper", "baseline"]
+float = "f32"
+
+[[vary]]
+field = "agents.*.theta_k0"
+uniform = [1.0, 3.0]
+
+[[vary]]
+field = "agents.2.neighbours.*.weight"
+normal = [0.6, 0.1]
+
+[[vary]]
+field = "gains.k1"
+relative = [0.5, 1.5]
+
+[[vary]]
+field = "form"
+choice = ["literal", "chain-rule"]
+
+[[grid]]
+field = "gamma_rule"
+values = ["amplitude", "rate-bound"]
+
+[[grid]]
+field = "delays.*.amplitude"
+factors = [0.5, 2.0]
+"#;
+
+/// A scenario with every optional part the shipped ones leave out, as an overlay of the paper's.
+const SCENARIO_EVERY_OPTION: &str = r#"# Every optional part of a scenario file, over the paper's.
+base = "paper.toml"
+name = "every-option"
+form = "chain-rule"
+gamma_rule = "rate-bound"
+d_dot_filter = 0.01
+
+[limits]
+torque = [50.0, 20.0]
+position = 5.0
+rate = 500.0
+theta_k_min = [0.5, 0.5]
+theta_k_max = [4.0, 4.0]
+
+[impairments.lan]
+jitter = 0.001
+duplicate = 0.1
+outages = [[0.5, 0.6]]
+seed = 2
+burst = { good_to_bad = 0.1, bad_to_good = 0.5, loss_good = 0.01, loss_bad = 0.5 }
+
+[[agents]]
+neighbours = [
+    { from = 2, weight = 0.5, delay = "x", dbar = 0.1, impair = "lan" },
+    { from = 4, weight = 0.2, delay = "z" },
+]
+"#;
+
+/// `corpus/<target>/<seed>` → bytes./// `corpus/<target>/<seed>` → bytes.
 fn seeds() -> Vec<(String, Vec<u8>)> {
     let mut out: Vec<(String, Vec<u8>)> = Vec::new();
     let mut add = |target: &str, seed: &str, bytes: Vec<u8>| {
@@ -258,6 +322,12 @@ fn seeds() -> Vec<(String, Vec<u8>)> {
     })
     .unwrap();
     add("scenario", "generated-5.toml", generated.into_bytes());
+    add(
+        "scenario",
+        "every-option.toml",
+        SCENARIO_EVERY_OPTION.into(),
+    );
+    add("sweep_spec", "every-kind.toml", SWEEP_EVERY_KIND.into());
     let sweeps = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/sweeps");
     let mut files: Vec<_> = std::fs::read_dir(&sweeps)
         .unwrap()
@@ -309,4 +379,19 @@ fn the_pil_seeds_run_as_the_conversation_they_describe() {
     let last = replies.last().unwrap().status;
     assert_eq!((last.duplicates, last.gaps, last.safe_entries), (1, 1, 1));
     assert!(said.iter().any(|m| matches!(m, FromTarget::Safe { .. })));
+}
+
+#[test]
+fn the_text_seeds_are_valid() {
+    for (name, bytes) in seeds() {
+        let text = std::str::from_utf8(&bytes).unwrap_or_default();
+        if let Some(file) = name.strip_prefix("scenario/") {
+            scenario::Scenario::parse_with(text, file, &crate::read_scenario)
+                .unwrap_or_else(|e| panic!("{e}"));
+        } else if let Some(file) = name.strip_prefix("sweep_spec/") {
+            let dir = Path::new("scenarios/sweeps");
+            sweep::Sweep::parse_with(text, file, Some(dir), &crate::read_scenario)
+                .unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
 }
