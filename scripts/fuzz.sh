@@ -21,9 +21,9 @@ ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 # Absolute before the cd below: a relative CARGO_TARGET_DIR is relative to where we were called.
 TARGET_DIR="$(mkdir -p "${CARGO_TARGET_DIR:-$ROOT/target}" && cd "${CARGO_TARGET_DIR:-$ROOT/target}" && pwd)"
 TOOLCHAIN="${FUZZ_TOOLCHAIN:-nightly}"
-# No sanitizer by default: the code the targets reach is safe Rust (pil forbids unsafe; the
-# unsafe of sim and shared is not reached), so AddressSanitizer would find nothing a panic does
-# not, at half the executions. FUZZ_SANITIZER=address (or another of cargo fuzz's) turns one on.
+# No sanitizer by default: the code the targets reach is safe Rust (docs/FUZZING.md), so
+# AddressSanitizer would find nothing a panic does not, at a fifth to a tenth of the executions.
+# FUZZ_SANITIZER=address (or another of cargo fuzz's) turns one on.
 SANITIZER="${FUZZ_SANITIZER:-none}"
 # Per input: a unit slower than this is a hang; an input that needs more memory is a bug.
 LIMITS=(-timeout=5 -rss_limit_mb=2048)
@@ -49,7 +49,7 @@ done
 
 triple="$(rustc "+$TOOLCHAIN" -vV | sed -n 's/^host: //p')"
 start=$(date +%s)
-echo "fuzz: building ${targets[*]} (cargo +$TOOLCHAIN fuzz build, sanitizer $SANITIZER, target dir $TARGET_DIR)"
+echo "fuzz: building every target (cargo +$TOOLCHAIN fuzz build, sanitizer $SANITIZER, target dir $TARGET_DIR)"
 cargo "+$TOOLCHAIN" fuzz build --sanitizer "$SANITIZER" --target "$triple" --target-dir "$TARGET_DIR"
 echo "fuzz: built in $(($(date +%s) - start)) s"
 
