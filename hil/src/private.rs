@@ -146,9 +146,12 @@ pub fn hold(kind: &str, name: &str) -> Result<Held, PrivateError> {
     ensure(&private)?;
     let dir = private.join(kind);
     ensure(&dir)?;
-    flock(&dir.join(format!("{name}.lock")), FlockArg::LockExclusiveNonblock)?
-        .map(|lock| Held { _lock: lock })
-        .ok_or_else(|| PrivateError::Taken(name.to_owned()))
+    flock(
+        &dir.join(format!("{name}.lock")),
+        FlockArg::LockExclusiveNonblock,
+    )?
+    .map(|lock| Held { _lock: lock })
+    .ok_or_else(|| PrivateError::Taken(name.to_owned()))
 }
 
 /// Takes run `run`'s lock in `folder`, atomically; [`PrivateError::Taken`] when a live host has

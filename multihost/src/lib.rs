@@ -75,9 +75,6 @@ pub enum LinkProcessError {
     /// Another link of this run is running on this host (as this user).
     #[error("another sim-link of run `{0}` is running on this host")]
     AnotherLink(String),
-    /// The user's private folder, where the links' locks are.
-    #[error("the private folder")]
-    Private(#[source] hil::private::PrivateError),
     /// The zenoh configuration file could not be read.
     #[error("{}", path.display())]
     ZenohConfigFile {

@@ -229,7 +229,11 @@ fn arriving(i: Option<&crate::Impairment>, duration: f64) -> f64 {
     let independent = 1.0 - i.loss.unwrap_or(0.0);
     let burst = i.burst.map_or(1.0, |b| {
         let to_bad = b.good_to_bad + b.bad_to_good;
-        let bad = if to_bad > 0.0 { b.good_to_bad / to_bad } else { 0.0 };
+        let bad = if to_bad > 0.0 {
+            b.good_to_bad / to_bad
+        } else {
+            0.0
+        };
         1.0 - (bad * b.loss_bad + (1.0 - bad) * b.loss_good)
     });
     let out: f64 = i

@@ -253,6 +253,22 @@ fn a_missing_base_or_a_cycle_is_refused() {
 }
 
 #[test]
+fn parse_with_reads_the_bases_it_is_given_and_no_file() {
+    let bases = |p: &std::path::Path| match p.to_str() {
+        Some("paper.toml") => Ok(PAPER_TOML.to_string()),
+        _ => Err(gate::ReadError::Io(std::io::ErrorKind::NotFound.into())),
+    };
+    let s =
+        Scenario::parse_with("base = \"paper.toml\"\nname = \"o\"\n", "o.toml", &bases).unwrap();
+    assert_eq!(s.name, "o");
+    assert_eq!(s.agents, Scenario::paper().agents);
+    // The file is there (tests run in the crate's folder), but only `bases` is asked.
+    let e =
+        Scenario::parse_with("base = \"../scenarios/paper.toml\"\n", "o.toml", &bases).unwrap_err();
+    assert_eq!((e.field.as_str(), e.line), ("base", Some(1)), "{e}");
+}
+
+#[test]
 fn the_shipped_scenarios_all_load() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
     let mut n = 0;
@@ -583,14 +599,20 @@ fn check_warns_of_edges_that_almost_never_deliver() {
             })
             .unwrap_or_default()
     };
-    assert!(rare(&Scenario::paper()).is_empty(), "the paper's edges deliver");
+    assert!(
+        rare(&Scenario::paper()).is_empty(),
+        "the paper's edges deliver"
+    );
     // Nearly every sample lost on agent 1's first edge (from agent 2).
-    let lossy = paper_with("[[agents]]\nid = 1", "[impairments.wan]\nloss = 0.99\n\n[[agents]]\nid = 1")
-        .replacen(
-            "{ from = 2, weight = 0.5, delay = \"x\" }",
-            "{ from = 2, weight = 0.5, delay = \"x\", impair = \"wan\" }",
-            1,
-        );
+    let lossy = paper_with(
+        "[[agents]]\nid = 1",
+        "[impairments.wan]\nloss = 0.99\n\n[[agents]]\nid = 1",
+    )
+    .replacen(
+        "{ from = 2, weight = 0.5, delay = \"x\" }",
+        "{ from = 2, weight = 0.5, delay = \"x\", impair = \"wan\" }",
+        1,
+    );
     let s = Scenario::parse(&lossy, "lossy.toml").unwrap();
     let edges = rare(&s);
     assert_eq!(edges.len(), 1, "{edges:?}");
@@ -600,5 +622,8 @@ fn check_warns_of_edges_that_almost_never_deliver() {
     let short = Scenario::paper().with_duration(0.05).unwrap();
     assert_eq!(rare(&short).len(), short.edges().count());
     let text = crate::check::check(&short).render(&short);
-    assert!(text.contains("deliver a sample of the run at fewer than 5 %"), "{text}");
+    assert!(
+        text.contains("deliver a sample of the run at fewer than 5 %"),
+        "{text}"
+    );
 }

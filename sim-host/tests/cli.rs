@@ -565,8 +565,11 @@ fn a_figures_link_or_an_edited_manifest_cannot_point_a_removal_outside_the_folde
     let mut m = std::fs::read_to_string(&manifest).unwrap();
     m.push_str("notes.txt\nfigures/../notes.txt\n");
     std::fs::write(&manifest, m).unwrap();
+    // The link where figures/ goes is found before the run (exit 2), even without figures.
     let o = short_run(&out, &["--no-figures"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("figures: is a link"), "{err}");
     let kept = std::fs::read_dir(&victim).unwrap().count();
     assert!(kept >= 8, "the linked folder kept its files: {kept}");
     assert_eq!(

@@ -225,11 +225,13 @@ fn firmware_summary(out: &Path, i: usize) -> serde_json::Value {
 
 #[test]
 fn the_paper_run_with_agent_1_as_firmware_equals_the_in_process_f32_run_byte_for_byte() {
-    let out = firmware_run("pil1", "1", "20", "", &[]);
-    assert_equals_in_process_f32(&out, "20", "agent 1 on firmware");
+    // 2 s: the equality holds tick by tick, so 2,001 ticks show it as well as 20,001 (the
+    // 20 s run is scripts/measure.sh's, for the figures).
+    let out = firmware_run("pil1", "1", "2", "", &[]);
+    assert_equals_in_process_f32(&out, "2", "agent 1 on firmware");
     let f = firmware_summary(&out, 0);
     assert_eq!(f["agent"], 1);
-    assert_eq!(f["step_instructions"]["count"], 20_001);
+    assert_eq!(f["step_instructions"]["count"], 2_001);
     for clean in ["target_frame_errors", "host_frame_errors", "gaps"] {
         assert_eq!(f[clean], 0, "{clean}: {f}");
     }
@@ -250,8 +252,8 @@ fn the_paper_run_with_agent_1_as_firmware_equals_the_in_process_f32_run_byte_for
 
 #[test]
 fn the_paper_run_with_every_agent_as_firmware_equals_the_in_process_f32_run() {
-    let out = firmware_run("pil6", "all", "20", "", &[]);
-    assert_equals_in_process_f32(&out, "20", "six agents on firmware");
+    let out = firmware_run("pil6", "all", "2", "", &[]);
+    assert_equals_in_process_f32(&out, "2", "six agents on firmware");
     let fw = summary(&out)["hil"]["firmware"].as_array().unwrap().clone();
     assert_eq!(fw.len(), 6);
 }

@@ -357,7 +357,13 @@ fn an_output_folder_that_cannot_take_the_outputs_is_refused_before_the_run() {
     std::fs::create_dir(&out).unwrap();
     std::fs::write(out.join(".sim-host-run"), "").unwrap();
     std::os::unix::fs::symlink(&d, out.join("figures")).unwrap();
-    let o = run(&["run", "--mode", "in-process", "--out", out.to_str().unwrap()]);
+    let o = run(&[
+        "run",
+        "--mode",
+        "in-process",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("figures: is a link"), "{err}");
@@ -396,15 +402,33 @@ fn an_interrupted_sweep_keeps_its_rows_and_a_second_writer_is_refused_meanwhile(
     .unwrap();
     let out = d.join("out");
     let child = std::process::Command::new(common::exe())
-        .args(["sweep", "--spec", spec.to_str().unwrap(), "--no-figures", "--out"])
+        .args([
+            "sweep",
+            "--spec",
+            spec.to_str().unwrap(),
+            "--no-figures",
+            "--out",
+        ])
         .arg(&out)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(1500));
     for second in [
-        vec!["sweep", "--spec", spec.to_str().unwrap(), "--out", out.to_str().unwrap()],
-        vec!["run", "--mode", "in-process", "--out", out.to_str().unwrap()],
+        vec![
+            "sweep",
+            "--spec",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        vec![
+            "run",
+            "--mode",
+            "in-process",
+            "--out",
+            out.to_str().unwrap(),
+        ],
     ] {
         let o = run(&second);
         let err = String::from_utf8_lossy(&o.stderr);
@@ -426,7 +450,13 @@ fn an_interrupted_sweep_keeps_its_rows_and_a_second_writer_is_refused_meanwhile(
     let (made, not) = (s["runs"].as_u64().unwrap(), s["not_run"].as_u64().unwrap());
     assert!(made > 0 && not > 0 && made + not == 5000, "{made} + {not}");
     let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 5000, "a row for every run, made or not");
+    assert_eq!(
+        csv.lines().count(),
+        1 + 5000,
+        "a row for every run, made or not"
+    );
     assert_eq!(csv.matches(",not-run,").count() as u64, not);
-    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("**PARTIAL**"));
+    assert!(std::fs::read_to_string(out.join("report.md"))
+        .unwrap()
+        .contains("**PARTIAL**"));
 }

@@ -330,7 +330,12 @@ fn a_duplicate_on_topics_is_refused_and_its_outputs_are_never_taken() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let agents = agents_by_hand(&d, &run_name, |_| "42", &["--wait", "event", "--duration", "20"]);
+    let agents = agents_by_hand(
+        &d,
+        &run_name,
+        |_| "42",
+        &["--wait", "event", "--duration", "20"],
+    );
     // Started once the others are: the host has admitted agent 3's first process by then.
     wait_for_agents(&run_name);
     std::thread::sleep(Duration::from_millis(300));
@@ -1088,13 +1093,19 @@ fn an_agent_of_another_session_is_never_believed() {
     let s = summary(&out);
     let lost = &s["hil"]["lost"];
     assert_eq!(lost.as_array().unwrap().len(), 1, "{lost}");
-    assert_eq!(
-        (lost[0]["agent"].as_u64(), lost[0]["tick"].as_u64()),
-        (Some(3), Some(0))
-    );
-    assert_eq!(
-        s["faults"][2]["flags"], 16,
-        "agent 3 is LOST from its first tick"
+    // It answered tick 0 once, with its own session (refused, naming it), and left.
+    assert_eq!(lost[0]["agent"].as_u64(), Some(3), "{lost}");
+    assert!(lost[0]["tick"].as_u64() <= Some(1), "{lost}");
+    let flags = s["faults"][2]["flags"].as_u64().unwrap();
+    assert_eq!(flags & 16, 16, "agent 3 is LOST: {flags}");
+    let refused = &s["hil"]["first_rejections"];
+    assert!(
+        refused
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|r| r["agent"] == 3 && r["reason"].get("wrong-token").is_some()),
+        "{refused}"
     );
     for f in [0, 1, 3, 4, 5] {
         assert_eq!(s["faults"][f]["ticks"], 0, "agent {}", f + 1);
@@ -1323,7 +1334,9 @@ fn every_way_a_scenario_reaches_the_host_reaches_its_agents_in_both_modes() {
                     "{way}: lockstep differs from in-process"
                 );
             }
-            if *way == "from-sweep" {
+            // Lockstep only: in realtime a late answer's torque is held (a real-time run's
+            // figures, not the sweep's).
+            if *way == "from-sweep" && mode == "lockstep" {
                 let row = |o: &Path| std::fs::read_to_string(o.join("sweep-row.csv")).unwrap();
                 assert_eq!(row(&out), row(&reference), "{way} {mode}: the sweep's row");
             }

@@ -73,6 +73,11 @@ struct GridFile {
     scenarios: Option<Vec<String>>,
 }
 
+/// What merges a scenario's text (its file's name, the folder its `base` is relative to) with
+/// its bases into one table: [`scenario::merged_table`], or one that reads no file.
+type Merge<'a> =
+    dyn Fn(&str, &str, Option<&Path>) -> Result<toml::Table, scenario::ScenarioError> + 'a;
+
 /// How one `[[vary]]` field is drawn, per sample and per number it names.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Dist {
@@ -178,6 +183,39 @@ impl Sweep {
 
     /// Checks sweep text `text` (named `file` in errors); `base` is relative to `dir`.
     pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Self, SpecError> {
+        // Every file through the program's one gate for files it reads.
+        Self::read(
+            text,
+            file,
+            dir,
+            &|p| gate::text(p, scenario::MAX_SCENARIO_BYTES),
+            &scenario::merged_table,
+        )
+    }
+
+    /// [`Sweep::parse`] with every file it names (`base`, `grid.scenarios` and their own bases)
+    /// read by `read` instead of from the filesystem: sweep text checked where no file may be
+    /// opened (the fuzz targets, which give the scenarios from memory).
+    pub fn parse_with(
+        text: &str,
+        file: &str,
+        dir: Option<&Path>,
+        read: &dyn Fn(&Path) -> Result<String, gate::ReadError>,
+    ) -> Result<Self, SpecError> {
+        Self::read(text, file, dir, read, &|t, f, d| {
+            scenario::merged_table_with(t, f, d, read)
+        })
+    }
+
+    /// [`Sweep::parse`] with the sweep's own files read by `read` and each scenario's table
+    /// merged by `merged`.
+    fn read(
+        text: &str,
+        file: &str,
+        dir: Option<&Path>,
+        read: &dyn Fn(&Path) -> Result<String, gate::ReadError>,
+        merged: &Merge<'_>,
+    ) -> Result<Self, SpecError> {
         let err = |field: &str, message: String| SpecError {
             file: file.into(),
             line: scenario::field_line(text, field),
@@ -185,9 +223,9 @@ impl Sweep {
             message,
             cause: None,
         };
-        // A file the spec names, through the program's one gate for files it reads.
-        let read = |field: &str, path: &Path| {
-            gate::text(path, scenario::MAX_SCENARIO_BYTES).map_err(|e| SpecError {
+        // A file the spec names, its error at the field that names it.
+        let read_at = |field: &str, path: &Path| {
+            read(path).map_err(|e| SpecError {
                 message: format!("`{}` {e}", path.display()),
                 cause: Some(std::sync::Arc::new(e)),
                 ..err(field, String::new())
@@ -203,14 +241,14 @@ impl Sweep {
         scenario::plain_text(&raw.name).map_err(|m| err("name", m))?;
         let (base, base_name) = match &raw.base {
             None => (
-                scenario::merged_table(scenario::PAPER_TOML, scenario::PAPER_NAME, None),
+                merged(scenario::PAPER_TOML, scenario::PAPER_NAME, None),
                 scenario::PAPER_NAME.to_string(),
             ),
             Some(b) => {
                 let path: PathBuf = dir.unwrap_or(Path::new("")).join(b);
-                let t = read("base", &path)?;
+                let t = read_at("base", &path)?;
                 let name = path.display().to_string();
-                (scenario::merged_table(&t, &name, path.parent()), name)
+                (merged(&t, &name, path.parent()), name)
             }
         };
         let mut base = base.map_err(|e| err("base", e.to_string()))?;
@@ -301,9 +339,9 @@ impl Sweep {
                 for (j, f) in files.iter().enumerate() {
                     let path: PathBuf = dir.unwrap_or(Path::new("")).join(f);
                     let where_ = format!("grid[{i}].scenarios[{j}]");
-                    let text = read(&where_, &path)?;
+                    let text = read_at(&where_, &path)?;
                     let name = path.display().to_string();
-                    let mut table = scenario::merged_table(&text, &name, path.parent())
+                    let mut table = merged(&text, &name, path.parent())
                         .map_err(|e| err(&where_, e.to_string()))?;
                     // Every drawn field must be there in each scenario, as in the base.
                     for v in &vary {

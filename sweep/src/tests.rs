@@ -194,7 +194,36 @@ fn an_interrupted_sweep_keeps_the_runs_it_made_and_says_it_is_partial() {
     assert_eq!((sum.runs, sum.not_run), (5, 7));
     assert_eq!(sum.groups.iter().map(|g| g.runs).sum::<usize>(), 5);
     assert!(crate::output::markdown(&sum, &[]).contains("**PARTIAL**"));
-    assert_eq!(crate::output::csv(&s, &rows).matches(",not-run,").count(), 7);
+    assert_eq!(
+        crate::output::csv(&s, &rows).matches(",not-run,").count(),
+        7
+    );
     let all = run_all(&s, 1, &|| {}, &|| true).unwrap();
     assert!(crate::output::summary(&s, &all, 1, 0.0).complete);
+}
+
+#[test]
+fn parse_with_reads_every_file_through_its_reader() {
+    let files = |p: &std::path::Path| match p.to_str() {
+        Some("s/paper.toml") => Ok(scenario::PAPER_TOML.to_string()),
+        Some("s/chain.toml") => Ok("base = \"paper.toml\"\nform = \"chain-rule\"\n".into()),
+        _ => Err(gate::ReadError::Io(std::io::ErrorKind::NotFound.into())),
+    };
+    let text = "name = \"t\"\nsamples = 1\nseed = 1\nbase = \"chain.toml\"\n\n[[grid]]\nscenarios = [\"paper.toml\", \"chain.toml\"]\n";
+    let dir = std::path::Path::new("s");
+    let s = Sweep::parse_with(text, "t.toml", Some(dir), &files).unwrap();
+    assert_eq!(
+        s.base["form"].as_str(),
+        Some("chain-rule"),
+        "the base's own base merged"
+    );
+    assert_eq!(s.points(), 2);
+    let e = Sweep::parse_with(
+        &text.replace("chain.toml\"\n\n", "none.toml\"\n\n"),
+        "t.toml",
+        Some(dir),
+        &files,
+    )
+    .unwrap_err();
+    assert_eq!(e.field, "base", "{e}");
 }
