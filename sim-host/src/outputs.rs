@@ -416,19 +416,7 @@ impl Outputs {
             .iter()
             .map(|p| format!("{}\n", p.display()))
             .collect();
-        let tmp = self
-            .dir
-            .join(format!(".{MANIFEST}.{}.tmp", std::process::id()));
-        let _ = std::fs::remove_file(&tmp);
-        let mut f = OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)
-            .map_err(io(&tmp))?;
-        f.write_all(text.as_bytes()).map_err(io(&tmp))?;
-        drop(f);
-        let to = self.dir.join(MANIFEST);
-        std::fs::rename(&tmp, &to).map_err(io(&to))
+        write_file(&self.dir.join(MANIFEST), text.as_bytes())
     }
 }
 

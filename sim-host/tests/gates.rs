@@ -35,6 +35,14 @@ fn sweep_spec(base: &str, grid: &str) -> String {
     format!("name = \"gate\"\nbase = \"{base}\"\nsamples = 1\nseed = 1\nduration = 0.01\n{grid}")
 }
 
+/// `sim-host args` is refused as bad input (exit 2), its message saying `says`.
+fn refused(args: &[&str], says: &str) {
+    let o = run(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert!(err.contains(says), "{args:?}: {err}");
+}
+
 fn refused_within(args: &[&str], names: &Path, what: &str) {
     let o = run_within(args, Stdio::null(), Duration::from_secs(60));
     let err = String::from_utf8_lossy(&o.stderr);
@@ -268,64 +276,64 @@ fn a_sweep_folder_holds_all_it_needs_and_refuses_edits_and_overwrites() {
         assert_eq!(cells(row[0], row[1]), cells(rows[0], line), "sample {k}");
     }
     // Its own folder is not a run's output.
-    let o = run(&[
-        "run",
-        "--from-sweep",
-        moved.to_str().unwrap(),
-        "--sample",
-        "0",
-        "--mode",
-        "in-process",
-        "--out",
-        moved.to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("the sweep's own folder"), "{err}");
+    refused(
+        &[
+            "run",
+            "--from-sweep",
+            moved.to_str().unwrap(),
+            "--sample",
+            "0",
+            "--mode",
+            "in-process",
+            "--out",
+            moved.to_str().unwrap(),
+        ],
+        "the sweep's own folder",
+    );
     // An edited kept file is refused, naming it.
     let base = moved.join("base.toml");
     let text = std::fs::read_to_string(&base).unwrap();
     std::fs::write(&base, text.replacen("0.5", "0.6", 1)).unwrap();
-    let o = run(&[
-        "run",
-        "--from-sweep",
-        moved.to_str().unwrap(),
-        "--sample",
-        "0",
-        "--mode",
-        "in-process",
-        "--out",
-        d.join("edited").to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("base.toml was changed"), "{err}");
+    refused(
+        &[
+            "run",
+            "--from-sweep",
+            moved.to_str().unwrap(),
+            "--sample",
+            "0",
+            "--mode",
+            "in-process",
+            "--out",
+            d.join("edited").to_str().unwrap(),
+        ],
+        "base.toml was changed",
+    );
     // A sweep into its spec's own folder would replace the user's files, even with --force.
     let spec2 = moved.join("sweep.toml");
-    let o = run(&[
-        "sweep",
-        "--spec",
-        spec2.to_str().unwrap(),
-        "--force",
-        "--out",
-        moved.to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("holds the sweep file"), "{err}");
+    refused(
+        &[
+            "sweep",
+            "--spec",
+            spec2.to_str().unwrap(),
+            "--force",
+            "--out",
+            moved.to_str().unwrap(),
+        ],
+        "holds the sweep file",
+    );
     // --jobs is bounded.
-    let o = run(&[
-        "sweep",
-        "--spec",
-        spec2.to_str().unwrap(),
+    refused(
+        &[
+            "sweep",
+            "--spec",
+            spec2.to_str().unwrap(),
+            "--jobs",
+            "100000",
+            "--out",
+            d.join("j").to_str().unwrap(),
+        ],
         "--jobs",
-        "100000",
-        "--out",
-        d.join("j").to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("--jobs"), "{err}");
+    );
 }
 
 #[test]
@@ -357,16 +365,16 @@ fn an_output_folder_that_cannot_take_the_outputs_is_refused_before_the_run() {
     std::fs::create_dir(&out).unwrap();
     std::fs::write(out.join(".sim-host-run"), "").unwrap();
     std::os::unix::fs::symlink(&d, out.join("figures")).unwrap();
-    let o = run(&[
-        "run",
-        "--mode",
-        "in-process",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("figures: is a link"), "{err}");
+    refused(
+        &[
+            "run",
+            "--mode",
+            "in-process",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "figures: is a link",
+    );
     if !nix::unistd::getuid().is_root() {
         eprintln!("skipped the read-only folder: needs root for a mount namespace");
         return;
@@ -379,10 +387,7 @@ fn an_output_folder_that_cannot_take_the_outputs_is_refused_before_the_run() {
         common::exe(),
         ro = ro.display()
     );
-    let o = std::process::Command::new("unshare")
-        .args(["--mount", "--propagation", "private", "sh", "-c", &script])
-        .output()
-        .unwrap();
+    let o = common::unshared(&script);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("may not write into it"), "{err}");

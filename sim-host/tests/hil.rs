@@ -1533,10 +1533,7 @@ fn a_dev_shm_without_room_is_refused_naming_it_before_anything_is_made() {
             "mount -t tmpfs -o size={size} tmpfs /dev/shm && exec {} {args}",
             exe()
         );
-        let o = Command::new("unshare")
-            .args(["--mount", "--propagation", "private", "sh", "-c", &script])
-            .output()
-            .expect("unshare is installed (bash scripts/setup.sh --tests)");
+        let o = common::unshared(&script);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args}: {err}");
         assert!(

@@ -175,7 +175,7 @@ impl Sweep {
             file: file.clone(),
             line: None,
             field: "(file)".into(),
-            message: e.to_string(),
+            message: "cannot read".into(),
             cause: Some(std::sync::Arc::new(e)),
         })?;
         Self::parse(&text, &file, path.parent())
@@ -226,7 +226,7 @@ impl Sweep {
         // A file the spec names, its error at the field that names it.
         let read_at = |field: &str, path: &Path| {
             read(path).map_err(|e| SpecError {
-                message: format!("`{}` {e}", path.display()),
+                message: format!("cannot read `{}`", path.display()),
                 cause: Some(std::sync::Arc::new(e)),
                 ..err(field, String::new())
             })

@@ -52,6 +52,15 @@ pub fn run_within(args: &[&str], stdin: std::process::Stdio, limit: std::time::D
     child.wait_with_output().expect("ended")
 }
 
+/// Runs `sh -c script` in a mount namespace of its own (root only): a test mounts a small or
+/// read-only tmpfs there for the `sim-host` it then execs, and nothing of it is seen outside.
+pub fn unshared(script: &str) -> Output {
+    Command::new("unshare")
+        .args(["--mount", "--propagation", "private", "sh", "-c", script])
+        .output()
+        .expect("unshare is installed (bash scripts/setup.sh --tests)")
+}
+
 /// [`run`], asserting success.
 pub fn run_ok(args: &[&str]) -> Output {
     check_ok(args, run(args))
