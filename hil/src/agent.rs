@@ -156,7 +156,7 @@ impl Controller {
         peers: Option<Peers>,
     ) -> Self {
         let session = args.session;
-        let scenario = link::run_digest(&args.scenario, args.controller, args.float);
+        let run_digest = link::run_digest(&args.scenario, args.controller, args.float);
         Self {
             args,
             core: Core::Waiting,
@@ -167,7 +167,7 @@ impl Controller {
             status: AgentStatus {
                 session,
                 pid: std::process::id(),
-                scenario,
+                run_digest,
                 ..AgentStatus::default()
             },
             allocations,
@@ -178,34 +178,42 @@ impl Controller {
         }
     }
 
+    /// The output of a tick `tick` this process refuses: the last torque and sample held (zero
+    /// torque before its first step).
+    fn held(&self, tick: u64) -> StepOutput<f64> {
+        let mut held = self
+            .last
+            .unwrap_or_else(|| sim::bank::idle_output(self.args.agent));
+        held.command.tick = tick;
+        held
+    }
+
     /// Refuses to step on an input of another run (this process was started with a mistyped
     /// `--token`, and holding the agent's ports it keeps the right process out) or for another
     /// scenario than this process loaded: answers once, with its own session and digest, so
     /// that the host names the process and the reason, and fails.
     fn check_input(&mut self, ports: &AgentPorts, input: &Input) -> Result<(), AgentError> {
-        let (agent, own) = (self.args.agent, self.status.scenario);
+        let (agent, own) = (self.args.agent, self.status.run_digest);
         let why = if input.session.token != self.args.session.token {
             AgentError::WrongToken {
                 agent,
                 run: self.args.run.clone(),
                 token: self.args.session.token,
             }
-        } else if input.scenario != own {
+        } else if input.run_digest != own {
             AgentError::OtherScenario {
                 agent,
                 name: self.args.scenario.name.clone(),
-                host: input.scenario,
+                host: input.run_digest,
                 own,
             }
         } else {
             return Ok(());
         };
-        let mut held = sim::bank::idle_output(agent);
-        held.command.tick = input.measurement.tick;
         self.status.sequence += 1;
         self.status.faults = Faults::NO_CONTROLLER;
         let out = Output {
-            output: held,
+            output: self.held(input.measurement.tick),
             status: self.status,
         };
         // The answer is a courtesy to the host: the refusal stands whether it arrives or not.
@@ -292,11 +300,7 @@ impl Controller {
             Err(bits) => {
                 self.status.faults = bits;
                 self.status.refused += 1;
-                let mut held = self
-                    .last
-                    .unwrap_or_else(|| sim::bank::idle_output(self.args.agent));
-                held.command.tick = m.tick;
-                held
+                self.held(m.tick)
             }
         };
         self.status.allocations = self.allocations_at_start.map_or(0, |a| {
@@ -659,7 +663,7 @@ mod tests {
             sent_ns: 0,
             epoch_ns: 0,
             session: c.args.session,
-            scenario: link::run_digest(s, c.args.controller, c.args.float),
+            run_digest: link::run_digest(s, c.args.controller, c.args.float),
         }
     }
 

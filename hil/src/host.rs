@@ -235,7 +235,7 @@ pub struct Hil {
     n_theta_d: usize,
     bounds: controller::Plausible<f64>,
     /// What the host runs ([`link::run_digest`]): every input carries it, every output must.
-    scenario: u64,
+    run_digest: u64,
     schedule: Schedule,
     interrupted: &'static AtomicBool,
     /// Whether the agents wait for a wake-up (lockstep, event-triggered realtime).
@@ -335,7 +335,7 @@ impl Hil {
             .collect();
         let ring_agents =
             opts.agents.mode == HilMode::Lockstep || opts.agents.trigger == report::Trigger::Event;
-        let digest = link::run_digest(scenario, opts.agents.controller, opts.agents.float);
+        let run_digest = link::run_digest(scenario, opts.agents.controller, opts.agents.float);
         let mut hil = Self {
             summary: HilSummary {
                 run,
@@ -363,7 +363,7 @@ impl Hil {
             period_s: scenario.period,
             n_theta_d: scenario.n_theta_d(),
             bounds: scenario.plausible,
-            scenario: digest,
+            run_digest,
             interrupted,
             ring_agents,
             timings: Timings::default(),
@@ -500,7 +500,7 @@ impl Hil {
         }
         input.epoch_ns = self.schedule.epoch_ns();
         input.session = self.session(m.agent);
-        input.scenario = self.scenario;
+        input.run_digest = self.run_digest;
         #[cfg(feature = "fault-injection")]
         for inj in &self.injections {
             use crate::inject::Kind;
@@ -660,7 +660,7 @@ impl Hil {
                     period: self.period_s,
                     n_theta_d: self.n_theta_d,
                     session: session_of(&self.opts, &self.slots[i]),
-                    scenario: self.scenario,
+                    run_digest: self.run_digest,
                     bounds: self.bounds,
                     peer_links: self.peer.as_ref().map(|_| self.links[i]),
                 };
@@ -878,7 +878,7 @@ impl Drop for Hil {
         for (i, id) in AgentId::all(self.slots.len()).enumerate() {
             let mut stop = link::blank_input(id);
             stop.session = self.session(id);
-            stop.scenario = self.scenario;
+            stop.run_digest = self.run_digest;
             stop.stop = 1;
             let _ = self.ports.agents[i].input.put(stop);
             let _ = self.ports.agents[i].wake.ring();

@@ -19,8 +19,8 @@ pub struct Expected {
     pub n_theta_d: usize,
     /// The session the agent's current process belongs to.
     pub session: shared::Session,
-    /// The digest of the host's scenario ([`scenario::Scenario::digest`]).
-    pub scenario: u64,
+    /// What the host runs ([`crate::link::run_digest`]).
+    pub run_digest: u64,
     /// The scenario's bounds on what an agent may send its neighbours (Δx̂, Δx̂̇).
     pub bounds: controller::Plausible<f64>,
     /// Peer to peer (`--neighbours peer`): the agent's number of links, what its peer report
@@ -75,10 +75,10 @@ pub fn inspect(o: &Output, e: &Expected) -> Result<(), BadOutput> {
             incarnation: o.status.session.incarnation,
         });
     }
-    if o.status.scenario != e.scenario {
+    if o.status.run_digest != e.run_digest {
         return Err(BadOutput::OtherScenario {
             pid: o.status.pid,
-            digest: o.status.scenario,
+            digest: o.status.run_digest,
         });
     }
     let bits = o.status.faults.bits();
@@ -181,7 +181,7 @@ mod tests {
                 incarnation: 1,
                 reserved: 0,
             },
-            scenario: 0xfeed,
+            run_digest: 0xfeed,
             bounds: controller::Plausible {
                 position: 10.0,
                 rate: 100.0,
@@ -201,7 +201,7 @@ mod tests {
             output,
             status: AgentStatus {
                 session: expected().session,
-                scenario: expected().scenario,
+                run_digest: expected().run_digest,
                 pid: 77,
                 ..AgentStatus::default()
             },
@@ -218,7 +218,7 @@ mod tests {
         type Breakage = fn(&mut Output);
         let cases: [(Breakage, BadOutput); 15] = [
             (
-                |o| o.status.scenario = 0xbeef,
+                |o| o.status.run_digest = 0xbeef,
                 BadOutput::OtherScenario {
                     pid: 77,
                     digest: 0xbeef,

@@ -829,7 +829,7 @@ pub fn blank_input(id: AgentId) -> Input {
         sent_ns: 0,
         epoch_ns: 0,
         session: shared::Session::default(),
-        scenario: 0,
+        run_digest: 0,
     }
 }
 
@@ -1623,7 +1623,7 @@ mod tests {
                 incarnation: 2,
                 reserved: 0,
             },
-            scenario: 0x0123_4567_89ab_cdef,
+            run_digest: 0x0123_4567_89ab_cdef,
         };
         let output = Output {
             output: StepOutput {
@@ -1655,7 +1655,7 @@ mod tests {
                 input_sent_ns: 5,
                 sent_ns: 6,
                 stale_inputs: 8,
-                scenario: u64::MAX - 1,
+                run_digest: u64::MAX - 1,
                 session: Session {
                     token: u64::MAX - 3,
                     incarnation: 4,

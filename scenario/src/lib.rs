@@ -335,20 +335,28 @@ pub fn known_geometry(p: &ArmParams) -> TwoLink<f64> {
     }
 }
 
-/// Whether a name or label can go as it is into the terminal, CSV cells and report.md: not
-/// empty, no control character (a terminal escape, a newline), no `|` (a Markdown table's cell
-/// separator), `,` or `"` (a CSV cell's), no path separator. The message says what is wrong.
-pub fn plain_text(s: &str) -> Result<(), String> {
+/// Why a name or label cannot go as it is into the terminal, CSV cells and report.md.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum NotPlain {
+    /// Empty, or only blanks.
+    #[error("is empty")]
+    Empty,
+    /// A control character (a terminal escape, a newline), a `|` (a Markdown table's cell
+    /// separator), a `,` or `"` (a CSV cell's) or a path separator.
+    #[error("holds {0:?}: use letters, digits, spaces and punctuation other than | , \" / \\")]
+    Holds(char),
+}
+
+/// Whether a name or label can go as it is into the terminal, CSV cells and report.md.
+pub fn plain_text(s: &str) -> Result<(), NotPlain> {
     if s.trim().is_empty() {
-        return Err("is empty".into());
+        return Err(NotPlain::Empty);
     }
     match s
         .chars()
         .find(|c| c.is_control() || matches!(c, '|' | ',' | '"' | '/' | '\\'))
     {
-        Some(c) => Err(format!(
-            "holds {c:?}: use letters, digits, spaces and punctuation other than | , \" / \\"
-        )),
+        Some(c) => Err(NotPlain::Holds(c)),
         None => Ok(()),
     }
 }

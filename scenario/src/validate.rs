@@ -325,8 +325,8 @@ fn theta_k_box(raw: &ScenarioFile) -> Result<Option<controller::KinematicBox<f64
 
 /// Validates a whole file.
 pub(crate) fn scenario(raw: ScenarioFile) -> Result<Scenario> {
-    if let Err(m) = crate::plain_text(&raw.name) {
-        return invalid("name", m);
+    if let Err(e) = crate::plain_text(&raw.name) {
+        return invalid("name", e.to_string());
     }
     let (duration, period) = timing(&raw)?;
 

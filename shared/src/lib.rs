@@ -374,7 +374,7 @@ pub struct AgentInput<F> {
     pub session: Session,
     /// The digest of what the host runs (scenario, controller, float type): an agent that
     /// runs another refuses to step.
-    pub scenario: u64,
+    pub run_digest: u64,
 }
 
 impl<F: Copy> AgentInput<F> {
@@ -420,7 +420,7 @@ pub struct AgentStatus {
     pub stale_inputs: u64,
     /// The digest of what the agent runs (scenario, controller, float type): the host refuses
     /// another than its own.
-    pub scenario: u64,
+    pub run_digest: u64,
     /// The session of the agent process (echoed from its command line).
     pub session: Session,
     /// The firmware's figures when the agent's controller runs on a (simulated)

@@ -30,6 +30,14 @@ pub enum OutputError {
     /// The user's private folder, where the output folders' locks are.
     #[error("the private folder for the output locks")]
     Private(#[source] hil::private::PrivateError),
+    /// `--out` is a folder whose own files the outputs would replace (a sweep's, a spec's).
+    #[error("--out {}: {why}; give another folder", .dir.display())]
+    Protected {
+        /// The folder.
+        dir: PathBuf,
+        /// Whose it is, and what would be replaced.
+        why: String,
+    },
     /// `--out` exists but this user may not write into it.
     #[error("--out {}: this user may not write into it", .0.display())]
     Unwritable(PathBuf),
@@ -79,6 +87,17 @@ pub const GRID: &str = "grid";
 fn is_ours(name: &str) -> bool {
     let base = temporary_of(name).unwrap_or(name);
     WRITTEN.contains(&base)
+}
+
+/// The temporary name of `path` for this process: `.NAME.PID.tmp` beside it (what
+/// [`temporary_of`] reads back).
+fn temporary(path: &Path) -> PathBuf {
+    let file = path.file_name().map(|f| f.to_string_lossy().into_owned());
+    path.with_file_name(format!(
+        ".{}.{}.tmp",
+        file.unwrap_or_default(),
+        std::process::id()
+    ))
 }
 
 /// The name a temporary name (`.NAME.PID.tmp`, see [`Outputs::create`]) stands for.
@@ -234,6 +253,25 @@ fn creatable(dir: &Path) -> Result<(), OutputError> {
     }
 }
 
+/// Refuses `--out` `dir` if it is the folder `protected` (both existing, compared as absolute
+/// paths): that folder's own files would be replaced by the outputs; `why` says whose it is.
+pub fn not_into(dir: &Path, protected: &Path, why: String) -> Result<(), OutputError> {
+    let folder = |p: &Path| {
+        std::fs::canonicalize(if p.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            p
+        })
+    };
+    match (folder(dir), folder(protected)) {
+        (Ok(a), Ok(b)) if a == b => Err(OutputError::Protected {
+            dir: dir.to_path_buf(),
+            why,
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Checks a single output file's path before anything starts: nothing there, or (with `force`)
 /// a file or a link to replace; never a folder; its folder one this user may write into.
 pub fn check_file(path: &Path, force: bool) -> Result<(), OutputError> {
@@ -264,14 +302,10 @@ pub fn check_file(path: &Path, force: bool) -> Result<(), OutputError> {
 /// it, created exclusively, then renamed into place, so a link there is replaced, never written
 /// through, and a reader never sees half a file.
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| OutputError::FolderNotFile(path.to_path_buf()))?;
-    let tmp = path.with_file_name(format!(
-        ".{}.{}.tmp",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
+    if path.file_name().is_none() {
+        return Err(OutputError::FolderNotFile(path.to_path_buf()));
+    }
+    let tmp = temporary(path);
     let _ = std::fs::remove_file(&tmp);
     let mut f = OpenOptions::new()
         .write(true)
@@ -342,9 +376,7 @@ impl Outputs {
 
     /// The temporary name of `name` for this process.
     fn temporary(&self, name: &Path) -> PathBuf {
-        let file = name.file_name().map(|f| f.to_string_lossy().into_owned());
-        let tmp = format!(".{}.{}.tmp", file.unwrap_or_default(), std::process::id());
-        name.with_file_name(tmp)
+        temporary(name)
     }
 
     /// A new temporary file for `name` (relative to the folder), created exclusively: it cannot

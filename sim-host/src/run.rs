@@ -704,28 +704,6 @@ fn conclude(summary: &Summary, out: &Path) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-/// `--out` is not the folder of the sweep `--from-sweep` reproduces: its own summary.json and
-/// report.md would be replaced by one sample's.
-fn not_the_sweep(args: &RunArgs) -> Result<(), InputError> {
-    let Some(dir) = &args.source.from_sweep else {
-        return Ok(());
-    };
-    let same = match (std::fs::canonicalize(dir), std::fs::canonicalize(&args.out)) {
-        (Ok(a), Ok(b)) => a == b,
-        _ => false,
-    };
-    if same {
-        return Err(InputError::flag(
-            "--out",
-            format!(
-                "{} is the sweep's own folder (--from-sweep): its summary.json and report.md would be replaced; give another folder",
-                args.out.display()
-            ),
-        ));
-    }
-    Ok(())
-}
-
 /// The agents of a HIL run none of whose outputs the host believed.
 fn never_controlled(hil: &report::HilSummary) -> Vec<String> {
     AgentId::all(hil.believed_outputs.len())
@@ -742,7 +720,13 @@ pub fn main(args: RunArgs, allocations: fn() -> u64) -> ExitCode {
     let checked = scenario(&args.source, args.controller, args.float)
         .and_then(|(s, f)| hil_options(&s, &args, allocations).map(|h| (s, h, f)))
         .and_then(|c| {
-            not_the_sweep(&args)?;
+            if let Some(dir) = &args.source.from_sweep {
+                crate::outputs::not_into(
+                    &args.out,
+                    dir,
+                    "is the sweep's own folder (--from-sweep): its summary.json and report.md would be replaced".into(),
+                )?;
+            }
             let lock = crate::outputs::lock(&args.out)?;
             crate::outputs::check(&args.out, args.force)?;
             Ok((c, lock))

@@ -118,35 +118,6 @@ pub fn check_kept(dir: &Path) -> Result<(), InputError> {
     Ok(())
 }
 
-/// `--out` is not the folder of the sweep file itself (its `sweep.toml` and `base.toml`
-/// would replace the user's).
-fn not_the_spec_folder(args: &SweepArgs) -> Result<(), InputError> {
-    let spec_dir = args.spec.parent().map(|p| {
-        if p.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            p
-        }
-    });
-    let same = match (
-        spec_dir.map(std::fs::canonicalize),
-        std::fs::canonicalize(&args.out),
-    ) {
-        (Some(Ok(a)), Ok(b)) => a == b,
-        _ => false,
-    };
-    if same {
-        return Err(InputError::flag(
-            "--out",
-            format!(
-                "{} holds the sweep file: its {SPEC_FILE} and {BASE_FILE} would be replaced; give another folder",
-                args.out.display()
-            ),
-        ));
-    }
-    Ok(())
-}
-
 /// The threads `--jobs` asks for: 0 for one per CPU, else at most [`MAX_JOBS`].
 fn threads(jobs: usize) -> Result<usize, InputError> {
     match jobs {
@@ -168,7 +139,12 @@ pub fn main(args: SweepArgs) -> ExitCode {
     let checked = Sweep::load(&args.spec)
         .map_err(InputError::from)
         .and_then(|s| {
-            not_the_spec_folder(&args)?;
+            let spec_dir = args.spec.parent().unwrap_or(Path::new(""));
+            crate::outputs::not_into(
+                &args.out,
+                spec_dir,
+                format!("holds the sweep file: its {SPEC_FILE} and {BASE_FILE} would be replaced"),
+            )?;
             let lock = crate::outputs::lock(&args.out)?;
             crate::outputs::check(&args.out, args.force)?;
             Ok((threads(args.jobs)?, s, lock))

@@ -238,7 +238,7 @@ impl Sweep {
             message: e.message().trim().to_string(),
             cause: None,
         })?;
-        scenario::plain_text(&raw.name).map_err(|m| err("name", m))?;
+        scenario::plain_text(&raw.name).map_err(|e| err("name", e.to_string()))?;
         let (base, base_name) = match &raw.base {
             None => (
                 merged(scenario::PAPER_TOML, scenario::PAPER_NAME, None),
