@@ -5,5 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --tests
 cargo test --workspace --release --no-fail-fast
+# The loom models of the lock-free code (docs/DESIGN.md, "Verification").
+bash scripts/loom.sh
 # The benchmarks must keep building (criterion targets are not built by `cargo test`).
 cargo bench -p benches --no-run

@@ -10,11 +10,14 @@
 use crate::link::{self, Ipc, LinkError};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
+use rustix::fs::{fcntl_add_seals, fcntl_get_seals, memfd_create, MemfdFlags, SealFlags};
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::PathBuf;
 use std::rc::Rc;
-use std::sync::atomic::{fence, AtomicU32, Ordering};
 use std::time::Duration;
+// The primitives are std's and the kernel's, or loom's under the model (`model` below).
+use sync_shim::atomic::{fence, AtomicU32, Ordering};
+use sync_shim::futex;
 use timing::now_ns;
 
 pub use report::Wait;
@@ -60,11 +63,69 @@ impl Cores {
 
 /// One cache line per doorbell, so that ringing one never disturbs another's waiter.
 #[repr(C, align(64))]
+#[derive(Default)]
 struct Line {
     /// Bumped by every ring.
     count: AtomicU32,
     /// 1 while the waiter sleeps (or is about to) on `count`.
     sleeping: AtomicU32,
+}
+
+impl Line {
+    /// Rings: the count moves on, and a sleeping waiter is woken.
+    fn ring(&self) {
+        self.count.fetch_add(1, Ordering::SeqCst);
+        // Pairs with the waiter's fence: either it sees the new count, or this sees it asleep.
+        fence(Ordering::SeqCst);
+        if self.sleeping.load(Ordering::SeqCst) != 0 {
+            futex::wake(&self.count);
+        }
+    }
+
+    /// Waits until the count differs from `*seen` (updated): polls while `spinning()` says so,
+    /// yielding the CPU between polls when `yield_cpu`, then sleeps for at most what `left()`
+    /// says is left, giving up when it says nothing is. Whether it rang.
+    fn wait(
+        &self,
+        seen: &mut u32,
+        yield_cpu: bool,
+        mut spinning: impl FnMut() -> bool,
+        mut left: impl FnMut() -> Option<Duration>,
+    ) -> bool {
+        let rang = |seen: &mut u32| {
+            let c = self.count.load(Ordering::Acquire);
+            (c != *seen).then(|| *seen = c).is_some()
+        };
+        loop {
+            if rang(seen) {
+                return true;
+            }
+            if !spinning() {
+                break;
+            }
+            if yield_cpu {
+                sync_shim::thread::yield_now();
+            } else {
+                sync_shim::spin_loop();
+            }
+        }
+        loop {
+            let Some(left) = left() else {
+                return rang(seen);
+            };
+            self.sleeping.store(1, Ordering::SeqCst);
+            // Pairs with the ringer's fence (above).
+            fence(Ordering::SeqCst);
+            let c = self.count.load(Ordering::SeqCst);
+            if c == *seen {
+                futex::wait(&self.count, c, left);
+            }
+            self.sleeping.store(0, Ordering::SeqCst);
+            if rang(seen) {
+                return true;
+            }
+        }
+    }
 }
 
 /// A doorbell file that cannot be used.
@@ -116,7 +177,9 @@ pub struct Doorbells {
 }
 
 /// The seals the doorbells carry: their size is fixed for good.
-const SEALS: libc::c_int = libc::F_SEAL_SHRINK | libc::F_SEAL_GROW | libc::F_SEAL_SEAL;
+const SEALS: SealFlags = SealFlags::SHRINK
+    .union(SealFlags::GROW)
+    .union(SealFlags::SEAL);
 
 impl Doorbells {
     /// The file of run `run`'s doorbells.
@@ -131,36 +194,25 @@ impl Doorbells {
     /// Makes run `run`'s doorbells for `agents` agents (the host, which holds the run's lock:
     /// a link left by a killed host of the same name is replaced).
     pub fn create(run: &str, agents: usize) -> Result<Self, DoorbellError> {
-        use std::os::fd::{AsRawFd, FromRawFd};
+        use std::os::fd::AsRawFd;
         let path = Self::path(run);
-        let io = |cause| DoorbellError::Io {
+        let io = |cause: std::io::Error| DoorbellError::Io {
             path: path.clone(),
             cause,
         };
-        let name = std::ffi::CString::new(format!("{}doorbells", link::run_prefix(run)))
-            .expect("a run prefix has no NUL");
-        // SAFETY: a valid C string and flags; the descriptor returned is ours alone.
-        let fd = unsafe {
-            libc::memfd_create(name.as_ptr(), libc::MFD_CLOEXEC | libc::MFD_ALLOW_SEALING)
-        };
-        if fd < 0 {
-            return Err(io(std::io::Error::last_os_error()));
-        }
-        // SAFETY: `fd` was just made and is owned by nothing else.
-        let file = unsafe { std::fs::File::from_raw_fd(fd) };
+        let name = format!("{}doorbells", link::run_prefix(run));
+        let flags = MemfdFlags::CLOEXEC | MemfdFlags::ALLOW_SEALING;
+        let file = std::fs::File::from(memfd_create(name, flags).map_err(|e| io(e.into()))?);
         file.set_len(Self::bytes(agents)).map_err(io)?;
         // A memfd is made 0777: the user's alone, as every file of the run.
         file.set_permissions(std::fs::Permissions::from_mode(0o600))
             .map_err(io)?;
-        // SAFETY: F_ADD_SEALS on our own memfd, with seal bits.
-        if unsafe { libc::fcntl(file.as_raw_fd(), libc::F_ADD_SEALS, SEALS) } != 0 {
-            return Err(io(std::io::Error::last_os_error()));
-        }
+        fcntl_add_seals(&file, SEALS).map_err(|e| io(e.into()))?;
         match std::fs::remove_file(&path) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(e)),
             _ => {}
         }
-        let target = format!("/proc/{}/fd/{fd}", std::process::id());
+        let target = format!("/proc/{}/fd/{}", std::process::id(), file.as_raw_fd());
         std::os::unix::fs::symlink(&target, &path).map_err(io)?;
         Self::map(file, agents).map_err(io)
     }
@@ -168,7 +220,6 @@ impl Doorbells {
     /// Opens run `run`'s doorbells (an agent): the memory must be this user's, of the size
     /// `agents` agents give, and sealed against any change of size.
     pub fn open(run: &str, agents: usize) -> Result<Self, DoorbellError> {
-        use std::os::fd::AsRawFd;
         let path = Self::path(run);
         let io = |cause| DoorbellError::Io {
             path: path.clone(),
@@ -192,32 +243,27 @@ impl Doorbells {
                 expected,
             });
         }
-        // SAFETY: F_GET_SEALS on a descriptor we own; no pointers.
-        let seals = unsafe { libc::fcntl(file.as_raw_fd(), libc::F_GET_SEALS) };
-        let fixed = libc::F_SEAL_SHRINK | libc::F_SEAL_GROW;
-        if seals < 0 || seals & fixed != fixed {
-            return Err(DoorbellError::Unsealed { path });
+        let fixed = SealFlags::SHRINK | SealFlags::GROW;
+        match fcntl_get_seals(&file) {
+            Ok(seals) if seals.contains(fixed) => Self::map(file, agents).map_err(io),
+            _ => Err(DoorbellError::Unsealed { path }),
         }
-        Self::map(file, agents).map_err(io)
     }
 
     fn map(file: std::fs::File, agents: usize) -> std::io::Result<Self> {
-        use std::os::fd::AsRawFd;
+        use rustix::mm::{mmap, MapFlags, ProtFlags};
         let len = Self::bytes(agents) as usize;
         // SAFETY: a fresh shared mapping of the whole file, which outlives no one: unmapped on drop.
         let p = unsafe {
-            libc::mmap(
+            mmap(
                 core::ptr::null_mut(),
                 len,
-                libc::PROT_READ | libc::PROT_WRITE,
-                libc::MAP_SHARED,
-                file.as_raw_fd(),
+                ProtFlags::READ | ProtFlags::WRITE,
+                MapFlags::SHARED,
+                &file,
                 0,
             )
-        };
-        if p == libc::MAP_FAILED {
-            return Err(std::io::Error::last_os_error());
-        }
+        }?;
         Ok(Self {
             lines: p.cast(),
             count: agents + 1,
@@ -239,13 +285,7 @@ impl Doorbells {
 
     /// Rings doorbell `i`: the count moves on, and a sleeping waiter is woken.
     pub fn ring(&self, i: usize) {
-        let l = self.line(i);
-        l.count.fetch_add(1, Ordering::SeqCst);
-        // Pairs with the waiter's fence: either it sees the new count, or this sees it asleep.
-        fence(Ordering::SeqCst);
-        if l.sleeping.load(Ordering::SeqCst) != 0 {
-            futex_wake(&l.count);
-        }
+        self.line(i).ring();
     }
 
     /// Waits on doorbell `i` until its count differs from `*seen` (updated), for at most
@@ -259,47 +299,21 @@ impl Doorbells {
         yield_cpu: bool,
         timeout: Duration,
     ) -> bool {
-        let l = self.line(i);
         let start = now_ns();
         let timeout_ns = timeout.as_nanos() as u64;
         let spin_until = start.saturating_add(spin_ns.min(timeout_ns));
-        let rang = |seen: &mut u32| {
-            let c = l.count.load(Ordering::Acquire);
-            (c != *seen).then(|| *seen = c).is_some()
-        };
+        let until = start.saturating_add(timeout_ns);
         let mut polls = 0u32;
-        loop {
-            if rang(seen) {
-                return true;
-            }
+        // A yield can take long on a busy machine: then every poll looks at the clock.
+        let spinning = || {
             polls = polls.wrapping_add(1);
-            // A yield can take long on a busy machine: then every poll looks at the clock.
-            if (yield_cpu || polls % 32 == 0) && now_ns() >= spin_until {
-                break;
-            }
-            if yield_cpu {
-                std::thread::yield_now();
-            } else {
-                core::hint::spin_loop();
-            }
-        }
-        let until = start + timeout_ns;
-        loop {
+            !((yield_cpu || polls % 32 == 0) && now_ns() >= spin_until)
+        };
+        let left = || {
             let now = now_ns();
-            if now >= until {
-                return rang(seen);
-            }
-            l.sleeping.store(1, Ordering::SeqCst);
-            fence(Ordering::SeqCst);
-            let c = l.count.load(Ordering::SeqCst);
-            if c == *seen {
-                futex_wait(&l.count, c, Duration::from_nanos(until - now));
-            }
-            l.sleeping.store(0, Ordering::SeqCst);
-            if rang(seen) {
-                return true;
-            }
-        }
+            (now < until).then(|| Duration::from_nanos(until - now))
+        };
+        self.line(i).wait(seen, yield_cpu, spinning, left)
     }
 }
 
@@ -311,32 +325,11 @@ unsafe impl Sync for Doorbells {}
 
 impl Drop for Doorbells {
     fn drop(&mut self) {
-        // SAFETY: the mapping `map` made, of this length; nothing refers to it after drop.
-        unsafe { libc::munmap(self.lines as *mut _, Self::bytes(self.count - 1) as usize) };
+        let len = Self::bytes(self.count - 1) as usize;
+        // SAFETY: the mapping `map` made, of this length; nothing refers to it after drop. An
+        // error would leave the mapping in place until the process ends: nothing to undo.
+        let _ = unsafe { rustix::mm::munmap(self.lines as *mut _, len) };
     }
-}
-
-fn futex_wait(word: &AtomicU32, expected: u32, timeout: Duration) {
-    let ts = libc::timespec {
-        tv_sec: timeout.as_secs() as libc::time_t,
-        tv_nsec: timeout.subsec_nanos() as libc::c_long,
-    };
-    // SAFETY: FUTEX_WAIT on a live, aligned u32 with a relative timeout; a shared (not
-    // process-private) futex, since the word is in memory another process maps.
-    unsafe {
-        libc::syscall(
-            libc::SYS_futex,
-            word.as_ptr(),
-            libc::FUTEX_WAIT,
-            expected,
-            &ts as *const libc::timespec,
-        )
-    };
-}
-
-fn futex_wake(word: &AtomicU32) {
-    // SAFETY: FUTEX_WAKE of one waiter on a live, aligned u32.
-    unsafe { libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAKE, 1) };
 }
 
 /// What a process waits on.
@@ -418,7 +411,7 @@ impl Ringer {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, not(feature = "loom")))]
 mod tests {
     use super::*;
 
@@ -482,11 +475,9 @@ mod tests {
             .open(Doorbells::path(&r))
             .unwrap();
         let shrink = peer.set_len(0).unwrap_err();
-        assert_eq!(shrink.raw_os_error(), Some(libc::EPERM), "{shrink}");
-        assert_eq!(
-            peer.set_len(4096).unwrap_err().raw_os_error(),
-            Some(libc::EPERM)
-        );
+        let eperm = Some(rustix::io::Errno::PERM.raw_os_error());
+        assert_eq!(shrink.raw_os_error(), eperm, "{shrink}");
+        assert_eq!(peer.set_len(4096).unwrap_err().raw_os_error(), eperm);
         bells.ring(0);
         bells.ring(bells.host());
         // The memory is private to the user.
@@ -520,5 +511,89 @@ mod tests {
             })
         ));
         std::fs::remove_file(Doorbells::path(&r)).unwrap();
+    }
+}
+
+/// The doorbell's protocol under loom (`scripts/loom.sh`), on the real [`Line`] code: every
+/// interleaving of ringers and a waiter that sleeps at once (no spin, no time-out, so a lost
+/// ring is a deadlock that loom reports).
+#[cfg(all(test, feature = "loom"))]
+mod model {
+    use super::*;
+    use sync_shim::{thread, Arc, UnsafeCell};
+
+    /// Sleeps until rung: no poll first, no time-out.
+    fn wait_for_ring(line: &Line, seen: &mut u32) {
+        assert!(line.wait(seen, false, || false, || Some(Duration::MAX)));
+    }
+
+    /// What a ringer wrote before it rang, which the woken waiter reads.
+    struct Payload(UnsafeCell<u32>);
+    // SAFETY: written by the ringer before its ring, read by the waiter after its wake: the
+    // order the model checks.
+    unsafe impl Sync for Payload {}
+
+    /// One ringer, one waiter: the ring is never lost, and what the ringer wrote before it is
+    /// seen after the wake.
+    #[test]
+    fn a_ring_is_never_lost_and_what_came_before_it_is_seen() {
+        sync_shim::model(|| {
+            let line = Arc::new(Line::default());
+            let payload = Arc::new(Payload(UnsafeCell::new(0)));
+            let ringer = {
+                let (line, payload) = (line.clone(), payload.clone());
+                thread::spawn(move || {
+                    // SAFETY: see `Payload`.
+                    payload.0.with_mut(|p| unsafe { *p = 7 });
+                    line.ring();
+                })
+            };
+            let mut seen = 0;
+            wait_for_ring(&line, &mut seen);
+            // SAFETY: see `Payload`.
+            assert_eq!(payload.0.with(|p| unsafe { *p }), 7);
+            assert_eq!(seen, 1);
+            ringer.join().unwrap();
+        });
+    }
+
+    /// Two ringers and a waiter that waits again after each wake until it has seen both rings:
+    /// no ring is lost, whichever order they come in.
+    #[test]
+    fn two_ringers_wake_a_waiter_until_it_has_seen_both() {
+        sync_shim::model(|| {
+            let line = Arc::new(Line::default());
+            let ringers: Vec<_> = (0..2)
+                .map(|_| {
+                    let line = line.clone();
+                    thread::spawn(move || line.ring())
+                })
+                .collect();
+            let mut seen = 0;
+            while seen < 2 {
+                wait_for_ring(&line, &mut seen);
+            }
+            for r in ringers {
+                r.join().unwrap();
+            }
+        });
+    }
+
+    /// A waiter that polls once before it sleeps: a ring during the poll or during the way to
+    /// sleep is caught.
+    #[test]
+    fn a_ring_while_the_waiter_polls_is_caught() {
+        sync_shim::model(|| {
+            let line = Arc::new(Line::default());
+            let ringer = {
+                let line = line.clone();
+                thread::spawn(move || line.ring())
+            };
+            let mut polls = 1;
+            let mut seen = 0;
+            let spinning = || std::mem::replace(&mut polls, 0) > 0;
+            assert!(line.wait(&mut seen, true, spinning, || Some(Duration::MAX)));
+            ringer.join().unwrap();
+        });
     }
 }

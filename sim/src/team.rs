@@ -11,9 +11,11 @@
 //! (another simulation on another thread) does its work alone.
 
 use std::ops::Range;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
-use std::time::{Duration, Instant};
+use std::sync::OnceLock;
+use std::time::Duration;
+// The primitives are std's, or loom's under the model (`model` below; sync-shim's doc).
+use sync_shim::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use sync_shim::{spin_loop, thread, Arc, Instant, Mutex, UnsafeCell};
 
 /// How long a worker polls for the next job before it parks.
 const SPIN: Duration = Duration::from_millis(2);
@@ -28,9 +30,11 @@ struct Shared {
     done: AtomicUsize,
     /// The current job, valid while `run` waits (its lifetime erased): written before the
     /// generation's bump (release), read after it is seen (acquire).
-    job: std::cell::UnsafeCell<*const Job>,
+    job: UnsafeCell<*const Job>,
     /// A worker's job panicked.
     panicked: AtomicBool,
+    /// The team is dropped: workers return.
+    stop: AtomicBool,
 }
 
 // SAFETY: `job` is written only by the caller holding `Team::busy`, before the generation bump
@@ -42,7 +46,7 @@ unsafe impl Send for Shared {}
 /// The team: worker threads, and the lock a caller holds while it uses them.
 struct Team {
     shared: Arc<Shared>,
-    workers: Vec<std::thread::Thread>,
+    workers: Vec<thread::JoinHandle<()>>,
     busy: Mutex<()>,
 }
 
@@ -51,18 +55,17 @@ impl Team {
         let shared = Arc::new(Shared {
             generation: AtomicU64::new(0),
             done: AtomicUsize::new(0),
-            job: std::cell::UnsafeCell::new(std::ptr::null::<fn(usize)>() as *const Job),
+            job: UnsafeCell::new(std::ptr::null::<fn(usize)>() as *const Job),
             panicked: AtomicBool::new(false),
+            stop: AtomicBool::new(false),
         });
         let workers = (1..=workers)
             .map(|part| {
                 let shared = shared.clone();
-                std::thread::Builder::new()
+                thread::Builder::new()
                     .name(format!("tick-worker-{part}"))
                     .spawn(move || work(&shared, part))
                     .expect("a worker thread starts")
-                    .thread()
-                    .clone()
             })
             .collect();
         Self {
@@ -103,13 +106,13 @@ impl Team {
         // job's generation bump and their `done` count, which this call waits for before `f`
         // goes out of scope. Writing it is ours alone: we hold `busy`, and no worker reads it
         // until the bump below.
-        unsafe {
-            *s.job.get() = std::mem::transmute::<*const (dyn Fn(usize) + Sync + '_), *const Job>(f);
-        }
+        s.job.with_mut(|job| unsafe {
+            *job = std::mem::transmute::<*const (dyn Fn(usize) + Sync + '_), *const Job>(f);
+        });
         s.done.store(0, Ordering::Relaxed);
         s.generation.fetch_add(1, Ordering::Release);
         for w in &self.workers {
-            w.unpark();
+            thread::unpark(w.thread());
         }
         // The workers use `f` until they count themselves done: wait for them even if our own
         // share panics, and only then let the panic go on.
@@ -119,9 +122,9 @@ impl Team {
             // A worker that is not running (a VM pause, a real-time process on its CPU) is not
             // waited for at full spin: after SPIN the caller yields its CPU between looks.
             if since.elapsed() > SPIN {
-                std::thread::yield_now();
+                thread::yield_now();
             } else {
-                std::hint::spin_loop();
+                spin_loop();
             }
         }
         let worker_panicked = s.panicked.swap(false, Ordering::Relaxed);
@@ -134,6 +137,19 @@ impl Team {
     }
 }
 
+impl Drop for Team {
+    /// Stops the workers and waits for them (the process's team lives for good; a team made for
+    /// a model is dropped at its end).
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Release);
+        for w in self.workers.drain(..) {
+            thread::unpark(w.thread());
+            // A worker's job's panic was caught and reported to its caller.
+            let _ = w.join();
+        }
+    }
+}
+
 fn work(s: &Shared, part: usize) {
     let mut seen = 0u64;
     loop {
@@ -143,16 +159,21 @@ fn work(s: &Shared, part: usize) {
             if g != seen {
                 break g;
             }
+            if s.stop.load(Ordering::Acquire) {
+                return;
+            }
+            // A park's time-out is no part of the hand-over (an unpark before the park makes it
+            // return at once; the model checks it without one): it only bounds a lost wake-up.
             if since.elapsed() > SPIN {
-                std::thread::park_timeout(Duration::from_millis(100));
+                thread::park_timeout(Duration::from_millis(100));
             } else {
-                std::hint::spin_loop();
+                spin_loop();
             }
         };
         seen = generation;
         // SAFETY: see `Team::run`: written before the generation we acquired, and alive until
         // our `done` count below.
-        let f: &Job = unsafe { &**s.job.get() };
+        let f: &Job = s.job.with(|job| unsafe { &**job });
         if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(part))).is_err() {
             s.panicked.store(true, Ordering::Relaxed);
         }
@@ -252,7 +273,7 @@ pub fn shared_jobs() -> u64 {
     SHARED.with(std::cell::Cell::get)
 }
 
-#[cfg(test)]
+#[cfg(all(test, not(feature = "loom")))]
 mod tests {
     use super::*;
 
@@ -297,5 +318,79 @@ mod tests {
                 "item {bad}: every item done after the panic"
             );
         }
+    }
+}
+
+/// The team under loom (`scripts/loom.sh`): every interleaving of the hand-over and the count of
+/// done parts, with each part's result in a cell that loom watches, so that a read of a result
+/// that does not happen after its write is reported as a race.
+#[cfg(all(test, feature = "loom"))]
+mod model {
+    use super::*;
+
+    /// One result per part.
+    struct Results(Vec<UnsafeCell<u32>>);
+    // SAFETY: part `i` writes only cell `i`, inside a job; the caller reads them only after
+    // `run` has returned (which is what the model checks).
+    unsafe impl Sync for Results {}
+
+    impl Results {
+        fn new(parts: usize) -> Self {
+            Self((0..parts).map(|_| UnsafeCell::new(0)).collect())
+        }
+
+        /// The job of round `round`: each part writes it into its cell.
+        fn job(&self, round: u32) -> impl Fn(usize) + Sync + '_ {
+            move |part| {
+                // SAFETY: this part's cell alone (see `Sync`).
+                self.0[part].with_mut(|p| unsafe { *p = round })
+            }
+        }
+
+        fn all(&self, round: u32) -> bool {
+            self.0.iter().all(|c| {
+                // SAFETY: after `run`, which the model checks.
+                c.with(|p| unsafe { *p }) == round
+            })
+        }
+    }
+
+    /// One caller, one worker, two jobs in a row: every part of each is done, and seen done,
+    /// when `run` returns; the worker then stops.
+    #[test]
+    fn a_caller_sees_every_part_of_every_job_done() {
+        sync_shim::model(|| {
+            let team = Team::new(1);
+            let results = Results::new(team.parts());
+            for round in 1..=2 {
+                assert!(team.run(&results.job(round)));
+                assert!(results.all(round), "round {round}");
+            }
+        });
+    }
+
+    /// Two callers at once on a team of one worker: one has the team, the other finds it busy
+    /// and does its share alone; neither sees the other's job, each sees its own done.
+    #[test]
+    fn two_callers_each_see_their_own_job_done() {
+        sync_shim::model(|| {
+            let team = Arc::new(Team::new(1));
+            let callers: Vec<_> = (1..=2u32)
+                .map(|round| {
+                    let team = team.clone();
+                    thread::spawn(move || {
+                        let results = Results::new(team.parts());
+                        let job = results.job(round);
+                        if !team.run(&job) {
+                            (0..team.parts()).for_each(&job);
+                        }
+                        assert!(results.all(round), "caller {round}");
+                    })
+                })
+                .collect();
+            for c in callers {
+                c.join().unwrap();
+            }
+        });
     }
 }
