@@ -26,17 +26,11 @@ struct Route {
     due: i64,
     /// The unclamped delay of that delivery, s.
     raw: f64,
-    /// Loss, jitter, duplication, outages (`None`: a perfect edge but for the delay): the
-    /// receiver's end of the edge.
-    impaired: Option<Box<Arrival>>,
-}
-
-/// The receiver's end of an impaired edge: which of the sender's [`Outbox::impaired`] fates are
-/// its own, and the sample it holds.
-#[derive(Clone, Debug)]
-struct Arrival {
-    link: usize,
+    /// The newest sample delivered so far: what the receiver holds until a newer one arrives.
     held: Option<NeighbourSample<f64>>,
+    /// Loss, jitter, duplication, outages (`None`: a perfect edge but for the delay): which of
+    /// the sender's [`Outbox::impaired`] fates are this edge's.
+    impaired: Option<usize>,
 }
 
 /// What became of one sample on an impaired edge.
@@ -123,7 +117,8 @@ impl Impaired {
 
 /// The newest sample in a sender's history `ring` with a tick ≤ `m`, if it still holds one.
 /// Normally that is sample `m` itself; while a faulted sender publishes nothing, the last one it
-/// sent is held.
+/// sent. The history is only as long as the longest delay: what a route delivered before may
+/// be gone from it, so the route holds that sample itself (`Route::held`).
 fn newest_at_or_before(ring: &[Slot], capacity: usize, m: i64) -> Option<NeighbourSample<f64>> {
     if m < 0 {
         return None;
@@ -319,14 +314,22 @@ impl Senders<'_> {
             let (m, raw) = (route.due, route.raw);
             let j = route.from.index();
             let outbox = &self.outboxes[j];
-            let got = match &mut route.impaired {
-                None => newest_at_or_before(&outbox.ring, self.capacity, m),
-                Some(a) => {
+            match route.impaired {
+                // Never older than the sample held: a sender that missed ticks (a late agent in
+                // real time) left slots of its history unfilled, holding a round before's.
+                None => match newest_at_or_before(&outbox.ring, self.capacity, m) {
+                    Some(s) if route.held.is_none_or(|h| h.sent_tick <= s.sent_tick) => {
+                        route.held = Some(s)
+                    }
+                    _ => {}
+                },
+                Some(link) => {
                     let x = (t - raw.max(0.0)) / self.period;
-                    outbox.impaired[a.link].arrive(&mut a.held, &outbox.ring, self.capacity, m, x);
-                    a.held
+                    let ring = &outbox.ring;
+                    outbox.impaired[link].arrive(&mut route.held, ring, self.capacity, m, x);
                 }
-            };
+            }
+            let got = route.held;
             *slot = match got {
                 Some(sample) => sample,
                 None => {
@@ -435,11 +438,9 @@ impl Network {
                                 lost: 0,
                                 duplicated: 0,
                             });
-                            Box::new(Arrival {
-                                link: sender.len() - 1,
-                                held: None,
-                            })
+                            sender.len() - 1
                         }),
+                        held: None,
                     })
                     .collect()
             })
@@ -555,7 +556,7 @@ impl Network {
             .flat_map(|(i, rs)| {
                 rs.iter().map(move |r| {
                     let outbox = &self.outboxes[r.from.index()];
-                    let imp = r.impaired.as_ref().map(|a| &outbox.impaired[a.link]);
+                    let imp = r.impaired.map(|link| &outbox.impaired[link]);
                     EdgeStats {
                         to: AgentId::from_index(i),
                         from: r.from,
@@ -734,6 +735,60 @@ mod hold_tests {
             out[0].sent_tick, 5000,
             "fresh samples flow again after a restart"
         );
+    }
+
+    /// A sender that misses ticks (a late agent in real time) leaves slots of its history
+    /// unfilled, holding samples of a round before: whatever it misses, under the paper's
+    /// time-varying delay z (1.3 s at most, the history's length with two ticks to spare),
+    /// every delivery is the newest sample sent at or before the delay rule's tick, and never
+    /// older than the one before.
+    #[test]
+    fn a_sender_that_misses_ticks_is_held_at_its_newest_sample_never_an_older_one() {
+        let paper = Scenario::paper();
+        let z = paper.agents[0].neighbours[1].delay;
+        assert!(
+            (z.offset + z.amplitude - 1.3).abs() < 1e-12,
+            "the paper's delay z"
+        );
+        let s = super::tests::one_edge(z, None);
+        let mut net = Network::new(&s, vec![[0.0; 2]; 2]);
+        let sample = |k: u64| NeighbourSample {
+            sent_tick: k as i64,
+            sent_t: k as f64 * 1e-3,
+            dxh: [k as f64, 0.0],
+            dxh_dot: [0.0; 2],
+            from: AgentId::from_index(1),
+        };
+        // Runs of missed ticks, 1 to 16 long, one tick in eight on average (xorshift).
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rand = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let (mut published, mut missing, mut last) = (Vec::new(), 0u64, i64::MIN);
+        let mut out = [sample(0)];
+        for k in 0..8000u64 {
+            net.deliver(k, AgentId::from_index(0), &mut out);
+            let due = s.agents[0].neighbours[0].sample_number(k, s.period).0;
+            let newest = published.iter().rev().find(|&&p| p as i64 <= due).copied();
+            let got = out[0].sent_tick;
+            assert!(got >= last, "tick {k}: sample {got} after sample {last}");
+            if let Some(newest) = newest {
+                assert_eq!(got, newest as i64, "tick {k}: due {due}");
+            }
+            last = got;
+            if missing == 0 && rand() % 8 == 0 {
+                missing = 1 + rand() % 16;
+            }
+            if missing > 0 {
+                missing -= 1;
+            } else {
+                net.publish(AgentId::from_index(1), sample(k)).unwrap();
+                published.push(k);
+            }
+        }
     }
 
     #[test]
