@@ -104,7 +104,7 @@ pub fn run(sweep: &Sweep, job: Job) -> Row {
     };
     match outcome(&s, job.controller, sweep.float) {
         Ok(o) => row(sweep, job, values, &s, &o),
-        Err(e) => unrun(Status::Failed, e, values),
+        Err(e) => unrun(Status::Failed, report::error_chain(&e), values),
     }
 }
 
@@ -135,12 +135,10 @@ fn outcome(
     s: &scenario::Scenario,
     kind: ControllerKind,
     float: sim::FloatType,
-) -> Result<Outcome, String> {
+) -> Result<Outcome, sim::SimError> {
     // Samples already share the CPUs (one per thread): each runs its ticks on its own thread.
-    let mut bank = InProcess::new(s, kind, float)
-        .map_err(|e| report::error_chain(&e))?
-        .serial();
-    sim::simulate(s, &mut bank, std::io::sink(), |_| true).map_err(|e| report::error_chain(&e))
+    let mut bank = InProcess::new(s, kind, float)?.serial();
+    Ok(sim::simulate(s, &mut bank, std::io::sink(), |_| true)?)
 }
 
 /// The sweep's view of outcome `o` of scenario `s`.

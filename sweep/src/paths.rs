@@ -45,25 +45,36 @@ fn walk<'a>(
     }
 }
 
+/// A value a path matched that is not a number: its concrete path.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NotNumber {
+    /// An element of a matched array.
+    #[error("{0} is not a number")]
+    Element(String),
+    /// A matched value, neither a number nor an array.
+    #[error("{0} is not a number or an array of numbers")]
+    Value(String),
+}
+
 /// The numbers of the values `path` matches, each with its concrete path (an array of numbers
 /// gives one entry per element); `Err` names a matched value that is not a number.
 pub fn numbers<'a>(
     table: &'a mut toml::Table,
     path: &str,
-) -> Result<Vec<(String, &'a mut toml::Value)>, String> {
+) -> Result<Vec<(String, &'a mut toml::Value)>, NotNumber> {
     let mut out = Vec::new();
     for (at, v) in matches(table, path) {
         match v {
             toml::Value::Array(a) => {
                 for (i, e) in a.iter_mut().enumerate() {
                     if number(e).is_none() {
-                        return Err(format!("{at}.{} is not a number", i + 1));
+                        return Err(NotNumber::Element(format!("{at}.{}", i + 1)));
                     }
                     out.push((format!("{at}.{}", i + 1), e));
                 }
             }
             v if number(v).is_some() => out.push((at, v)),
-            _ => return Err(format!("{at} is not a number or an array of numbers")),
+            _ => return Err(NotNumber::Value(at)),
         }
     }
     Ok(out)

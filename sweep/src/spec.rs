@@ -316,7 +316,7 @@ impl Sweep {
                 }
             };
             check_field(&mut base, &v.field, !matches!(dist, Dist::Choice(_)))
-                .map_err(|m| err(&at("field"), m))?;
+                .map_err(|m| err(&at("field"), m.to_string()))?;
             vary.push(Vary {
                 field: v.field,
                 dist,
@@ -346,7 +346,7 @@ impl Sweep {
                     // Every drawn field must be there in each scenario, as in the base.
                     for v in &vary {
                         check_field(&mut table, &v.field, !matches!(v.dist, Dist::Choice(_)))
-                            .map_err(|m| err(&where_, m))?;
+                            .map_err(|m| err(&where_, m.to_string()))?;
                     }
                     let label = path
                         .file_stem()
@@ -397,7 +397,8 @@ impl Sweep {
                 }
             };
             let numeric = settings.iter().any(|s| matches!(s, Setting::Factor(_)));
-            check_field(&mut base, &field, numeric).map_err(|m| err(&at("field"), m))?;
+            check_field(&mut base, &field, numeric)
+                .map_err(|m| err(&at("field"), m.to_string()))?;
             grid.push(Grid { field, settings });
         }
         let sweep = Self {
@@ -569,15 +570,26 @@ impl Sweep {
     }
 }
 
+/// A field a sweep varies that its scenario cannot vary.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+enum FieldError {
+    /// It names a value that is not a number, where numbers are drawn or scaled.
+    #[error(transparent)]
+    NotNumber(#[from] paths::NotNumber),
+    /// It names nothing.
+    #[error("`{0}` names nothing in the base scenario")]
+    NamesNothing(String),
+}
+
 /// Whether `field` names at least one value of `base` (numbers, when `numeric`).
-fn check_field(base: &mut toml::Table, field: &str, numeric: bool) -> Result<(), String> {
+fn check_field(base: &mut toml::Table, field: &str, numeric: bool) -> Result<(), FieldError> {
     let n = if numeric {
         paths::numbers(base, field)?.len()
     } else {
         paths::matches(base, field).len()
     };
     if n == 0 {
-        return Err(format!("`{field}` names nothing in the base scenario"));
+        return Err(FieldError::NamesNothing(field.into()));
     }
     Ok(())
 }
