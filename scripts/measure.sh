@@ -105,12 +105,12 @@ rtf10k=$(json "$out/scale10k.json" "'%.2f' % d[0]['real_time_factor']")
 rtf10krec=$(json "$out/scale10k.json" "'%.2f' % d[0]['recorded_real_time_factor']")
 
 if command -v qemu-system-arm >/dev/null; then
-    report=$(bash controller/firmware/size-report.sh 2>/dev/null)
+    report=$(bash firmware/size-report.sh 2>/dev/null)
     fig() { echo "$report" | grep -E "^$1" | grep "$2" | sed -E "s/.*$2 ([0-9]+).*/\1/" | head -1; }
     lit=$(fig "literal:" "instructions per step"); chain=$(fig "chain-rule:" "instructions per step")
     stack=$(fig "literal:" "stack of one step"); state=$(fig "controller state:" "controller state:")
     flash=$(echo "$report" | grep "total: step code" | awk '{print $1}')
-    fwimg=${CARGO_TARGET_DIR:-controller/firmware/target}/thumbv7em-none-eabihf/release/pil
+    fwimg=${CARGO_TARGET_DIR:-firmware/target}/thumbv7em-none-eabihf/release/pil
     pil1=$(elapsed "$bin/sim-host" run --float f32 --firmware 1 --firmware-image "$fwimg" --no-figures --out "$out/pil1")
     "$bin/sim-host" run --float f32 --firmware all --firmware-image "$fwimg" --duration 2 --no-figures --out "$out/pil6" >/dev/null 2>&1
     complete "$out/pil1"; complete "$out/pil6"

@@ -1,4 +1,4 @@
-//! The firmware's side of the PIL link (controller/firmware/src/bin/pil.rs): whatever bytes the
+//! The firmware's side of the PIL link (firmware/src/bin/pil.rs): whatever bytes the
 //! host sends, with whatever timer ticks between them, `pil::Target` never panics and keeps what
 //! pil/src/lib.rs and pil/src/target.rs say of it. Every frame the decoder ends (a message or an
 //! error) goes to `Target::receive`, and every answer is checked against a model of the
@@ -27,7 +27,7 @@ use pil::{
 use project_fuzz::{line_bytes, ops, Op};
 use shared::MAX_NEIGHBOURS;
 
-/// The firmware's controller size (controller/firmware/src/bin/pil.rs).
+/// The firmware's controller size (firmware/src/bin/pil.rs).
 const N: usize = MAX_NEIGHBOURS;
 
 fuzz_target!(|data: &[u8]| {

@@ -48,7 +48,7 @@ pub fn qemu(image: &Path, uart: &[&str]) -> Command {
     cmd
 }
 
-/// Where `cd controller/firmware && cargo build --release` puts the processor-in-the-loop
+/// Where `cd firmware && cargo build --release` puts the processor-in-the-loop
 /// image: under `$CARGO_TARGET_DIR` when it is set (now, or when this program was built), else
 /// in the firmware's own `target/`.
 pub fn default_image() -> PathBuf {
@@ -56,7 +56,7 @@ pub fn default_image() -> PathBuf {
     let candidates = [
         std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from),
         option_env!("CARGO_TARGET_DIR").map(PathBuf::from),
-        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("../controller/firmware/target")),
+        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware/target")),
     ];
     let images: Vec<PathBuf> = candidates
         .into_iter()
@@ -113,7 +113,7 @@ pub fn check_image(path: &Path) -> Result<(), FirmwareError> {
 #[derive(Debug, thiserror::Error)]
 pub enum FirmwareError {
     /// The image does not exist or is not a file.
-    #[error("firmware image {}: not found (build it: cd controller/firmware && cargo build --release; or pass --firmware-image)", .0.display())]
+    #[error("firmware image {}: not found (build it: cd firmware && cargo build --release; or pass --firmware-image)", .0.display())]
     NoImage(PathBuf),
     /// The image cannot be read (not a regular file, too large).
     #[error("firmware image {}", path.display())]

@@ -123,7 +123,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "AGENTS")]
     pub firmware: Option<String>,
     /// The image `--firmware` agents boot (default: the `pil` image of
-    /// `cd controller/firmware && cargo build --release`).
+    /// `cd firmware && cargo build --release`).
     #[arg(long, value_name = "PATH")]
     pub firmware_image: Option<PathBuf>,
     /// An agent whose controller is the firmware on a board behind a serial port (921,600 baud,

@@ -1,4 +1,4 @@
-//! The firmware (controller/firmware) on a Cortex-M4F under QEMU (mps2-an386): its self-test at
+//! The firmware (firmware) on a Cortex-M4F under QEMU (mps2-an386): its self-test at
 //! a fixed 1 kHz rate (the same bits as the host's f32 computation, the figures of
 //! docs/PORTING.md), and processor-in-the-loop runs where its image controls agents of a
 //! `sim-host run` over the board's UART.
@@ -98,7 +98,7 @@ fn documented() -> std::collections::HashMap<String, u64> {
 
 /// The bytes of the step's code and its math in the self-test's image (where the step is a
 /// function of its own): the symbols of the core and `trig`, their error formatting aside, as
-/// `controller/firmware/size-report.sh` counts them.
+/// `firmware/size-report.sh` counts them.
 fn step_flash() -> u64 {
     let nm = Command::new("arm-none-eabi-nm")
         .args(["-S", "-C"])
@@ -168,7 +168,7 @@ fn the_self_test_converges_matches_the_host_bit_for_bit_and_its_figures_are_docu
         assert!(
             value.abs_diff(want) <= band,
             "{name}: measured {value}, docs/PORTING.md says {want} (±{band}): re-measure with \
-             controller/firmware/size-report.sh and update the table"
+             firmware/size-report.sh and update the table"
         );
     }
 }

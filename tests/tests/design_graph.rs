@@ -16,7 +16,7 @@ fn root() -> PathBuf {
 
 /// The workspaces whose crates the graph draws: the main one and the firmware's (excluded from
 /// the main one: it builds for the Cortex-M4F only).
-const MANIFESTS: [&str; 2] = ["Cargo.toml", "controller/firmware/Cargo.toml"];
+const MANIFESTS: [&str; 2] = ["Cargo.toml", "firmware/Cargo.toml"];
 
 /// Each crate of the workspace of `manifest` and its normal dependencies on crates by path
 /// (the project's own).

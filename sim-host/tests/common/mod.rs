@@ -99,7 +99,7 @@ pub fn run_for(name: &str, inject: &str, duration: &str, extra: &[&str]) -> Path
 
 /// The firmware's crate (its own workspace).
 pub fn firmware_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../controller/firmware")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware")
 }
 
 /// A fresh, empty directory for test `name`, unique to this process.
@@ -121,7 +121,7 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
-/// Builds the firmware (`controller/firmware`, its own workspace) with the extra cargo
+/// Builds the firmware (`firmware`, its own workspace) with the extra cargo
 /// arguments `extra` (a board's features, a target folder) and returns its images by name
 /// (`rehearsal`, `pil`), as cargo reports them: wherever `CARGO_TARGET_DIR` or a config puts
 /// them.
