@@ -1,6 +1,7 @@
 //! `sim-host agent`: one controller process of a HIL run.
 
-use crate::cli::{fail, AgentArgs, InputError};
+use crate::cli::AgentArgs;
+use crate::input::{check_period_ns, check_run_name, fail, InputError};
 use hil::agent::Exit;
 use shared::AgentId;
 use std::process::ExitCode;
@@ -11,7 +12,7 @@ const HOST_GONE: u8 = 3;
 /// Runs one agent until its host stops the run or dies.
 pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
     // Read as the host reads it: the host checks the digest at every tick.
-    let scenario = match crate::run::scenario(&cli.source, cli.controller, cli.float) {
+    let scenario = match crate::input::scenario(&cli.source, cli.controller, cli.float) {
         Ok((s, _)) => s,
         Err(e) => return fail(&e, 2),
     };
@@ -26,8 +27,8 @@ pub fn main(cli: AgentArgs, allocations: fn() -> u64) -> ExitCode {
         );
         return fail(&e, 2);
     };
-    if let Err(e) = crate::run::check_run_name("--run", &cli.run)
-        .and_then(|()| crate::run::check_period_ns("--period-ns", cli.period_ns))
+    if let Err(e) = check_run_name("--run", &cli.run)
+        .and_then(|()| check_period_ns("--period-ns", cli.period_ns))
     {
         return fail(&e, 2);
     }

@@ -1,24 +1,25 @@
-//! The command line: `run`, `agent`, `check`, `generate`. Bad input exits with 2 and a message
-//! naming the place; a run that fails after it started exits with 1.
+//! The command line's shape: `run`, `agent`, `sweep`, `generate`, `check` and their flags (clap);
+//! nothing here acts on them. Bad input exits with 2 and a message naming the place
+//! (the `input` module); a run that fails after it started exits with 1.
 
 use clap::{Parser, Subcommand};
 use hil::HilMode;
-use report::{error_chain, Mode, Neighbours, Trigger, Wait};
-use scenario::{Scenario, ScenarioError};
+use report::{Mode, Neighbours, Trigger, Wait};
 use sim::{ControllerKind, FloatType};
-use std::path::{Path, PathBuf};
-use std::process::ExitCode;
+use std::path::PathBuf;
 
 /// Adaptive task-space cooperative tracking of networked robot arms: the host side.
 #[derive(Parser, Debug)]
 #[command(name = "sim-host", version, about)]
 pub struct Cli {
+    /// What to do.
     #[command(subcommand)]
-    command: Command,
+    pub command: Command,
 }
 
+/// The subcommands.
 #[derive(Subcommand, Debug)]
-enum Command {
+pub enum Command {
     /// Runs a scenario and writes timeseries.csv, summary.json, figures/ and report.md.
     Run(RunArgs),
     /// One agent's controller as its own process, talking to a host run only through iceoryx2.
@@ -218,163 +219,20 @@ pub struct SweepArgs {
 pub struct GenerateArgs {
     /// Number of agents.
     #[arg(long)]
-    agents: usize,
+    pub agents: usize,
     /// Extra random incoming edges per agent besides the ring's.
     #[arg(long, default_value_t = 2)]
-    chords: usize,
+    pub chords: usize,
     /// Random seed.
     #[arg(long, default_value_t = 1)]
-    seed: u64,
+    pub seed: u64,
     /// Simulated duration written into the scenario, s.
     #[arg(long, default_value_t = 20.0)]
-    duration: f64,
+    pub duration: f64,
     /// Output file.
     #[arg(long)]
-    out: PathBuf,
+    pub out: PathBuf,
     /// Replace `--out` if it exists.
     #[arg(long)]
-    force: bool,
-}
-
-/// Bad input: a flag or a file. Exit code 2, before any output is touched.
-#[derive(Debug, thiserror::Error)]
-pub enum InputError {
-    /// A scenario that does not validate.
-    #[error(transparent)]
-    Scenario(#[from] ScenarioError),
-    /// A flag out of range.
-    #[error("{flag}: {message}")]
-    Flag {
-        /// The flag.
-        flag: &'static str,
-        /// What is wrong.
-        message: String,
-    },
-    /// A file named on the command line that cannot be opened.
-    #[error("{}", path.display())]
-    File {
-        /// The file.
-        path: PathBuf,
-        /// What the OS said.
-        #[source]
-        cause: std::io::Error,
-    },
-    /// An output folder that cannot be used.
-    #[error(transparent)]
-    Output(#[from] crate::outputs::OutputError),
-    /// A scenario that cannot be generated.
-    #[error("generate")]
-    Generate(#[from] scenario::generate::GenerateError),
-    /// A `--duration` that does not fit the scenario's period.
-    #[error("--duration")]
-    Duration(#[from] scenario::DurationError),
-    /// A sweep file that cannot be used.
-    #[error(transparent)]
-    Sweep(#[from] sweep::SpecError),
-    /// A file the program reads, refused by the gate ([`gate`]).
-    #[error("{}", path.display())]
-    Read {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        #[source]
-        cause: gate::ReadError,
-    },
-    /// A firmware image that cannot be booted.
-    #[error("{flag}")]
-    Firmware {
-        /// The flag that named it.
-        flag: &'static str,
-        /// Why.
-        #[source]
-        cause: hil::firmware::FirmwareError,
-    },
-    /// A file a sweep's folder keeps that is not as the sweep wrote it.
-    #[error("{}:{line}: {message}", path.display())]
-    Kept {
-        /// The list of the kept files' digests.
-        path: PathBuf,
-        /// Its line.
-        line: usize,
-        /// What is wrong.
-        message: String,
-    },
-}
-
-impl InputError {
-    /// A bad `flag`.
-    pub fn flag(flag: &'static str, message: impl Into<String>) -> Self {
-        Self::Flag {
-            flag,
-            message: message.into(),
-        }
-    }
-}
-
-/// The scenario at `path`, or the built-in paper scenario.
-pub fn load(path: Option<&Path>) -> Result<Scenario, ScenarioError> {
-    match path {
-        Some(p) => Scenario::load(p),
-        None => Ok(Scenario::paper()),
-    }
-}
-
-/// Prints `e` with its causes; exit code `code`.
-pub fn fail(e: &(dyn std::error::Error + 'static), code: u8) -> ExitCode {
-    report::say!("error: {}", error_chain(e));
-    ExitCode::from(code)
-}
-
-fn generate(g: GenerateArgs) -> Result<(), InputError> {
-    let spec = scenario::generate::Generate {
-        agents: g.agents,
-        chords: g.chords,
-        seed: g.seed,
-        duration: g.duration,
-    };
-    crate::outputs::check_file(&g.out, g.force)?;
-    let (text, s) = scenario::generate::generate(&spec)?;
-    crate::outputs::write_file(&g.out, text.as_bytes())?;
-    report::say!(
-        "wrote {} ({} agents, {} edges)",
-        g.out.display(),
-        s.agents.len(),
-        s.edges().count()
-    );
-    Ok(())
-}
-
-fn check(scenario: Option<&Path>, json: bool) -> Result<(), InputError> {
-    let s = load(scenario)?;
-    let f = scenario::check::check(&s);
-    let text = if json {
-        serde_json::to_string_pretty(&f).expect("findings serialize") + "\n"
-    } else {
-        f.render(&s)
-    };
-    // A reader that stops early (`| head`) is not an error of ours.
-    match std::io::Write::write_all(&mut std::io::stdout().lock(), text.as_bytes()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(InputError::File {
-            path: PathBuf::from("(standard output)"),
-            cause: e,
-        }),
-        _ => Ok(()),
-    }
-}
-
-/// Parses the arguments and runs; the process's exit code. `allocations` reads the process's
-/// allocation counter.
-pub fn main(allocations: fn() -> u64) -> ExitCode {
-    let cli = Cli::parse();
-    let done = match cli.command {
-        Command::Agent(a) => return crate::agent::main(a, allocations),
-        Command::Run(args) => return crate::run::main(args, allocations),
-        Command::Sweep(a) => return crate::sweep::main(a),
-        Command::Generate(g) => generate(g),
-        Command::Check { scenario, json } => check(scenario.as_deref(), json),
-    };
-    match done {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => fail(&e, 2),
-    }
+    pub force: bool,
 }

@@ -3,10 +3,16 @@
 #![forbid(unsafe_code)]
 
 mod agent;
+mod check;
 mod cli;
+mod generate;
+mod input;
 mod outputs;
 mod run;
 mod sweep;
+
+use clap::Parser;
+use std::process::ExitCode;
 
 use timing::CountingAllocator;
 
@@ -15,11 +21,28 @@ use timing::CountingAllocator;
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
-fn main() -> std::process::ExitCode {
+fn main() -> ExitCode {
     // iceoryx2 warns at length (kilobytes of its internal state) about what this program
     // reports itself in one line (a refused process, a port taken): its errors only, unless
     // IOX2_LOG_LEVEL asks for more.
     use iceoryx2::prelude::{set_log_level_from_env_or, LogLevel};
     set_log_level_from_env_or(LogLevel::Error);
-    cli::main(CountingAllocator::count)
+    run(CountingAllocator::count)
+}
+
+/// Parses the arguments and runs; the process's exit code. `allocations` reads the process's
+/// allocation counter.
+fn run(allocations: fn() -> u64) -> ExitCode {
+    let cli = cli::Cli::parse();
+    let done = match cli.command {
+        cli::Command::Agent(a) => return agent::main(a, allocations),
+        cli::Command::Run(args) => return run::main(args, allocations),
+        cli::Command::Sweep(a) => return sweep::main(a),
+        cli::Command::Generate(g) => generate::generate(g),
+        cli::Command::Check { scenario, json } => check::check(scenario.as_deref(), json),
+    };
+    match done {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => input::fail(&e, 2),
+    }
 }

@@ -79,9 +79,7 @@ const WRITTEN: [&str; 4] = ["timeseries.csv", "summary.json", "report.md", FIGUR
 
 /// The folders a run or a sweep writes inside its output folder (the figures, a sweep's grid
 /// scenarios): each must be a real folder, not a link.
-pub const FOLDERS: [&str; 2] = [FIGURES, GRID];
-/// The folder of a sweep's kept grid scenarios, inside its output folder.
-pub const GRID: &str = "grid";
+pub const FOLDERS: [&str; 2] = [FIGURES, sweep::folder::GRID];
 
 /// Whether `name` is one this program writes, under its own or its temporary name.
 fn is_ours(name: &str) -> bool {

@@ -2,7 +2,8 @@
 //! iceoryx2), runs the tick loop, then writes the outputs. Outputs are touched only once the
 //! controllers are running, so a rejected run leaves a previous run's files alone.
 
-use crate::cli::{fail, load, InputError, RunArgs, ScenarioArgs};
+use crate::cli::RunArgs;
+use crate::input::{check_run_name, fail, rate_period_ns, scenario, within, FromSweep, InputError};
 use crate::outputs::{OutputError, Outputs};
 use hil::supervisor::AgentCommand;
 use hil::{Hil, HilError, HilMode, HilOptions, RunFiles};
@@ -10,7 +11,7 @@ use report::{Neighbours, RunSetup, Summary};
 use scenario::Scenario;
 use shared::AgentId;
 use sim::agents::BuildError;
-use sim::{ControllerBank, ControllerKind, FloatType, InProcess, Outcome};
+use sim::{ControllerBank, InProcess, Outcome};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -23,10 +24,7 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 const DEFAULT_AGENT_TIMEOUT_MS: u64 = 1000;
 /// Realtime: consecutive late ticks before an agent is lost, by default.
 const DEFAULT_LOST_AFTER: u32 = 100;
-/// The realtime rates accepted, Hz: a period from 10 µs to 1 s.
-const MIN_RATE_HZ: f64 = 1.0;
-const MAX_RATE_HZ: f64 = 100_000.0;
-use hil::link::{MAX_AGENTS as MAX_HIL_AGENTS, MAX_RUN_NAME};
+use hil::link::MAX_AGENTS as MAX_HIL_AGENTS;
 
 /// Rows of progress between redraws of the bar.
 const PROGRESS_EVERY: u64 = 500;
@@ -57,93 +55,6 @@ fn output_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
     }
 }
 
-/// A sample of a sweep being reproduced (`--from-sweep DIR --sample K`).
-pub(crate) struct FromSweep {
-    sweep: sweep::Sweep,
-    job: sweep::Job,
-    values: Vec<(String, toml::Value)>,
-}
-
-/// Sample `src.sample` of the sweep in `dir`, as the sweep ran it with `controller` in
-/// `float`: its scenario and which run of the sweep this is. Flags that would change the run
-/// are refused.
-fn from_sweep(
-    dir: &Path,
-    src: &ScenarioArgs,
-    controller: ControllerKind,
-    float: FloatType,
-) -> Result<(Scenario, FromSweep), InputError> {
-    crate::sweep::check_kept(dir)?;
-    let sweep = sweep::Sweep::load(&dir.join(crate::sweep::SPEC_FILE))?;
-    for (flag, given) in [
-        ("--scenario", src.scenario.is_some()),
-        ("--duration", src.duration.is_some()),
-    ] {
-        if given {
-            return Err(InputError::flag(
-                flag,
-                "cannot change a sweep's sample (--from-sweep)",
-            ));
-        }
-    }
-    let k = src
-        .sample
-        .expect("clap requires --sample with --from-sweep");
-    let samples = sweep.total_samples();
-    if k >= samples {
-        return Err(InputError::flag(
-            "--sample",
-            format!("{k}: the sweep has samples 0..{}", samples - 1),
-        ));
-    }
-    if !sweep.controllers.contains(&controller) {
-        return Err(InputError::flag(
-            "--controller",
-            "this sweep did not run that controller",
-        ));
-    }
-    if sweep.float != float {
-        return Err(InputError::flag(
-            "--float",
-            format!("the sweep ran {}", hil::flag_value(&sweep.float)),
-        ));
-    }
-    let (scenario, values) = sweep.scenario(k);
-    let job = sweep.job(k, controller);
-    Ok((scenario?, FromSweep { sweep, job, values }))
-}
-
-/// The scenario `src` names (a file, or the built-in paper scenario, with `--duration`
-/// applied; or a sweep's sample, run with `controller` in `float`): the one home of reading a
-/// run's scenario, for the host and its agent processes alike.
-pub(crate) fn scenario(
-    src: &ScenarioArgs,
-    controller: ControllerKind,
-    float: FloatType,
-) -> Result<(Scenario, Option<FromSweep>), InputError> {
-    if let Some(dir) = &src.from_sweep {
-        return from_sweep(dir, src, controller, float).map(|(s, f)| (s, Some(f)));
-    }
-    plain_scenario(src).map(|s| (s, None))
-}
-
-fn plain_scenario(src: &ScenarioArgs) -> Result<Scenario, InputError> {
-    let scenario = load(src.scenario.as_deref())?;
-    let Some(d) = src.duration else {
-        return Ok(scenario);
-    };
-    let all = scenario.checkpoints.clone();
-    let shorter = scenario.with_duration(d)?;
-    let dropped: Vec<f64> = all
-        .into_iter()
-        .filter(|c| !shorter.checkpoints.contains(c))
-        .collect();
-    if !dropped.is_empty() {
-        report::say!("note: --duration {d}: the scenario's checkpoints {dropped:?} s lie beyond it and are not reported");
-    }
-    Ok(shorter)
-}
-
 /// The flags that only a HIL mode uses, and whether each was given.
 fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 15] {
     [
@@ -163,55 +74,6 @@ fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 15] {
         ("--lost-after", args.lost_after.is_some()),
         ("--rate", args.rate.is_some()),
     ]
-}
-
-/// `value` of `flag` within `range`.
-fn within<T: PartialOrd + std::fmt::Display + Copy>(
-    flag: &'static str,
-    value: T,
-    range: std::ops::RangeInclusive<T>,
-) -> Result<T, InputError> {
-    if range.contains(&value) {
-        Ok(value)
-    } else {
-        Err(InputError::flag(
-            flag,
-            format!(
-                "must lie in {}..={}, got {value}",
-                range.start(),
-                range.end()
-            ),
-        ))
-    }
-}
-
-/// The period in ns of a wall-clock rate `hz`, refused outside [`MIN_RATE_HZ`]..=[`MAX_RATE_HZ`].
-fn rate_period_ns(flag: &'static str, hz: f64) -> Result<u64, InputError> {
-    if !hz.is_finite() {
-        return Err(InputError::flag(flag, format!("must be finite, got {hz}")));
-    }
-    Ok((1e9 / within(flag, hz, MIN_RATE_HZ..=MAX_RATE_HZ)?).round() as u64)
-}
-
-/// The realtime periods accepted, ns: those of the accepted rates.
-pub(crate) fn check_period_ns(flag: &'static str, ns: u64) -> Result<u64, InputError> {
-    within(
-        flag,
-        ns,
-        (1e9 / MAX_RATE_HZ) as u64..=(1e9 / MIN_RATE_HZ) as u64,
-    )
-}
-
-/// A run name: 1 to [`MAX_RUN_NAME`] letters, digits, `-` and `.` (it is part of every iceoryx2
-/// file name of the run).
-pub(crate) fn check_run_name(flag: &'static str, run: &str) -> Result<(), InputError> {
-    if !hil::link::valid_run_name(run) {
-        return Err(InputError::flag(
-            flag,
-            format!("`{run}`: use 1 to {MAX_RUN_NAME} letters, digits, `-` and `.`"),
-        ));
-    }
-    Ok(())
 }
 
 /// The HIL set-up the flags ask for (`None` in process).

@@ -2,17 +2,14 @@
 //! `summary.json`, `report.md`, the figures, and what `run --from-sweep` needs to reproduce any
 //! sample alone (`sweep.toml` with its base merged into `base.toml`).
 
-use crate::cli::{fail, InputError, SweepArgs};
+use crate::cli::SweepArgs;
+use crate::input::{fail, InputError};
 use crate::outputs::{OutputError, Outputs};
 use std::path::Path;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
+use sweep::folder::{kept_files, BASE_FILE, SPEC_FILE};
 use sweep::Sweep;
-
-/// The sweep file a sweep's folder keeps (its `base` is the folder's `base.toml`).
-pub const SPEC_FILE: &str = "sweep.toml";
-/// The base scenario a sweep's folder keeps, merged.
-pub const BASE_FILE: &str = "base.toml";
 
 /// Set by Ctrl-C (SIGINT) or SIGTERM: no further run of the sweep starts.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -26,96 +23,6 @@ enum SweepError {
     Figures(#[from] report::figures::FigureError),
     #[error("starting the worker threads")]
     Threads(#[from] rayon::ThreadPoolBuildError),
-}
-
-/// The digests of the files a sweep's folder keeps, one `DIGEST FILE` line each: a kept file
-/// edited since is refused by `run --from-sweep`.
-pub const DIGESTS_FILE: &str = "sweep.digests";
-
-/// The files a sweep's folder keeps to be reproduced alone, by name: `sweep.toml` (the sweep
-/// file as it was read, its `base` pointing at `base.toml` and its grid's scenarios at
-/// `grid/LABEL.toml`), the merged base, each grid scenario merged, and their digests.
-fn kept_files(sweep: &Sweep) -> Vec<(String, String)> {
-    let mut t: toml::Table = toml::from_str(&sweep.text).expect("the sweep file was parsed before");
-    t.insert("base".into(), toml::Value::String(BASE_FILE.into()));
-    let mut files = vec![(
-        BASE_FILE.to_string(),
-        toml::to_string(&sweep.base).expect("a TOML table serializes"),
-    )];
-    let scenarios: Vec<(String, String)> = sweep
-        .grid
-        .iter()
-        .flat_map(|g| &g.settings)
-        .filter_map(|s| match s {
-            sweep::spec::Setting::Scenario { name, table } => Some((
-                format!("{}/{name}.toml", crate::outputs::GRID),
-                toml::to_string(table.as_ref()).expect("a TOML table serializes"),
-            )),
-            _ => None,
-        })
-        .collect();
-    if let Some(grid) = t.get_mut("grid").and_then(|g| g.as_array_mut()) {
-        if let Some(first) = grid.first_mut().and_then(|g| g.as_table_mut()) {
-            if first.contains_key("scenarios") {
-                let names = scenarios
-                    .iter()
-                    .map(|(f, _)| toml::Value::String(f.clone()));
-                first.insert("scenarios".into(), toml::Value::Array(names.collect()));
-            }
-        }
-    }
-    files.push((
-        SPEC_FILE.to_string(),
-        toml::to_string(&t).expect("a TOML table serializes"),
-    ));
-    files.extend(scenarios);
-    let digests: String = files
-        .iter()
-        .map(|(name, text)| format!("{:016x} {name}\n", gate::digest(text.as_bytes())))
-        .collect();
-    files.push((DIGESTS_FILE.to_string(), digests));
-    files
-}
-
-/// Every file a sweep's folder `dir` keeps is as the sweep wrote it (its digest in
-/// [`DIGESTS_FILE`]): `run --from-sweep` refuses an edited one, which would make another run
-/// than the sweep's row.
-pub fn check_kept(dir: &Path) -> Result<(), InputError> {
-    let list = dir.join(DIGESTS_FILE);
-    let text = gate::text(&list, gate::MAX_TEXT).map_err(|cause| InputError::Read {
-        path: list.clone(),
-        cause,
-    })?;
-    for (n, line) in text.lines().enumerate() {
-        let bad = |message: String| InputError::Kept {
-            path: list.clone(),
-            line: n + 1,
-            message,
-        };
-        let (digest, name) = line
-            .split_once(' ')
-            .ok_or_else(|| bad("expected `DIGEST FILE`".into()))?;
-        let kept = Path::new(name);
-        if kept.is_absolute()
-            || kept
-                .components()
-                .any(|c| c == std::path::Component::ParentDir)
-        {
-            return Err(bad(format!("`{name}` is not a file of the folder")));
-        }
-        let path = dir.join(kept);
-        let bytes = gate::bytes(&path, gate::MAX_TEXT).map_err(|cause| InputError::Read {
-            path: path.clone(),
-            cause,
-        })?;
-        if format!("{:016x}", gate::digest(&bytes)) != digest {
-            return Err(bad(format!(
-                "{} was changed since the sweep wrote it: run the sweep again (or restore the file)",
-                path.display()
-            )));
-        }
-    }
-    Ok(())
 }
 
 /// The threads `--jobs` asks for: 0 for one per CPU, else at most [`MAX_JOBS`].

@@ -9,8 +9,10 @@
 //! - [`outcome`]: one sample's run and its metrics.
 //! - [`stats`]: distributions per group, paired signed-rank comparisons.
 //! - [`output`]: `sweep.csv`, `summary.json`, `report.md` and the figures.
+//! - [`folder`]: what a sweep's folder keeps to reproduce a sample alone, and its check.
 #![forbid(unsafe_code)]
 
+pub mod folder;
 pub mod outcome;
 pub mod output;
 pub mod paths;
