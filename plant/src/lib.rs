@@ -2,6 +2,20 @@
 //! by RK4 under a zero-order-hold torque. `no_std`, generic over the float type: the host
 //! simulates it in f64, the firmware carries an f32 copy as its on-board model. Written
 //! independently of the controller's regressors, so the regressor identities are real checks.
+//!
+//! ```
+//! use plant::{ArmParams, Plant};
+//! // A 1 m + 0.8 m arm (rods of 2 kg and 1.5 kg), straight out along X, under gravity.
+//! let arm = ArmParams { l1: 1.0, l2: 0.8, l0: 0.0, lc1: 0.5, lc2: 0.4, m1: 2.0, m2: 1.5, g: 9.81 };
+//! let mut p = Plant::new(arm, [0.0_f64, 0.0]);
+//! assert_eq!(p.tip(), [1.8, 0.0]);
+//! // One 1 ms period without torque (4 RK4 substeps): the arm starts to fall, and the energy
+//! // it loses to gravity it gains in motion.
+//! let e0 = p.energy();
+//! p.advance([0.0, 0.0], 1e-3, 4);
+//! assert!(p.state().q_dot[0] < 0.0 && p.tip()[1] < 0.0);
+//! assert!((p.energy() - e0).abs() < 1e-9 * e0.abs().max(1.0));
+//! ```
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]

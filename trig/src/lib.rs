@@ -11,6 +11,17 @@
 //!   the phase can grow for years without losing a bit.
 //!
 //! The kernels are Cephes' single-precision minimax polynomials on [−π/4, π/4].
+//!
+//! ```
+//! // A joint angle in radians, and the same angle as a quarter of a turn (2^62 of 2^64).
+//! let (s, c) = trig::sincos(core::f32::consts::FRAC_PI_2);
+//! assert!((s - 1.0).abs() <= f32::EPSILON && c.abs() < 1e-7);
+//! assert_eq!(trig::sincos_turn(1 << 62), (1.0, 0.0), "a quarter turn is exact");
+//! // Within 2 ulp of the exact value, in f32 additions and multiplications only: the same
+//! // bits on a Cortex-M4F.
+//! let (s, _) = trig::sincos(0.5);
+//! assert!((f64::from(s) - 0.5f64.sin()).abs() <= 2.0 * f64::from(f32::EPSILON) * 0.5);
+//! ```
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
