@@ -12,6 +12,7 @@ fn blank<F: controller::Real>() -> NeighbourSample<F> {
         dxh: [F::zero(); 2],
         dxh_dot: [F::zero(); 2],
         from: AgentId::new(2).unwrap(),
+        reserved: Default::default(),
     }
 }
 

@@ -37,6 +37,7 @@ pub fn inputs<F: Real>(k: u64, neighbours: u16, out: &mut [NeighbourSample<F>]) 
             dxh: [c(0.01 * s), c(0.02 * co)],
             dxh_dot: [c(0.1 * co), c(-0.1 * s)],
             from: AgentId::new(j as u16 + 2).unwrap(),
+            reserved: Default::default(),
         };
     }
     Measurement {
@@ -46,5 +47,6 @@ pub fn inputs<F: Real>(k: u64, neighbours: u16, out: &mut [NeighbourSample<F>]) 
         q_dot: [c(0.3 * co), c(-0.3 * s)],
         x: [c(0.6 + 0.05 * s), c(0.5 + 0.05 * co)],
         agent: AgentId::new(1).unwrap(),
+        reserved: Default::default(),
     }
 }

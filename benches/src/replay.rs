@@ -13,7 +13,7 @@ pub type Core<F> = Agent<F, Masses<F>, Ticked<F>, 2, 8>;
 
 /// One tick's inputs of one agent.
 #[derive(Clone, Debug)]
-pub struct Tick<F> {
+pub struct Tick<F: Real> {
     /// Its measurement.
     pub measurement: Measurement<F>,
     /// Its delivered samples.

@@ -532,6 +532,7 @@ where
                 tick: m.tick,
                 tau: ev.tau.into(),
                 agent: self.config.id,
+                reserved: Default::default(),
             },
             sample: NeighbourSample {
                 sent_tick: m.tick as i64,
@@ -539,6 +540,7 @@ where
                 dxh: ev.dxh.into(),
                 dxh_dot: ev.dxh_dot.into(),
                 from: self.config.id,
+                reserved: Default::default(),
             },
             telemetry,
         })
@@ -664,6 +666,7 @@ where
             s: ev.s.into(),
             n_theta_d: P as u8,
             projected: 0,
+            reserved: Default::default(),
         }
     }
 }
@@ -723,6 +726,7 @@ mod tests {
             q_dot: [0.1, -0.2],
             x: [0.61, 0.52],
             agent: id(1),
+            reserved: Default::default(),
         }
     }
 
@@ -733,6 +737,7 @@ mod tests {
             dxh: [0.01, -0.02],
             dxh_dot: [0.3, 0.1],
             from: id(from),
+            reserved: Default::default(),
         }
     }
 

@@ -37,13 +37,14 @@ pub use nalgebra;
 pub use shared;
 pub use trajectory::{Circle, Reference, Ticked, Trajectory};
 
-/// The float types the core runs on: `f32` and `f64`.
+/// The float types the core runs on: `f32` and `f64`, the floats a message can carry
+/// ([`shared::WireFloat`]).
 ///
 /// The core's only transcendental function is sin/cos, and it is the core's own choice per
 /// type: nalgebra's `sin_cos` would switch to the platform's libm whenever any crate in the
 /// build enables `num-traits/std`, so host and microcontroller would round differently. Here
 /// the same float type gives the same bits on every target.
-pub trait Real: nalgebra::RealField + Copy {
+pub trait Real: nalgebra::RealField + Copy + shared::WireFloat {
     /// (sin x, cos x): `libm` in f64, the project's pure-f32 [`trig::sincos`] in f32.
     fn sincos(self) -> (Self, Self);
     /// (sin, cos) of the circle's angle φ + ω·k·h at tick `tick` ([`Ticked`]).

@@ -242,6 +242,7 @@ fn run_case<F: Real, M: ArmModel<F, P> + Copy, const P: usize>(
         dxh: n.dxh.into(),
         dxh_dot: n.dxh_dot.into(),
         from: AgentId::from_index(k + 1),
+        reserved: Default::default(),
     };
     let m = Measurement {
         tick: 0,
@@ -250,6 +251,7 @@ fn run_case<F: Real, M: ArmModel<F, P> + Copy, const P: usize>(
         q_dot: input.q_dot.into(),
         x: input.x.into(),
         agent: AgentId::from_index(0),
+        reserved: Default::default(),
     };
     if form(case) == Form::ChainRule {
         // The agent estimates ḋ from send times itself (unit-tested in `agent`); the golden ḋ

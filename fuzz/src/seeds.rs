@@ -57,6 +57,7 @@ fn step(seq: u32, tick: u64, agent: usize, links: usize) -> ToTarget {
             q_dot: [0.1, -0.2],
             x: [0.9, 1.2],
             agent: AgentId::from_index(agent),
+            reserved: Default::default(),
         },
         samples: (1..=links)
             .map(|j| NeighbourSample {
@@ -65,6 +66,7 @@ fn step(seq: u32, tick: u64, agent: usize, links: usize) -> ToTarget {
                 dxh: [1e-2, -2e-3],
                 dxh_dot: [0.0, 1e-3],
                 from: AgentId::from_index(j),
+                reserved: Default::default(),
             })
             .collect(),
     })

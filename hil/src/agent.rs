@@ -645,6 +645,7 @@ mod tests {
             q_dot: [0.0; 2],
             x,
             agent: spec.id,
+            reserved: Default::default(),
         };
         let sample = shared::NeighbourSample {
             sent_tick: -1,
@@ -652,6 +653,7 @@ mod tests {
             dxh: [0.01, 0.02],
             dxh_dot: [0.0; 2],
             from: spec.neighbours[0].from,
+            reserved: Default::default(),
         };
         let mut samples = [sample; shared::MAX_NEIGHBOURS];
         samples[0] = sample;

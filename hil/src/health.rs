@@ -193,6 +193,7 @@ mod tests {
             q_dot: [1.5, -0.25],
             x: [0.6, 0.5],
             agent: AgentId::from_index(2),
+            reserved: Default::default(),
         }
     }
 

@@ -822,6 +822,7 @@ pub fn blank_input(id: AgentId) -> Input {
             q_dot: [0.0; 2],
             x: [0.0; 2],
             agent: id,
+            reserved: Default::default(),
         },
         samples: [sample; shared::MAX_NEIGHBOURS],
         n_samples: 0,
@@ -1422,6 +1423,7 @@ mod tests {
             dxh: [k as f64, -0.25],
             dxh_dot: [1e-300, 3.0],
             from: AgentId::from_index(k as usize % 7),
+            reserved: Default::default(),
         }
     }
 
@@ -1612,6 +1614,7 @@ mod tests {
                 q_dot: [0.1, f64::MIN_POSITIVE],
                 x: [0.6, 0.5],
                 agent: id,
+                reserved: Default::default(),
             },
             samples: core::array::from_fn(|k| sample(k as i64)),
             n_samples: MAX_NEIGHBOURS as u32,
@@ -1631,6 +1634,7 @@ mod tests {
                     tick: 42,
                     tau: [25.5, -1e-9],
                     agent: id,
+                    reserved: Default::default(),
                 },
                 sample: sample(3),
                 telemetry: Telemetry {
@@ -1640,6 +1644,7 @@ mod tests {
                     s: [1e10, -1e-10],
                     n_theta_d: 5,
                     projected: 1,
+                    reserved: Default::default(),
                 },
             },
             status: AgentStatus {
@@ -1676,6 +1681,7 @@ mod tests {
                         retransmissions: 7,
                         safe_entries: 8,
                     },
+                    reserved: 0,
                 },
                 peer: shared::PeerStatus {
                     present: 1,

@@ -419,6 +419,7 @@ mod tests {
                 dxh: [1e-5 * tick as f64, -0.01],
                 dxh_dot: [0.02, f64::from(from.get()) * 1e-3],
                 from,
+                reserved: Default::default(),
             },
             sent_ns: 1_000 * tick as u64,
             session: Session {

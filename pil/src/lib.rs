@@ -334,6 +334,7 @@ mod tests {
             dxh: [1.5e-2, -2.5e-3],
             dxh_dot: [f32::MIN_POSITIVE, -0.0],
             from: AgentId::from_index(1),
+            reserved: Default::default(),
         };
         ToTarget::Step(Step {
             seq,
@@ -344,6 +345,7 @@ mod tests {
                 q_dot: [3.0, 1e-30],
                 x: [0.5, 0.25],
                 agent: id,
+                reserved: Default::default(),
             },
             samples: core::iter::repeat_n(sample, samples).collect(),
         })

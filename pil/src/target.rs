@@ -209,6 +209,7 @@ mod tests {
                 q_dot: [0.0; 2],
                 x: [0.9, 1.2],
                 agent: AgentId::from_index(0),
+                reserved: Default::default(),
             },
             samples: [NeighbourSample {
                 sent_tick: tick as i64 - 1,
@@ -216,6 +217,7 @@ mod tests {
                 dxh: [0.0; 2],
                 dxh_dot: [0.0; 2],
                 from: AgentId::from_index(1),
+                reserved: Default::default(),
             }]
             .into_iter()
             .collect(),

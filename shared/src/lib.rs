@@ -2,8 +2,17 @@
 //!
 //! Every message is plain `#[repr(C)]`, `Copy` data with fixed-size arrays, so it can cross an
 //! in-process hand-over or a shared-memory transport unchanged. Messages are generic over the
-//! float type `F` (`f64` on the host, `f32` on a microcontroller); the shared-memory transport
-//! carries the `f64` instances.
+//! float type `F` ([`WireFloat`]: `f64` on the host, `f32` on a microcontroller); the
+//! shared-memory transport carries the `f64` instances.
+//!
+//! What the compiler proves of every message (zerocopy's derives, and [`layout`] where they
+//! cannot reach):
+//! - any bytes are a value (`FromBytes`): no `bool`, enum, reference or non-zero type, so a
+//!   reader of shared memory that another process writes never holds an invalid value. A value
+//!   is not a valid message: the reader's gate checks ids, flags and floats (docs/HIL.md).
+//! - no padding: every byte is a field, and what would be padding is a `reserved` field written
+//!   zero, so no uninitialised (stack) bytes are copied into shared memory.
+//! - no interior mutability (`Immutable`) and a known layout (`KnownLayout`).
 //!
 //! Vectors are `[F; 2]`: both the joint space and the task space of the arms are two-dimensional.
 #![no_std]
@@ -11,6 +20,9 @@
 #![warn(missing_docs)]
 
 use core::fmt;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
+
+pub mod layout;
 
 #[cfg(feature = "iceoryx2")]
 mod zero_copy;
@@ -22,11 +34,56 @@ pub const MAX_DYN_PARAMS: usize = 5;
 /// controllers accept).
 pub const MAX_NEIGHBOURS: usize = 16;
 
+mod sealed {
+    /// Only this crate names the floats a message may carry.
+    pub trait Sealed {}
+    impl Sealed for f32 {}
+    impl Sealed for f64 {}
+}
+
+/// The float types a message can carry: `f64` (the host, shared memory) and `f32` (a
+/// microcontroller). Sealed, because a message's layout is proven free of padding
+/// ([`layout`]) for exactly these two.
+///
+/// zerocopy's traits are not supertraits: the core's generic code would then find two
+/// `F::zero()` (zerocopy's `FromZeros::zero` besides `num_traits::Zero::zero`). The derives ask
+/// them of each field's type instead, and both floats have them.
+pub trait WireFloat:
+    sealed::Sealed + Copy + PartialEq + fmt::Debug + Send + Sync + 'static
+{
+    /// `size_of::<Self>() - 2` reserved bytes, always zero: what fills a float-sized slot after
+    /// a two-byte field (an agent id, two counts), where the compiler would put padding.
+    type Reserved: FromBytes
+        + IntoBytes
+        + KnownLayout
+        + Immutable
+        + Copy
+        + Default
+        + PartialEq
+        + fmt::Debug
+        + Send
+        + Sync
+        + 'static;
+}
+
+impl WireFloat for f32 {
+    type Reserved = [u8; 2];
+}
+
+impl WireFloat for f64 {
+    type Reserved = [u8; 6];
+}
+
 /// An agent's number as the paper writes it: 1-based, `1..=N`.
 ///
-/// Invariant: the value is at least 1. [`AgentId::new`] enforces it; use [`AgentId::index`] for
-/// 0-based indexing into per-agent arrays.
-#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+/// Invariant: an id the program makes is at least 1. [`AgentId::new`] and the readers of files
+/// and serial frames enforce it; use [`AgentId::index`] for 0-based indexing into per-agent
+/// arrays. An id read from shared memory (`FromBytes`: any `u16`) may be 0 or past the run's
+/// agents: a receiver compares it as a number with the one it expects, or makes it again with
+/// [`AgentId::new`] and checks the range, before it believes it.
+#[derive(
+    Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, FromBytes, IntoBytes, KnownLayout, Immutable,
+)]
 #[cfg_attr(
     feature = "serde",
     derive(serde::Serialize, serde::Deserialize),
@@ -85,9 +142,10 @@ impl AgentId {
         self.0
     }
 
-    /// 0-based position in per-agent arrays.
+    /// 0-based position in per-agent arrays. An id of 0 (only bytes can make one) has the
+    /// index `usize::MAX`, past every array.
     pub const fn index(self) -> usize {
-        self.0 as usize - 1
+        (self.0 as usize).wrapping_sub(1)
     }
 
     /// Agents 1..=n in order.
@@ -113,10 +171,10 @@ impl fmt::Display for AgentId {
 }
 
 /// What an agent reads from its arm at tick `tick` (time `t = tick · h`).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, FromBytes, KnownLayout, Immutable)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
-pub struct Measurement<F> {
+pub struct Measurement<F: WireFloat> {
     /// Controller tick number k (t = k h).
     pub tick: u64,
     /// Time of the tick, s.
@@ -129,14 +187,17 @@ pub struct Measurement<F> {
     pub x: [F; 2],
     /// The agent this measurement is for.
     pub agent: AgentId,
+    /// Zero; keeps the layout free of padding (not serialized).
+    #[cfg_attr(feature = "serde", serde(skip))]
+    pub reserved: F::Reserved,
 }
 
 /// What agent `from` publishes every tick for its neighbours (docs/SPEC.md §4), and what the network
 /// later delivers to them, delayed.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, FromBytes, KnownLayout, Immutable)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
-pub struct NeighbourSample<F> {
+pub struct NeighbourSample<F: WireFloat> {
     /// The tick at which the sample was sent; negative for the virtual samples of the
     /// prehistory (docs/SPEC.md §5: before `from` sent anything that old it counts as at rest).
     pub sent_tick: i64,
@@ -148,27 +209,34 @@ pub struct NeighbourSample<F> {
     pub dxh_dot: [F; 2],
     /// The sender.
     pub from: AgentId,
+    /// Zero; keeps the layout free of padding (not serialized).
+    #[cfg_attr(feature = "serde", serde(skip))]
+    pub reserved: F::Reserved,
 }
 
 /// The torque an agent commands for the tick starting at `tick` (held over one period).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, FromBytes, KnownLayout, Immutable)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
-pub struct Command<F> {
+pub struct Command<F: WireFloat> {
     /// The tick this torque belongs to.
     pub tick: u64,
     /// Joint torques τ, N m.
     pub tau: [F; 2],
     /// The commanding agent.
     pub agent: AgentId,
+    /// Zero; keeps the layout free of padding up to the `u64`'s alignment, for either float
+    /// (not serialized).
+    #[cfg_attr(feature = "serde", serde(skip))]
+    pub reserved: [u8; 6],
 }
 
 /// The controller's internal quantities at a tick, before that tick's state update: what the
 /// host records beside the plant's own state.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, FromBytes, KnownLayout, Immutable)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
-pub struct Telemetry<F> {
+pub struct Telemetry<F: WireFloat> {
     /// Observer state x̂, m.
     pub xh: [F; 2],
     /// Kinematic estimate θ̂k.
@@ -181,18 +249,21 @@ pub struct Telemetry<F> {
     pub n_theta_d: u8,
     /// 1 when this tick's update of θ̂k was projected back into its box, else 0.
     pub projected: u8,
+    /// Zero; keeps the layout free of padding (not serialized).
+    #[cfg_attr(feature = "serde", serde(skip))]
+    pub reserved: F::Reserved,
 }
 
-impl<F: Copy> Telemetry<F> {
+impl<F: WireFloat> Telemetry<F> {
     /// The used part of θ̂d.
     pub fn theta_d(&self) -> &[F] {
         &self.theta_d[..usize::from(self.n_theta_d)]
     }
 }
 
-impl<F: Copy> Measurement<F> {
+impl<F: WireFloat> Measurement<F> {
     /// The same measurement in another float type (`f64` on the wire, `f32` on a board).
-    pub fn map<G>(&self, f: impl Fn(F) -> G) -> Measurement<G> {
+    pub fn map<G: WireFloat>(&self, f: impl Fn(F) -> G) -> Measurement<G> {
         Measurement {
             tick: self.tick,
             t: f(self.t),
@@ -200,32 +271,35 @@ impl<F: Copy> Measurement<F> {
             q_dot: self.q_dot.map(&f),
             x: self.x.map(&f),
             agent: self.agent,
+            reserved: Default::default(),
         }
     }
 }
 
-impl<F: Copy> NeighbourSample<F> {
+impl<F: WireFloat> NeighbourSample<F> {
     /// The same sample in another float type.
-    pub fn map<G>(&self, f: impl Fn(F) -> G) -> NeighbourSample<G> {
+    pub fn map<G: WireFloat>(&self, f: impl Fn(F) -> G) -> NeighbourSample<G> {
         NeighbourSample {
             sent_tick: self.sent_tick,
             sent_t: f(self.sent_t),
             dxh: self.dxh.map(&f),
             dxh_dot: self.dxh_dot.map(&f),
             from: self.from,
+            reserved: Default::default(),
         }
     }
 }
 
-impl<F: Copy> StepOutput<F> {
+impl<F: WireFloat> StepOutput<F> {
     /// The same output in another float type.
-    pub fn map<G>(&self, f: impl Fn(F) -> G) -> StepOutput<G> {
+    pub fn map<G: WireFloat>(&self, f: impl Fn(F) -> G) -> StepOutput<G> {
         let (c, t) = (&self.command, &self.telemetry);
         StepOutput {
             command: Command {
                 tick: c.tick,
                 tau: c.tau.map(&f),
                 agent: c.agent,
+                reserved: Default::default(),
             },
             sample: self.sample.map(&f),
             telemetry: Telemetry {
@@ -235,16 +309,17 @@ impl<F: Copy> StepOutput<F> {
                 s: t.s.map(&f),
                 n_theta_d: t.n_theta_d,
                 projected: t.projected,
+                reserved: Default::default(),
             },
         }
     }
 }
 
 /// Everything one controller tick produces: the single way out of the core's `step`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, FromBytes, KnownLayout, Immutable)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
-pub struct StepOutput<F> {
+pub struct StepOutput<F: WireFloat> {
     /// Torque for the plant.
     pub command: Command<F>,
     /// Own sample for the neighbours.
@@ -253,12 +328,22 @@ pub struct StepOutput<F> {
     pub telemetry: Telemetry<F>,
 }
 
+/// Fault flags an agent or the host raises for one tick: [`AgentStatus::faults`], the CSV's
+/// `fault{i}` columns (as the number [`Faults::bits`]) and the summary's per-agent log.
+///
+/// A plain `u32` newtype with bitflags' methods (its `impl` form), not a type the `bitflags!`
+/// macro defines: only so can it derive zerocopy's traits. Any bits are a value, as they were
+/// already ([`Faults::from_bits_retain`]); a reader that takes flags from another process
+/// refuses the bits no flag has ([`Faults::from_bits`]), as the host's inspection of an
+/// output does.
+#[derive(
+    Clone, Copy, Default, PartialEq, Eq, Hash, FromBytes, IntoBytes, KnownLayout, Immutable,
+)]
+#[repr(transparent)]
+pub struct Faults(u32);
+
 bitflags::bitflags! {
-    /// Fault flags an agent or the host raises for one tick: [`AgentStatus::faults`], the CSV's
-    /// `fault{i}` columns (as the number [`Faults::bits`]) and the summary's per-agent log.
-    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-    #[repr(transparent)]
-    pub struct Faults: u32 {
+    impl Faults: u32 {
         /// The measurement had a NaN or infinity: the tick was refused, the torque held.
         const NON_FINITE_MEASUREMENT = 1 << 0;
         /// The measurement was addressed to another agent: refused, torque held.
@@ -287,6 +372,20 @@ bitflags::bitflags! {
         /// The law's torque, own sample or advanced estimates came out non-finite from inputs
         /// within their bounds (absurd scenario parameters): refused, estimates kept, torque held.
         const DIVERGED = 1 << 10;
+    }
+}
+
+/// As `bitflags!` types print: `Faults(LOST | LATE)`, `Faults(0x0)` when empty, unknown bits in
+/// hex.
+impl fmt::Debug for Faults {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("Faults(")?;
+        if self.is_empty() {
+            f.write_str("0x0")?;
+        } else {
+            bitflags::parser::to_writer(self, &mut *f)?;
+        }
+        f.write_str(")")
     }
 }
 
@@ -326,7 +425,9 @@ impl Faults {
 /// Which host session a message belongs to: the run's random token (drawn by the host when the
 /// run starts) and the agent's incarnation (0 for its first process, +1 for each restart). The
 /// host refuses an output of another session, so a stale or foreign process is never believed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, FromBytes, IntoBytes, KnownLayout, Immutable,
+)]
 #[repr(C)]
 pub struct Session {
     /// The run's token.
@@ -340,7 +441,7 @@ pub struct Session {
 /// What an agent process says once when it starts, before it opens its ports: who it is. The
 /// host keeps the first process of each agent and session it hears of and records any other (a
 /// duplicate started by hand, a stale or foreign process) as refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, FromBytes, IntoBytes, KnownLayout, Immutable)]
 #[repr(C)]
 pub struct Announce {
     /// The agent it means to be.
@@ -354,9 +455,9 @@ pub struct Announce {
 }
 
 /// What the host sends one agent per tick: the measurement and the delivered samples.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, FromBytes, KnownLayout, Immutable)]
 #[repr(C)]
-pub struct AgentInput<F> {
+pub struct AgentInput<F: WireFloat> {
     /// The measurement of this tick.
     pub measurement: Measurement<F>,
     /// Delivered samples, one per link in link order; entries past `n_samples` are unused.
@@ -377,7 +478,7 @@ pub struct AgentInput<F> {
     pub run_digest: u64,
 }
 
-impl<F: Copy> AgentInput<F> {
+impl<F: WireFloat> AgentInput<F> {
     /// The samples in use.
     pub fn samples(&self) -> &[NeighbourSample<F>] {
         let n = (self.n_samples as usize).min(MAX_NEIGHBOURS);
@@ -386,7 +487,9 @@ impl<F: Copy> AgentInput<F> {
 }
 
 /// An agent's health and timing, sent with every output.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, FromBytes, IntoBytes, KnownLayout, Immutable,
+)]
 #[repr(C)]
 pub struct AgentStatus {
     /// Outputs sent so far (1 for the first).
@@ -433,9 +536,9 @@ pub struct AgentStatus {
 
 /// A neighbour sample sent peer to peer (`--neighbours peer`): the sample, when it was sent and
 /// by which session.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, FromBytes, KnownLayout, Immutable)]
 #[repr(C)]
-pub struct PeerSample<F> {
+pub struct PeerSample<F: WireFloat> {
     /// The sample (send tick and time, Δx̂, Δx̂̇, sender).
     pub sample: NeighbourSample<F>,
     /// When it was published, on the host's clock (CLOCK_MONOTONIC, ns).
@@ -450,7 +553,9 @@ pub struct PeerSample<F> {
 }
 
 /// What an agent that reads its neighbours' samples itself (peer to peer) reports per output.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, FromBytes, IntoBytes, KnownLayout, Immutable,
+)]
 #[repr(C)]
 pub struct PeerStatus {
     /// 1 when the neighbour data came peer to peer, else 0.
@@ -474,7 +579,9 @@ pub struct PeerStatus {
 
 /// What an agent whose controller is firmware behind a serial link reports with each output.
 /// Counters are totals since the firmware booted.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, FromBytes, IntoBytes, KnownLayout, Immutable,
+)]
 #[repr(C)]
 pub struct FirmwareStatus {
     /// 1 when the controller is firmware, else 0.
@@ -486,12 +593,16 @@ pub struct FirmwareStatus {
     pub link_ns: u64,
     /// Bytes of this tick's two frames on the line.
     pub bytes: u32,
+    /// Keeps the layout free of implicit padding.
+    pub reserved: u32,
     /// What went wrong on the link and on the target so far.
     pub counters: LinkCounters,
 }
 
 /// The counters of a firmware agent's serial link and target, totals since it booted.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, FromBytes, IntoBytes, KnownLayout, Immutable,
+)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[repr(C)]
 pub struct LinkCounters {
@@ -514,9 +625,9 @@ pub struct LinkCounters {
 }
 
 /// What an agent sends back per tick.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, FromBytes, KnownLayout, Immutable)]
 #[repr(C)]
-pub struct AgentOutput<F> {
+pub struct AgentOutput<F: WireFloat> {
     /// Torque, own sample, telemetry. On a refused tick: the held torque and the last sample.
     pub output: StepOutput<F>,
     /// Health and timing.
@@ -525,11 +636,33 @@ pub struct AgentOutput<F> {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
+    use std::format;
 
     #[test]
     fn agent_id_zero_is_rejected() {
         assert_eq!(AgentId::new(0), None);
+    }
+
+    /// Any bytes are a message; what is not a valid one is the reader's to refuse.
+    #[test]
+    fn any_bytes_are_a_message_and_its_readers_check_it() {
+        let o = AgentOutput::<f64>::read_from_bytes(&[0xff; 432]).unwrap();
+        assert!(o.output.command.tau[0].is_nan());
+        assert_eq!(Faults::from_bits(o.status.faults.bits()), None);
+        let zero = AgentId::read_from_bytes(&[0, 0]).unwrap();
+        assert_eq!(AgentId::new(zero.get()), None);
+        assert_eq!(zero.index(), usize::MAX, "past every array");
+    }
+
+    #[test]
+    fn faults_print_as_bitflags_types_do() {
+        let f = Faults::LOST | Faults::LATE;
+        assert_eq!(format!("{f:?}"), "Faults(LOST | LATE)");
+        assert_eq!(format!("{:?}", Faults::empty()), "Faults(0x0)");
+        let unknown = Faults::RESTARTED | Faults::from_bits_retain(1 << 20);
+        assert_eq!(format!("{unknown:?}"), "Faults(RESTARTED | 0x100000)");
     }
 
     #[test]
@@ -551,6 +684,7 @@ mod tests {
             q_dot: [2.0, 0.125],
             x: [0.75, 0.5],
             agent: id,
+            reserved: Default::default(),
         };
         assert_eq!(m.map(|x| x as f32).map(f64::from), m);
         let s = NeighbourSample {
@@ -559,6 +693,7 @@ mod tests {
             dxh: [0.5, 0.25],
             dxh_dot: [1.0, -1.0],
             from: id,
+            reserved: Default::default(),
         };
         assert_eq!(s.map(|x| x as f32).map(|x| x as f64).sent_tick, -2);
     }
@@ -572,6 +707,7 @@ mod tests {
             s: [0.0; 2],
             n_theta_d: 2,
             projected: 0,
+            reserved: Default::default(),
         };
         assert_eq!(t.theta_d(), &[1.0, 2.0]);
     }

@@ -353,6 +353,7 @@ fn the_firmware_goes_safe_when_its_link_falls_silent() {
         q_dot: [0.0; 2],
         x: x0,
         agent: spec.id,
+        reserved: Default::default(),
     };
     let samples: Vec<_> = spec
         .neighbours
@@ -363,6 +364,7 @@ fn the_firmware_goes_safe_when_its_link_falls_silent() {
             dxh: [0.0; 2],
             dxh_dot: [0.0; 2],
             from: e.from,
+            reserved: Default::default(),
         })
         .collect();
     let out = fw.step(&m, &samples).unwrap().expect("a valid first tick");

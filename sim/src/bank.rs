@@ -177,6 +177,7 @@ pub fn idle_output(agent: AgentId) -> StepOutput<f64> {
             tick: 0,
             tau: [0.0; 2],
             agent,
+            reserved: Default::default(),
         },
         sample: NeighbourSample {
             sent_tick: 0,
@@ -184,6 +185,7 @@ pub fn idle_output(agent: AgentId) -> StepOutput<f64> {
             dxh: [0.0; 2],
             dxh_dot: [0.0; 2],
             from: agent,
+            reserved: Default::default(),
         },
         telemetry: Telemetry {
             xh: [0.0; 2],
@@ -192,6 +194,7 @@ pub fn idle_output(agent: AgentId) -> StepOutput<f64> {
             s: [0.0; 2],
             n_theta_d: 0,
             projected: 0,
+            reserved: Default::default(),
         },
     }
 }

@@ -341,6 +341,7 @@ impl Senders<'_> {
                         dxh: [xh0[0] - r.x.x, xh0[1] - r.x.y],
                         dxh_dot: [-r.v.x, -r.v.y],
                         from: route.from,
+                        reserved: Default::default(),
                     }
                 }
             };
@@ -380,6 +381,7 @@ impl Network {
             dxh: [f64::NAN; 2],
             dxh_dot: [f64::NAN; 2],
             from: AgentId::from_index(0),
+            reserved: Default::default(),
         };
         let mut outboxes: Vec<Outbox> = AgentId::all(scenario.agents.len())
             .map(|from| Outbox {
@@ -655,6 +657,7 @@ mod tests {
             dxh: [0.0; 2],
             dxh_dot: [0.0; 2],
             from: AgentId::from_index(1),
+            reserved: Default::default(),
         };
         let mut out = [blank];
         net.deliver(10, AgentId::from_index(0), &mut out);
@@ -673,6 +676,7 @@ mod tests {
                     dxh: [k as f64, 0.0],
                     dxh_dot: [0.0; 2],
                     from: AgentId::from_index(1),
+                    reserved: Default::default(),
                 },
             )
             .unwrap();
@@ -718,6 +722,7 @@ mod hold_tests {
             dxh: [k as f64, 0.0],
             dxh_dot: [0.0; 2],
             from: AgentId::from_index(1),
+            reserved: Default::default(),
         };
         for k in 0..10 {
             net.publish(AgentId::from_index(1), sample(k)).unwrap();
@@ -747,6 +752,7 @@ mod hold_tests {
             dxh: [1.0, 0.0],
             dxh_dot: [0.0; 2],
             from: a2,
+            reserved: Default::default(),
         };
         assert_eq!(net.publish(a2, good), Ok(()));
         let claims = NeighbourSample {
@@ -816,6 +822,7 @@ mod impairment_tests {
             dxh: [0.0; 2],
             dxh_dot: [0.0; 2],
             from: AgentId::from_index(1),
+            reserved: Default::default(),
         }
     }
 

@@ -95,6 +95,7 @@ impl Simulation {
                     q_dot: [0.0; 2],
                     x: [0.0; 2],
                     agent: a.id,
+                    reserved: Default::default(),
                 })
                 .collect(),
             delivered: scenario
@@ -179,6 +180,7 @@ impl Simulation {
                     q_dot: s.q_dot,
                     x: p.tip(),
                     agent: m.agent,
+                    reserved: Default::default(),
                 };
             }
         };

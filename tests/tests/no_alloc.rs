@@ -90,6 +90,7 @@ fn step_allocations<F: controller::Real>() -> u64 {
             dxh: [c(0.01), c(0.02)],
             dxh_dot: [c(0.1), c(-0.1)],
             from: id(n),
+            reserved: Default::default(),
         })
         .collect();
     allocations(|| {
@@ -102,6 +103,7 @@ fn step_allocations<F: controller::Real>() -> u64 {
                 q_dot: [c(0.1), c(-0.2)],
                 x: [c(0.62), c(0.52)],
                 agent: id(1),
+                reserved: Default::default(),
             };
             for s in &mut samples {
                 s.sent_tick += 1;

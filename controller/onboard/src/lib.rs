@@ -195,6 +195,7 @@ impl<F: Num> Rehearsal<F> {
             q_dot: s.q_dot,
             x: self.plant.tip(),
             agent: AgentId::from_index(0),
+            reserved: Default::default(),
         };
         let sent = k as i64 - 1;
         let samples = LINKS.map(|(from, ..)| NeighbourSample {
@@ -203,6 +204,7 @@ impl<F: Num> Rehearsal<F> {
             dxh: [F::zero(); 2],
             dxh_dot: [F::zero(); 2],
             from: AgentId::new(from).expect("non-zero id"),
+            reserved: Default::default(),
         });
         (m, samples)
     }
