@@ -7,7 +7,7 @@ use crate::peer::Peers;
 use crate::HilMode;
 use report::Trigger;
 use scenario::Scenario;
-use shared::{AgentId, AgentStatus, Faults, StepOutput};
+use shared::{AgentId, AgentStatus, Faults, Measurement, NeighbourSample, StepOutput};
 use sim::agents::{self, AgentStep};
 use sim::{ControllerKind, FloatType};
 use std::path::PathBuf;
@@ -115,6 +115,27 @@ pub enum Exit {
     Stopped,
     /// The host's node is gone: it died or was killed.
     HostGone,
+}
+
+/// The ids of what agent `me` of a run of `agents` is about to step on, checked before any
+/// controller sees them: read from shared memory, an id is any number. The measurement must be
+/// `me`'s, and every sample from an agent of the run (its controller then checks that each is
+/// its link's). A bad id refuses the tick, where the firmware's decoder would refuse the frame
+/// of a 0 and leave the process waiting for a reply that never comes.
+pub fn check_ids(
+    m: &Measurement<f64>,
+    samples: &[NeighbourSample<f64>],
+    me: AgentId,
+    agents: usize,
+) -> Result<(), Faults> {
+    if m.agent != me {
+        return Err(Faults::WRONG_AGENT);
+    }
+    let of_the_run = |id: AgentId| AgentId::new(id.get()).is_some_and(|a| a.index() < agents);
+    if !samples.iter().all(|s| of_the_run(s.from)) {
+        return Err(Faults::BAD_NEIGHBOUR_SAMPLE);
+    }
+    Ok(())
 }
 
 /// The core and what it held last; turns inputs into outputs.
@@ -261,9 +282,11 @@ impl Controller {
                 samples
             }
         };
-        let result = match &mut self.core {
-            Core::Running(core) => core.step(m, samples).map_err(|e| e.fault()),
-            Core::Firmware(fw) => {
+        let ids = check_ids(m, samples, self.args.agent, self.args.scenario.agents.len());
+        let result = match (&mut self.core, ids) {
+            (_, Err(bad)) => Err(bad),
+            (Core::Running(core), Ok(())) => core.step(m, samples).map_err(|e| e.fault()),
+            (Core::Firmware(fw), Ok(())) => {
                 #[cfg(feature = "fault-injection")]
                 if let Some(f) =
                     crate::inject::link_fault(&self.injections, self.args.agent, m.tick)
@@ -277,10 +300,9 @@ impl Controller {
                 self.status.firmware = fw.status();
                 r
             }
-            Core::Unbuildable => Err(Faults::NO_CONTROLLER),
-            Core::Waiting if m.agent != self.args.agent => Err(Faults::WRONG_AGENT),
-            Core::Waiting if finite => Err(Faults::IMPLAUSIBLE_MEASUREMENT),
-            Core::Waiting => Err(Faults::NON_FINITE_MEASUREMENT),
+            (Core::Unbuildable, Ok(())) => Err(Faults::NO_CONTROLLER),
+            (Core::Waiting, Ok(())) if finite => Err(Faults::IMPLAUSIBLE_MEASUREMENT),
+            (Core::Waiting, Ok(())) => Err(Faults::NON_FINITE_MEASUREMENT),
         };
         let step_ns = now_ns() - started;
         self.status.sequence += 1;
@@ -540,7 +562,7 @@ fn on_input(
                 let now = now_ns();
                 out.status.lateness_ns = now.saturating_sub(schedule.deadline(tick));
                 // Never asleep for more than two periods, whatever the input says.
-                next_due = Some(schedule.deadline(tick + 1).min(now + 2 * p));
+                next_due = Some(schedule.deadline(tick.saturating_add(1)).min(now + 2 * p));
             }
             c.send(ports, out, input.sent_ns)?;
         }
@@ -581,12 +603,18 @@ fn realtime(
                 let mut out = c.handle(&input, ports.host_time(woke))?;
                 // The agent's own schedule: half a period after the host's, on the host's epoch
                 // (which the host moves past its stalls).
-                let schedule =
-                    Schedule::new(ports.local_time(input.epoch_ns) + period_ns / 2, period_ns);
+                let schedule = Schedule::new(
+                    ports
+                        .local_time(input.epoch_ns)
+                        .saturating_add(period_ns / 2),
+                    period_ns,
+                );
                 out.status.lateness_ns = woke.saturating_sub(schedule.deadline(tick));
                 c.send(ports, out, input.sent_ns)?;
                 // Never asleep for more than two periods, whatever the input says.
-                deadline = schedule.deadline(tick + 1).min(now_ns() + 2 * period_ns);
+                deadline = schedule
+                    .deadline(tick.saturating_add(1))
+                    .min(now_ns() + 2 * period_ns);
             }
             None => {
                 if woke - last_input_ns > HOST_CHECK.as_nanos() as u64 {
@@ -703,6 +731,42 @@ mod tests {
         assert_eq!(
             c.handle(&bad, 0).unwrap().status.faults,
             Faults::WRONG_AGENT
+        );
+    }
+
+    /// Ids as shared memory can hold them: 0, or past the run's agents.
+    #[test]
+    fn an_id_of_no_agent_is_refused_before_any_controller_sees_it() {
+        let zero: AgentId = zerocopy::FromZeros::new_zeroed();
+        let past = AgentId::new(7).unwrap();
+        let mut c = controller();
+        let good = input(&c, 0);
+        let (me, agents) = (c.args.agent, c.args.scenario.agents.len());
+        assert_eq!(agents, 6, "the paper scenario");
+        let ids = |i: &Input| check_ids(&i.measurement, i.samples(), me, agents);
+        assert_eq!(ids(&good), Ok(()));
+        for (bad, fault) in [
+            (zero, Faults::WRONG_AGENT),
+            (past, Faults::WRONG_AGENT),
+            (zero, Faults::BAD_NEIGHBOUR_SAMPLE),
+            (past, Faults::BAD_NEIGHBOUR_SAMPLE),
+        ] {
+            let mut i = good;
+            if fault == Faults::WRONG_AGENT {
+                i.measurement.agent = bad;
+            } else {
+                i.samples[0].from = bad;
+            }
+            assert_eq!(ids(&i), Err(fault), "{bad:?}");
+            // Before the core is built, and after.
+            assert_eq!(c.handle(&i, 0).unwrap().status.faults, fault);
+        }
+        assert_eq!(c.handle(&good, 0).unwrap().status.faults, Faults::empty());
+        let mut i = good;
+        i.samples[0].from = zero;
+        assert_eq!(
+            c.handle(&i, 0).unwrap().status.faults,
+            Faults::BAD_NEIGHBOUR_SAMPLE
         );
     }
 

@@ -627,7 +627,7 @@ impl Hil {
                     a.pid
                 );
                 self.summary.refused_processes.push(RefusedProcess {
-                    agent: a.agent,
+                    agent: id,
                     pid: a.pid,
                     tick: k,
                     reason,

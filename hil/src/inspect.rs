@@ -65,6 +65,14 @@ pub fn sample_values(
 }
 
 /// Checks every field of `o` against `e`; the first thing wrong.
+///
+/// `o` may hold any bytes (the wire types are `FromBytes`). An output it accepts has `e`'s
+/// session and run digest; known fault flags, none of [`Faults::HOST_ONLY`]; `e`'s agent in
+/// its command; a finite torque within [`MAX_TORQUE`]; a sample whose Δx̂ and Δx̂̇ are finite
+/// and within `e.bounds`, and which, if its faults let it be published, is `e`'s agent's of
+/// tick `e.tick` ([`at_its_tick`]); `projected` 0 or 1, no or `e.n_theta_d` dynamic parameters
+/// (at most [`MAX_DYN_PARAMS`]), finite telemetry; a peer report as [`Expected::peer_links`]
+/// allows. Its reserved fields are not read, and its command's tick is the caller's to match.
 pub fn inspect(o: &Output, e: &Expected) -> Result<(), BadOutput> {
     let (c, s, t) = (&o.output.command, &o.output.sample, &o.output.telemetry);
     if o.status.session.token != e.session.token {
@@ -216,7 +224,7 @@ mod tests {
     #[test]
     fn every_wrong_field_is_named() {
         type Breakage = fn(&mut Output);
-        let cases: [(Breakage, BadOutput); 15] = [
+        let cases: [(Breakage, BadOutput); 17] = [
             (
                 |o| o.status.run_digest = 0xbeef,
                 BadOutput::OtherScenario {
@@ -262,6 +270,21 @@ mod tests {
                 BadOutput::WrongAgent {
                     field: Field::CommandAgent,
                     got: 1,
+                },
+            ),
+            // An id of no agent, as only bytes make one.
+            (
+                |o| o.output.command.agent = zerocopy::FromZeros::new_zeroed(),
+                BadOutput::WrongAgent {
+                    field: Field::CommandAgent,
+                    got: 0,
+                },
+            ),
+            (
+                |o| o.output.sample.from = zerocopy::FromZeros::new_zeroed(),
+                BadOutput::WrongAgent {
+                    field: Field::SampleFrom,
+                    got: 0,
                 },
             ),
             (

@@ -169,8 +169,9 @@ pub struct FirmwareSummary {
 /// A process that announced itself as an agent of the run and was not admitted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct RefusedProcess {
-    /// The agent it meant to be.
-    pub agent: AgentId,
+    /// The agent number it announced, as it came: any number (0 too) when the reason is
+    /// [`RefusedBecause::UnknownAgent`].
+    pub agent: u16,
     /// Its process id.
     pub pid: u32,
     /// When the host heard of it.

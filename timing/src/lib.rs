@@ -73,9 +73,11 @@ impl Schedule {
         self.period_ns
     }
 
-    /// Tick `k`'s deadline, ns.
+    /// Tick `k`'s deadline, ns; saturates, since an agent takes `k` and the epoch from its
+    /// input (any number from shared memory) and must not overflow on a bad one.
     pub fn deadline(&self, k: u64) -> u64 {
-        self.epoch_ns + k * self.period_ns
+        self.epoch_ns
+            .saturating_add(k.saturating_mul(self.period_ns))
     }
 
     /// Judges a wake-up at `now_ns` for tick `k`: its lateness, and whether it was a stall; a
@@ -379,6 +381,13 @@ mod tests {
             assert!((got - want).abs() <= want * 1e-3, "{got} vs {want}");
         }
         assert_eq!(Histogram::new().tail(), Tail::default());
+    }
+
+    #[test]
+    fn a_deadline_of_any_tick_is_a_time() {
+        let s = Schedule::new(u64::MAX - 10, 1_000_000);
+        assert_eq!(s.deadline(0), u64::MAX - 10);
+        assert_eq!(s.deadline(u64::MAX), u64::MAX);
     }
 
     #[test]
