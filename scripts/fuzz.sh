@@ -87,7 +87,7 @@ for t in "${targets[@]}"; do
         echo "fuzz: $t log: $artifacts/$t.log; what it said:" >&2
         # The panic (message and the frames in this project's code), or libFuzzer's own report.
         grep -E -A3 'panicked at|^==[0-9]+== ERROR|^SUMMARY' "$log" | head -n 20 >&2
-        grep -E '^ +at .*/(pil|scenario|sweep|controller|shared|fuzz)/' "$log" | head -n 8 >&2 || true
+        grep -E '^ +at .*/(pil|scenario|sweep|controller|shared|hil|fuzz)/' "$log" | head -n 8 >&2 || true
         failed+=("$t")
     fi
 done

@@ -1,10 +1,98 @@
 //! What the fuzz targets share: a line format that lets the fuzzer write frames with a valid CRC,
-//! and the shipped scenario files as an in-memory folder, so that no target opens a file.
+//! the shipped scenario files as an in-memory folder, so that no target opens a file, and what
+//! `hil_inspect`'s inputs say before their message.
 //!
 //! The seed corpus under `corpus/` is made by this crate's tests (`seeds.rs`):
 //! `FUZZ_WRITE_CORPUS=1 cargo test` in `fuzz/` writes it, `cargo test` checks it is up to date.
 
+use hil::inspect::Expected;
+use shared::{AgentId, Session, MAX_DYN_PARAMS, MAX_NEIGHBOURS};
 use std::path::Path;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
+
+/// The head of a `hil_inspect` input: which gate reads the message that follows, and what that
+/// gate expects, drawn by the fuzzer as well. Read with zerocopy, like the message. What no
+/// host or agent could expect is skipped ([`Expectation::expected`], [`Expectation::reader`]).
+#[derive(Clone, Copy, Debug, PartialEq, FromBytes, IntoBytes, KnownLayout, Immutable)]
+#[repr(C)]
+pub struct Expectation {
+    /// The run's token (the host's session).
+    pub token: u64,
+    /// What the host runs.
+    pub run_digest: u64,
+    /// The tick asked for.
+    pub tick: u64,
+    /// The controller period, s.
+    pub period: f64,
+    /// The scenario's bound on Δx̂, m.
+    pub position: f64,
+    /// The scenario's bound on Δx̂̇, m/s.
+    pub rate: f64,
+    /// The agent's incarnation (the host's session).
+    pub incarnation: u32,
+    /// The agent whose output it is, or who reads the input.
+    pub agent: u16,
+    /// Low bit: the host's inspection of an output (0) or an agent's check of its input (1).
+    pub gate: u8,
+    /// The scenario's number of dynamic parameters.
+    pub n_theta_d: u8,
+    /// An output: the agent's links peer to peer; past `MAX_NEIGHBOURS`, the host delivers the
+    /// samples. An input: the run's number of agents.
+    pub links: u8,
+    /// Unused; keeps the layout free of padding.
+    pub reserved: [u8; 7],
+}
+
+impl Expectation {
+    /// What the host expects of the output (gate 0); `None` for what no host expects: agent 0,
+    /// a period not finite and positive, bounds not finite or negative, a parameter count
+    /// outside 1 to `MAX_DYN_PARAMS`.
+    pub fn expected(&self) -> Option<Expected> {
+        let agent = AgentId::new(self.agent)?;
+        let n_theta_d = usize::from(self.n_theta_d);
+        let bound = |b: f64| b.is_finite() && b >= 0.0;
+        let usable = self.period.is_finite()
+            && self.period > 0.0
+            && bound(self.position)
+            && bound(self.rate)
+            && (1..=MAX_DYN_PARAMS).contains(&n_theta_d);
+        let links = usize::from(self.links);
+        usable.then_some(Expected {
+            agent,
+            tick: self.tick,
+            period: self.period,
+            n_theta_d,
+            session: Session {
+                token: self.token,
+                incarnation: self.incarnation,
+                reserved: 0,
+            },
+            run_digest: self.run_digest,
+            bounds: controller::Plausible {
+                position: self.position,
+                rate: self.rate,
+            },
+            peer_links: (links <= MAX_NEIGHBOURS).then_some(links),
+        })
+    }
+
+    /// The agent that reads the input (gate 1) and the run's number of agents; `None` for
+    /// agent 0 or one past the run.
+    pub fn reader(&self) -> Option<(AgentId, usize)> {
+        let agents = usize::from(self.links);
+        AgentId::new(self.agent)
+            .filter(|a| a.index() < agents)
+            .map(|a| (a, agents))
+    }
+}
+
+/// `bytes` as a `T`: cut to its size or padded with zeros (any bytes are one).
+pub fn read_padded<T: FromBytes>(bytes: &[u8]) -> T {
+    let mut buf = vec![0u8; size_of::<T>()];
+    let n = bytes.len().min(buf.len());
+    buf[..n].copy_from_slice(&bytes[..n]);
+    T::read_from_bytes(&buf).expect("the buffer is the type's size")
+}
 
 /// A frame's CRC, as pil computes it (`pil::CRC` is private; a changed CRC fails the seeds' test,
 /// whose frames come from `pil::encode`).

@@ -5,7 +5,10 @@
 //!
 //! The PIL seeds are real conversations: the messages come from a real `pil::Target` running the
 //! controller's test values, framed by `pil::encode` (raw) or left as postcard bodies for the
-//! line to frame ([`Op::Framed`]). The text seeds are the shipped scenario and sweep files.
+//! line to frame ([`Op::Framed`]). The text seeds are the shipped scenario and sweep files. The
+//! HIL seeds are messages each gate accepts ([`wire`]).
+
+mod wire;
 
 use crate::{write_ops, Op};
 use controller::{fixtures, Form, KinematicBox, Link, Plausible};
@@ -342,6 +345,7 @@ fn seeds() -> Vec<(String, Vec<u8>)> {
         let name = f.file_name().unwrap().to_str().unwrap().to_string();
         add("sweep_spec", &name, std::fs::read(&f).unwrap());
     }
+    out.extend(wire::seeds());
     out
 }
 
