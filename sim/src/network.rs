@@ -344,6 +344,7 @@ impl Senders<'_> {
                         dxh: [xh0[0] - r.x.x, xh0[1] - r.x.y],
                         dxh_dot: [-r.v.x, -r.v.y],
                         from: route.from,
+                        reserved: Default::default(),
                     }
                 }
             };
@@ -383,6 +384,7 @@ impl Network {
             dxh: [f64::NAN; 2],
             dxh_dot: [f64::NAN; 2],
             from: AgentId::from_index(0),
+            reserved: Default::default(),
         };
         let mut outboxes: Vec<Outbox> = AgentId::all(scenario.agents.len())
             .map(|from| Outbox {
@@ -656,6 +658,7 @@ mod tests {
             dxh: [0.0; 2],
             dxh_dot: [0.0; 2],
             from: AgentId::from_index(1),
+            reserved: Default::default(),
         };
         let mut out = [blank];
         net.deliver(10, AgentId::from_index(0), &mut out);
@@ -674,6 +677,7 @@ mod tests {
                     dxh: [k as f64, 0.0],
                     dxh_dot: [0.0; 2],
                     from: AgentId::from_index(1),
+                    reserved: Default::default(),
                 },
             )
             .unwrap();
@@ -719,6 +723,7 @@ mod hold_tests {
             dxh: [k as f64, 0.0],
             dxh_dot: [0.0; 2],
             from: AgentId::from_index(1),
+            reserved: Default::default(),
         };
         for k in 0..10 {
             net.publish(AgentId::from_index(1), sample(k)).unwrap();
@@ -802,6 +807,7 @@ mod hold_tests {
             dxh: [1.0, 0.0],
             dxh_dot: [0.0; 2],
             from: a2,
+            reserved: Default::default(),
         };
         assert_eq!(net.publish(a2, good), Ok(()));
         let claims = NeighbourSample {
@@ -871,6 +877,7 @@ mod impairment_tests {
             dxh: [0.0; 2],
             dxh_dot: [0.0; 2],
             from: AgentId::from_index(1),
+            reserved: Default::default(),
         }
     }
 
