@@ -763,6 +763,7 @@ mod hold_tests {
             dxh: [k as f64, 0.0],
             dxh_dot: [0.0; 2],
             from: AgentId::from_index(1),
+            reserved: Default::default(),
         };
         // Runs of missed ticks, 1 to 16 long, one tick in eight on average (xorshift).
         let mut x = 0x9e37_79b9_7f4a_7c15u64;
