@@ -36,8 +36,11 @@ if [ "${1:-}" != "--mutants" ]; then
 fi
 
 # A copy of the tree as it is (tracked and new files), so that a planted bug never touches the
-# user's; built in the same target folder (the dependencies are shared).
+# user's, built in a target folder of its own: cargo names a workspace crate's build by its name,
+# version and features, not its folder, so in the user's target folder the copy's builds (a
+# planted bug's among them) would stand in for the tree's own.
 COPY="$TARGET_DIR/loom-mutants/tree"
+export CARGO_TARGET_DIR="$TARGET_DIR/loom-mutants/target"
 rm -rf "$COPY" && mkdir -p "$COPY"
 (cd "$ROOT" && git ls-files -z --cached --others --exclude-standard | xargs -0 tar -cf - --no-recursion) \
     | tar -xf - -C "$COPY"
@@ -60,7 +63,9 @@ for i in "${!MUTANTS[@]}"; do
         s/\Q$ENV{FROM}\E/$ENV{TO}/;
     ' "$file" || { echo "loom: mutant $i ($file) no longer applies: $what" >&2; exit 1; }
     log="$LOG/mutant-$i.log"
-    if "${MODELS[@]}" >"$log" 2>&1; then
+    # Only the models of the crate it is planted in: a finding elsewhere would not be its.
+    crate="${file%%/*}"
+    if cargo test --release -p "$crate" --features "$crate/loom" --lib model >"$log" 2>&1; then
         echo "loom: MISSED mutant $i ($file): $what" >&2
         missed=$((missed + 1))
     elif grep -q -e "Causality violation" -e "deadlock; threads" "$log"; then
@@ -71,6 +76,8 @@ for i in "${!MUTANTS[@]}"; do
         exit 1
     fi
     mv "$file.orig" "$file"
+    # Newer than the mutant's build, so that cargo builds the restored file again.
+    touch "$file"
 done
 if [ "$missed" -gt 0 ]; then
     echo "loom: $missed of ${#MUTANTS[@]} planted bugs missed" >&2
