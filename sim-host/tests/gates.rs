@@ -275,37 +275,30 @@ fn a_sweep_folder_holds_all_it_needs_and_refuses_edits_and_overwrites() {
         let line = rows[1 + k.parse::<usize>().unwrap()];
         assert_eq!(cells(row[0], row[1]), cells(rows[0], line), "sample {k}");
     }
-    // Its own folder is not a run's output.
-    refused(
-        &[
+    // Sample 0 of the sweep in `dir`, into `out`.
+    fn sample0<'a>(dir: &'a str, out: &'a str) -> [&'a str; 9] {
+        [
             "run",
             "--from-sweep",
-            moved.to_str().unwrap(),
+            dir,
             "--sample",
             "0",
             "--mode",
             "in-process",
             "--out",
-            moved.to_str().unwrap(),
-        ],
-        "the sweep's own folder",
-    );
+            out,
+        ]
+    }
+    let moved_dir = moved.to_str().unwrap();
+    // Its own folder is not a run's output.
+    refused(&sample0(moved_dir, moved_dir), "the sweep's own folder");
     // An edited kept file is refused, naming it.
     let base = moved.join("base.toml");
     let text = std::fs::read_to_string(&base).unwrap();
     std::fs::write(&base, text.replacen("0.5", "0.6", 1)).unwrap();
+    let edited = d.join("edited");
     refused(
-        &[
-            "run",
-            "--from-sweep",
-            moved.to_str().unwrap(),
-            "--sample",
-            "0",
-            "--mode",
-            "in-process",
-            "--out",
-            d.join("edited").to_str().unwrap(),
-        ],
+        &sample0(moved_dir, edited.to_str().unwrap()),
         "base.toml was changed",
     );
     // A sweep into its spec's own folder would replace the user's files, even with --force.
