@@ -117,6 +117,28 @@ pub enum Exit {
     HostGone,
 }
 
+/// Whether `input` is of the run (its token) and scenario (its digest, `own` this process's)
+/// that `args` say.
+fn check_stamp(args: &AgentArgs, own: u64, input: &Input) -> Result<(), AgentError> {
+    let agent = args.agent;
+    if input.session.token != args.session.token {
+        Err(AgentError::WrongToken {
+            agent,
+            run: args.run.clone(),
+            token: args.session.token,
+        })
+    } else if input.run_digest != own {
+        Err(AgentError::OtherScenario {
+            agent,
+            name: args.scenario.name.clone(),
+            host: input.run_digest,
+            own,
+        })
+    } else {
+        Ok(())
+    }
+}
+
 /// The ids of what agent `me` of a run of `agents` is about to step on, checked before any
 /// controller sees them: read from shared memory, an id is any number. The measurement must be
 /// `me`'s, and every sample from an agent of the run (its controller then checks that each is
@@ -214,21 +236,7 @@ impl Controller {
     /// scenario than this process loaded: answers once, with its own session and digest, so
     /// that the host names the process and the reason, and fails.
     fn check_input(&mut self, ports: &AgentPorts, input: &Input) -> Result<(), AgentError> {
-        let (agent, own) = (self.args.agent, self.status.run_digest);
-        let why = if input.session.token != self.args.session.token {
-            AgentError::WrongToken {
-                agent,
-                run: self.args.run.clone(),
-                token: self.args.session.token,
-            }
-        } else if input.run_digest != own {
-            AgentError::OtherScenario {
-                agent,
-                name: self.args.scenario.name.clone(),
-                host: input.run_digest,
-                own,
-            }
-        } else {
+        let Err(why) = check_stamp(&self.args, self.status.run_digest, input) else {
             return Ok(());
         };
         self.status.sequence += 1;
@@ -480,7 +488,24 @@ fn serve(
         wait: args.wait,
         cores: crate::wake::Cores::for_run(agents),
     };
-    let mut ports = AgentPorts::open(&node, &args.run, args.agent, agents, args.session, waking)?;
+    let own = link::run_digest(&args.scenario, args.controller, args.float);
+    let mut ports = AgentPorts::open(
+        &node,
+        &args.run,
+        args.agent,
+        agents,
+        args.session,
+        own,
+        waking,
+    )?;
+    // A board holds the host's stamp from its making: a process of another run or scenario
+    // leaves now, unanswered (its announcement has named it to the host), and frees the ports.
+    if let Some(held) = ports.board_input() {
+        if let Err(why) = check_stamp(&args, own, &held) {
+            ports.leave_refused();
+            return Err(why);
+        }
+    }
     if ports.transport() == link::Transport::Boards {
         crate::peer::check_host_made(&node, &args.run, args.agent, args.neighbours)?;
     }

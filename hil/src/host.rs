@@ -314,6 +314,11 @@ impl Hil {
                 waking.cores.available
             );
         }
+        let run_digest = link::run_digest(scenario, opts.agents.controller, opts.agents.float);
+        let stamp = link::Stamp {
+            token: opts.agents.token,
+            run_digest,
+        };
         let ports = HostPorts::open(
             &node,
             &run,
@@ -321,6 +326,7 @@ impl Hil {
             waking,
             &opts.agents.remote,
             opts.agents.neighbours,
+            stamp,
         )?;
         let rt = if opts.agents.rt {
             make_realtime(timing::HOST_PRIORITY, Some(timing::HOST_CPU))
@@ -335,7 +341,6 @@ impl Hil {
             .collect();
         let ring_agents =
             opts.agents.mode == HilMode::Lockstep || opts.agents.trigger == report::Trigger::Event;
-        let run_digest = link::run_digest(scenario, opts.agents.controller, opts.agents.float);
         let mut hil = Self {
             summary: HilSummary {
                 run,
@@ -415,14 +420,12 @@ impl Hil {
     fn wait_connected(&mut self, id: AgentId, limit: Duration) -> Result<(), HilError> {
         let until = now_ns() + limit.as_nanos() as u64;
         loop {
-            let connected = match self.ports.agent(id).connected() {
-                Some(c) => c,
-                None => {
-                    // Topics: the agent's announcement says it is there.
-                    self.hear_announcements(0);
-                    self.slots[id.index()].is_admitted()
-                }
-            };
+            // The agent's announcement says it is there; on boards its ports must be open too.
+            // A process of another run holds the ports for a moment, unannounced as this
+            // run's: not taken for the agent.
+            self.hear_announcements(0);
+            let connected = self.slots[id.index()].is_admitted()
+                && self.ports.agent(id).connected().unwrap_or(true);
             if connected {
                 break;
             }
@@ -491,7 +494,7 @@ impl Hil {
     }
 
     fn input(&self, m: &Measurement<f64>, delivered: &[NeighbourSample<f64>]) -> Input {
-        let mut input = link::blank_input(m.agent);
+        let mut input = link::blank_input(m.agent, self.session(m.agent), self.run_digest);
         input.measurement = *m;
         // Peer to peer the agents deliver their neighbours' samples themselves.
         if self.peer.is_none() {
@@ -499,8 +502,6 @@ impl Hil {
             input.n_samples = delivered.len() as u32;
         }
         input.epoch_ns = self.schedule.epoch_ns();
-        input.session = self.session(m.agent);
-        input.run_digest = self.run_digest;
         #[cfg(feature = "fault-injection")]
         for inj in &self.injections {
             use crate::inject::Kind;
@@ -609,6 +610,7 @@ impl Hil {
                 Some(_) if a.session.token != self.opts.agents.token => {
                     Some(RefusedBecause::WrongToken)
                 }
+                Some(_) if a.run_digest != self.run_digest => Some(RefusedBecause::OtherScenario),
                 Some(agent) => {
                     let slot = &mut self.slots[agent.index()];
                     if a.session.incarnation != slot.incarnation() {
@@ -623,7 +625,7 @@ impl Hil {
             // Bounded: a flood of processes is recorded by its first hundred.
             if let (Some(reason), true) = (reason, self.summary.refused_processes.len() < 100) {
                 report::say!(
-                    "a process (pid {}) announced itself as agent {id} and was refused: {reason:?}",
+                    "a process (pid {}) announced itself as agent {id} and was refused: {reason}",
                     a.pid
                 );
                 self.summary.refused_processes.push(RefusedProcess {
@@ -876,9 +878,7 @@ impl Drop for Hil {
     /// Tells every agent to stop, waits up to 1 s for the spawned ones, then kills the rest.
     fn drop(&mut self) {
         for (i, id) in AgentId::all(self.slots.len()).enumerate() {
-            let mut stop = link::blank_input(id);
-            stop.session = self.session(id);
-            stop.run_digest = self.run_digest;
+            let mut stop = link::blank_input(id, self.session(id), self.run_digest);
             stop.stop = 1;
             let _ = self.ports.agents[i].input.put(stop);
             let _ = self.ports.agents[i].wake.ring();

@@ -606,7 +606,11 @@ enum InEnd<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
 
 impl<T: Copy + std::fmt::Debug + ZeroCopySend + Sequenced + 'static> Inbox<T> {
     fn open(board: &Board, what: &str) -> Result<Self, LinkError> {
-        let reader = ctx(board.reader_builder().create(), format!("{what} reader"))?;
+        use iceoryx2::port::reader::ReaderCreateError::ExceedsMaxSupportedReaders;
+        let reader = board.reader_builder().create().map_err(|e| match e {
+            ExceedsMaxSupportedReaders => failed(PortHeld, format!("{what} reader")),
+            e => failed(e, format!("{what} reader")),
+        })?;
         let entry = ctx(reader.entry::<T>(&ENTRY), format!("{what} entry"))?;
         // What the board held before this reader came (its initial value) is not news.
         let seen = entry.get();
@@ -629,6 +633,14 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + Sequenced + 'static> Inbox<T> {
             end: InEnd::Topic(sub),
             fresh: Freshness::default(),
         })
+    }
+
+    /// What a board holds, taken or not; `None` on a topic.
+    fn holds(&self) -> Option<T> {
+        match &self.end {
+            InEnd::Board { seen, .. } => Some(**seen),
+            InEnd::Topic(_) => None,
+        }
     }
 
     /// Whether [`Inbox::take`] may answer a value (without taking it).
@@ -695,8 +707,17 @@ enum OutEnd<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
 
 impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Outbox<T> {
     fn open(board: &Board, what: &str) -> Result<Self, LinkError> {
-        let writer = ctx(board.writer_builder().create(), format!("{what} writer"))?;
-        let entry = ctx(writer.entry::<T>(&ENTRY), format!("{what} entry"))?;
+        use iceoryx2::port::writer::{
+            EntryHandleMutError::HandleAlreadyExists, WriterCreateError::ExceedsMaxSupportedWriters,
+        };
+        let writer = board.writer_builder().create().map_err(|e| match e {
+            ExceedsMaxSupportedWriters => failed(PortHeld, format!("{what} writer")),
+            e => failed(e, format!("{what} writer")),
+        })?;
+        let entry = writer.entry::<T>(&ENTRY).map_err(|e| match e {
+            HandleAlreadyExists => failed(PortHeld, format!("{what} entry")),
+            e => failed(e, format!("{what} entry")),
+        })?;
         Ok(Self {
             end: OutEnd::Board {
                 entry,
@@ -812,7 +833,7 @@ pub fn host_wake(
 
 /// An input for agent `id` with nothing in it: the boards' value before anything was written
 /// (never taken: see [`Inbox`]), and the base of a stop message.
-pub fn blank_input(id: AgentId) -> Input {
+pub fn blank_input(id: AgentId, session: shared::Session, run_digest: u64) -> Input {
     let sample = sim::bank::idle_output(id).sample;
     Input {
         measurement: shared::Measurement {
@@ -829,8 +850,8 @@ pub fn blank_input(id: AgentId) -> Input {
         stop: 0,
         sent_ns: 0,
         epoch_ns: 0,
-        session: shared::Session::default(),
-        run_digest: 0,
+        session,
+        run_digest,
     }
 }
 
@@ -839,6 +860,29 @@ pub fn blank_output(id: AgentId) -> Output {
     Output {
         output: sim::bank::idle_output(id),
         status: shared::AgentStatus::default(),
+    }
+}
+
+/// What every input of a run carries, its boards' first value included: a process started
+/// for another run (a mistyped `--token`) or another scenario sees so on the board it opens
+/// and leaves at once, before it keeps the right process out of the agent's ports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stamp {
+    /// The run's token.
+    pub token: u64,
+    /// What the host runs ([`run_digest`]).
+    pub run_digest: u64,
+}
+
+impl Stamp {
+    /// [`blank_input`] of agent `id`'s process `incarnation`, stamped.
+    pub fn blank(&self, id: AgentId, incarnation: u32) -> Input {
+        let session = shared::Session {
+            token: self.token,
+            incarnation,
+            reserved: 0,
+        };
+        blank_input(id, session, self.run_digest)
     }
 }
 
@@ -860,6 +904,7 @@ pub struct HostAgentPorts {
     /// Its wake-up.
     pub wake: Ringer,
     services: Services,
+    stamp: Stamp,
 }
 
 /// An agent's two services, of its transport.
@@ -880,11 +925,12 @@ fn host_ends(
     id: AgentId,
     incarnation: u32,
     transport: Transport,
+    stamp: Stamp,
 ) -> Result<(Outbox<Input>, Inbox<Output>, Services), LinkError> {
     let (what_in, what_out) = (format!("agent {id} input"), format!("agent {id} output"));
     Ok(match transport {
         Transport::Boards => {
-            let input = create_board(node, id, incarnation, "input", blank_input(id))?;
+            let input = create_board(node, id, incarnation, "input", stamp.blank(id, incarnation))?;
             let output = create_board(node, id, incarnation, "output", blank_output(id))?;
             (
                 Outbox::open(&input, &what_in)?,
@@ -919,7 +965,7 @@ impl HostAgentPorts {
         incarnation: u32,
     ) -> Result<(), LinkError> {
         (self.input, self.output, self.services) =
-            host_ends(node, id, incarnation, self.transport())?;
+            host_ends(node, id, incarnation, self.transport(), self.stamp)?;
         Ok(())
     }
 
@@ -968,6 +1014,7 @@ impl HostPorts {
         waking: Waking,
         remote: &[AgentId],
         neighbours: report::Neighbours,
+        stamp: Stamp,
     ) -> Result<Self, LinkError> {
         let bells = match waking.wait {
             Wait::Event => {
@@ -1014,7 +1061,7 @@ impl HostPorts {
                 } else {
                     Transport::Boards
                 };
-                let (input, output, services) = host_ends(node, id, 0, transport)?;
+                let (input, output, services) = host_ends(node, id, 0, transport, stamp)?;
                 let wake = match &bells {
                     None => Ringer::Event(Box::new(ctx(
                         agent_wake(node, id)?.notifier_builder().create(),
@@ -1030,6 +1077,7 @@ impl HostPorts {
                     output,
                     wake,
                     services,
+                    stamp,
                 })
             })
             .collect::<Result<_, LinkError>>()?;
@@ -1213,6 +1261,36 @@ pub struct WaitMismatch {
     pub host_rings_doorbells: bool,
 }
 
+/// A port of a board that another process holds: iceoryx2 lets one reader and one writer in.
+#[derive(Debug, thiserror::Error)]
+#[error("another process holds it: this agent's process already runs (a duplicate was started), or one that was refused did not leave within {HELD_WAIT:?}")]
+pub struct PortHeld;
+
+/// How long an agent waits for a process that holds its ports to leave: one of another run
+/// or scenario leaves as soon as it has read the board ([`Stamp`]).
+pub const HELD_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// What `open` opened, once no other process holds it (up to [`HELD_WAIT`]); `held` is told
+/// when it first finds it held.
+fn once_free<T>(
+    mut open: impl FnMut() -> Result<T, LinkError>,
+    held: impl FnOnce() -> Result<(), LinkError>,
+) -> Result<T, LinkError> {
+    let until = std::time::Instant::now() + HELD_WAIT;
+    let mut held = Some(held);
+    loop {
+        match open() {
+            Err(e) if e.cause.is::<PortHeld>() && std::time::Instant::now() < until => {
+                if let Some(tell) = held.take() {
+                    tell()?;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+            r => return r,
+        }
+    }
+}
+
 /// No host made the run's services in time.
 #[derive(Debug, thiserror::Error)]
 #[error("no host of this run created the agent's services within {waited:?} (is the host running, under this run name? on another host: is `sim-link` running on both?)")]
@@ -1224,14 +1302,16 @@ pub struct NoHost {
 impl AgentPorts {
     /// Opens agent `id`'s services (of run `run` of `agents` agents) and wake-ups once the host
     /// has made them (waiting up to [`HOST_WAIT`] for a host that has not started yet), then
-    /// announces it as of `session`. It only opens what the host made: on another host the link
-    /// mirrors each of them, and one the agent made itself would race the mirror.
+    /// announces it as of `session`, running `run_digest`. It only opens what the host made:
+    /// on another host the link mirrors each of them, and one the agent made itself would race
+    /// the mirror. A port another process holds is waited for up to [`HELD_WAIT`].
     pub fn open(
         node: &Node<Ipc>,
         run: &str,
         id: AgentId,
         agents: usize,
         session: shared::Session,
+        run_digest: u64,
         waking: Waking,
     ) -> Result<Self, LinkError> {
         let until = std::time::Instant::now() + HOST_WAIT;
@@ -1247,6 +1327,15 @@ impl AgentPorts {
             reserved: 0,
             pid: std::process::id(),
             session,
+            run_digest,
+        };
+        // Said once, when the services are there: after the ports are open (so that a host
+        // hears of a duplicate before its ports fail), or before, while another process holds
+        // them (so that the host hears of this one, whose wait may outlast the run).
+        let said = std::cell::Cell::new(false);
+        let say = || match said.replace(true) {
+            false => ctx(announce.send_copy(me), "announcing").map(drop),
+            true => Ok(()),
         };
         let ports = (|| {
             let services = await_open(run, id, until, || {
@@ -1295,8 +1384,8 @@ impl AgentPorts {
             };
             let (input, output, transport, host_lock) = match &services {
                 Services::Boards { input, output } => (
-                    Inbox::open(input, "input")?,
-                    Outbox::open(output, "output")?,
+                    once_free(|| Inbox::open(input, "input"), say)?,
+                    once_free(|| Outbox::open(output, "output"), say)?,
                     Transport::Boards,
                     Some(ctx(
                         crate::private::watch_host(&crate::private::folder(), run),
@@ -1312,9 +1401,8 @@ impl AgentPorts {
             };
             Ok::<_, LinkError>((input, output, waiter, host, transport, host_lock))
         })();
-        // Said once the services are there (so that a host hears of a duplicate before its
-        // ports fail), and even when they failed; their failure is the one to report.
-        let said = ctx(announce.send_copy(me), "announcing");
+        // Said even when the ports failed; their failure is the one to report.
+        let said = say();
         match ports {
             Ok((input, output, waiter, host, transport, host_lock)) => said.map(|_| Self {
                 announce,
@@ -1351,6 +1439,29 @@ impl AgentPorts {
             }
         }
         Ok(woken)
+    }
+
+    /// Leaves refused: frees the agent's ports at once (the right process may be waiting for
+    /// them) and keeps the announcement up a moment, so that the host hears of this one.
+    pub fn leave_refused(self) {
+        let Self {
+            announce,
+            input,
+            output,
+            waiter,
+            host,
+            host_lock,
+            ..
+        } = self;
+        drop((input, output, waiter, host, host_lock));
+        std::thread::sleep(ANNOUNCE_LINGER);
+        drop(announce);
+    }
+
+    /// What the input board holds, taken or not (before the first take: the host's last input,
+    /// or its [`Stamp`]ed blank); `None` on topics.
+    pub fn board_input(&self) -> Option<Input> {
+        self.input.holds()
     }
 
     /// The input written since the last look, if any.
@@ -1512,7 +1623,7 @@ mod tests {
     fn a_reader_takes_only_values_newer_than_the_last_it_took() {
         let id = AgentId::from_index(0);
         let input = |token, incarnation, tick| {
-            let mut i = blank_input(id);
+            let mut i = blank_input(id, Default::default(), 0);
             i.session = Session {
                 token,
                 incarnation,
@@ -1554,7 +1665,14 @@ mod tests {
         let config = config(&run).unwrap();
         let reader_node = node(&config, "reader").unwrap();
         let id = AgentId::from_index(0);
-        let board = create_board(&reader_node, id, 0, "input", blank_input(id)).unwrap();
+        let board = create_board(
+            &reader_node,
+            id,
+            0,
+            "input",
+            blank_input(id, Default::default(), 0),
+        )
+        .unwrap();
         let mut rx = Inbox::<Input>::open(&board, "input").unwrap();
         let stop = std::sync::Arc::new(AtomicBool::new(false));
         let writer = {
@@ -1563,7 +1681,7 @@ mod tests {
                 let node = node(&config, "writer").unwrap();
                 let board = open_board(&node, id, 0, "input").unwrap().unwrap();
                 let tx = Outbox::<Input>::open(&board, "input").unwrap();
-                let mut i = blank_input(id);
+                let mut i = blank_input(id, Default::default(), 0);
                 i.session.token = 1;
                 let mut k = 0;
                 while !stop.load(Ordering::Relaxed) {
@@ -1597,6 +1715,53 @@ mod tests {
         remove_run_files(&config, &run);
         assert!(taken > 0 && last <= written);
         eprintln!("{taken} values taken of {written} written, {stale} repeats refused");
+    }
+
+    /// A board admits one reader and one writer: a second is told the port is held, and waits
+    /// (telling once) until the holder lets go, or [`HELD_WAIT`] if it never does.
+    #[test]
+    fn a_held_port_is_waited_for_until_its_holder_lets_go_and_no_longer() {
+        let run = format!("unit-held-{}", std::process::id());
+        let config = config(&run).unwrap();
+        let node = node(&config, "held").unwrap();
+        let id = AgentId::from_index(0);
+        let board = create_board(
+            &node,
+            id,
+            0,
+            "input",
+            blank_input(id, Default::default(), 0),
+        )
+        .unwrap();
+        let told = std::cell::Cell::new(0);
+        let tell = || {
+            told.set(told.get() + 1);
+            Ok(())
+        };
+        let holder = Outbox::<Input>::open(&board, "input").unwrap();
+        let writer = || Outbox::<Input>::open(&board, "input");
+        assert!(writer().is_err_and(|e| e.cause.is::<PortHeld>()));
+        let start = std::time::Instant::now();
+        assert!(once_free(writer, tell).is_err_and(|e| e.cause.is::<PortHeld>()));
+        assert!(start.elapsed() >= HELD_WAIT);
+        assert_eq!(told.get(), 1, "told once");
+        // Let go of while the next one waits (after its third look): it gets the port.
+        let mut reader = Some(Inbox::<Input>::open(&board, "input").unwrap());
+        let mut looks = 0;
+        let waited = once_free(
+            || {
+                looks += 1;
+                if looks == 3 {
+                    drop(reader.take());
+                }
+                Inbox::<Input>::open(&board, "input")
+            },
+            tell,
+        );
+        assert!(waited.is_ok(), "the reader's port, once let go of");
+        assert_eq!((looks, told.get()), (3, 2));
+        drop((waited, holder, board, node));
+        remove_run_files(&config, &run);
     }
 
     /// Every message crosses iceoryx2 shared memory unchanged, bit for bit.
@@ -1693,7 +1858,14 @@ mod tests {
                 },
             },
         };
-        let ins = create_board(&node, id, 0, "input", blank_input(id)).unwrap();
+        let ins = create_board(
+            &node,
+            id,
+            0,
+            "input",
+            blank_input(id, Default::default(), 0),
+        )
+        .unwrap();
         let (tx, mut rx) = (
             Outbox::<Input>::open(&ins, "input").unwrap(),
             Inbox::<Input>::open(&ins, "input").unwrap(),
@@ -1751,16 +1923,37 @@ mod tests {
             let (config, prefix) = (config.clone(), run_prefix(&run));
             std::thread::spawn(move || {
                 let node = node(&config, "maker").unwrap();
-                let board = create_board(&node, id, 0, "input", blank_input(id)).unwrap();
+                let board = create_board(
+                    &node,
+                    id,
+                    0,
+                    "input",
+                    blank_input(id, Default::default(), 0),
+                )
+                .unwrap();
                 unmake(&prefix);
                 half_made.0.send(()).unwrap();
                 std::thread::sleep(std::time::Duration::from_millis(300));
                 drop(board);
-                let board = create_board(&node, id, 0, "input", blank_input(id)).unwrap();
+                let board = create_board(
+                    &node,
+                    id,
+                    0,
+                    "input",
+                    blank_input(id, Default::default(), 0),
+                )
+                .unwrap();
                 whole.1.recv().unwrap();
                 drop(board);
                 // Half made for good.
-                let board = create_board(&node, id, 1, "input", blank_input(id)).unwrap();
+                let board = create_board(
+                    &node,
+                    id,
+                    1,
+                    "input",
+                    blank_input(id, Default::default(), 0),
+                )
+                .unwrap();
                 unmake(&prefix);
                 half_made.0.send(()).unwrap();
                 whole.1.recv().unwrap();

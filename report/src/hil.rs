@@ -186,9 +186,12 @@ pub struct RefusedProcess {
 pub enum RefusedBecause {
     /// Another process already is that agent in this session: a duplicate.
     Duplicate,
-    /// It was started with another run's token (a mistyped `--token`): it is told so by the
-    /// first input it reads, and leaves.
+    /// It was started with another run's token (a mistyped `--token`): it is told so by its
+    /// board (or, on topics, its first input) and leaves.
     WrongToken,
+    /// It runs another scenario, controller or float type than the host: told so as a
+    /// mistyped token is, it leaves.
+    OtherScenario,
     /// It was started for another incarnation of the agent (an old process).
     ForeignSession,
     /// It names an agent the run does not have.
@@ -297,6 +300,22 @@ pub enum BadOutput {
         /// The digest of the scenario it loaded.
         digest: u64,
     },
+}
+
+impl fmt::Display for RefusedBecause {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Duplicate => "another process already is that agent (a duplicate)",
+            Self::WrongToken => {
+                "it was started with another token than this run's (a mistyped --token?)"
+            }
+            Self::OtherScenario => {
+                "it runs another scenario, controller or float type than this host"
+            }
+            Self::ForeignSession => "it was started for another incarnation of the agent",
+            Self::UnknownAgent => "the run has no such agent",
+        })
+    }
 }
 
 impl fmt::Display for BadOutput {

@@ -48,5 +48,5 @@ const _: () = {
     assert!(size_of::<AgentInput<f64>>() == 1016);
     assert!(size_of::<AgentOutput<f64>>() == 432);
     assert!(size_of::<PeerSample<f64>>() == 88);
-    assert!(size_of::<Announce>() == 24);
+    assert!(size_of::<Announce>() == 32);
 };

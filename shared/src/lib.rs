@@ -452,6 +452,9 @@ pub struct Announce {
     pub pid: u32,
     /// The session it was started for.
     pub session: Session,
+    /// What it runs (the host's digest of scenario, controller and float type): a process of
+    /// another scenario is refused before it can be taken for the agent.
+    pub run_digest: u64,
 }
 
 /// What the host sends one agent per tick: the measurement and the delivered samples.

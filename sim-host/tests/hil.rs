@@ -308,7 +308,8 @@ fn attached_agents_started_by_hand_give_the_same_run() {
 
 /// On topics (the transport of agents on other hosts) a second process for an agent can reach
 /// the agent's topics; its announcement is refused, and its outputs, told apart by process id,
-/// are never taken: a duplicate with another controller changes nothing of the run.
+/// are never taken: a duplicate, whose controller starts afresh long after the first one's,
+/// changes nothing of the run.
 #[test]
 fn a_duplicate_on_topics_is_refused_and_its_outputs_are_never_taken() {
     let d = temp_dir("dupetopics");
@@ -343,7 +344,7 @@ fn a_duplicate_on_topics_is_refused_and_its_outputs_are_never_taken() {
         agents: vec![(
             Command::new(exe())
                 .args(["agent", "--run", &run_name, "--agent", "3", "--token", "42"])
-                .args(["--wait", "event", "--controller", "baseline"])
+                .args(["--wait", "event", "--duration", "20"])
                 .stderr(std::fs::File::create(d.join("duplicate.stderr")).unwrap())
                 .spawn()
                 .unwrap(),
@@ -990,12 +991,13 @@ fn a_second_process_for_an_agent_is_refused_and_the_run_is_unharmed() {
     let d = temp_dir("duplicate");
     let run_name = format!("duplicate-{}", std::process::id());
     let out = d.join("out");
-    // Long enough (about 1 s of wall time) that the duplicate comes while the run is on.
+    // Long enough (about 2 s of wall time) that the duplicate comes, and gives up waiting for
+    // the ports ([`hil::link::HELD_WAIT`]), while the run is on.
     let host = Command::new(exe())
         .args([
             "run",
             "--duration",
-            "10",
+            "20",
             "--no-figures",
             "--run-name",
             &run_name,
@@ -1028,14 +1030,18 @@ fn a_second_process_for_an_agent_is_refused_and_the_run_is_unharmed() {
         let mode = std::os::unix::fs::PermissionsExt::mode(&meta.permissions()) & 0o777;
         assert_eq!(mode, 0o600, "{f}");
     }
-    // Started as the host's own agents are: the same run, agent, session.
+    // Started as the host's own agents are: the same run, agent, session, scenario.
     let dup = Command::new(exe())
         .args(["agent", "--run", &run_name, "--agent", "3", "--token", "77"])
+        .args(["--duration", "20"])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&dup.stderr);
     assert!(!dup.status.success(), "the duplicate was accepted: {err}");
-    assert!(err.contains("agent 3") && err.contains("iceoryx2"), "{err}");
+    assert!(
+        err.contains("agent 3") && err.contains("another process holds it"),
+        "{err}"
+    );
     let host = host.wait_with_output().unwrap();
     assert!(
         host.status.success(),
@@ -1051,7 +1057,7 @@ fn a_second_process_for_an_agent_is_refused_and_the_run_is_unharmed() {
         (Some(3), Some("duplicate")),
         "the duplicate is named in the summary"
     );
-    assert_same_as_in_process(&d, &out, "10", "the duplicate changed the run");
+    assert_same_as_in_process(&d, &out, "20", "the duplicate changed the run");
 }
 
 #[test]
@@ -1073,44 +1079,42 @@ fn finite_but_absurd_inputs_are_refused_and_nan_does_not_spread() {
     }
 }
 
+/// A run in which an agent never controlled its arm (its process died before its first output)
+/// exits non-zero, with everything recorded.
 #[test]
-fn an_agent_of_another_session_is_never_believed() {
-    let d = temp_dir("session");
-    let run_name = format!("session-{}", std::process::id());
-    // Agent 3 does not know the run's token (a stale process, or one started for another run).
-    let extra = ["--agent-timeout-ms", "300", "--duration", "0.5"];
-    let mut agents = agents_by_hand(
-        &d,
-        &run_name,
-        |i| if i == 3 { "43" } else { "42" },
-        &extra[2..],
+fn a_run_in_which_an_agent_never_controlled_exits_non_zero_with_everything_recorded() {
+    let out = temp_dir("nevercontrolled").join("out");
+    let o = common::run_injected(
+        "kill:3@0",
+        &[
+            "run",
+            "--duration",
+            "0.5",
+            "--agent-timeout-ms",
+            "300",
+            "--no-figures",
+            "--out",
+            out.to_str().unwrap(),
+        ],
     );
-    let out = d.join("out");
-    // Agent 3 never controlled: the run says so with exit code 1, everything recorded.
-    let (status, said) = agents.host(&d, &run_name, &out, &extra, |i| i != 3);
-    assert_eq!(status.code(), Some(1), "{said}");
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{said}");
     assert!(said.contains("agent(s) 3 never controlled"), "{said}");
     let s = summary(&out);
     let lost = &s["hil"]["lost"];
     assert_eq!(lost.as_array().unwrap().len(), 1, "{lost}");
-    // It answered tick 0 once, with its own session (refused, naming it), and left.
-    assert_eq!(lost[0]["agent"].as_u64(), Some(3), "{lost}");
-    assert!(lost[0]["tick"].as_u64() <= Some(1), "{lost}");
-    let flags = s["faults"][2]["flags"].as_u64().unwrap();
-    assert_eq!(flags & 16, 16, "agent 3 is LOST: {flags}");
-    let refused = &s["hil"]["first_rejections"];
-    assert!(
-        refused
-            .as_array()
-            .unwrap()
-            .iter()
-            .any(|r| r["agent"] == 3 && r["reason"].get("wrong-token").is_some()),
-        "{refused}"
+    assert_eq!(
+        (lost[0]["agent"].as_u64(), lost[0]["tick"].as_u64()),
+        (Some(3), Some(0)),
+        "{lost}"
     );
-    for f in [0, 1, 3, 4, 5] {
-        assert_eq!(s["faults"][f]["ticks"], 0, "agent {}", f + 1);
+    let believed = &s["hil"]["believed_outputs"];
+    for i in 0..6 {
+        assert_eq!(believed[i].as_u64() == Some(0), i == 2, "{believed}");
     }
-    drop(agents);
+    let (_, rows) = csv_rows(&out);
+    let last = rows.last().map(|r| r[0].as_str());
+    assert_eq!(last, Some("0.5"), "recorded to the end");
 }
 
 /// After one user has run in HIL mode, another can too: each user's iceoryx2 directories are in
@@ -1344,80 +1348,21 @@ fn every_way_a_scenario_reaches_the_host_reaches_its_agents_in_both_modes() {
     }
 }
 
-/// An agent started by hand with another scenario than its host's refuses to step, says so
-/// and leaves; the host names it, and a run in which an agent never controlled exits non-zero
-/// (with every output written).
-#[test]
-fn an_agent_with_another_scenario_is_refused_and_named_and_the_run_fails() {
-    let d = temp_dir("otherscenario");
-    let run_name = format!("otherscen-{}", std::process::id());
-    let out = d.join("out");
-    let chain = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../scenarios/paper-chain-rule.toml"
-    );
-    let host = Command::new(exe())
-        .args(["run", "--attach", "--token", "42", "--run-name", &run_name])
-        .args([
-            "--scenario",
-            chain,
-            "--duration",
-            "0.3",
-            "--no-figures",
-            "--out",
-        ])
-        .arg(&out)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Agents 2..6 with the host's scenario, agent 1 with the built-in one.
-    let mut agents: Vec<Child> = (1..=6)
-        .map(|i| {
-            let mut c = Command::new(exe());
-            c.args([
-                "agent",
-                "--run",
-                &run_name,
-                "--agent",
-                &i.to_string(),
-                "--token",
-                "42",
-            ]);
-            if i != 1 {
-                c.args(["--scenario", chain, "--duration", "0.3"]);
-            }
-            c.stderr(Stdio::piped()).spawn().unwrap()
-        })
-        .collect();
-    let host = host.wait_with_output().unwrap();
-    let said = String::from_utf8_lossy(&host.stderr);
-    assert_eq!(host.status.code(), Some(1), "{said}");
-    assert!(said.contains("agent 1 output of tick 0 refused"), "{said}");
-    assert!(
-        said.contains("runs another scenario, controller or float type"),
-        "{said}"
-    );
-    assert!(said.contains("agent(s) 1 never controlled"), "{said}");
-    let first = agents.remove(0).wait_with_output().unwrap();
-    let told = String::from_utf8_lossy(&first.stderr);
-    assert_eq!(first.status.code(), Some(2), "{told}");
-    assert!(told.contains("the host runs another scenario"), "{told}");
-
-    for a in agents {
-        assert!(a.wait_with_output().unwrap().status.success());
-    }
-    let s = summary(&out);
-    assert_eq!(s["hil"]["believed_outputs"][0], 0);
-    assert!(out.join("timeseries.csv").is_file(), "the run is recorded");
-}
-
-/// An agent started by hand with a mistyped token holds the agent's ports: it is told so by
-/// the first input and leaves (exit 2); the host names the refused process and, as its agent
-/// never controlled, exits non-zero.
-#[test]
-fn an_agent_with_a_mistyped_token_is_told_and_leaves_and_the_host_says_so() {
-    let d = temp_dir("wrongtoken");
-    let run_name = format!("wrongtok-{}", std::process::id());
+/// Agent 1 of an attached run (token 42) started by hand wrongly (with the flags `wrong`), and
+/// rightly:
+/// at once with the wrong one (`together`: they race for the agent's ports) or once it left.
+/// The wrong process is told why and leaves (exit 2, saying `told`) without holding the ports
+/// for long; the host names it (`reason`, also on stderr) and waits for the right one, which
+/// controls: the run equals the in-process one.
+fn agent_1_started_wrongly_then_rightly(
+    name: &str,
+    wrong: &[&str],
+    told: &str,
+    reason: &str,
+    together: bool,
+) {
+    let d = temp_dir(name);
+    let run_name = format!("{name}-{}", std::process::id());
     let out = d.join("out");
     let host = Command::new(exe())
         .args(["run", "--attach", "--token", "42", "--run-name", &run_name])
@@ -1426,42 +1371,81 @@ fn an_agent_with_a_mistyped_token_is_told_and_leaves_and_the_host_says_so() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut agents: Vec<Child> = (1..=6)
-        .map(|i| {
-            Command::new(exe())
-                .args(["agent", "--run", &run_name, "--agent", &i.to_string()])
-                .args([
-                    "--token",
-                    if i == 1 { "43" } else { "42" },
-                    "--duration",
-                    "0.3",
-                ])
-                .stderr(Stdio::piped())
-                .spawn()
-                .unwrap()
-        })
-        .collect();
-    let host = host.wait_with_output().unwrap();
+    let agent = |i: usize, extra: &[&str]| {
+        Command::new(exe())
+            .args(["agent", "--run", &run_name, "--agent", &i.to_string()])
+            .args(["--duration", "0.3"])
+            .args(extra)
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let rightly = ["--token", "42"];
+    let wrong = agent(1, wrong);
+    let wrong_pid = wrong.id();
+    let mut right: Vec<Child> = (2..=6).map(|i| agent(i, &rightly)).collect();
+    if together {
+        right.push(agent(1, &rightly));
+    }
+    // Bounded: a host that took the wrong process for the agent would wait for it for minutes.
+    let limit = Duration::from_secs(60);
+    let wrong = common::output_within(wrong, "the wrong agent 1", limit);
+    let said = String::from_utf8_lossy(&wrong.stderr);
+    assert_eq!(wrong.status.code(), Some(2), "{said}");
+    // Racing, the right one may get the ports first: the wrong one then finds them held.
+    let held = together && said.contains("another process holds it");
+    assert!(said.contains(told) || held, "{said}");
+    if !together {
+        right.push(agent(1, &rightly));
+    }
+    let host = common::output_within(host, "the host", limit);
     let said = String::from_utf8_lossy(&host.stderr);
-    assert_eq!(host.status.code(), Some(1), "{said}");
-    assert!(said.contains("agent(s) 1 never controlled"), "{said}");
+    assert!(host.status.success(), "{said}");
     assert!(
-        said.contains("with another token than this run's"),
+        said.contains(&format!("as agent 1 and was refused: it {reason}")),
         "{said}"
     );
-    let wrong = agents.remove(0).wait_with_output().unwrap();
-    let told = String::from_utf8_lossy(&wrong.stderr);
-    assert_eq!(wrong.status.code(), Some(2), "{told}");
-    assert!(
-        told.contains("runs under another token than --token 43"),
-        "{told}"
-    );
-    for a in agents {
-        let _ = a.wait_with_output();
+    for a in right {
+        let o = a.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let s = summary(&out);
-    assert_eq!(s["hil"]["believed_outputs"][0], 0);
-    assert!(s["hil"]["believed_outputs"][1].as_u64() > Some(0));
+    let refused = &s["hil"]["refused_processes"];
+    assert_eq!(refused.as_array().map(Vec::len), Some(1), "{refused}");
+    assert_eq!(refused[0]["agent"], 1, "{refused}");
+    assert_eq!(refused[0]["pid"], wrong_pid, "{refused}");
+    assert_same_as_in_process(&d, &out, "0.3", "the wrong process changed the run");
+}
+
+/// An agent started by hand with another scenario than its host's is refused on its
+/// announcement and leaves; the right one, started once it has, controls.
+#[test]
+fn an_agent_with_another_scenario_is_refused_and_named_and_the_right_one_controls() {
+    let chain = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/paper-chain-rule.toml"
+    );
+    agent_1_started_wrongly_then_rightly(
+        "otherscenario",
+        &["--token", "42", "--scenario", chain],
+        "the host runs another scenario",
+        "runs another scenario, controller or float type than this host",
+        false,
+    );
+}
+
+/// An agent started by hand with a mistyped token, at the same time as the right one, is told
+/// so by its board and leaves; the right one waits while the wrong one holds the agent's
+/// ports (they admit one process) and controls.
+#[test]
+fn an_agent_with_a_mistyped_token_is_told_and_leaves_and_the_right_one_controls() {
+    agent_1_started_wrongly_then_rightly(
+        "wrongtoken",
+        &["--token", "43"],
+        "runs under another token than --token 43",
+        "was started with another token than this run's",
+        true,
+    );
 }
 
 /// `--rt` with `--wait busy` on fewer CPUs than processes would starve the agents (SCHED_FIFO

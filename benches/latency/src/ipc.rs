@@ -17,7 +17,7 @@ fn waking(wait: Wait) -> Waking {
 
 /// The HIL's blank input with three delivered samples, as the paper's agent 1 gets.
 fn zero_input() -> Input {
-    let mut i = link::blank_input(AgentId::from_index(0));
+    let mut i = link::blank_input(AgentId::from_index(0), Default::default(), 0);
     i.n_samples = 3;
     i.samples[0].sent_tick = 1;
     i
@@ -29,7 +29,7 @@ pub fn pong(run: &str, wait: Wait) -> Result<(), Box<dyn std::error::Error>> {
     let node = link::node(&config, "pong")?;
     let id = AgentId::from_index(0);
     let session = shared::Session::default();
-    let mut ports = AgentPorts::open(&node, run, id, 1, session, waking(wait))?;
+    let mut ports = AgentPorts::open(&node, run, id, 1, session, 0, waking(wait))?;
     let mut out = link::blank_output(id);
     loop {
         ports.waiter.wait(Duration::from_millis(100))?;
@@ -59,7 +59,19 @@ pub fn ping(
     let _member = hil::private::join(&folder, run)?;
     let _lock = hil::private::lock(&folder, run)?;
     let node = link::node(&config, "ping")?;
-    let mut ports = HostPorts::open(&node, run, 1, waking(wait), &[], report::Neighbours::Host)?;
+    let unstamped = link::Stamp {
+        token: 0,
+        run_digest: 0,
+    };
+    let mut ports = HostPorts::open(
+        &node,
+        run,
+        1,
+        waking(wait),
+        &[],
+        report::Neighbours::Host,
+        unstamped,
+    )?;
     let t0 = std::time::Instant::now();
     while ports.agent(AgentId::from_index(0)).connected() != Some(true) {
         if t0.elapsed().as_secs() > 20 {

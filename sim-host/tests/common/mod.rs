@@ -30,20 +30,30 @@ pub fn run_injected(inject: &str, args: &[&str]) -> Output {
 /// Runs `sim-host` with `args`, stdin from `stdin`, killed (and the test failed) if it has not
 /// ended within `limit`: for input that could make a careless reader wait forever.
 pub fn run_within(args: &[&str], stdin: std::process::Stdio, limit: std::time::Duration) -> Output {
-    let mut child = Command::new(exe())
+    let child = Command::new(exe())
         .args(args)
         .stdin(stdin)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("sim-host runs");
+    output_within(child, &format!("sim-host {args:?}"), limit)
+}
+
+/// `child`'s output once it has ended, killed (and the test failed, with `what` and its stderr)
+/// if it has not ended within `limit`.
+pub fn output_within(
+    mut child: std::process::Child,
+    what: &str,
+    limit: std::time::Duration,
+) -> Output {
     let until = std::time::Instant::now() + limit;
     while child.try_wait().expect("waitable").is_none() {
         if std::time::Instant::now() > until {
             let _ = child.kill();
             let o = child.wait_with_output().expect("killed");
             panic!(
-                "sim-host {args:?} still ran after {limit:?}:\n{}",
+                "{what} still ran after {limit:?}:\n{}",
                 String::from_utf8_lossy(&o.stderr)
             );
         }
