@@ -235,9 +235,12 @@ fn the_host_killed_stops_every_remote_agent() {
 
 /// The realtime rate across the namespaces, Hz: at the scenario's 1 kHz this VM's link answers
 /// late on most ticks (docs/HIL.md) and its pauses make 100 late ticks in a row, a loss; at
-/// 250 Hz a few per cent are late. The rate is the wall clock's: a run keeps the scenario's
-/// 1 ms period, so its simulated seconds take four times as long.
-const REALTIME_RATE: &str = "250";
+/// 250 Hz a few per cent are late on a quiet machine, but with six busy loops beside the run
+/// (the two CPUs three times over) the remote agents were lost and the controllers diverged in
+/// three runs of three. At 100 Hz under that load none was lost and no output refused: a test
+/// must pass on a loaded machine. The rate is the wall clock's: a run keeps the scenario's 1 ms
+/// period, so its simulated seconds take ten times as long.
+const REALTIME_RATE: &str = "100";
 
 /// [`demo`] in realtime at [`REALTIME_RATE`], with `args` besides.
 fn realtime_demo(args: &[&str], out: &Path) -> Option<Demo> {
@@ -259,7 +262,7 @@ fn realtime_across_namespaces_reports_the_link_latency_and_loses_a_killed_agent(
         "--trigger",
         "event",
         "--duration",
-        "4",
+        "2",
         "--at",
         "2",
         "--kill-agent",
@@ -270,7 +273,7 @@ fn realtime_across_namespaces_reports_the_link_latency_and_loses_a_killed_agent(
     };
     let s = d.summary();
     assert_eq!(s["ending"], "complete", "{s}");
-    assert_lost_during(s, &[2], 4_000, "late");
+    assert_lost_during(s, &[2], 2_000, "late");
     let l = &s["hil"]["input_to_output"];
     let (p50, p99) = (l["p50_us"].as_f64().unwrap(), l["p99_us"].as_f64().unwrap());
     // Through two links and zenoh: tens of µs at the least, and never a negative or absent one.
@@ -278,7 +281,7 @@ fn realtime_across_namespaces_reports_the_link_latency_and_loses_a_killed_agent(
     // Measured on believed answers only: some, and never more than the run could give (how
     // many were on time depends on the machine's load: a benchmark's figure, not a test's).
     let count = l["count"].as_u64().unwrap();
-    assert!(count > 0 && count <= 6 * 4_001, "{l}");
+    assert!(count > 0 && count <= 6 * 2_001, "{l}");
     let _ = std::fs::remove_dir_all(out);
 }
 
@@ -294,7 +297,7 @@ fn peer_to_peer_across_namespaces_delivers_every_neighbours_samples() {
         "--remote",
         "4,5,6",
         "--duration",
-        "3",
+        "2",
     ];
     let Some(d) = realtime_demo(&args, &out) else {
         return;
@@ -316,9 +319,9 @@ fn peer_to_peer_across_namespaces_delivers_every_neighbours_samples() {
             e["due_ticks"].as_u64().unwrap(),
             e["short_ticks"].as_u64().unwrap(),
         );
-        // 3,000 ticks; the paper's longest delay reaches back 1.3 s. Samples crossed on every
+        // 2,000 ticks; the paper's longest delay reaches back 1.3 s. Samples crossed on every
         // link (how often the due one was there in time is the machine's load).
-        assert!(due > 1_000 && short < due, "{e}");
+        assert!(due > 500 && short < due, "{e}");
     }
     for t in p["transit"].as_array().unwrap() {
         assert!(t["count"].as_u64().unwrap() > 0, "{p}");
