@@ -67,7 +67,7 @@ fn accepted(o: &Output, e: &Expected) {
         Some(links) => {
             assert_eq!(st.peer.present, 1);
             assert!(st.peer.shortfall_ticks[links..].iter().all(|&k| k == 0));
-            assert!(st.peer.received as usize <= links * 2 * hil::peer::BUFFER);
+            assert!(st.peer.received as usize <= links * 2 * hil::inspect::PEER_BUFFER);
         }
     }
 }

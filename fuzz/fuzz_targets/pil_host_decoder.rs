@@ -1,4 +1,4 @@
-//! The host's side of the PIL link (hil/src/firmware.rs reads the target's frames so): whatever
+//! The host's side of the PIL link (pil-host/src/lib.rs reads the target's frames so): whatever
 //! bytes come off the serial line, the decoder never panics, and every message it decodes is
 //! encoded again by `pil::encode` and decodes to the same value, bit for bit.
 //!

@@ -1,10 +1,11 @@
 //! The controller process: one agent's core behind iceoryx2. Set-up (scenario, node, ports)
 //! happens once; the loop then only waits, receives, steps, sends.
 
-use crate::firmware::{self, Firmware, FirmwareError};
-use crate::link::{self, ctx, AgentPorts, Input, LinkError, Output};
+use crate::link::{self, AgentPorts};
 use crate::peer::Peers;
+use crate::shm::{self, ctx, Input, LinkError, Output};
 use crate::HilMode;
+use pil_host::{self as firmware, Firmware, FirmwareError};
 use report::Trigger;
 use scenario::Scenario;
 use shared::{AgentId, AgentStatus, Faults, Measurement, NeighbourSample, StepOutput};
@@ -70,7 +71,7 @@ pub enum AgentError {
     Link(#[from] LinkError),
     /// `/dev/shm` has no room for this process's files.
     #[error(transparent)]
-    ShmFull(link::ShmFull),
+    ShmFull(shm::ShmFull),
     /// The user's private folder, where the firmware's link socket goes.
     #[error("the private run folder")]
     Private(#[source] crate::private::PrivateError),
@@ -442,7 +443,7 @@ impl Controller {
 /// With firmware, QEMU boots (or the board's port opens) first: firmware that does not answer
 /// fails the process before it connects.
 pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError> {
-    let config = link::config(&args.run)?;
+    let config = shm::config(&args.run)?;
     let run = args.run.clone();
     // Held from before this process makes any file of the run until it leaves: no host's sweep
     // takes the run for dead meanwhile (not while it waits for a host that has not started).
@@ -451,7 +452,7 @@ pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError
     let exit = serve(args, allocations, &config);
     drop(member);
     // The last one out cleans up: an attached agent may outlive its host.
-    let _ = link::remove_if_vacant(&config, &run);
+    let _ = shm::remove_if_vacant(&config, &run);
     exit
 }
 
@@ -476,11 +477,11 @@ fn serve(
     };
     // Its own files: checked before any is made (an agent whose page cannot be backed dies of
     // SIGBUS, naming nothing).
-    link::check_shm_space(link::SHM_PER_AGENT).map_err(AgentError::ShmFull)?;
-    let node = link::node(config, &link::agent_node(args.agent))?;
+    shm::check_shm_space(shm::SHM_PER_AGENT).map_err(AgentError::ShmFull)?;
+    let node = shm::node(config, &shm::agent_node(args.agent))?;
     // An agent started before its host creates the run's first files: private from the start.
     ctx(
-        link::make_run_files_private(&args.run),
+        shm::make_run_files_private(&args.run),
         "making the run's shared-memory files private",
     )?;
     let agents = args.scenario.agents.len();

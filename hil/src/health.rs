@@ -10,7 +10,7 @@
 //! ```
 
 use crate::inspect::BadOutput;
-use crate::link::Output;
+use crate::shm::Output;
 use shared::{Faults, Measurement, StepOutput};
 
 /// An agent's answer to the tick under way, as the host judged it.

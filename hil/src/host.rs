@@ -6,8 +6,9 @@
 
 use crate::health::{AgentSlot, Answer};
 use crate::inspect::{inspect, Expected};
-use crate::link::{self, HostPorts, Input, Ipc, LinkError};
+use crate::link::{self, HostPorts};
 use crate::private;
+use crate::shm::{self, Input, Ipc, LinkError};
 use crate::supervisor::{AgentCommand, Supervisor};
 use crate::HilMode;
 use iceoryx2::prelude::{Config, Node};
@@ -25,7 +26,7 @@ use timing::{make_realtime, now_ns, sleep_until, Histogram, Schedule};
 /// How long spawned agents may take to connect.
 pub const CONNECT_SPAWNED: Duration = Duration::from_secs(20);
 /// How long the host waits for agents started by hand (`--attach`, `--remote`).
-pub const CONNECT_ATTACHED: Duration = link::ATTACH_WAIT;
+pub const CONNECT_ATTACHED: Duration = shm::ATTACH_WAIT;
 /// Realtime: tick 0 is due this long after every agent is connected.
 const START_DELAY_NS: u64 = 20_000_000;
 
@@ -60,10 +61,10 @@ pub enum HilError {
     AnotherHost(String),
     /// A file of the run belongs to another user.
     #[error(transparent)]
-    ForeignFile(#[from] link::ForeignFile),
+    ForeignFile(#[from] shm::ForeignFile),
     /// `/dev/shm` has too little room for the run.
     #[error(transparent)]
-    ShmFull(#[from] link::ShmFull),
+    ShmFull(#[from] shm::ShmFull),
     /// The user's private folder is not safe, or cannot be written.
     #[error("the private run folder")]
     Private(#[source] private::PrivateError),
@@ -283,7 +284,7 @@ impl Hil {
         #[cfg(feature = "fault-injection")]
         let injections = crate::inject::from_env()?;
         let run = opts.agents.run.clone();
-        let config = link::config(&run)?;
+        let config = shm::config(&run)?;
         let folder = private::folder();
         let member = private::join(&folder, &run).map_err(HilError::Private)?;
         // One host per run name, taken atomically and held until this host is gone.
@@ -291,18 +292,18 @@ impl Hil {
             private::PrivateError::Taken(run) => HilError::AnotherHost(run),
             e => HilError::Private(e),
         })?;
-        let cleaned = link::clean_dead_nodes(&config);
+        let cleaned = shm::clean_dead_nodes(&config);
         // After the dead runs' leftovers are gone, before anything of this run is made.
         let swept = sweep_dead_runs(&run);
-        link::check_shm_space(link::shm_needed(agents))?;
+        shm::check_shm_space(shm::shm_needed(agents))?;
         if cleaned > 0 {
             report::say!("removed the resources of {cleaned} dead node(s) of run `{run}`");
         }
         if swept > 0 {
             report::say!("removed the leftovers of {swept} dead run(s)");
         }
-        let node = link::node(&config, link::HOST_NODE)?;
-        link::make_run_files_private(&run)?;
+        let node = shm::node(&config, shm::HOST_NODE)?;
+        shm::make_run_files_private(&run)?;
         let waking = link::Waking {
             wait: opts.agents.wait,
             cores: crate::wake::Cores::for_run(agents),
@@ -577,7 +578,7 @@ impl Hil {
             .iter()
             .any(|i| i.kind == crate::inject::Kind::SendFail && i.hits(m.agent, k))
         {
-            return Err(link::failed(
+            return Err(shm::failed(
                 crate::inject::InjectedSendFailure,
                 "publishing",
             ));
@@ -898,7 +899,7 @@ impl RunFiles {
     /// A guard for run `run`.
     pub fn new(run: &str) -> Result<Self, LinkError> {
         Ok(Self {
-            config: link::config(run)?,
+            config: shm::config(run)?,
             run: run.into(),
         })
     }
@@ -909,7 +910,7 @@ impl Drop for RunFiles {
     /// or a new run of the name, keeps them).
     fn drop(&mut self) {
         // Agents still going clean up when the last of them leaves.
-        let _ = link::remove_if_vacant(&self.config, &self.run);
+        let _ = shm::remove_if_vacant(&self.config, &self.run);
     }
 }
 
@@ -921,7 +922,7 @@ fn sweep_dead_runs(own: &str) -> usize {
     let mut runs = private::runs(&folder);
     if let Ok(dir) = std::fs::read_dir("/dev/shm") {
         for e in dir.flatten() {
-            if let Some(run) = e.file_name().to_str().and_then(link::run_of) {
+            if let Some(run) = e.file_name().to_str().and_then(shm::run_of) {
                 runs.push(run.to_owned());
             }
         }
@@ -931,7 +932,7 @@ fn sweep_dead_runs(own: &str) -> usize {
     runs.iter()
         .filter(|r| r.as_str() != own)
         .filter(|run| {
-            link::config(run).is_ok_and(|c| link::remove_if_vacant(&c, run).is_some_and(|n| n > 0))
+            shm::config(run).is_ok_and(|c| shm::remove_if_vacant(&c, run).is_some_and(|n| n > 0))
         })
         .count()
 }
@@ -947,14 +948,14 @@ mod tests {
         let run = format!("sweep-unit-{}", std::process::id());
         let folder = private::folder();
         private::ensure(&folder).unwrap();
-        let config = link::config(&run).unwrap();
-        let file = std::path::Path::new("/dev/shm").join(format!("{}x", link::run_prefix(&run)));
+        let config = shm::config(&run).unwrap();
+        let file = std::path::Path::new("/dev/shm").join(format!("{}x", shm::run_prefix(&run)));
         std::fs::write(&file, b"left").unwrap();
         let member = private::join(&folder, &run).unwrap();
-        assert_eq!(link::remove_if_vacant(&config, &run), None);
+        assert_eq!(shm::remove_if_vacant(&config, &run), None);
         assert!(file.exists(), "swept while an agent of the run was waiting");
         drop(member);
-        assert_eq!(link::remove_if_vacant(&config, &run), Some(1));
+        assert_eq!(shm::remove_if_vacant(&config, &run), Some(1));
         assert!(!file.exists(), "a dead run's file stays");
         assert!(
             !private::runs(&folder).contains(&run),

@@ -152,8 +152,8 @@ pub fn link_fault(
     injections: &[Injection],
     agent: AgentId,
     tick: u64,
-) -> Option<crate::firmware::LinkFault> {
-    use crate::firmware::LinkFault;
+) -> Option<pil_host::LinkFault> {
+    use pil_host::LinkFault;
     injections
         .iter()
         .filter(|i| i.hits(agent, tick))

@@ -2,7 +2,7 @@
 //! the host expects of that agent at that tick before anything of it is applied, recorded or
 //! published. A bad output is that agent's fault (`Faults::BAD_OUTPUT`), never a panic.
 
-use crate::link::Output;
+use crate::shm::Output;
 pub use report::{BadOutput, Field};
 use shared::{AgentId, Faults, NeighbourSample, MAX_DYN_PARAMS, MAX_NEIGHBOURS};
 
@@ -19,7 +19,7 @@ pub struct Expected {
     pub n_theta_d: usize,
     /// The session the agent's current process belongs to.
     pub session: shared::Session,
-    /// What the host runs ([`crate::link::run_digest`]).
+    /// What the host runs (the digest of scenario, controller and float type).
     pub run_digest: u64,
     /// The scenario's bounds on what an agent may send its neighbours (Δx̂, Δx̂̇).
     pub bounds: controller::Plausible<f64>,
@@ -27,6 +27,11 @@ pub struct Expected {
     /// may fill; `None` when the host delivers the samples (the report must then be empty).
     pub peer_links: Option<usize>,
 }
+
+/// Samples a peer-to-peer subscriber holds between two looks (`hil::peer`; overflow drops the
+/// oldest, so a receiver that slept this many periods still finds the newest): a peer report's
+/// `received` is bounded by it.
+pub const PEER_BUFFER: usize = 16;
 
 /// Largest |τ| component the host believes, N m: a sanity bound far above any torque a scenario
 /// within its limits needs (the paper's run peaks at 28 N m), so that a rogue agent's finite but
@@ -164,7 +169,7 @@ fn peer_report_fits(p: &shared::PeerStatus, e: &Expected) -> bool {
         && p.reserved == 0
         && (p.received > 0 || p.transit_max_ns == 0)
         // Samples keep arriving while a subscriber is drained: twice its buffer per link.
-        && p.received as usize <= links * 2 * crate::peer::BUFFER
+        && p.received as usize <= links * 2 * PEER_BUFFER
         && p.shortfall_ticks[..links.min(MAX_NEIGHBOURS)]
             .iter()
             .all(|&t| t <= lag_bound)

@@ -1,10 +1,12 @@
 //! Hardware-in-the-loop over iceoryx2 shared memory: each agent's controller runs as its own
 //! process (`sim-host agent`) and talks to the host only through the `shared` messages.
 //!
-//! - [`link`]: the iceoryx2 set-up both sides share (per-run prefix, blackboards, ports): done
-//!   once, before the loop, as in iceoryx2's own examples; [`wake`]: how the processes wait for
-//!   and wake each other (iceoryx2 events, or doorbells in shared memory: futex, spin, busy).
-//! - [`agent`]: the controller process's loop; its controller is the core, or [`firmware`]: the
+//! - [`shm`]: the shared-memory layer's base (the run's names and iceoryx2 configuration, one
+//!   node per process, `/dev/shm`'s room and clean-up, the set-up error); [`link`]: the ports
+//!   both sides share on it (blackboards, topics, announcements), set up once before the loop,
+//!   as in iceoryx2's own examples; [`wake`]: how the processes wait for and wake each other
+//!   (iceoryx2 events, or doorbells in shared memory: futex, spin, busy).
+//! - [`agent`]: the controller process's loop; its controller is the core, or (`pil_host`) the
 //!   firmware image under QEMU behind a serial link (processor in the loop).
 //! - [`host`]: the host's [`sim::ControllerBank`] for `lockstep` and `realtime`, built from
 //!   [`health`] (one state machine per agent: healthy, late, lost, restarted) and
@@ -13,7 +15,6 @@
 #![warn(missing_docs)]
 
 pub mod agent;
-pub mod firmware;
 pub mod health;
 pub mod host;
 #[cfg(feature = "fault-injection")]
@@ -22,6 +23,7 @@ pub mod inspect;
 pub mod link;
 pub mod peer;
 pub mod private;
+pub mod shm;
 pub mod supervisor;
 pub mod wake;
 

@@ -10,7 +10,8 @@
 //! sender than its topic's, from before the run or ahead of the receiver, with a time that is
 //! not its tick's, or with a value that is not finite and plausible, is refused and counted.
 
-use crate::link::{self, ctx, Ipc, LinkError, Topic};
+use crate::inspect::PEER_BUFFER;
+use crate::shm::{self, ctx, Ipc, LinkError, Topic};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -27,12 +28,8 @@ pub const TOPIC: &str = "peer";
 /// The name of agent `id`'s peer topic (`agent3/peer`). One per agent for the whole run: a
 /// receiver follows its neighbour across restarts and believes the run's token only.
 pub fn topic_name(id: AgentId) -> String {
-    format!("{}/{TOPIC}", link::agent_node(id))
+    format!("{}/{TOPIC}", shm::agent_node(id))
 }
-
-/// Samples a subscriber holds between two looks (overflow drops the oldest): a receiver that
-/// slept this many periods still finds the newest.
-pub const BUFFER: usize = 16;
 
 /// A receiver takes samples at most this many ticks ahead of the tick it steps (neighbours
 /// that stepped on while it was late); its history is this much longer than the host's, so
@@ -49,15 +46,15 @@ pub fn create_topic(
 ) -> Result<Topic<Peer>, LinkError> {
     let name = topic_name(id);
     ctx(
-        node.service_builder(&link::service_name(&name)?)
+        node.service_builder(&shm::service_name(&name)?)
             .publish_subscribe::<Peer>()
             // A restarted sender's publisher next to its dead predecessor's, and the link's.
-            .max_publishers(2 + link::LINK_PORTS)
-            .max_subscribers(agents + link::LINK_PORTS)
+            .max_publishers(2 + shm::LINK_PORTS)
+            .max_subscribers(agents + shm::LINK_PORTS)
             // The host, the sender and its predecessor, the receivers, the link.
-            .max_nodes(agents + 3 + link::LINK_PORTS)
+            .max_nodes(agents + 3 + shm::LINK_PORTS)
             .history_size(0)
-            .subscriber_max_buffer_size(BUFFER)
+            .subscriber_max_buffer_size(PEER_BUFFER)
             .enable_safe_overflow(true)
             .create(),
         format!("creating topic `{name}`"),
@@ -83,11 +80,11 @@ pub fn check_host_made(
     me: AgentId,
     told: report::Neighbours,
 ) -> Result<(), LinkError> {
-    let host_made_topics = link::open_publish_subscribe::<Peer>(node, &topic_name(me))?.is_some();
+    let host_made_topics = shm::open_publish_subscribe::<Peer>(node, &topic_name(me))?.is_some();
     if host_made_topics == (told == report::Neighbours::Peer) {
         return Ok(());
     }
-    Err(link::failed(
+    Err(shm::failed(
         NeighboursMismatch {
             agent: told,
             host_made_topics,
@@ -305,7 +302,7 @@ pub struct Peers {
 
 impl Peers {
     /// Opens agent `me`'s own topic and its in-neighbours' in run `run` once the host (or the
-    /// link mirroring the host's) made them, waiting up to [`link::HOST_WAIT`].
+    /// link mirroring the host's) made them, waiting up to [`shm::HOST_WAIT`].
     pub fn open(
         node: &Node<Ipc>,
         run: &str,
@@ -313,10 +310,10 @@ impl Peers {
         me: AgentId,
         session: Session,
     ) -> Result<Self, LinkError> {
-        let until = std::time::Instant::now() + link::HOST_WAIT;
+        let until = std::time::Instant::now() + shm::HOST_WAIT;
         let topic = |id: AgentId| {
-            link::await_open(run, me, until, || {
-                link::open_publish_subscribe::<Peer>(node, &topic_name(id))
+            shm::await_open(run, me, until, || {
+                shm::open_publish_subscribe::<Peer>(node, &topic_name(id))
             })
         };
         let own_topic = topic(me)?;
@@ -331,7 +328,7 @@ impl Peers {
             let sender = receiver.sender(link);
             let t = topic(sender)?;
             from.push(ctx(
-                t.subscriber_builder().buffer_size(BUFFER).create(),
+                t.subscriber_builder().buffer_size(PEER_BUFFER).create(),
                 format!("agent {sender}'s peer samples"),
             )?);
             topics.push(t);
@@ -352,7 +349,7 @@ impl Peers {
     /// receiver in the loop.
     pub fn gather(&mut self, k: u64, now_ns: u64) -> (&[NeighbourSample<f64>], PeerStatus) {
         for (link, sub) in self.from.iter().enumerate() {
-            for _ in 0..BUFFER {
+            for _ in 0..PEER_BUFFER {
                 let Ok(Some(sample)) = sub.receive() else {
                     break;
                 };

@@ -1,7 +1,7 @@
 //! The agent processes of a run: started (or, with `--attach`, expected from the user),
 //! watched, killed, restarted. Nothing here touches the transport.
 
-use crate::link;
+use crate::shm;
 use crate::{flag_value, HilMode};
 use iceoryx2::prelude::Config;
 use shared::AgentId;
@@ -209,7 +209,7 @@ impl Supervisor {
         match self.children[id.index()].as_mut() {
             Some(c) => matches!(c.try_wait(), Ok(Some(_))),
             None if self.command.remote.contains(&id) => false,
-            None => !link::node_alive(&self.config, &link::agent_node(id)),
+            None => !shm::node_alive(&self.config, &shm::agent_node(id)),
         }
     }
 
@@ -219,7 +219,7 @@ impl Supervisor {
             let _ = c.kill();
             let _ = c.wait();
         }
-        link::clean_dead_nodes(&self.config);
+        shm::clean_dead_nodes(&self.config);
     }
 
     /// Sends SIGKILL to agent `id`'s spawned process and leaves it to be found dead.
@@ -246,6 +246,6 @@ impl Supervisor {
                 let _ = c.wait();
             }
         }
-        link::clean_dead_nodes(&self.config);
+        shm::clean_dead_nodes(&self.config);
     }
 }

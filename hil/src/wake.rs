@@ -2,12 +2,12 @@
 //! Unix datagram per wake-up), or a doorbell in shared memory — a counter the ringer bumps and
 //! the waiter watches, spinning for a budget and then sleeping on it with a futex, which the
 //! ringer calls only when the waiter said it sleeps. The data itself always travels on the
-//! run's blackboards ([`crate::link`]); a doorbell only says "look".
+//! run's blackboards (`hil::link`); a doorbell only says "look".
 //!
 //! One waiter per doorbell (an agent on its own, the host on its one), any number of ringers.
 //! Nothing here allocates after [`Doorbells::create`] / [`Doorbells::open`].
 
-use crate::link::{self, Ipc, LinkError};
+use crate::shm::{self, Ipc, LinkError};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use rustix::fs::{fcntl_add_seals, fcntl_get_seals, memfd_create, MemfdFlags, SealFlags};
@@ -184,7 +184,7 @@ const SEALS: SealFlags = SealFlags::SHRINK
 impl Doorbells {
     /// The file of run `run`'s doorbells.
     pub fn path(run: &str) -> PathBuf {
-        PathBuf::from(format!("/dev/shm/{}doorbells", link::run_prefix(run)))
+        PathBuf::from(format!("/dev/shm/{}doorbells", shm::run_prefix(run)))
     }
 
     fn bytes(agents: usize) -> u64 {
@@ -200,7 +200,7 @@ impl Doorbells {
             path: path.clone(),
             cause,
         };
-        let name = format!("{}doorbells", link::run_prefix(run));
+        let name = format!("{}doorbells", shm::run_prefix(run));
         let flags = MemfdFlags::CLOEXEC | MemfdFlags::ALLOW_SEALING;
         let file = std::fs::File::from(memfd_create(name, flags).map_err(|e| io(e.into()))?);
         file.set_len(Self::bytes(agents)).map_err(io)?;
@@ -370,9 +370,9 @@ impl Waiter {
             // A time-out under a µs is a look: iceoryx2 rounds it down to whole µs, and a socket
             // time-out of zero blocks forever.
             Self::Event(l) if timeout < Duration::from_micros(1) => {
-                Ok(link::ctx(l.try_wait(|_| {}), "waiting")? > 0)
+                Ok(shm::ctx(l.try_wait(|_| {}), "waiting")? > 0)
             }
-            Self::Event(l) => Ok(link::ctx(l.timed_wait(|_| {}, timeout), "waiting")? > 0),
+            Self::Event(l) => Ok(shm::ctx(l.timed_wait(|_| {}, timeout), "waiting")? > 0),
             Self::Bell {
                 bells,
                 line,
@@ -402,7 +402,7 @@ impl Ringer {
     pub fn ring(&self) -> Result<(), LinkError> {
         match self {
             // The error's text is built only when there is an error: no allocation per tick.
-            Self::Event(n) => n.notify().map(drop).map_err(|e| link::failed(e, "waking")),
+            Self::Event(n) => n.notify().map(drop).map_err(|e| shm::failed(e, "waking")),
             Self::Bell { bells, line } => {
                 bells.ring(*line);
                 Ok(())

@@ -10,7 +10,8 @@
 //! by itself once the run's processes on this host are gone, and removes what the run left.
 #![forbid(unsafe_code)]
 
-use hil::link::{self, LinkError};
+use hil::link;
+use hil::shm::{self, LinkError};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
@@ -59,7 +60,7 @@ pub struct LinkOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum LinkProcessError {
     /// Not a run name.
-    #[error("--run `{0}`: use 1 to {max} letters, digits, `-` and `.`", max = link::MAX_RUN_NAME)]
+    #[error("--run `{0}`: use 1 to {max} letters, digits, `-` and `.`", max = shm::MAX_RUN_NAME)]
     RunName(String),
     /// An endpoint zenoh does not take.
     #[error("{flag} `{value}`: not a zenoh endpoint (e.g. tcp/10.0.0.1:7447)")]
@@ -204,18 +205,18 @@ pub fn zenoh_config(opts: &LinkOptions) -> Result<zenoh::Config, LinkProcessErro
 /// stop every service it carries).
 fn mirror_defaults(c: &mut Config) {
     let ps = &mut c.defaults.publish_subscribe;
-    ps.max_publishers = 4 * link::MAX_AGENTS + 8;
+    ps.max_publishers = 4 * shm::MAX_AGENTS + 8;
     ps.max_subscribers = 8;
-    ps.max_nodes = 4 * link::MAX_AGENTS + 16;
-    ps.subscriber_max_buffer_size = 4 * link::MAX_AGENTS + 4;
+    ps.max_nodes = 4 * shm::MAX_AGENTS + 16;
+    ps.subscriber_max_buffer_size = 4 * shm::MAX_AGENTS + 4;
     ps.publisher_history_size = 1;
     ps.enable_safe_overflow = true;
     ps.backpressure_strategy =
         iceoryx2::port::backpressure_strategy::BackpressureStrategy::DiscardData;
     let ev = &mut c.defaults.event;
-    ev.max_notifiers = 2 * link::MAX_AGENTS + 4;
+    ev.max_notifiers = 2 * shm::MAX_AGENTS + 4;
     ev.max_listeners = 8;
-    ev.max_nodes = 2 * link::MAX_AGENTS + 8;
+    ev.max_nodes = 2 * shm::MAX_AGENTS + 8;
 }
 
 /// Whether a process of the run other than this link is alive on this host.
@@ -236,7 +237,7 @@ fn others_alive(config: &Config, own: &iceoryx2::identifiers::UniqueNodeId) -> b
 /// Runs the link of `opts.run` until `stop` is set or the run's processes on this host are
 /// gone for `opts.linger` (after at least one was seen), then removes the run's files.
 pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProcessError> {
-    if !link::valid_run_name(&opts.run) {
+    if !shm::valid_run_name(&opts.run) {
         return Err(LinkProcessError::RunName(opts.run.clone()));
     }
     // One link per run and host: a second would relay every sample twice.
@@ -245,12 +246,12 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
         e => LinkProcessError::Private(e),
     })?;
     let zc = zenoh_config(opts)?;
-    let mut config = link::config(&opts.run)?;
+    let mut config = shm::config(&opts.run)?;
     mirror_defaults(&mut config);
     // Held while the link runs: no host's sweep takes the run for dead meanwhile.
     let member = hil::private::join(&hil::private::folder(), &opts.run)
         .map_err(LinkProcessError::Private)?;
-    let node = link::node(&config, LINK_NODE)?;
+    let node = shm::node(&config, LINK_NODE)?;
     let own = *node.id();
     let session = zenoh::open(zc).wait().map_err(LinkProcessError::Session)?;
     let carrier = ZenohCarrier::open(session).map_err(LinkProcessError::Carrier)?;
@@ -311,7 +312,7 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
     drop(link);
     drop(member);
     // Only once no process of the run is left here (a new run of the name may have started).
-    let removed_files = link::remove_if_vacant(&config, &opts.run).unwrap_or(0);
+    let removed_files = shm::remove_if_vacant(&config, &opts.run).unwrap_or(0);
     Ok(LinkReport {
         stopped,
         failed_cycles,

@@ -3,7 +3,7 @@
 //! its agents, and the one way bad input is reported (exit 2, before any output is touched).
 
 use crate::cli::ScenarioArgs;
-use hil::link::MAX_RUN_NAME;
+use hil::shm::MAX_RUN_NAME;
 use scenario::{Scenario, ScenarioError};
 use sim::{ControllerKind, FloatType};
 use std::path::{Path, PathBuf};
@@ -55,7 +55,7 @@ pub enum InputError {
         flag: &'static str,
         /// Why.
         #[source]
-        cause: hil::firmware::FirmwareError,
+        cause: pil_host::FirmwareError,
     },
     /// A file a sweep's folder keeps that is not as the sweep wrote it.
     #[error(transparent)]
@@ -216,7 +216,7 @@ pub fn check_period_ns(flag: &'static str, ns: u64) -> Result<u64, InputError> {
 /// A run name: 1 to [`MAX_RUN_NAME`] letters, digits, `-` and `.` (it is part of every iceoryx2
 /// file name of the run).
 pub fn check_run_name(flag: &'static str, run: &str) -> Result<(), InputError> {
-    if !hil::link::valid_run_name(run) {
+    if !hil::shm::valid_run_name(run) {
         return Err(InputError::flag(
             flag,
             format!("`{run}`: use 1 to {MAX_RUN_NAME} letters, digits, `-` and `.`"),

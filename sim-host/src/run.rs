@@ -24,7 +24,7 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 const DEFAULT_AGENT_TIMEOUT_MS: u64 = 1000;
 /// Realtime: consecutive late ticks before an agent is lost, by default.
 const DEFAULT_LOST_AFTER: u32 = 100;
-use hil::link::MAX_AGENTS as MAX_HIL_AGENTS;
+use hil::shm::MAX_AGENTS as MAX_HIL_AGENTS;
 
 /// Rows of progress between redraws of the bar.
 const PROGRESS_EVERY: u64 = 500;
@@ -260,9 +260,9 @@ fn hil_options(
     let firmware_image = args
         .firmware_image
         .clone()
-        .unwrap_or_else(hil::firmware::default_image);
+        .unwrap_or_else(pil_host::default_image);
     if !firmware.is_empty() {
-        hil::firmware::check_image(&firmware_image).map_err(|cause| InputError::Firmware {
+        pil_host::check_image(&firmware_image).map_err(|cause| InputError::Firmware {
             flag: "--firmware-image",
             cause,
         })?;

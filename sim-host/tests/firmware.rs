@@ -6,8 +6,8 @@
 mod common;
 
 use common::{build_firmware, exe, firmware_dir, run_for, summary, temp_dir};
-use hil::firmware::Firmware;
 use onboard::Rehearsal;
+use pil_host::Firmware;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -24,7 +24,7 @@ fn image(name: &str) -> PathBuf {
 /// and whether it exited 0. A QEMU that fails
 /// shows its own stderr.
 fn run_rehearsal() -> (String, bool) {
-    let mut qemu = hil::firmware::qemu(&image("rehearsal"), &["-serial", "stdio"])
+    let mut qemu = pil_host::qemu(&image("rehearsal"), &["-serial", "stdio"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -342,7 +342,7 @@ fn the_firmware_goes_safe_when_its_link_falls_silent() {
     let x0 = sim::bank::initial_tips(&scenario)[0];
     let socket = temp_dir("pilsafe").join("uart.sock");
     let mut fw = Firmware::boot(&image("pil"), socket, None).expect("the firmware boots");
-    let setup = hil::firmware::setup_of(&scenario, spec, x0, sim::ControllerKind::Paper)
+    let setup = pil_host::setup_of(&scenario, spec, x0, sim::ControllerKind::Paper)
         .unwrap()
         .unwrap();
     fw.setup(setup).unwrap();
@@ -493,7 +493,7 @@ fn the_firmware_builds_and_links_for_the_stm32f407_board() {
 fn a_board_behind_a_serial_port_runs_the_same_as_in_process() {
     // QEMU's UART on a pseudo-terminal stands in for a board's USB-serial adapter: the agent
     // process opens it as it would /dev/ttyUSB0.
-    let mut qemu = hil::firmware::qemu(&image("pil"), &["-serial", "pty"])
+    let mut qemu = pil_host::qemu(&image("pil"), &["-serial", "pty"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())

@@ -3,7 +3,8 @@
 //! path, without a controller or a plant: what the transport alone costs with each `--wait`.
 
 use benches::timing::{stamp, Recorder, TailReport};
-use hil::link::{self, AgentPorts, HostPorts, Input, Waking};
+use hil::link::{self, AgentPorts, HostPorts, Waking};
+use hil::shm::{self, Input};
 use hil::wake::{Cores, Wait};
 use shared::AgentId;
 use std::time::Duration;
@@ -25,8 +26,8 @@ fn zero_input() -> Input {
 
 /// The answering side: echoes every input as an output until told to stop.
 pub fn pong(run: &str, wait: Wait) -> Result<(), Box<dyn std::error::Error>> {
-    let config = link::config(run)?;
-    let node = link::node(&config, "pong")?;
+    let config = shm::config(run)?;
+    let node = shm::node(&config, "pong")?;
     let id = AgentId::from_index(0);
     let session = shared::Session::default();
     let mut ports = AgentPorts::open(&node, run, id, 1, session, 0, waking(wait))?;
@@ -53,12 +54,12 @@ pub fn ping(
     iterations: u64,
     per_ns: f64,
 ) -> Result<TailReport, Box<dyn std::error::Error>> {
-    let config = link::config(run)?;
+    let config = shm::config(run)?;
     // Held as a host holds them: the pong looks at the run lock to see that its host lives.
     let folder = hil::private::folder();
     let _member = hil::private::join(&folder, run)?;
     let _lock = hil::private::lock(&folder, run)?;
-    let node = link::node(&config, "ping")?;
+    let node = shm::node(&config, "ping")?;
     let unstamped = link::Stamp {
         token: 0,
         run_digest: 0,
@@ -113,7 +114,7 @@ fn event_node<S: iceoryx2::service::Service>(
     use iceoryx2::prelude::*;
     Ok(NodeBuilder::new()
         .name(&NodeName::new(name)?)
-        .config(&link::config(run)?)
+        .config(&shm::config(run)?)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()?)
 }

@@ -346,9 +346,9 @@ fn raw(wait: Wait, iterations: u64, per_ns: f64) -> Result<TailReport, Error> {
         .map_err(file_error(std::path::Path::new("pong (this executable)")))?;
     let r = ipc::ping(&run, wait, iterations, per_ns);
     let _ = child.wait();
-    let config = hil::link::config(&run)?;
+    let config = hil::shm::config(&run)?;
     // Its files in /dev/shm and the lock files the ping held.
-    let _ = hil::link::remove_if_vacant(&config, &run);
+    let _ = hil::shm::remove_if_vacant(&config, &run);
     r
 }
 
@@ -381,8 +381,8 @@ fn event_wakeup(backend: EventBackend, iterations: u64, per_ns: f64) -> Result<T
         }
     };
     let _ = child.wait();
-    let config = hil::link::config(&run)?;
-    hil::link::remove_run_files(&config, &run);
+    let config = hil::shm::config(&run)?;
+    hil::shm::remove_run_files(&config, &run);
     r
 }
 
@@ -483,8 +483,8 @@ fn run_hil(
         }
         hil.summary()
     };
-    let config = hil::link::config(&run)?;
-    hil::link::remove_run_files(&config, &run);
+    let config = hil::shm::config(&run)?;
+    hil::shm::remove_run_files(&config, &run);
     Ok(summary.into())
 }
 
