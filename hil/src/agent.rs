@@ -1,7 +1,7 @@
 //! The controller process: one agent's core behind iceoryx2. Set-up (scenario, node, ports)
 //! happens once; the loop then only waits, receives, steps, sends.
 
-use crate::link::{self, AgentPorts};
+use crate::link::{self, AgentPorts, OpenError, Stamp};
 use crate::peer::Peers;
 use crate::shm::{self, ctx, Input, LinkError, Output};
 use crate::HilMode;
@@ -118,25 +118,23 @@ pub enum Exit {
     HostGone,
 }
 
-/// Whether `input` is of the run (its token) and scenario (its digest, `own` this process's)
-/// that `args` say.
-fn check_stamp(args: &AgentArgs, own: u64, input: &Input) -> Result<(), AgentError> {
+/// Why the process that `args` (running `own`) say is not of the host's run `host`, which
+/// differs from its own: another token, or else another scenario.
+fn refusal(args: &AgentArgs, own: u64, host: Stamp) -> AgentError {
     let agent = args.agent;
-    if input.session.token != args.session.token {
-        Err(AgentError::WrongToken {
+    if host.token != args.session.token {
+        AgentError::WrongToken {
             agent,
             run: args.run.clone(),
             token: args.session.token,
-        })
-    } else if input.run_digest != own {
-        Err(AgentError::OtherScenario {
+        }
+    } else {
+        AgentError::OtherScenario {
             agent,
             name: args.scenario.name.clone(),
-            host: input.run_digest,
+            host: host.run_digest,
             own,
-        })
-    } else {
-        Ok(())
+        }
     }
 }
 
@@ -233,13 +231,16 @@ impl Controller {
     }
 
     /// Refuses to step on an input of another run (this process was started with a mistyped
-    /// `--token`, and holding the agent's ports it keeps the right process out) or for another
-    /// scenario than this process loaded: answers once, with its own session and digest, so
-    /// that the host names the process and the reason, and fails.
+    /// `--token`) or for another scenario than this process loaded: answers once, with its own
+    /// session and digest, so that the host names the process and the reason, and fails. On
+    /// this machine the run's stamp has refused such a process before it opened its ports; on
+    /// topics (another host) this is the check.
     fn check_input(&mut self, ports: &AgentPorts, input: &Input) -> Result<(), AgentError> {
-        let Err(why) = check_stamp(&self.args, self.status.run_digest, input) else {
+        let (own, host) = (self.status.run_digest, Stamp::of(input));
+        if host == (Stamp::of_process(self.args.session, own)) {
             return Ok(());
-        };
+        }
+        let why = refusal(&self.args, own, host);
         self.status.sequence += 1;
         self.status.faults = Faults::NO_CONTROLLER;
         let out = Output {
@@ -490,7 +491,7 @@ fn serve(
         cores: crate::wake::Cores::for_run(agents),
     };
     let own = link::run_digest(&args.scenario, args.controller, args.float);
-    let mut ports = AgentPorts::open(
+    let opened = AgentPorts::open(
         &node,
         &args.run,
         args.agent,
@@ -498,15 +499,12 @@ fn serve(
         args.session,
         own,
         waking,
-    )?;
-    // A board holds the host's stamp from its making: a process of another run or scenario
-    // leaves now, unanswered (its announcement has named it to the host), and frees the ports.
-    if let Some(held) = ports.board_input() {
-        if let Err(why) = check_stamp(&args, own, &held) {
-            ports.leave_refused();
-            return Err(why);
-        }
-    }
+    );
+    let mut ports = match opened {
+        Ok(ports) => ports,
+        Err(OpenError::OtherRun { host }) => return Err(refusal(&args, own, host)),
+        Err(OpenError::Link(e)) => return Err(e.into()),
+    };
     if ports.transport() == link::Transport::Boards {
         crate::peer::check_host_made(&node, &args.run, args.agent, args.neighbours)?;
     }

@@ -81,14 +81,56 @@ fn open_board(
     incarnation: u32,
     what: &str,
 ) -> Result<Option<Board>, LinkError> {
-    let name = board_name(id, incarnation, what);
+    open_named_board(node, &board_name(id, incarnation, what), 1)
+}
+
+/// Opens board `name` of at least `readers` readers; `None` while it is not there.
+fn open_named_board(
+    node: &Node<Ipc>,
+    name: &str,
+    readers: usize,
+) -> Result<Option<Board>, LinkError> {
     opened(
-        node.service_builder(&service_name(&name)?)
+        node.service_builder(&service_name(name)?)
             .blackboard_opener::<u8>()
-            .max_readers(1)
+            .max_readers(readers)
             .open(),
         || format!("opening board `{name}`"),
     )
+}
+
+/// The run's stamp board: the host's [`Stamp`], which an agent on this machine reads before it
+/// opens its ports. A board admits one reader and one writer, so a process of another run or
+/// scenario that opened an agent's ports would keep the right one out; this board's readers
+/// come and go, any number at once up to [`STAMP_READERS`].
+const STAMP_BOARD: &str = "host/stamp";
+/// Readers the stamp board admits at once.
+const STAMP_READERS: usize = 2 * crate::shm::MAX_AGENTS;
+/// Its entries.
+const TOKEN_KEY: u8 = 0;
+const DIGEST_KEY: u8 = 1;
+
+/// Creates the run's stamp board, holding `stamp`.
+fn create_stamp_board(node: &Node<Ipc>, stamp: Stamp) -> Result<Board, LinkError> {
+    ctx(
+        node.service_builder(&service_name(STAMP_BOARD)?)
+            .blackboard_creator::<u8>()
+            .max_readers(STAMP_READERS)
+            .add::<u64>(TOKEN_KEY, stamp.token)
+            .add::<u64>(DIGEST_KEY, stamp.run_digest)
+            .create(),
+        format!("creating board `{STAMP_BOARD}`"),
+    )
+}
+
+/// The stamp on the run's stamp board.
+fn read_stamp(board: &Board) -> Result<Stamp, LinkError> {
+    let reader = ctx(board.reader_builder().create(), "stamp reader")?;
+    let entry = |key| ctx(reader.entry::<u64>(&key), "stamp entry").map(|e| *e.get());
+    Ok(Stamp {
+        token: entry(TOKEN_KEY)?,
+        run_digest: entry(DIGEST_KEY)?,
+    })
 }
 
 /// How one agent's per-tick data travels between the host and the agent.
@@ -284,14 +326,6 @@ impl<T: Copy + std::fmt::Debug + ZeroCopySend + Sequenced + 'static> Inbox<T> {
             end: InEnd::Topic(sub),
             fresh: Freshness::default(),
         })
-    }
-
-    /// What a board holds, taken or not; `None` on a topic.
-    fn holds(&self) -> Option<T> {
-        match &self.end {
-            InEnd::Board { seen, .. } => Some(**seen),
-            InEnd::Topic(_) => None,
-        }
     }
 
     /// Whether [`Inbox::take`] may answer a value (without taking it).
@@ -514,9 +548,9 @@ pub fn blank_output(id: AgentId) -> Output {
     }
 }
 
-/// What every input of a run carries, its boards' first value included: a process started
-/// for another run (a mistyped `--token`) or another scenario sees so on the board it opens
-/// and leaves at once, before it keeps the right process out of the agent's ports.
+/// What a run is: its token and what its host runs. Every input carries it, and the run's stamp
+/// board holds it ([`STAMP_BOARD`]), so that a process started for another run (a mistyped
+/// `--token`) or another scenario leaves before it opens an agent's ports.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Stamp {
     /// The run's token.
@@ -526,6 +560,22 @@ pub struct Stamp {
 }
 
 impl Stamp {
+    /// The stamp `input` carries.
+    pub fn of(input: &Input) -> Self {
+        Self {
+            token: input.session.token,
+            run_digest: input.run_digest,
+        }
+    }
+
+    /// The stamp of a process of `session` that runs `run_digest`.
+    pub fn of_process(session: shared::Session, run_digest: u64) -> Self {
+        Self {
+            token: session.token,
+            run_digest,
+        }
+    }
+
     /// [`blank_input`] of agent `id`'s process `incarnation`, stamped.
     pub fn blank(&self, id: AgentId, incarnation: u32) -> Input {
         let session = shared::Session {
@@ -652,6 +702,8 @@ pub struct HostPorts {
     pub announcements: Subscriber<Ipc, shared::Announce, ()>,
     /// `--neighbours peer`: every agent's peer topic (the host makes them; only agents use them).
     _peer_topics: Vec<Topic<crate::peer::Peer>>,
+    /// The run's stamp, for the agents to read.
+    _stamp: Board,
 }
 
 impl HostPorts {
@@ -697,6 +749,8 @@ impl HostPorts {
                 .create(),
             "announcement subscriber",
         )?;
+        // Before the agents' services: an agent that finds them finds the stamp.
+        let _stamp = create_stamp_board(node, stamp)?;
         // Before the agents' services: an agent that finds its services on this machine finds
         // the peer topics too, if there are any.
         let _peer_topics = match neighbours {
@@ -737,6 +791,7 @@ impl HostPorts {
             waiter,
             announcements,
             _peer_topics,
+            _stamp,
         })
     }
 
@@ -882,32 +937,22 @@ pub struct WaitMismatch {
 
 /// A port of a board that another process holds: iceoryx2 lets one reader and one writer in.
 #[derive(Debug, thiserror::Error)]
-#[error("another process holds it: this agent's process already runs (a duplicate was started), or one that was refused did not leave within {HELD_WAIT:?}")]
+#[error("another process holds it: this agent's process already runs (a duplicate was started)")]
 pub struct PortHeld;
 
-/// How long an agent waits for a process that holds its ports to leave: one of another run
-/// or scenario leaves as soon as it has read the board ([`Stamp`]).
-pub const HELD_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
-
-/// What `open` opened, once no other process holds it (up to [`HELD_WAIT`]); `held` is told
-/// when it first finds it held.
-fn once_free<T>(
-    mut open: impl FnMut() -> Result<T, LinkError>,
-    held: impl FnOnce() -> Result<(), LinkError>,
-) -> Result<T, LinkError> {
-    let until = std::time::Instant::now() + HELD_WAIT;
-    let mut held = Some(held);
-    loop {
-        match open() {
-            Err(e) if e.cause.is::<PortHeld>() && std::time::Instant::now() < until => {
-                if let Some(tell) = held.take() {
-                    tell()?;
-                }
-                std::thread::sleep(std::time::Duration::from_millis(10));
-            }
-            r => return r,
-        }
-    }
+/// Why an agent's ports did not open.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// Setting them up failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The host's run is another than this process was started for (its token, or what it
+    /// runs): the process announced itself, so that the host names it, and opened no port.
+    #[error("the host's run is another (its stamp: {host:?})")]
+    OtherRun {
+        /// The host's stamp.
+        host: Stamp,
+    },
 }
 
 impl AgentPorts {
@@ -915,7 +960,8 @@ impl AgentPorts {
     /// has made them (waiting up to [`HOST_WAIT`] for a host that has not started yet), then
     /// announces it as of `session`, running `run_digest`. It only opens what the host made:
     /// on another host the link mirrors each of them, and one the agent made itself would race
-    /// the mirror. A port another process holds is waited for up to [`HELD_WAIT`].
+    /// the mirror. On this machine it first reads the host's stamp, and opens no port of a run
+    /// that is not its own ([`OpenError::OtherRun`]).
     pub fn open(
         node: &Node<Ipc>,
         run: &str,
@@ -924,7 +970,7 @@ impl AgentPorts {
         session: shared::Session,
         run_digest: u64,
         waking: Waking,
-    ) -> Result<Self, LinkError> {
+    ) -> Result<Self, OpenError> {
         let until = std::time::Instant::now() + HOST_WAIT;
         let announce = await_open(run, id, until, || {
             open_publish_subscribe::<shared::Announce>(node, ANNOUNCE)
@@ -940,18 +986,20 @@ impl AgentPorts {
             session,
             run_digest,
         };
-        // Said once, when the services are there: after the ports are open (so that a host
-        // hears of a duplicate before its ports fail), or before, while another process holds
-        // them (so that the host hears of this one, whose wait may outlast the run).
-        let said = std::cell::Cell::new(false);
-        let say = || match said.replace(true) {
-            false => ctx(announce.send_copy(me), "announcing").map(drop),
-            true => Ok(()),
-        };
+        let mine = Stamp::of_process(session, run_digest);
         let ports = (|| {
             let services = await_open(run, id, until, || {
                 open_services(node, id, session.incarnation)
             })?;
+            if let Services::Boards { .. } = services {
+                let board = await_open(run, id, until, || {
+                    open_named_board(node, STAMP_BOARD, STAMP_READERS)
+                })?;
+                let host = read_stamp(&board)?;
+                if host != mine {
+                    return Err(OpenError::OtherRun { host });
+                }
+            }
             // The host makes its doorbells before its services: by now they are there if it
             // uses them (never on another host). An agent told another way of waiting than its
             // host's would miss every wake-up and answer only at its time-outs: refused here,
@@ -964,7 +1012,8 @@ impl AgentPorts {
                         host_rings_doorbells,
                     },
                     format!("run `{run}`, agent {id}"),
-                ));
+                )
+                .into());
             }
             let (waiter, host) = match waking.wait {
                 Wait::Event => {
@@ -995,8 +1044,8 @@ impl AgentPorts {
             };
             let (input, output, transport, host_lock) = match &services {
                 Services::Boards { input, output } => (
-                    once_free(|| Inbox::open(input, "input"), say)?,
-                    once_free(|| Outbox::open(output, "output"), say)?,
+                    Inbox::open(input, "input")?,
+                    Outbox::open(output, "output")?,
                     Transport::Boards,
                     Some(ctx(
                         crate::private::watch_host(&crate::private::folder(), run),
@@ -1010,12 +1059,13 @@ impl AgentPorts {
                     None,
                 ),
             };
-            Ok::<_, LinkError>((input, output, waiter, host, transport, host_lock))
+            Ok::<_, OpenError>((input, output, waiter, host, transport, host_lock))
         })();
-        // Said even when the ports failed; their failure is the one to report.
-        let said = say();
+        // Said once the services are there (so that a host hears of a duplicate before its
+        // ports fail), and even when they failed; their failure is the one to report.
+        let said = ctx(announce.send_copy(me), "announcing");
         match ports {
-            Ok((input, output, waiter, host, transport, host_lock)) => said.map(|_| Self {
+            Ok((input, output, waiter, host, transport, host_lock)) => Ok(said.map(|_| Self {
                 announce,
                 me,
                 input,
@@ -1028,7 +1078,7 @@ impl AgentPorts {
                 last_input_ns: None,
                 announced_ns: timing::now_ns(),
                 host_clock: HostClock::default(),
-            }),
+            })?),
             Err(e) => {
                 // A refused process (a duplicate) keeps its announcement up a moment, so that a
                 // running host hears of it before the sample goes with its publisher.
@@ -1050,29 +1100,6 @@ impl AgentPorts {
             }
         }
         Ok(woken)
-    }
-
-    /// Leaves refused: frees the agent's ports at once (the right process may be waiting for
-    /// them) and keeps the announcement up a moment, so that the host hears of this one.
-    pub fn leave_refused(self) {
-        let Self {
-            announce,
-            input,
-            output,
-            waiter,
-            host,
-            host_lock,
-            ..
-        } = self;
-        drop((input, output, waiter, host, host_lock));
-        std::thread::sleep(ANNOUNCE_LINGER);
-        drop(announce);
-    }
-
-    /// What the input board holds, taken or not (before the first take: the host's last input,
-    /// or its [`Stamp`]ed blank); `None` on topics.
-    pub fn board_input(&self) -> Option<Input> {
-        self.input.holds()
     }
 
     /// The input written since the last look, if any.
@@ -1317,53 +1344,6 @@ mod tests {
         remove_run_files(&config, &run);
         assert!(taken > 0 && last <= written);
         eprintln!("{taken} values taken of {written} written, {stale} repeats refused");
-    }
-
-    /// A board admits one reader and one writer: a second is told the port is held, and waits
-    /// (telling once) until the holder lets go, or [`HELD_WAIT`] if it never does.
-    #[test]
-    fn a_held_port_is_waited_for_until_its_holder_lets_go_and_no_longer() {
-        let run = format!("unit-held-{}", std::process::id());
-        let config = config(&run).unwrap();
-        let node = node(&config, "held").unwrap();
-        let id = AgentId::from_index(0);
-        let board = create_board(
-            &node,
-            id,
-            0,
-            "input",
-            blank_input(id, Default::default(), 0),
-        )
-        .unwrap();
-        let told = std::cell::Cell::new(0);
-        let tell = || {
-            told.set(told.get() + 1);
-            Ok(())
-        };
-        let holder = Outbox::<Input>::open(&board, "input").unwrap();
-        let writer = || Outbox::<Input>::open(&board, "input");
-        assert!(writer().is_err_and(|e| e.cause.is::<PortHeld>()));
-        let start = std::time::Instant::now();
-        assert!(once_free(writer, tell).is_err_and(|e| e.cause.is::<PortHeld>()));
-        assert!(start.elapsed() >= HELD_WAIT);
-        assert_eq!(told.get(), 1, "told once");
-        // Let go of while the next one waits (after its third look): it gets the port.
-        let mut reader = Some(Inbox::<Input>::open(&board, "input").unwrap());
-        let mut looks = 0;
-        let waited = once_free(
-            || {
-                looks += 1;
-                if looks == 3 {
-                    drop(reader.take());
-                }
-                Inbox::<Input>::open(&board, "input")
-            },
-            tell,
-        );
-        assert!(waited.is_ok(), "the reader's port, once let go of");
-        assert_eq!((looks, told.get()), (3, 2));
-        drop((waited, holder, board, node));
-        remove_run_files(&config, &run);
     }
 
     /// Every message crosses iceoryx2 shared memory unchanged, bit for bit.

@@ -991,13 +991,12 @@ fn a_second_process_for_an_agent_is_refused_and_the_run_is_unharmed() {
     let d = temp_dir("duplicate");
     let run_name = format!("duplicate-{}", std::process::id());
     let out = d.join("out");
-    // Long enough (about 2 s of wall time) that the duplicate comes, and gives up waiting for
-    // the ports ([`hil::link::HELD_WAIT`]), while the run is on.
+    // Long enough (about 1 s of wall time) that the duplicate comes while the run is on.
     let host = Command::new(exe())
         .args([
             "run",
             "--duration",
-            "20",
+            "10",
             "--no-figures",
             "--run-name",
             &run_name,
@@ -1033,7 +1032,7 @@ fn a_second_process_for_an_agent_is_refused_and_the_run_is_unharmed() {
     // Started as the host's own agents are: the same run, agent, session, scenario.
     let dup = Command::new(exe())
         .args(["agent", "--run", &run_name, "--agent", "3", "--token", "77"])
-        .args(["--duration", "20"])
+        .args(["--duration", "10"])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&dup.stderr);
@@ -1057,7 +1056,7 @@ fn a_second_process_for_an_agent_is_refused_and_the_run_is_unharmed() {
         (Some(3), Some("duplicate")),
         "the duplicate is named in the summary"
     );
-    assert_same_as_in_process(&d, &out, "20", "the duplicate changed the run");
+    assert_same_as_in_process(&d, &out, "10", "the duplicate changed the run");
 }
 
 #[test]
@@ -1348,11 +1347,10 @@ fn every_way_a_scenario_reaches_the_host_reaches_its_agents_in_both_modes() {
 }
 
 /// Agent 1 of an attached run (token 42) started by hand wrongly (with the flags `wrong`), and
-/// rightly:
-/// at once with the wrong one (`together`: they race for the agent's ports) or once it left.
-/// The wrong process is told why and leaves (exit 2, saying `told`) without holding the ports
-/// for long; the host names it (`reason`, also on stderr) and waits for the right one, which
-/// controls: the run equals the in-process one.
+/// rightly: at once with the wrong one (`together`) or once it left. The wrong process is told
+/// why by the run's stamp and leaves (exit 2, saying `told`) without opening the agent's ports;
+/// the host names it (`reason`, also on stderr) and waits for the right one, which controls:
+/// the run equals the in-process one.
 fn agent_1_started_wrongly_then_rightly(
     name: &str,
     wrong: &[&str],
@@ -1391,9 +1389,7 @@ fn agent_1_started_wrongly_then_rightly(
     let wrong = common::output_within(wrong, "the wrong agent 1", limit);
     let said = String::from_utf8_lossy(&wrong.stderr);
     assert_eq!(wrong.status.code(), Some(2), "{said}");
-    // Racing, the right one may get the ports first: the wrong one then finds them held.
-    let held = together && said.contains("another process holds it");
-    assert!(said.contains(told) || held, "{said}");
+    assert!(said.contains(told), "{said}");
     if !together {
         right.push(agent(1, &rightly));
     }
@@ -1434,8 +1430,8 @@ fn an_agent_with_another_scenario_is_refused_and_named_and_the_right_one_control
 }
 
 /// An agent started by hand with a mistyped token, at the same time as the right one, is told
-/// so by its board and leaves; the right one waits while the wrong one holds the agent's
-/// ports (they admit one process) and controls.
+/// so by the run's stamp and leaves, never holding the agent's ports (they admit one process);
+/// the right one controls.
 #[test]
 fn an_agent_with_a_mistyped_token_is_told_and_leaves_and_the_right_one_controls() {
     agent_1_started_wrongly_then_rightly(
