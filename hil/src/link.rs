@@ -1160,6 +1160,16 @@ impl AgentPorts {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An input of no run's stamp.
+    fn unstamped(id: AgentId) -> Input {
+        blank_input(id, Default::default(), 0)
+    }
+
+    /// Agent `id`'s input board of process `incarnation`, holding [`unstamped`].
+    fn input_board(node: &Node<Ipc>, id: AgentId, incarnation: u32) -> Board {
+        create_board(node, id, incarnation, "input", unstamped(id)).unwrap()
+    }
     use crate::shm::{config, node, remove_run_files, run_prefix, SETTLE};
     use shared::{
         AgentStatus, Command, Faults, Measurement, NeighbourSample, Session, StepOutput, Telemetry,
@@ -1252,7 +1262,7 @@ mod tests {
     fn a_reader_takes_only_values_newer_than_the_last_it_took() {
         let id = AgentId::from_index(0);
         let input = |token, incarnation, tick| {
-            let mut i = blank_input(id, Default::default(), 0);
+            let mut i = unstamped(id);
             i.session = Session {
                 token,
                 incarnation,
@@ -1294,14 +1304,7 @@ mod tests {
         let config = config(&run).unwrap();
         let reader_node = node(&config, "reader").unwrap();
         let id = AgentId::from_index(0);
-        let board = create_board(
-            &reader_node,
-            id,
-            0,
-            "input",
-            blank_input(id, Default::default(), 0),
-        )
-        .unwrap();
+        let board = input_board(&reader_node, id, 0);
         let mut rx = Inbox::<Input>::open(&board, "input").unwrap();
         let stop = std::sync::Arc::new(AtomicBool::new(false));
         let writer = {
@@ -1310,7 +1313,7 @@ mod tests {
                 let node = node(&config, "writer").unwrap();
                 let board = open_board(&node, id, 0, "input").unwrap().unwrap();
                 let tx = Outbox::<Input>::open(&board, "input").unwrap();
-                let mut i = blank_input(id, Default::default(), 0);
+                let mut i = unstamped(id);
                 i.session.token = 1;
                 let mut k = 0;
                 while !stop.load(Ordering::Relaxed) {
@@ -1440,14 +1443,7 @@ mod tests {
                 },
             },
         };
-        let ins = create_board(
-            &node,
-            id,
-            0,
-            "input",
-            blank_input(id, Default::default(), 0),
-        )
-        .unwrap();
+        let ins = input_board(&node, id, 0);
         let (tx, mut rx) = (
             Outbox::<Input>::open(&ins, "input").unwrap(),
             Inbox::<Input>::open(&ins, "input").unwrap(),
@@ -1505,37 +1501,16 @@ mod tests {
             let (config, prefix) = (config.clone(), run_prefix(&run));
             std::thread::spawn(move || {
                 let node = node(&config, "maker").unwrap();
-                let board = create_board(
-                    &node,
-                    id,
-                    0,
-                    "input",
-                    blank_input(id, Default::default(), 0),
-                )
-                .unwrap();
+                let board = input_board(&node, id, 0);
                 unmake(&prefix);
                 half_made.0.send(()).unwrap();
                 std::thread::sleep(std::time::Duration::from_millis(300));
                 drop(board);
-                let board = create_board(
-                    &node,
-                    id,
-                    0,
-                    "input",
-                    blank_input(id, Default::default(), 0),
-                )
-                .unwrap();
+                let board = input_board(&node, id, 0);
                 whole.1.recv().unwrap();
                 drop(board);
                 // Half made for good.
-                let board = create_board(
-                    &node,
-                    id,
-                    1,
-                    "input",
-                    blank_input(id, Default::default(), 0),
-                )
-                .unwrap();
+                let board = input_board(&node, id, 1);
                 unmake(&prefix);
                 half_made.0.send(()).unwrap();
                 whole.1.recv().unwrap();
