@@ -11,7 +11,7 @@
 #![no_main]
 
 use hil::inspect::{inspect, Expected, MAX_TORQUE};
-use hil::link::{Input, Output};
+use hil::shm::{Input, Output};
 use libfuzzer_sys::fuzz_target;
 use project_fuzz::{read_padded, Expectation};
 use shared::{AgentId, Faults, PeerStatus, MAX_DYN_PARAMS, MAX_NEIGHBOURS};

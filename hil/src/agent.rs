@@ -274,7 +274,7 @@ impl Controller {
                     .len();
                 if input.n_samples == 0 && links > 0 && !self.told_no_samples {
                     self.told_no_samples = true;
-                    report::say!(
+                    log::warn!(
                         "agent {}: the host sends no neighbour samples (it runs --neighbours peer?): start the agent with the host's --neighbours",
                         self.args.agent
                     );
@@ -359,7 +359,7 @@ impl Controller {
             return Ok(match agents::build(s, spec, xh0, a.controller, a.float) {
                 Ok(core) => Core::Running(core),
                 Err(e) => {
-                    report::say!("{}", report::error_chain(&e));
+                    log::warn!("{}", report::error_chain(&e));
                     Core::Unbuildable
                 }
             });
@@ -374,7 +374,7 @@ impl Controller {
                 Ok(Core::Firmware(fw))
             }
             Err(e) => {
-                report::say!(
+                log::warn!(
                     "{}",
                     report::error_chain(&sim::agents::BuildError {
                         agent: spec.id,
@@ -390,11 +390,11 @@ impl Controller {
     fn firmware_goes_safe(&mut self) {
         if let Core::Firmware(fw) = &mut self.core {
             match fw.await_safe(Duration::from_secs(1)) {
-                Some(ticks) => report::say!(
+                Some(ticks) => log::warn!(
                     "agent {}: the firmware went to its safe state (zero torque) after {ticks} silent ticks",
                     self.args.agent
                 ),
-                None => report::say!(
+                None => log::warn!(
                     "agent {}: the firmware did not report its safe state within 1 s",
                     self.args.agent
                 ),

@@ -297,10 +297,10 @@ impl Hil {
         let swept = sweep_dead_runs(&run);
         shm::check_shm_space(shm::shm_needed(agents))?;
         if cleaned > 0 {
-            report::say!("removed the resources of {cleaned} dead node(s) of run `{run}`");
+            log::info!("removed the resources of {cleaned} dead node(s) of run `{run}`");
         }
         if swept > 0 {
-            report::say!("removed the leftovers of {swept} dead run(s)");
+            log::info!("removed the leftovers of {swept} dead run(s)");
         }
         let node = shm::node(&config, shm::HOST_NODE)?;
         shm::make_run_files_private(&run)?;
@@ -309,7 +309,7 @@ impl Hil {
             cores: crate::wake::Cores::for_run(agents),
         };
         if waking.wait == report::Wait::Busy && waking.cores.oversubscribed() {
-            report::say!(
+            log::warn!(
                 "--wait busy: {} processes on {} CPUs, so the spinners share CPUs and yield them between polls; with fewer CPUs than processes, spin-then-wait is the better choice (docs/HIL.md)",
                 waking.cores.processes,
                 waking.cores.available
@@ -335,7 +335,7 @@ impl Hil {
             Vec::new()
         };
         for n in &rt {
-            report::say!("--rt: {n}");
+            log::info!("--rt: {n}");
         }
         let firmware = AgentId::all(agents)
             .map(|id| opts.agents.is_firmware(id).then(FirmwareFigures::default))
@@ -388,7 +388,7 @@ impl Hil {
                 let list: Vec<String> = remote.iter().map(ToString::to_string).collect();
                 format!("the remote agents {}", list.join(","))
             };
-            report::say!(
+            log::info!(
                 "waiting for {which}: start each with `{}`",
                 hil.supervisor.command().hint()
             );
@@ -460,8 +460,8 @@ impl Hil {
             silent
         };
         match &error {
-            Some(e) => report::say!("agent {id} lost at tick {k}: {reason}: {e}"),
-            None => report::say!("agent {id} lost at tick {k}: {reason}"),
+            Some(e) => log::warn!("agent {id} lost at tick {k}: {reason}: {e}"),
+            None => log::warn!("agent {id} lost at tick {k}: {reason}"),
         }
         self.supervisor.kill(id);
         // An agent that keeps dying stays lost after MAX_RESTARTS: its plant keeps the brake and
@@ -531,7 +531,7 @@ impl Hil {
             .map(|i| i.agent)
             .collect();
         for agent in due {
-            report::say!("test hook: SIGKILL agent {agent} at tick {k}");
+            log::warn!("test hook: SIGKILL agent {agent} at tick {k}");
             self.supervisor.signal_kill(agent);
         }
     }
@@ -625,7 +625,7 @@ impl Hil {
             };
             // Bounded: a flood of processes is recorded by its first hundred.
             if let (Some(reason), true) = (reason, self.summary.refused_processes.len() < 100) {
-                report::say!(
+                log::warn!(
                     "a process (pid {}) announced itself as agent {id} and was refused: {reason}",
                     a.pid
                 );
@@ -840,7 +840,7 @@ pub fn new_token() -> std::io::Result<u64> {
 fn record_rejection(summary: &mut HilSummary, m: &Measurement<f64>, reason: BadOutput) {
     summary.rejected_outputs[m.agent.index()] += 1;
     if !summary.first_rejections.iter().any(|r| r.agent == m.agent) {
-        report::say!(
+        log::warn!(
             "agent {} output of tick {} refused: {reason}",
             m.agent,
             m.tick

@@ -357,7 +357,7 @@ impl Peers {
                 drop(sample);
                 if let (Err(why), false) = (self.receiver.arrive(link, &p, k, now_ns), self.said) {
                     self.said = true;
-                    report::say!(
+                    log::warn!(
                         "agent {}: a peer sample refused (later ones only counted): {why}",
                         self.receiver.me
                     );

@@ -278,7 +278,7 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
         if discovered.is_none_or(|t| t.elapsed() >= every) {
             if let Err(e) = link.discover() {
                 if !said.0 {
-                    report::say!("sim-link: discovery failed ({e}); trying on");
+                    log::warn!("sim-link: discovery failed ({e}); trying on");
                     said.0 = true;
                 }
             }
@@ -287,7 +287,7 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
         if let Err(e) = link.propagate() {
             failed_cycles += 1;
             if !said.1 {
-                report::say!("sim-link: relaying failed ({e}); counting such cycles");
+                log::warn!("sim-link: relaying failed ({e}); counting such cycles");
                 said.1 = true;
             }
         }
@@ -296,7 +296,7 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
             watched = Instant::now();
             if others_alive(&config, &own) {
                 if first_seen.is_none() {
-                    report::say!("sim-link: run `{}` has processes here; relaying", opts.run);
+                    log::info!("sim-link: run `{}` has processes here; relaying", opts.run);
                     first_seen = Some(Instant::now());
                 }
                 alone_since = None;

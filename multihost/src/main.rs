@@ -39,6 +39,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    report::logger::install();
     let cli = Cli::parse();
     if !(10..=100_000).contains(&cli.poll_us) {
         report::say!("error: --poll-us {}: must be 10 to 100000", cli.poll_us);

@@ -6,6 +6,7 @@
 #[cfg(feature = "figures")]
 pub mod figures;
 mod hil;
+pub mod logger;
 mod markdown;
 
 pub use hil::{

@@ -27,6 +27,7 @@ fn main() -> ExitCode {
     // IOX2_LOG_LEVEL asks for more.
     use iceoryx2::prelude::{set_log_level_from_env_or, LogLevel};
     set_log_level_from_env_or(LogLevel::Error);
+    report::logger::install();
     run(CountingAllocator::count)
 }
 

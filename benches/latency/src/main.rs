@@ -656,6 +656,7 @@ fn scale(agents: &[usize], chords: usize, seconds: f64) -> Result<Vec<ScaleRow>,
 }
 
 fn main() -> ExitCode {
+    report::logger::install();
     let cli = Cli::parse();
     let result = match cli.command {
         Cmd::Step {

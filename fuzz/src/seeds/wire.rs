@@ -5,7 +5,7 @@
 //! as the message it was made from.
 
 use crate::{read_padded, Expectation};
-use hil::link::{Input, Output};
+use hil::shm::{Input, Output};
 use shared::{
     AgentId, AgentStatus, Command, Faults, Measurement, NeighbourSample, PeerStatus, Session,
     StepOutput, Telemetry, MAX_NEIGHBOURS,
