@@ -17,6 +17,70 @@
 //! acceleration (15) [`law::reference_acceleration`], sliding vector (16)
 //! [`law::sliding_vector`], torque (20) [`law::torque`], dynamic adaptation (22)
 //! [`law::adapt_dynamics`].
+//!
+//! # The controller in a loop of your own
+//!
+//! One agent of the paper's fleet (its arm, gains and circle; one neighbour, agent 2), built
+//! once and stepped at a fixed rate: each tick a measurement and the neighbour samples the
+//! network delivered go in, a torque for the motors and a sample for the neighbours come out.
+//! Nothing allocates; `f32` works the same way.
+//!
+//! ```
+//! use controller::agent::{State, DELAY_RATE_RAW};
+//! use controller::nalgebra::{SVector, Vector2};
+//! use controller::shared::{AgentId, Measurement, NeighbourSample};
+//! use controller::{law, Agent, AgentConfig, Circle, Form, Gains, Link, Masses, Plausible};
+//! use controller::{Ticked, TwoLink, MIN_DET};
+//!
+//! let h = 0.001; // the controller period, s
+//! let (me, neighbour) = (AgentId::new(1).unwrap(), AgentId::new(2).unwrap());
+//! let arm = TwoLink { l1: 1.0, l2: 1.0, lc1: 0.5, lc2: 0.5, g: 9.81 };
+//! let circle = Circle { centre: [0.5, 0.5], radius: 0.1, phase: 0.54, omega: 3.0 };
+//! let gains = Gains { k1: 1.35, k2: 0.75, k3: 55.0, gamma_d: 0.1, gamma_k: 1.0, alpha: 17.0, beta: 8.0 };
+//! let config = AgentConfig {
+//!     id: me,
+//!     model: Masses::new(arm),
+//!     trajectory: circle.ticked_as(h),
+//!     gains,
+//!     form: Form::Literal,
+//!     period: h,
+//!     min_det: MIN_DET,
+//!     plausible: Plausible { position: 10.0, rate: 100.0 },
+//!     theta_k_box: None,
+//!     d_dot_gain: DELAY_RATE_RAW,
+//! };
+//! // The link's coupling gains (eq. 14) from its delay-rate bound d̄ = 0.5.
+//! let (gamma1, gamma2) = law::coupling_gains(0.5);
+//! let links = [Link { from: neighbour, w: 1.0, gamma1, gamma2 }];
+//! let x0 = [0.6, 0.5]; // the first measured tool tip is x̂(0)
+//! let initial = State {
+//!     xh: Vector2::new(x0[0], x0[1]),
+//!     theta_k: Vector2::new(0.8, 0.8),
+//!     theta_d: SVector::from([0.4, 0.4]),
+//! };
+//! // Two dynamic parameters (θd = (m1, m2)), room for four neighbours.
+//! let mut agent: Agent<f64, Masses<f64>, Ticked<f64>, 2, 4> = Agent::new(config, &links, initial)?;
+//! for tick in 0..3_u64 {
+//!     let t = tick as f64 * h;
+//!     // From your sensors: joint angles and rates, the tool tip (no task-space velocity).
+//!     let m = Measurement { tick, t, q: [0.3, 1.2], q_dot: [0.0; 2], x: x0, agent: me, reserved: Default::default() };
+//!     // From the network: what agent 2 sent some ticks ago (here: at rest on the circle).
+//!     let sent_tick = tick as i64 - 40;
+//!     let from_2 = NeighbourSample {
+//!         sent_tick,
+//!         sent_t: sent_tick as f64 * h,
+//!         dxh: [0.0; 2],
+//!         dxh_dot: [0.0; 2],
+//!         from: neighbour,
+//!         reserved: Default::default(),
+//!     };
+//!     let out = agent.step(&m, &[from_2])?;
+//!     let tau = out.command.tau; // to the motors, held until the next tick
+//!     assert!(tau.iter().all(|v| v.is_finite()));
+//!     assert_eq!(out.sample.from, me); // to the neighbours
+//! }
+//! # Ok::<(), Box<dyn core::error::Error>>(())
+//! ```
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]

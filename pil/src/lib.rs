@@ -13,6 +13,27 @@
 //!    target → [`FromTarget::Reply`] at its next timer tick (output or refusal, and its status).
 //!
 //! [`Target`] is the firmware's side, target-independent so that it is tested on the host.
+//!
+//! # A frame's round trip
+//!
+//! What one end [`encode`]s, the other's [`Decoder`] gives back byte by byte, and a frame with a
+//! corrupted byte is refused (its COBS or its CRC does not check), never decoded as a message:
+//!
+//! ```
+//! use pil::{encode, Decoder, FrameError, ToTarget, MAX_FRAME, VERSION};
+//!
+//! let mut frame = [0u8; MAX_FRAME];
+//! let n = encode(&ToTarget::Hello { version: VERSION }, &mut frame).unwrap();
+//! assert_eq!(frame[n - 1], 0, "a frame ends at its zero byte");
+//!
+//! let mut rx = Decoder::default();
+//! let got: Vec<_> = frame[..n].iter().filter_map(|&b| rx.push::<ToTarget>(b)).collect();
+//! assert!(matches!(got[..], [Ok(ToTarget::Hello { version: VERSION })]));
+//!
+//! frame[1] ^= 0x40; // one bit flipped on the line
+//! let got: Vec<_> = frame[..n].iter().filter_map(|&b| rx.push::<ToTarget>(b)).collect();
+//! assert!(matches!(got[..], [Err(FrameError::Cobs | FrameError::Crc)]), "{got:?}");
+//! ```
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]

@@ -15,6 +15,21 @@
 //! - no interior mutability (`Immutable`) and a known layout (`KnownLayout`).
 //!
 //! Vectors are `[F; 2]`: both the joint space and the task space of the arms are two-dimensional.
+//!
+//! ```
+//! use shared::{AgentId, Measurement};
+//! use zerocopy::FromBytes;
+//!
+//! // The float type is the message's: an f32 one, as a microcontroller sends it, is smaller.
+//! assert_eq!(size_of::<Measurement<f64>>(), 72);
+//! assert_eq!(size_of::<Measurement<f32>>(), 40);
+//!
+//! // Whatever another process wrote, the bytes are a `Measurement`; whether it is one for
+//! // this agent is the reader's check, on the fields (ids are numbered from 1, so 0 is none).
+//! let written = [0u8; 72];
+//! let m = Measurement::<f64>::read_from_bytes(&written).unwrap();
+//! assert_eq!(AgentId::new(m.agent.get()), None);
+//! ```
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
