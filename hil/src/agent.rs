@@ -237,7 +237,7 @@ impl Controller {
     /// topics (another host) this is the check.
     fn check_input(&mut self, ports: &AgentPorts, input: &Input) -> Result<(), AgentError> {
         let (own, host) = (self.status.run_digest, Stamp::of(input));
-        if host == (Stamp::of_process(self.args.session, own)) {
+        if host == Stamp::of_process(self.args.session, own) {
             return Ok(());
         }
         let why = refusal(&self.args, own, host);

@@ -516,8 +516,9 @@ pub fn host_wake(
     )
 }
 
-/// An input for agent `id` with nothing in it: the boards' value before anything was written
-/// (never taken: see [`Inbox`]), and the base of a stop message.
+/// An input for agent `id` of `session` and `run_digest` with nothing in it: the base of every
+/// input and stop message the host sends, and (of no session) the boards' value before anything
+/// was written, never taken ([`Inbox`]).
 pub fn blank_input(id: AgentId, session: shared::Session, run_digest: u64) -> Input {
     let sample = sim::bank::idle_output(id).sample;
     Input {
@@ -575,16 +576,6 @@ impl Stamp {
             run_digest,
         }
     }
-
-    /// [`blank_input`] of agent `id`'s process `incarnation`, stamped.
-    pub fn blank(&self, id: AgentId, incarnation: u32) -> Input {
-        let session = shared::Session {
-            token: self.token,
-            incarnation,
-            reserved: 0,
-        };
-        blank_input(id, session, self.run_digest)
-    }
 }
 
 /// How a run's processes wait and wake each other ([`crate::wake`]), and the cores they share.
@@ -605,7 +596,6 @@ pub struct HostAgentPorts {
     /// Its wake-up.
     pub wake: Ringer,
     services: Services,
-    stamp: Stamp,
 }
 
 /// An agent's two services, of its transport.
@@ -626,12 +616,17 @@ fn host_ends(
     id: AgentId,
     incarnation: u32,
     transport: Transport,
-    stamp: Stamp,
 ) -> Result<(Outbox<Input>, Inbox<Output>, Services), LinkError> {
     let (what_in, what_out) = (format!("agent {id} input"), format!("agent {id} output"));
     Ok(match transport {
         Transport::Boards => {
-            let input = create_board(node, id, incarnation, "input", stamp.blank(id, incarnation))?;
+            let input = create_board(
+                node,
+                id,
+                incarnation,
+                "input",
+                blank_input(id, Default::default(), 0),
+            )?;
             let output = create_board(node, id, incarnation, "output", blank_output(id))?;
             (
                 Outbox::open(&input, &what_in)?,
@@ -666,7 +661,7 @@ impl HostAgentPorts {
         incarnation: u32,
     ) -> Result<(), LinkError> {
         (self.input, self.output, self.services) =
-            host_ends(node, id, incarnation, self.transport(), self.stamp)?;
+            host_ends(node, id, incarnation, self.transport())?;
         Ok(())
     }
 
@@ -766,7 +761,7 @@ impl HostPorts {
                 } else {
                     Transport::Boards
                 };
-                let (input, output, services) = host_ends(node, id, 0, transport, stamp)?;
+                let (input, output, services) = host_ends(node, id, 0, transport)?;
                 let wake = match &bells {
                     None => Ringer::Event(Box::new(ctx(
                         agent_wake(node, id)?.notifier_builder().create(),
@@ -782,7 +777,6 @@ impl HostPorts {
                     output,
                     wake,
                     services,
-                    stamp,
                 })
             })
             .collect::<Result<_, LinkError>>()?;
