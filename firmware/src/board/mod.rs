@@ -1,9 +1,7 @@
 //! The board: its UART (a byte queue filled by the receive interrupt), its clock and how the
 //! program ends. One module per board, chosen by a cargo feature; the same interface for each.
 
-use core::cell::RefCell;
-use critical_section::Mutex;
-use heapless::Deque;
+use heapless::spsc::{Consumer, Producer, Queue};
 
 #[cfg(feature = "mps2-an386")]
 mod mps2_an386;
@@ -18,24 +16,50 @@ pub use stm32f407::{exit, init, send, CLOCK_HZ, INSTRUCTIONS_PER_COUNT};
 #[cfg(not(any(feature = "mps2-an386", feature = "stm32f407")))]
 compile_error!("choose a board: feature `mps2-an386` (the default) or `stm32f407`");
 
-/// Received bytes not yet read: two of the largest frames.
-const RX_CAPACITY: usize = 2 * pil::MAX_FRAME;
+/// The receive queue's slots: two of the largest frames, and the one slot heapless keeps empty
+/// to tell a full queue from an empty one.
+const RX_SLOTS: usize = 2 * pil::MAX_FRAME + 1;
 
-/// The receive queue: the UART's interrupt pushes, the main loop pops.
-static RX: Mutex<RefCell<Deque<u8, RX_CAPACITY>>> = Mutex::new(RefCell::new(Deque::new()));
+/// The receive queue's two ends: heapless's single-producer single-consumer queue, lock-free.
+/// The UART's receive interrupt is its one producer (`.0`), the main loop its one consumer
+/// (`.1`), so neither takes a critical section per byte. Each end is reached only through the
+/// one function below that owns it, and never as a reference to the pair.
+static mut RX: (Producer<'static, u8>, Consumer<'static, u8>) = {
+    static mut QUEUE: Queue<u8, RX_SLOTS> = Queue::new();
+    let queue: *mut Queue<u8, RX_SLOTS> = &raw mut QUEUE;
+    // SAFETY: `QUEUE` is reachable only in this initializer, which splits it once.
+    unsafe { (*queue).split_const() }
+};
 
-/// Queues a received byte (the receive interrupt, inside its critical section). A full queue
-/// drops it: the frame it belonged to then fails its CRC and is counted.
-fn received_in(cs: critical_section::CriticalSection, b: u8) {
-    let _ = RX.borrow_ref_mut(cs).push_back(b);
+/// Queues a received byte: called only by the board's receive interrupt, which does not
+/// preempt itself. A full queue drops it: the frame it belonged to then fails its CRC and is
+/// counted.
+fn received(b: u8) {
+    // SAFETY: the producer end is touched only here, and only the receive interrupt (one
+    // context, never nested with itself) calls this; the consumer end is a separate field.
+    let _ = unsafe {
+        let producer = &raw mut RX.0;
+        (*producer).enqueue(b)
+    };
+}
+
+/// The consumer end: the main loop's (neither function below is called from an interrupt).
+fn consumer() -> &'static mut Consumer<'static, u8> {
+    // SAFETY: the consumer end is touched only by `pending` and `receive`, which only the main
+    // loop calls and which hold the reference no longer than their own call; the producer end
+    // is a separate field.
+    unsafe {
+        let consumer = &raw mut RX.1;
+        &mut *consumer
+    }
 }
 
 /// Whether a received byte waits in the queue.
 pub fn pending() -> bool {
-    critical_section::with(|cs| !RX.borrow_ref(cs).is_empty())
+    consumer().ready()
 }
 
 /// The next received byte, if any.
 pub fn receive() -> Option<u8> {
-    critical_section::with(|cs| RX.borrow_ref_mut(cs).pop_front())
+    consumer().dequeue()
 }

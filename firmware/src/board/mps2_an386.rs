@@ -37,7 +37,7 @@ pub fn init() {
     // 25 MHz / 217 = 115,200 baud on a real board; QEMU only needs a divider of 16 or more.
     write(BAUDDIV, 217);
     write(CTRL, CTRL_TX_RX_RX_INTERRUPT);
-    // SAFETY: the handler below only touches the receive queue, behind a critical section.
+    // SAFETY: the handler below touches only the UART and the receive queue's producer end.
     unsafe { cortex_m::peripheral::NVIC::unmask(Irq(UART0_RX_IRQ)) };
 }
 
@@ -75,11 +75,9 @@ unsafe impl cortex_m::interrupt::InterruptNumber for Irq {
 /// UART0 received: moves every waiting byte into the queue (QEMU's UART holds one).
 extern "C" fn uart0_rx() {
     write(INTCLEAR, INT_RX);
-    critical_section::with(|cs| {
-        while read(STATE) & STATE_RX_FULL != 0 {
-            super::received_in(cs, read(DATA) as u8);
-        }
-    });
+    while read(STATE) & STATE_RX_FULL != 0 {
+        super::received(read(DATA) as u8);
+    }
 }
 
 /// The device interrupts cortex-m-rt places after the core exceptions: IRQ 0 only.

@@ -41,7 +41,8 @@ pub fn init() {
         RX.replace(cs, Some(rx));
         TX.replace(cs, Some(tx));
     });
-    // SAFETY: the handler below only touches the receive queue, behind a critical section.
+    // SAFETY: the handler below touches only the receiver (behind a critical section) and the
+    // receive queue's producer end.
     unsafe { cortex_m::peripheral::NVIC::unmask(pac::Interrupt::USART2) };
 }
 
@@ -70,7 +71,7 @@ fn USART2() {
         if let Some(rx) = RX.borrow_ref_mut(cs).as_mut() {
             // An overrun or framing error drops the byte: the frame's CRC catches the gap.
             while let Ok(b) = rx.read() {
-                super::received_in(cs, b);
+                super::received(b);
             }
         }
     });
