@@ -4,13 +4,11 @@
 use crate::link::{self, AgentPorts, OpenError, Stamp};
 use crate::peer::Peers;
 use crate::shm::{self, ctx, Input, LinkError, Output};
-use crate::HilMode;
 use pil_host::{self as firmware, Firmware, FirmwareError};
-use report::Trigger;
 use scenario::Scenario;
+use settings::{AgentArgs, AgentOutOfRange, HilMode, Trigger};
 use shared::{AgentId, AgentStatus, Faults, Measurement, NeighbourSample, StepOutput};
 use sim::agents::{self, AgentStep};
-use sim::{ControllerKind, FloatType};
 use std::path::PathBuf;
 use std::time::Duration;
 use timing::{now_ns, sleep_until, Schedule};
@@ -23,35 +21,42 @@ pub const HOST_CHECK: Duration = Duration::from_millis(100);
 /// comes after the deadline; the margin covers the agent's wake-up being late too).
 pub const ANTICIPATE: Duration = Duration::from_micros(20);
 
-/// What the process was told.
+/// What the process was told, checked: its command line, its agent, the scenario it read.
 #[derive(Clone, Debug)]
-pub struct AgentArgs {
-    /// The run's name (the iceoryx2 prefix).
-    pub run: String,
-    /// Which agent.
+pub struct AgentSetup {
+    /// The command line.
+    pub line: AgentArgs,
+    /// Which agent (the line's `--agent`, within the scenario's agents).
     pub agent: AgentId,
     /// The scenario (for gains, links and initial estimates; not the plant).
     pub scenario: Scenario,
-    /// Paper or baseline γ's.
-    pub controller: ControllerKind,
-    /// The float type of the core.
-    pub float: FloatType,
-    /// Lockstep or real time.
-    pub mode: HilMode,
-    /// Real-time period, ns.
-    pub period_ns: u64,
-    /// How it waits for its input and wakes the host.
-    pub wait: report::Wait,
-    /// Realtime: what makes it step.
-    pub trigger: report::Trigger,
-    /// Who carries its neighbours' samples: the host (with its input) or the agent itself
-    /// ([`crate::peer`]).
-    pub neighbours: report::Neighbours,
+}
+
+impl AgentSetup {
+    /// The set-up of `line` for `scenario`, the one `line` names; refused when its agent is
+    /// not one of the scenario's.
+    pub fn new(line: AgentArgs, scenario: Scenario) -> Result<Self, AgentOutOfRange> {
+        Ok(Self {
+            agent: line.agent_of(scenario.agents.len())?,
+            line,
+            scenario,
+        })
+    }
+
     /// The session it belongs to (the run's token, its incarnation: > 0 for a process that
     /// replaces a lost one, whose first output then carries `RESTARTED`).
-    pub session: shared::Session,
+    fn session(&self) -> shared::Session {
+        self.line.session()
+    }
+
     /// The controller is firmware (under QEMU or on a board), not the core in this process.
-    pub firmware: Option<FirmwareAt>,
+    fn firmware(&self) -> Option<FirmwareAt> {
+        match (&self.line.firmware_image, &self.line.firmware_serial) {
+            (Some(image), _) => Some(FirmwareAt::Qemu(image.clone())),
+            (None, Some(port)) => Some(FirmwareAt::Serial(port.clone())),
+            (None, None) => None,
+        }
+    }
 }
 
 /// Where an agent's firmware runs.
@@ -120,13 +125,13 @@ pub enum Exit {
 
 /// Why the process that `args` (running `own`) say is not of the host's run `host`, which
 /// differs from its own: another token, or else another scenario.
-fn refusal(args: &AgentArgs, own: u64, host: Stamp) -> AgentError {
+fn refusal(args: &AgentSetup, own: u64, host: Stamp) -> AgentError {
     let agent = args.agent;
-    if host.token != args.session.token {
+    if host.token != args.session().token {
         AgentError::WrongToken {
             agent,
-            run: args.run.clone(),
-            token: args.session.token,
+            run: args.line.run.clone(),
+            token: args.session().token,
         }
     } else {
         AgentError::OtherScenario {
@@ -173,7 +178,7 @@ enum Core {
 }
 
 struct Controller {
-    args: AgentArgs,
+    args: AgentSetup,
     core: Core,
     /// The booted firmware, until the first good measurement sets it up.
     firmware: Option<Box<Firmware>>,
@@ -192,13 +197,13 @@ struct Controller {
 
 impl Controller {
     fn new(
-        args: AgentArgs,
+        args: AgentSetup,
         allocations: fn() -> u64,
         firmware: Option<Box<Firmware>>,
         peers: Option<Peers>,
     ) -> Self {
-        let session = args.session;
-        let run_digest = link::run_digest(&args.scenario, args.controller, args.float);
+        let session = args.session();
+        let run_digest = link::run_digest(&args.scenario, args.line.controller, args.line.float);
         Self {
             args,
             core: Core::Waiting,
@@ -237,7 +242,7 @@ impl Controller {
     /// topics (another host) this is the check.
     fn check_input(&mut self, ports: &AgentPorts, input: &Input) -> Result<(), AgentError> {
         let (own, host) = (self.status.run_digest, Stamp::of(input));
-        if host == Stamp::of_process(self.args.session, own) {
+        if host == Stamp::of_process(self.args.session(), own) {
             return Ok(());
         }
         let why = refusal(&self.args, own, host);
@@ -319,7 +324,7 @@ impl Controller {
         self.status.step_ns = step_ns;
         let output = match result {
             Ok(o) => {
-                self.status.faults = if self.args.session.incarnation > 0 && self.last.is_none() {
+                self.status.faults = if self.args.session().incarnation > 0 && self.last.is_none() {
                     Faults::RESTARTED
                 } else {
                     Faults::empty()
@@ -356,19 +361,21 @@ impl Controller {
         let spec = &self.args.scenario.agents[self.args.agent.index()];
         let (s, a) = (&self.args.scenario, &self.args);
         let Some(mut fw) = self.firmware.take() else {
-            return Ok(match agents::build(s, spec, xh0, a.controller, a.float) {
-                Ok(core) => Core::Running(core),
-                Err(e) => {
-                    log::warn!("{}", report::error_chain(&e));
-                    Core::Unbuildable
-                }
-            });
+            return Ok(
+                match agents::build(s, spec, xh0, a.line.controller, a.line.float) {
+                    Ok(core) => Core::Running(core),
+                    Err(e) => {
+                        log::warn!("{}", report::error_chain(&e));
+                        Core::Unbuildable
+                    }
+                },
+            );
         };
         let fail = |cause| AgentError::Firmware {
             agent: spec.id,
             cause,
         };
-        match firmware::setup_of(s, spec, xh0, a.controller).map_err(fail)? {
+        match firmware::setup_of(s, spec, xh0, a.line.controller).map_err(fail)? {
             Ok(setup) => {
                 fw.setup(setup).map_err(fail)?;
                 Ok(Core::Firmware(fw))
@@ -429,7 +436,7 @@ impl Controller {
         }
         ports.output.put(out)?;
         // Only a lockstep host waits for a wake-up; a realtime one collects on its clock.
-        if self.args.mode == HilMode::Lockstep {
+        if self.args.line.mode == HilMode::Lockstep {
             ports.host.ring()?;
         }
         if self.allocations_at_start.is_some() {
@@ -443,9 +450,9 @@ impl Controller {
 /// process's allocation counter (the loop reports how many it made after its first step).
 /// With firmware, QEMU boots (or the board's port opens) first: firmware that does not answer
 /// fails the process before it connects.
-pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError> {
-    let config = shm::config(&args.run)?;
-    let run = args.run.clone();
+pub fn run(args: AgentSetup, allocations: fn() -> u64) -> Result<Exit, AgentError> {
+    let config = shm::config(&args.line.run)?;
+    let run = args.line.run.clone();
     // Held from before this process makes any file of the run until it leaves: no host's sweep
     // takes the run for dead meanwhile (not while it waits for a host that has not started).
     let member =
@@ -460,11 +467,11 @@ pub fn run(args: AgentArgs, allocations: fn() -> u64) -> Result<Exit, AgentError
 /// [`run`] once the process is a member of its run: every port and node of it is gone when
 /// this returns.
 fn serve(
-    args: AgentArgs,
+    args: AgentSetup,
     allocations: fn() -> u64,
     config: &iceoryx2::prelude::Config,
 ) -> Result<Exit, AgentError> {
-    let firmware = match &args.firmware {
+    let firmware = match &args.firmware() {
         Some(FirmwareAt::Qemu(image)) => Some(Box::new(boot(&args, image)?)),
         Some(FirmwareAt::Serial(port)) => {
             Some(Box::new(Firmware::open_serial(port).map_err(|cause| {
@@ -482,21 +489,21 @@ fn serve(
     let node = shm::node(config, &shm::agent_node(args.agent))?;
     // An agent started before its host creates the run's first files: private from the start.
     ctx(
-        shm::make_run_files_private(&args.run),
+        shm::make_run_files_private(&args.line.run),
         "making the run's shared-memory files private",
     )?;
     let agents = args.scenario.agents.len();
     let waking = link::Waking {
-        wait: args.wait,
+        wait: args.line.wait,
         cores: crate::wake::Cores::for_run(agents),
     };
-    let own = link::run_digest(&args.scenario, args.controller, args.float);
+    let own = link::run_digest(&args.scenario, args.line.controller, args.line.float);
     let opened = AgentPorts::open(
         &node,
-        &args.run,
+        &args.line.run,
         args.agent,
         agents,
-        args.session,
+        args.session(),
         own,
         waking,
     );
@@ -506,19 +513,19 @@ fn serve(
         Err(OpenError::Link(e)) => return Err(e.into()),
     };
     if ports.transport() == link::Transport::Boards {
-        crate::peer::check_host_made(&node, &args.run, args.agent, args.neighbours)?;
+        crate::peer::check_host_made(&node, &args.line.run, args.agent, args.line.neighbours)?;
     }
-    let peers = match args.neighbours {
-        report::Neighbours::Host => None,
-        report::Neighbours::Peer => Some(Peers::open(
+    let peers = match args.line.neighbours {
+        settings::Neighbours::Host => None,
+        settings::Neighbours::Peer => Some(Peers::open(
             &node,
-            &args.run,
+            &args.line.run,
             &args.scenario,
             args.agent,
-            args.session,
+            args.session(),
         )?),
     };
-    let (mode, trigger, period_ns) = (args.mode, args.trigger, args.period_ns);
+    let (mode, trigger, period_ns) = (args.line.mode, args.line.trigger, args.line.period_ns);
     let mut c = Controller::new(args, allocations, firmware, peers);
     let exit = match (mode, trigger) {
         (HilMode::Lockstep, _) => on_input(&mut ports, &mut c, None),
@@ -532,7 +539,7 @@ fn serve(
 }
 
 /// Boots agent `args.agent`'s firmware, its UART on a socket in the user's private folder.
-fn boot(args: &AgentArgs, image: &std::path::Path) -> Result<Firmware, AgentError> {
+fn boot(args: &AgentSetup, image: &std::path::Path) -> Result<Firmware, AgentError> {
     let fail = |cause| AgentError::Firmware {
         agent: args.agent,
         cause,
@@ -541,7 +548,9 @@ fn boot(args: &AgentArgs, image: &std::path::Path) -> Result<Firmware, AgentErro
     crate::private::ensure(&folder).map_err(AgentError::Private)?;
     let socket = folder.join(format!(
         "{}-fw{}-{}.sock",
-        args.run, args.agent, args.session.incarnation
+        args.line.run,
+        args.agent,
+        args.session().incarnation
     ));
     // The firmware agents' QEMUs are spread over the CPUs, one CPU each.
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -573,7 +582,7 @@ fn on_input(
             sleep_until(due.saturating_sub(ANTICIPATE.as_nanos() as u64));
         }
         let woken = ports.wait(HOST_CHECK)?;
-        let input = next_input(ports, c.args.session);
+        let input = next_input(ports, c.args.session());
         if let Some(input) = input {
             c.check_input(ports, &input)?;
             if input.stop != 0 {
@@ -612,7 +621,7 @@ fn realtime(
     loop {
         sleep_until(deadline);
         let woke = now_ns();
-        let newest = next_input(ports, c.args.session);
+        let newest = next_input(ports, c.args.session());
         if let Some(input) = &newest {
             c.check_input(ports, input)?;
             if input.stop != 0 {
@@ -661,6 +670,7 @@ fn realtime(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use settings::{ControllerKind, FloatType};
     use sim::bank::initial_tips;
 
     fn no_count() -> u64 {
@@ -669,19 +679,26 @@ mod tests {
 
     fn controller() -> Controller {
         let scenario = Scenario::paper();
-        let args = AgentArgs {
-            run: "unit".into(),
+        let args = AgentSetup {
+            line: AgentArgs {
+                run: "unit".into(),
+                agent: 2,
+                source: settings::ScenarioArgs::default(),
+                controller: ControllerKind::Paper,
+                mode: HilMode::Lockstep,
+                float: FloatType::F64,
+                period_ns: 1_000_000,
+                wait: settings::Wait::default(),
+                trigger: Trigger::default(),
+                neighbours: settings::Neighbours::Host,
+                token: 0,
+                incarnation: 0,
+                rt: false,
+                firmware_image: None,
+                firmware_serial: None,
+            },
             agent: AgentId::from_index(1),
             scenario,
-            controller: ControllerKind::Paper,
-            float: FloatType::F64,
-            mode: HilMode::Lockstep,
-            period_ns: 1_000_000,
-            wait: report::Wait::default(),
-            trigger: Trigger::default(),
-            neighbours: report::Neighbours::Host,
-            session: shared::Session::default(),
-            firmware: None,
         };
         Controller::new(args, no_count, None, None)
     }
@@ -716,8 +733,8 @@ mod tests {
             stop: 0,
             sent_ns: 0,
             epoch_ns: 0,
-            session: c.args.session,
-            run_digest: link::run_digest(s, c.args.controller, c.args.float),
+            session: c.args.session(),
+            run_digest: link::run_digest(s, c.args.line.controller, c.args.line.float),
         }
     }
 

@@ -10,18 +10,17 @@ use crate::link::{self, HostPorts};
 use crate::private;
 use crate::shm::{self, Input, Ipc, LinkError};
 use crate::supervisor::{AgentCommand, Supervisor};
-use crate::HilMode;
 use iceoryx2::prelude::{Config, Node};
 use report::{
-    BadOutput, HilSummary, LostEvent, LostReason, Neighbours, RefusedBecause, RefusedProcess,
-    Rejection,
+    BadOutput, HilSummary, LostEvent, LostReason, RefusedBecause, RefusedProcess, Rejection,
 };
+use settings::{HilMode, Neighbours};
 use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput};
 use sim::{BankError, ControllerBank, TickError};
 use std::process::ExitStatus;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
-use timing::{make_realtime, now_ns, sleep_until, Histogram, Schedule};
+use timing::{now_ns, sleep_until, Histogram, Schedule};
 
 /// How long spawned agents may take to connect.
 pub const CONNECT_SPAWNED: Duration = Duration::from_secs(20);
@@ -45,6 +44,9 @@ pub struct HilOptions {
     pub lost_after: u32,
     /// Reads the process's allocation counter (the host's loop reports what it allocated).
     pub allocations: fn() -> u64,
+    /// What the host process's `--rt` was granted, for the summary: the binary owns the
+    /// process's scheduling and affinity (`timing::make_realtime`) and asks before the start.
+    pub host_rt: Vec<String>,
 }
 
 /// Most restarts of one agent's process in a run (`--restart-faulted`).
@@ -75,9 +77,9 @@ pub enum HilError {
         agent: AgentId,
         /// The executable.
         exe: String,
-        /// What the OS said.
+        /// Why not.
         #[source]
-        cause: std::io::Error,
+        cause: crate::supervisor::SpawnError,
     },
     /// An agent process exited before it connected.
     #[error("agent {agent} exited before connecting ({status})")]
@@ -283,7 +285,7 @@ impl Hil {
         let agents = scenario.agents.len();
         #[cfg(feature = "fault-injection")]
         let injections = crate::inject::from_env()?;
-        let run = opts.agents.run.clone();
+        let run = opts.agents.line.run.clone();
         let config = shm::config(&run)?;
         let folder = private::folder();
         let member = private::join(&folder, &run).map_err(HilError::Private)?;
@@ -305,19 +307,23 @@ impl Hil {
         let node = shm::node(&config, shm::HOST_NODE)?;
         shm::make_run_files_private(&run)?;
         let waking = link::Waking {
-            wait: opts.agents.wait,
+            wait: opts.agents.line.wait,
             cores: crate::wake::Cores::for_run(agents),
         };
-        if waking.wait == report::Wait::Busy && waking.cores.oversubscribed() {
+        if waking.wait == settings::Wait::Busy && waking.cores.oversubscribed() {
             log::warn!(
                 "--wait busy: {} processes on {} CPUs, so the spinners share CPUs and yield them between polls; with fewer CPUs than processes, spin-then-wait is the better choice (docs/HIL.md)",
                 waking.cores.processes,
                 waking.cores.available
             );
         }
-        let run_digest = link::run_digest(scenario, opts.agents.controller, opts.agents.float);
+        let run_digest = link::run_digest(
+            scenario,
+            opts.agents.line.controller,
+            opts.agents.line.float,
+        );
         let stamp = link::Stamp {
-            token: opts.agents.token,
+            token: opts.agents.line.token,
             run_digest,
         };
         let ports = HostPorts::open(
@@ -326,29 +332,22 @@ impl Hil {
             agents,
             waking,
             &opts.agents.remote,
-            opts.agents.neighbours,
+            opts.agents.line.neighbours,
             stamp,
         )?;
-        let rt = if opts.agents.rt {
-            make_realtime(timing::HOST_PRIORITY, Some(timing::HOST_CPU))
-        } else {
-            Vec::new()
-        };
-        for n in &rt {
-            log::info!("--rt: {n}");
-        }
         let firmware = AgentId::all(agents)
             .map(|id| opts.agents.is_firmware(id).then(FirmwareFigures::default))
             .collect();
-        let ring_agents =
-            opts.agents.mode == HilMode::Lockstep || opts.agents.trigger == report::Trigger::Event;
+        let ring_agents = opts.agents.line.mode == HilMode::Lockstep
+            || opts.agents.line.trigger == settings::Trigger::Event;
         let mut hil = Self {
             summary: HilSummary {
                 run,
                 attached: opts.attach,
-                rt,
+                rt: opts.host_rt.clone(),
                 wait: waking.wait,
-                trigger: (opts.agents.mode == HilMode::Realtime).then_some(opts.agents.trigger),
+                trigger: (opts.agents.line.mode == HilMode::Realtime)
+                    .then_some(opts.agents.line.trigger),
                 cores: waking.cores.available,
                 processes: waking.cores.processes,
                 agent_allocations: vec![0; agents],
@@ -356,13 +355,14 @@ impl Hil {
                 believed_outputs: vec![0; agents],
                 stale_inputs: vec![0; agents],
                 agent_transport_allocations: vec![0; agents],
-                neighbours: opts.agents.neighbours,
+                neighbours: opts.agents.line.neighbours,
                 ..HilSummary::default()
             },
-            peer: (opts.agents.neighbours == Neighbours::Peer).then(|| PeerFigures::new(scenario)),
+            peer: (opts.agents.line.neighbours == Neighbours::Peer)
+                .then(|| PeerFigures::new(scenario)),
             links: scenario.agents.iter().map(|a| a.neighbours.len()).collect(),
             supervisor: Supervisor::new(opts.agents.clone(), config, agents),
-            schedule: Schedule::new(0, opts.agents.period_ns),
+            schedule: Schedule::new(0, opts.agents.line.period_ns),
             opts,
             ports,
             slots: vec![AgentSlot::default(); agents],
@@ -388,9 +388,14 @@ impl Hil {
                 let list: Vec<String> = remote.iter().map(ToString::to_string).collect();
                 format!("the remote agents {}", list.join(","))
             };
+            let first = if hil.opts.attach {
+                AgentId::from_index(0)
+            } else {
+                remote[0]
+            };
             log::info!(
-                "waiting for {which}: start each with `{}`",
-                hil.supervisor.command().hint()
+                "waiting for {which}: start agent {first} with `{}`, and each other agent with its own number in place of {first}",
+                hil.supervisor.command().hint(first)
             );
             CONNECT_ATTACHED
         } else {
@@ -404,7 +409,7 @@ impl Hil {
         for id in AgentId::all(agents) {
             hil.wait_connected(id, wait)?;
         }
-        hil.schedule = Schedule::new(now_ns() + START_DELAY_NS, hil.opts.agents.period_ns);
+        hil.schedule = Schedule::new(now_ns() + START_DELAY_NS, hil.opts.agents.line.period_ns);
         Ok(hil)
     }
 
@@ -608,7 +613,7 @@ impl Hil {
             let id = a.agent.get();
             let reason = match AgentId::new(id).filter(|i| i.index() < self.slots.len()) {
                 None => Some(RefusedBecause::UnknownAgent),
-                Some(_) if a.session.token != self.opts.agents.token => {
+                Some(_) if a.session.token != self.opts.agents.line.token => {
                     Some(RefusedBecause::WrongToken)
                 }
                 Some(_) if a.run_digest != self.run_digest => Some(RefusedBecause::OtherScenario),
@@ -682,7 +687,7 @@ impl Hil {
                             .input_to_output
                             .record(st.sent_ns.saturating_sub(st.input_sent_ns));
                         self.timings.step.record(st.step_ns);
-                        if self.opts.agents.mode == HilMode::Realtime {
+                        if self.opts.agents.line.mode == HilMode::Realtime {
                             self.timings.agent_lateness.record(st.lateness_ns);
                         }
                         let allocs = &mut self.summary.agent_allocations[i];
@@ -822,7 +827,7 @@ impl Hil {
 /// The session of agent slot `slot`'s current process.
 fn session_of(opts: &HilOptions, slot: &AgentSlot) -> shared::Session {
     shared::Session {
-        token: opts.agents.token,
+        token: opts.agents.line.token,
         incarnation: slot.incarnation(),
         reserved: 0,
     }
@@ -863,7 +868,7 @@ impl ControllerBank for Hil {
         faults: &mut [Faults],
     ) -> Result<(), TickError> {
         let before = (self.opts.allocations)();
-        let r = match self.opts.agents.mode {
+        let r = match self.opts.agents.line.mode {
             HilMode::Lockstep => self.lockstep(k, measurements, delivered, outputs, faults),
             HilMode::Realtime => self.realtime(k, measurements, delivered, outputs, faults),
         };

@@ -29,36 +29,6 @@ pub mod wake;
 
 pub use host::{Hil, HilError, HilOptions, RunFiles};
 
-/// How the host and the controller processes keep time.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum HilMode {
-    /// Simulated time advances only when every agent's output for the tick has arrived.
-    Lockstep,
-    /// Host and controllers each run at a fixed rate on the wall clock; late is late.
-    Realtime,
-}
-
-impl TryFrom<report::Mode> for HilMode {
-    type Error = report::Mode;
-
-    /// The HIL mode of a run mode; `Err` for `in-process`.
-    fn try_from(m: report::Mode) -> Result<Self, report::Mode> {
-        match m {
-            report::Mode::Lockstep => Ok(Self::Lockstep),
-            report::Mode::Realtime => Ok(Self::Realtime),
-            report::Mode::InProcess => Err(m),
-        }
-    }
-}
-
-/// The name the command line gives `v` (clap's, so a spawned agent parses what it is given).
-pub fn flag_value<T: clap::ValueEnum>(v: &T) -> String {
-    v.to_possible_value()
-        .map(|p| p.get_name().to_owned())
-        .expect("no value of the run vocabulary is hidden from the command line")
-}
-
 /// The torque the host applies to a plant whose controller is lost: a joint brake
 /// τ = −D q̇ with D = [`BRAKE_DAMPING`] N m s/rad. It only removes energy, needs no model, and is
 /// what a drive's safe-torque-off with dynamic braking does.

@@ -207,9 +207,9 @@ pub fn run_digest(
     let mut d = gate::Digest::default();
     d.update(&scenario.digest().to_le_bytes());
     // The names the command line uses: the same words on both sides, whatever the build.
-    d.update(crate::flag_value(&controller).as_bytes());
+    d.update(settings::flag_value(&controller).as_bytes());
     d.update(b"/");
-    d.update(crate::flag_value(&float).as_bytes());
+    d.update(settings::flag_value(&float).as_bytes());
     d.0
 }
 
@@ -711,7 +711,7 @@ impl HostPorts {
         agents: usize,
         waking: Waking,
         remote: &[AgentId],
-        neighbours: report::Neighbours,
+        neighbours: settings::Neighbours,
         stamp: Stamp,
     ) -> Result<Self, LinkError> {
         let bells = match waking.wait {
@@ -749,8 +749,8 @@ impl HostPorts {
         // Before the agents' services: an agent that finds its services on this machine finds
         // the peer topics too, if there are any.
         let _peer_topics = match neighbours {
-            report::Neighbours::Host => Vec::new(),
-            report::Neighbours::Peer => AgentId::all(agents)
+            settings::Neighbours::Host => Vec::new(),
+            settings::Neighbours::Peer => AgentId::all(agents)
                 .map(|id| crate::peer::create_topic(node, id, agents))
                 .collect::<Result<_, _>>()?,
         };
@@ -921,7 +921,7 @@ fn open_services(
 
 /// An agent started with another `--wait` than its host's.
 #[derive(Debug, thiserror::Error)]
-#[error("this agent was told --wait {}, but the host {}: start the agent with the host's --wait", crate::flag_value(agent), if *host_rings_doorbells { "rings doorbells (--wait futex, spin-then-wait or busy)" } else { "wakes agents with iceoryx2 events (--wait event; always for agents on topics, which may be on another host)" })]
+#[error("this agent was told --wait {}, but the host {}: start the agent with the host's --wait", settings::flag_value(agent), if *host_rings_doorbells { "rings doorbells (--wait futex, spin-then-wait or busy)" } else { "wakes agents with iceoryx2 events (--wait event; always for agents on topics, which may be on another host)" })]
 pub struct WaitMismatch {
     /// The agent's strategy.
     pub agent: Wait,

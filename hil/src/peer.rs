@@ -63,10 +63,10 @@ pub fn create_topic(
 
 /// An agent started with another `--neighbours` than its host's.
 #[derive(Debug, thiserror::Error)]
-#[error("this agent was told --neighbours {}, but its host {}: start the agent with the host's --neighbours", crate::flag_value(agent), if *host_made_topics { "made peer topics (--neighbours peer)" } else { "delivers the samples itself (--neighbours host)" })]
+#[error("this agent was told --neighbours {}, but its host {}: start the agent with the host's --neighbours", settings::flag_value(agent), if *host_made_topics { "made peer topics (--neighbours peer)" } else { "delivers the samples itself (--neighbours host)" })]
 pub struct NeighboursMismatch {
     /// What the agent was told.
-    pub agent: report::Neighbours,
+    pub agent: settings::Neighbours,
     /// Whether the host made the peer topics.
     pub host_made_topics: bool,
 }
@@ -78,10 +78,10 @@ pub fn check_host_made(
     node: &Node<Ipc>,
     run: &str,
     me: AgentId,
-    told: report::Neighbours,
+    told: settings::Neighbours,
 ) -> Result<(), LinkError> {
     let host_made_topics = shm::open_publish_subscribe::<Peer>(node, &topic_name(me))?.is_some();
-    if host_made_topics == (told == report::Neighbours::Peer) {
+    if host_made_topics == (told == settings::Neighbours::Peer) {
         return Ok(());
     }
     Err(shm::failed(

@@ -23,20 +23,8 @@ pub fn agent_node(id: AgentId) -> String {
     format!("agent{id}")
 }
 
-/// Longest run name: it is part of every iceoryx2 file name of the run.
-pub const MAX_RUN_NAME: usize = 32;
-
 /// Most agents in a HIL run (one process each).
 pub const MAX_AGENTS: usize = 64;
-
-/// Whether `run` is a run name: 1 to [`MAX_RUN_NAME`] letters, digits, `-` and `.`.
-pub fn valid_run_name(run: &str) -> bool {
-    !run.is_empty()
-        && run.len() <= MAX_RUN_NAME
-        && run
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.')
-}
 
 /// The prefix of every file this user's runs create in `/dev/shm`.
 pub fn user_prefix() -> String {

@@ -2,43 +2,25 @@
 //! watched, killed, restarted. Nothing here touches the transport.
 
 use crate::shm;
-use crate::{flag_value, HilMode};
 use iceoryx2::prelude::Config;
+use settings::flags::FlagError;
+use settings::AgentArgs;
 use shared::AgentId;
-use sim::{ControllerKind, FloatType};
 use std::ffi::OsString;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-/// Everything an agent process is told on its command line; the same for every agent of a run.
+/// Everything an agent process is told on its command line: the same for every agent of a run
+/// but its number, its incarnation and, for a firmware agent, where its firmware is.
 #[derive(Clone, Debug)]
 pub struct AgentCommand {
     /// The executable whose `agent` subcommand runs one agent (this `sim-host`).
     pub exe: PathBuf,
-    /// The run's name.
-    pub run: String,
-    /// Lockstep or real time.
-    pub mode: HilMode,
-    /// Real-time period, ns.
-    pub period_ns: u64,
-    /// How the processes wait for each other.
-    pub wait: report::Wait,
-    /// Realtime: what makes the agents step.
-    pub trigger: report::Trigger,
-    /// Who carries the neighbour samples.
-    pub neighbours: report::Neighbours,
-    /// Paper or baseline.
-    pub controller: ControllerKind,
-    /// The cores' float type.
-    pub float: FloatType,
-    /// Where the host's scenario came from: its agents are told the same.
-    pub scenario: ScenarioSource,
-    /// Ask for SCHED_FIFO and mlockall.
-    pub rt: bool,
-    /// The run's session token ([`shared::Session`]).
-    pub token: u64,
+    /// The agents' command line (paths absolute, so that each reads the host's scenario and
+    /// checks its digest); [`AgentCommand::args`] sets the per-agent fields.
+    pub line: AgentArgs,
     /// The agents whose controller is the firmware image under QEMU.
     pub firmware: Vec<AgentId>,
     /// The firmware image those agents boot.
@@ -51,119 +33,74 @@ pub struct AgentCommand {
     pub remote: Vec<AgentId>,
 }
 
-/// Where a run's scenario came from, as the host was told (paths absolute): what its agent
-/// processes are told, so that each reads the same scenario (they check its digest).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ScenarioSource {
-    /// The scenario file (`None`: the built-in paper scenario).
-    pub file: Option<PathBuf>,
-    /// `--duration`.
-    pub duration: Option<f64>,
-    /// A sweep's folder and sample (`--from-sweep`, `--sample`).
-    pub from_sweep: Option<(PathBuf, u64)>,
-}
-
-impl ScenarioSource {
-    /// The flags that say it.
-    fn args(&self) -> Vec<OsString> {
-        let mut args = Vec::new();
-        if let Some(f) = &self.file {
-            args.extend([OsString::from("--scenario"), f.into()]);
-        }
-        if let Some(d) = self.duration {
-            // `Display` of an f64 reads back as the same number.
-            args.extend([OsString::from("--duration"), d.to_string().into()]);
-        }
-        if let Some((dir, k)) = &self.from_sweep {
-            args.extend([
-                OsString::from("--from-sweep"),
-                dir.into(),
-                "--sample".into(),
-                k.to_string().into(),
-            ]);
-        }
-        args
-    }
-}
-
 impl AgentCommand {
     /// Whether agent `id`'s controller is firmware (under QEMU or on a board).
     pub fn is_firmware(&self, id: AgentId) -> bool {
         self.firmware.contains(&id) || self.firmware_serial.iter().any(|(a, _)| *a == id)
     }
-}
 
-impl AgentCommand {
-    /// The `sim-host` arguments that start agent `agent` (a number, or `I` in a hint) as its
-    /// `incarnation`-th process.
-    fn args(&self, agent: &str, incarnation: u32) -> Vec<OsString> {
-        let mut args: Vec<OsString> = [
-            "agent",
-            "--run",
-            &self.run,
-            "--agent",
-            agent,
-            "--mode",
-            &flag_value(&self.mode),
-            "--period-ns",
-            &self.period_ns.to_string(),
-            "--wait",
-            &flag_value(&self.wait),
-            "--trigger",
-            &flag_value(&self.trigger),
-            "--neighbours",
-            &flag_value(&self.neighbours),
-            "--controller",
-            &flag_value(&self.controller),
-            "--float",
-            &flag_value(&self.float),
-            "--token",
-            &self.token.to_string(),
-            "--incarnation",
-            &incarnation.to_string(),
-        ]
-        .iter()
-        .map(OsString::from)
-        .collect();
-        args.extend(self.scenario.args());
-        if self.rt {
-            args.push("--rt".into());
+    /// Agent `id`'s command line as its `incarnation`-th process.
+    pub fn line_of(&self, id: AgentId, incarnation: u32) -> AgentArgs {
+        AgentArgs {
+            agent: id.get(),
+            incarnation,
+            firmware_image: self
+                .firmware
+                .contains(&id)
+                .then(|| self.firmware_image.clone()),
+            firmware_serial: self
+                .firmware_serial
+                .iter()
+                .find(|(a, _)| *a == id)
+                .map(|(_, port)| port.clone()),
+            ..self.line.clone()
         }
-        if self.firmware.iter().any(|id| id.to_string() == agent) {
-            args.extend([
-                OsString::from("--firmware-image"),
-                (&self.firmware_image).into(),
-            ]);
-        }
-        if let Some((_, port)) = self
-            .firmware_serial
-            .iter()
-            .find(|(id, _)| id.to_string() == agent)
-        {
-            args.extend([OsString::from("--firmware-serial"), port.into()]);
-        }
-        args
+    }
+
+    /// The `sim-host` arguments that start agent `id` as its `incarnation`-th process.
+    fn args(&self, id: AgentId, incarnation: u32) -> Result<Vec<OsString>, FlagError> {
+        let mut args = vec![OsString::from(AGENT_SUBCOMMAND)];
+        args.extend(self.line_of(id, incarnation).to_args()?);
+        Ok(args)
     }
 
     /// The command that starts agent `id`.
-    pub fn command(&self, id: AgentId, incarnation: u32) -> Command {
+    pub fn command(&self, id: AgentId, incarnation: u32) -> Result<Command, FlagError> {
         let mut cmd = Command::new(&self.exe);
-        cmd.args(self.args(&id.to_string(), incarnation));
+        cmd.args(self.args(id, incarnation)?);
         // Own process group: a terminal's Ctrl-C reaches only the host, which stops the agents.
         cmd.stdin(Stdio::null()).process_group(0);
-        cmd
+        Ok(cmd)
     }
 
-    /// How a user starts agent processes by hand for `--attach`: the same arguments as a
-    /// spawned agent gets, so an attached agent runs what the host runs.
-    pub fn hint(&self) -> String {
-        let args: Vec<String> = self
-            .args("I", 0)
-            .iter()
-            .map(|a| a.to_string_lossy().into_owned())
-            .collect();
-        format!("sim-host {}", args.join(" "))
+    /// How a user starts agent `id` by hand for `--attach`: the arguments a spawned agent gets,
+    /// so an attached agent runs what the host runs.
+    pub fn hint(&self, id: AgentId) -> String {
+        match self.args(id, 0) {
+            Ok(args) => {
+                let args: Vec<String> = args
+                    .iter()
+                    .map(|a| a.to_string_lossy().into_owned())
+                    .collect();
+                format!("sim-host {}", args.join(" "))
+            }
+            Err(e) => format!("(no command line: {e})"),
+        }
     }
+}
+
+/// The subcommand of `sim-host` that runs one agent.
+pub const AGENT_SUBCOMMAND: &str = "agent";
+
+/// Why an agent process could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum SpawnError {
+    /// Its command line cannot be written (a path that is not UTF-8).
+    #[error("its command line")]
+    Line(#[from] FlagError),
+    /// The OS refused the process.
+    #[error("the process")]
+    Process(#[from] std::io::Error),
 }
 
 /// The processes of a run's agents, by agent.
@@ -190,8 +127,8 @@ impl Supervisor {
     }
 
     /// Starts agent `id`'s process.
-    pub fn spawn(&mut self, id: AgentId, incarnation: u32) -> std::io::Result<()> {
-        let child = self.command.command(id, incarnation).spawn()?;
+    pub fn spawn(&mut self, id: AgentId, incarnation: u32) -> Result<(), SpawnError> {
+        let child = self.command.command(id, incarnation)?.spawn()?;
         self.children[id.index()] = Some(child);
         Ok(())
     }

@@ -20,7 +20,7 @@ use sync_shim::atomic::{fence, AtomicU32, Ordering};
 use sync_shim::futex;
 use timing::now_ns;
 
-pub use report::Wait;
+pub use settings::Wait;
 
 /// How long a `spin-then-wait` waiter polls before it sleeps: longer than one lockstep round
 /// of the paper's six agents, so that in a running loop the next input is caught while polling.

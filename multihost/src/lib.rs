@@ -60,7 +60,7 @@ pub struct LinkOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum LinkProcessError {
     /// Not a run name.
-    #[error("--run `{0}`: use 1 to {max} letters, digits, `-` and `.`", max = shm::MAX_RUN_NAME)]
+    #[error("--run `{0}`: use 1 to {max} letters, digits, `-` and `.`", max = settings::MAX_RUN_NAME)]
     RunName(String),
     /// An endpoint zenoh does not take.
     #[error("{flag} `{value}`: not a zenoh endpoint (e.g. tcp/10.0.0.1:7447)")]
@@ -237,7 +237,7 @@ fn others_alive(config: &Config, own: &iceoryx2::identifiers::UniqueNodeId) -> b
 /// Runs the link of `opts.run` until `stop` is set or the run's processes on this host are
 /// gone for `opts.linger` (after at least one was seen), then removes the run's files.
 pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProcessError> {
-    if !shm::valid_run_name(&opts.run) {
+    if !settings::valid_run_name(&opts.run) {
         return Err(LinkProcessError::RunName(opts.run.clone()));
     }
     // One link per run and host: a second would relay every sample twice.

@@ -62,9 +62,9 @@ pub struct HilSummary {
     /// What `--rt` achieved (host).
     pub rt: Vec<String>,
     /// How the processes waited for each other.
-    pub wait: crate::Wait,
+    pub wait: settings::Wait,
     /// Realtime: what made the agents step (`None` in lockstep).
-    pub trigger: Option<crate::Trigger>,
+    pub trigger: Option<settings::Trigger>,
     /// CPUs available to the run, and its processes (host and agents).
     pub cores: usize,
     /// The run's processes: the host and one per agent.
@@ -112,7 +112,7 @@ pub struct HilSummary {
     /// The agents whose controller was firmware under QEMU (`--firmware`), in agent order.
     pub firmware: Vec<FirmwareSummary>,
     /// Who carried the neighbour samples.
-    pub neighbours: crate::Neighbours,
+    pub neighbours: settings::Neighbours,
     /// `--neighbours peer`: what the agents reported of their neighbour data.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub peer: Option<PeerSummary>,

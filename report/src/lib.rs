@@ -19,69 +19,12 @@ use controller::Form;
 use scenario::check::{self, Findings};
 use scenario::{Parameterization, Scenario};
 use serde::Serialize;
+use settings::Mode;
 use shared::AgentId;
 use sim::metrics::{Checkpoint, Convergence};
 use sim::network::EdgeStats;
 use sim::{ControllerKind, Ending, FaultLog, FloatType, Outcome};
 use std::fmt;
-
-/// Where the controllers of a run ran.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "kebab-case")]
-pub enum Mode {
-    /// Controllers called directly in the host process (fastest).
-    InProcess,
-    /// One controller process per agent over iceoryx2; time advances when all have answered.
-    Lockstep,
-    /// One controller process per agent over iceoryx2, host and agents at a fixed wall-clock rate.
-    Realtime,
-}
-
-/// How the processes of a HIL run wait for each other (`--wait`; the mechanisms are in
-/// `hil::wake`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "kebab-case")]
-pub enum Wait {
-    /// iceoryx2's event service: every wake-up is a datagram on a Unix socket.
-    Event,
-    /// A doorbell in shared memory; the waiter sleeps on it (futex) at once.
-    Futex,
-    /// A doorbell the waiter polls for a budget of microseconds, then sleeps on (futex).
-    #[default]
-    SpinThenWait,
-    /// A doorbell the waiter polls without sleeping: right with a core per process.
-    Busy,
-}
-
-/// What makes a realtime agent step (`--trigger`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "kebab-case")]
-pub enum Trigger {
-    /// Its own clock: it wakes half a period after the host's deadline and steps on the newest
-    /// input (a sampled-data controller of its own rate).
-    #[default]
-    Time,
-    /// The input: it steps as soon as the host's input arrives, so input → output is the
-    /// transport's latency.
-    Event,
-}
-
-/// Who carries the neighbour samples of a HIL run (`--neighbours`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "kebab-case")]
-pub enum Neighbours {
-    /// The host: its network emulator delivers each agent's samples with its input (exact,
-    /// both modes).
-    #[default]
-    Host,
-    /// The agents themselves: each publishes its own sample to its neighbours and applies the
-    /// scenario's delay to what arrives (realtime only; the way a real fleet runs).
-    Peer,
-}
 
 /// How a run ended, as the summary names it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

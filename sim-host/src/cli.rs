@@ -3,9 +3,8 @@
 //! (the `input` module); a run that fails after it started exits with 1.
 
 use clap::{Parser, Subcommand};
-use hil::HilMode;
-use report::{Mode, Neighbours, Trigger, Wait};
-use sim::{ControllerKind, FloatType};
+pub use settings::{AgentArgs, ScenarioArgs};
+use settings::{ControllerKind, FloatType, Mode, Neighbours, Trigger, Wait};
 use std::path::PathBuf;
 
 /// Adaptive task-space cooperative tracking of networked robot arms: the host side.
@@ -24,6 +23,7 @@ pub enum Command {
     Run(RunArgs),
     /// One agent's controller as its own process, talking to a host run only through iceoryx2.
     /// Spawned by `run --mode lockstep|realtime`, or started by hand for `run --attach`.
+    #[command(name = hil::supervisor::AGENT_SUBCOMMAND)]
     Agent(AgentArgs),
     /// Writes an N-agent scenario (directed ring plus random chords, time-varying delays on
     /// every edge, the paper's arm, gains and trajectory) for scale studies.
@@ -42,25 +42,6 @@ pub enum Command {
     },
 }
 
-/// Where a run's scenario comes from: the same flags on `run` and on `agent`, so that a host
-/// hands its agents exactly what it read (and each side's digest of it must match the other's).
-#[derive(clap::Args, Debug, Clone, Default)]
-pub struct ScenarioArgs {
-    /// Scenario file (TOML); the built-in paper scenario when omitted.
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
-    /// Simulated duration in seconds (overrides the scenario's).
-    #[arg(long)]
-    pub duration: Option<f64>,
-    /// Reproduce sample `--sample K` of the sweep in this folder (its own sweep.toml and
-    /// base.toml) instead of `--scenario`; `run` writes sweep-row.csv next to the usual outputs.
-    #[arg(long, value_name = "DIR", requires = "sample")]
-    pub from_sweep: Option<PathBuf>,
-    /// With `--from-sweep`: the sample number (the `sample` column of sweep.csv).
-    #[arg(long, value_name = "K", requires = "from_sweep")]
-    pub sample: Option<u64>,
-}
-
 /// `sim-host run`.
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
@@ -74,14 +55,14 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = FloatType::F64)]
     pub float: FloatType,
     /// Where the controllers run.
-    #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
+    #[arg(long, value_enum, default_value_t = Mode::LOCKSTEP)]
     pub mode: Mode,
     /// Attach to agent processes started by hand (`sim-host agent --run NAME --agent I`)
     /// instead of spawning them.
     #[arg(long)]
     pub attach: bool,
     /// The run's name (iceoryx2 prefix); generated when omitted. Give it with `--attach`.
-    #[arg(long)]
+    #[arg(long, value_parser = settings::run_name)]
     pub run_name: Option<String>,
     /// The run's session token (drawn at random when omitted); agents started by hand for
     /// `--attach` must be given the same.
@@ -141,57 +122,6 @@ pub struct RunArgs {
     /// removed; files of the same names are replaced).
     #[arg(long)]
     pub force: bool,
-}
-
-/// `sim-host agent`.
-#[derive(clap::Args, Debug)]
-pub struct AgentArgs {
-    /// The run's name, as the host prints it (`--run-name` on the host).
-    #[arg(long)]
-    pub run: String,
-    /// Which agent (1-based).
-    #[arg(long)]
-    pub agent: u16,
-    /// The scenario the host runs, given as the host was given it (the host prints the flags).
-    #[command(flatten)]
-    pub source: ScenarioArgs,
-    /// The paper's controller or the γ = 1 baseline.
-    #[arg(long, value_enum, default_value_t = ControllerKind::Paper)]
-    pub controller: ControllerKind,
-    /// Lockstep or real time (must match the host).
-    #[arg(long, value_enum, default_value_t = HilMode::Lockstep)]
-    pub mode: HilMode,
-    /// The core's float type (must match the host).
-    #[arg(long, value_enum, default_value_t = FloatType::F64)]
-    pub float: FloatType,
-    /// Real-time period in ns (must match the host).
-    #[arg(long, default_value_t = 1_000_000)]
-    pub period_ns: u64,
-    /// How it waits for input and wakes the host (must match the host).
-    #[arg(long, value_enum, default_value_t = Wait::default())]
-    pub wait: Wait,
-    /// Realtime: what makes it step (as the host says).
-    #[arg(long, value_enum, default_value_t = Trigger::default())]
-    pub trigger: Trigger,
-    /// Who carries its neighbours' samples (as the host says): peer, it reads them itself.
-    #[arg(long, value_enum, default_value_t = Neighbours::default())]
-    pub neighbours: Neighbours,
-    /// The run's session token, as the host prints it (`--token` on the host).
-    #[arg(long)]
-    pub token: u64,
-    /// Which process of this agent this is: 0 for the first, +1 for each restart.
-    #[arg(long, default_value_t = 0)]
-    pub incarnation: u32,
-    /// Ask for SCHED_FIFO and mlockall.
-    #[arg(long)]
-    pub rt: bool,
-    /// The controller is this firmware image under QEMU (processor in the loop), not the core
-    /// in this process.
-    #[arg(long, value_name = "PATH", conflicts_with = "firmware_serial")]
-    pub firmware_image: Option<PathBuf>,
-    /// The controller is the firmware on a board behind this serial port (921,600 baud, 8N1).
-    #[arg(long, value_name = "PORT")]
-    pub firmware_serial: Option<PathBuf>,
 }
 
 /// `sim-host sweep`.

@@ -3,15 +3,10 @@
 //! its agents, and the one way bad input is reported (exit 2, before any output is touched).
 
 use crate::cli::ScenarioArgs;
-use hil::shm::MAX_RUN_NAME;
 use scenario::{Scenario, ScenarioError};
 use sim::{ControllerKind, FloatType};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-
-/// The realtime rates accepted, Hz: a period from 10 µs to 1 s.
-pub const MIN_RATE_HZ: f64 = 1.0;
-pub const MAX_RATE_HZ: f64 = 100_000.0;
 
 /// Bad input: a flag or a file. Exit code 2, before any output is touched.
 #[derive(Debug, thiserror::Error)]
@@ -137,7 +132,7 @@ fn from_sweep(
     if sweep.float != float {
         return Err(InputError::flag(
             "--float",
-            format!("the sweep ran {}", hil::flag_value(&sweep.float)),
+            format!("the sweep ran {}", settings::flag_value(&sweep.float)),
         ));
     }
     let (scenario, values) = sweep.scenario(k);
@@ -196,31 +191,10 @@ pub fn within<T: PartialOrd + std::fmt::Display + Copy>(
     }
 }
 
-/// The period in ns of a wall-clock rate `hz`, refused outside [`MIN_RATE_HZ`]..=[`MAX_RATE_HZ`].
+/// The period in ns of a wall-clock rate `hz`, refused outside [`settings::RATE_HZ`].
 pub fn rate_period_ns(flag: &'static str, hz: f64) -> Result<u64, InputError> {
     if !hz.is_finite() {
         return Err(InputError::flag(flag, format!("must be finite, got {hz}")));
     }
-    Ok((1e9 / within(flag, hz, MIN_RATE_HZ..=MAX_RATE_HZ)?).round() as u64)
-}
-
-/// The realtime periods accepted, ns: those of the accepted rates.
-pub fn check_period_ns(flag: &'static str, ns: u64) -> Result<u64, InputError> {
-    within(
-        flag,
-        ns,
-        (1e9 / MAX_RATE_HZ) as u64..=(1e9 / MIN_RATE_HZ) as u64,
-    )
-}
-
-/// A run name: 1 to [`MAX_RUN_NAME`] letters, digits, `-` and `.` (it is part of every iceoryx2
-/// file name of the run).
-pub fn check_run_name(flag: &'static str, run: &str) -> Result<(), InputError> {
-    if !hil::shm::valid_run_name(run) {
-        return Err(InputError::flag(
-            flag,
-            format!("`{run}`: use 1 to {MAX_RUN_NAME} letters, digits, `-` and `.`"),
-        ));
-    }
-    Ok(())
+    Ok((1e9 / within(flag, hz, settings::RATE_HZ)?).round() as u64)
 }

@@ -3,12 +3,13 @@
 //! controllers are running, so a rejected run leaves a previous run's files alone.
 
 use crate::cli::RunArgs;
-use crate::input::{check_run_name, fail, rate_period_ns, scenario, within, FromSweep, InputError};
+use crate::input::{fail, rate_period_ns, scenario, within, FromSweep, InputError};
 use crate::outputs::{OutputError, Outputs};
 use hil::supervisor::AgentCommand;
-use hil::{Hil, HilError, HilMode, HilOptions, RunFiles};
-use report::{Neighbours, RunSetup, Summary};
+use hil::{Hil, HilError, HilOptions, RunFiles};
+use report::{RunSetup, Summary};
 use scenario::Scenario;
+use settings::{HilMode, Neighbours};
 use shared::AgentId;
 use sim::agents::BuildError;
 use sim::{ControllerBank, InProcess, Outcome};
@@ -82,7 +83,7 @@ fn hil_options(
     args: &RunArgs,
     allocations: fn() -> u64,
 ) -> Result<Option<HilOptions>, InputError> {
-    let Ok(mode) = HilMode::try_from(args.mode) else {
+    let Some(mode) = args.mode.hil() else {
         if let Some((flag, _)) = hil_flags(args).into_iter().find(|(_, given)| *given) {
             return Err(InputError::flag(
                 flag,
@@ -188,7 +189,6 @@ fn hil_options(
             timing::now_ns() % 1_000_000_000
         )
     });
-    check_run_name("--run-name", &run)?;
     let exe = std::env::current_exe().map_err(|cause| InputError::File {
         path: PathBuf::from("(sim-host executable)"),
         cause,
@@ -218,8 +218,8 @@ fn hil_options(
     }
     // Only iceoryx2 events cross hosts (the doorbells are this machine's shared memory).
     let wait = match (args.wait, remote.is_empty()) {
-        (None, false) => report::Wait::Event,
-        (Some(w), false) if w != report::Wait::Event => {
+        (None, false) => settings::Wait::Event,
+        (Some(w), false) if w != settings::Wait::Event => {
             return Err(InputError::flag(
                 "--wait",
                 "remote agents are woken by iceoryx2 events, which the link relays: use --wait event (the default with --remote)",
@@ -228,7 +228,7 @@ fn hil_options(
         (w, _) => w.unwrap_or_default(),
     };
     let cores = hil::wake::Cores::for_run(scenario.agents.len());
-    if args.rt && wait == report::Wait::Busy && cores.oversubscribed() {
+    if args.rt && wait == settings::Wait::Busy && cores.oversubscribed() {
         return Err(InputError::flag(
             "--wait",
             format!(
@@ -275,44 +275,51 @@ fn hil_options(
     };
     // The agents are told where the host's scenario came from, and check its digest.
     let src = &args.source;
-    let scenario_source = hil::supervisor::ScenarioSource {
-        file: src.scenario.as_ref().map(absolute).transpose()?,
+    let source = settings::ScenarioArgs {
+        scenario: src.scenario.as_ref().map(absolute).transpose()?,
         duration: src.duration,
-        from_sweep: match (&src.from_sweep, src.sample) {
-            (Some(dir), Some(k)) => Some((absolute(dir)?, k)),
-            _ => None,
-        },
+        from_sweep: src.from_sweep.as_ref().map(absolute).transpose()?,
+        sample: src.sample,
+    };
+    let token = match args.token {
+        Some(t) => t,
+        None => hil::host::new_token().map_err(|cause| InputError::File {
+            path: PathBuf::from("/dev/urandom"),
+            cause,
+        })?,
     };
     Ok(Some(HilOptions {
         agents: AgentCommand {
             exe,
-            run,
-            mode,
-            period_ns,
-            wait,
-            trigger: args.trigger.unwrap_or_default(),
-            neighbours: args.neighbours.unwrap_or_default(),
-            controller: args.controller,
-            float: args.float,
-            scenario: scenario_source,
-            rt: args.rt,
+            line: settings::AgentArgs {
+                run,
+                // Each agent's own number and incarnation are set as it is started.
+                agent: 1,
+                source,
+                controller: args.controller,
+                mode,
+                float: args.float,
+                period_ns,
+                wait,
+                trigger: args.trigger.unwrap_or_default(),
+                neighbours: args.neighbours.unwrap_or_default(),
+                token,
+                incarnation: 0,
+                rt: args.rt,
+                firmware_image: None,
+                firmware_serial: None,
+            },
             firmware,
             firmware_image,
             firmware_serial,
             remote,
-            token: match args.token {
-                Some(t) => t,
-                None => hil::host::new_token().map_err(|cause| InputError::File {
-                    path: PathBuf::from("/dev/urandom"),
-                    cause,
-                })?,
-            },
         },
         attach: args.attach,
         restart_faulted: args.restart_faulted,
         timeout: Duration::from_millis(timeout_ms),
         lost_after,
         allocations,
+        host_rt: Vec::new(),
     }))
 }
 
@@ -441,8 +448,15 @@ fn simulate(
     let mut run_files = None;
     let mut bank = match hil {
         None => Bank::InProcess(InProcess::new(scenario, args.controller, args.float)?),
-        Some(opts) => {
-            run_files = Some(RunFiles::new(&opts.agents.run).map_err(HilError::from)?);
+        Some(mut opts) => {
+            run_files = Some(RunFiles::new(&opts.agents.line.run).map_err(HilError::from)?);
+            if opts.agents.line.rt {
+                // The process's policy and CPU are the binary's to set, before the agents start.
+                opts.host_rt = timing::make_realtime(timing::HOST_PRIORITY, Some(timing::HOST_CPU));
+                for n in &opts.host_rt {
+                    report::say!("--rt: {n}");
+                }
+            }
             Bank::Hil(Box::new(Hil::start(opts, scenario, &INTERRUPTED)?))
         }
     };

@@ -12,28 +12,7 @@ use shared::{AgentId, Measurement, NeighbourSample, StepOutput, MAX_NEIGHBOURS};
 
 pub use controller::MIN_DET;
 
-/// Which coupling gains the agents use.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "kebab-case")]
-pub enum ControllerKind {
-    /// The paper's controller ("controller 2"): γ from d̄ per edge.
-    Paper,
-    /// The comparison "controller 1" of ref. [31]: γ1 = γ2 = 1 on every edge.
-    Baseline,
-}
-
-/// The float type the controller cores compute in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "kebab-case")]
-pub enum FloatType {
-    /// Double precision (the host's default).
-    #[default]
-    F64,
-    /// Single precision, as on a Cortex-M4F: inputs are rounded to f32, outputs widened back.
-    F32,
-}
+pub use settings::{ControllerKind, FloatType};
 
 /// One agent's controller, whatever its parameterization and float type, speaking the f64 wire
 /// messages.

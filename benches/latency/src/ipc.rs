@@ -70,7 +70,7 @@ pub fn ping(
         1,
         waking(wait),
         &[],
-        report::Neighbours::Host,
+        settings::Neighbours::Host,
         unstamped,
     )?;
     let t0 = std::time::Instant::now();

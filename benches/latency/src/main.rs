@@ -22,10 +22,10 @@ use clap::{Parser, Subcommand, ValueEnum};
 use controller::Real;
 use hil::supervisor::AgentCommand;
 use hil::wake::{Cores, Wait};
-use hil::{Hil, HilMode, HilOptions};
-use report::Trigger;
+use hil::{Hil, HilOptions};
 use scenario::Scenario;
 use serde::Serialize;
+use settings::{HilMode, Trigger};
 use sim::{ControllerKind, FloatType, InProcess, Simulation};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -341,7 +341,13 @@ fn raw(wait: Wait, iterations: u64, per_ns: f64) -> Result<TailReport, Error> {
     let run = format!("bench-raw-{}-{}", std::process::id(), now_ns() % 1_000_000);
     let exe = std::env::current_exe()?;
     let mut child = std::process::Command::new(exe)
-        .args(["pong", "--run", &run, "--wait", &hil::flag_value(&wait)])
+        .args([
+            "pong",
+            "--run",
+            &run,
+            "--wait",
+            &settings::flag_value(&wait),
+        ])
         .spawn()
         .map_err(file_error(std::path::Path::new("pong (this executable)")))?;
     let r = ipc::ping(&run, wait, iterations, per_ns);
@@ -367,7 +373,7 @@ fn event_wakeup(backend: EventBackend, iterations: u64, per_ns: f64) -> Result<T
             "--count",
             &iterations.to_string(),
         ])
-        .args(["--backend", &hil::flag_value(&backend)])
+        .args(["--backend", &settings::flag_value(&backend)])
         .spawn()
         .map_err(file_error(std::path::Path::new(
             "event-pong (this executable)",
@@ -449,21 +455,28 @@ fn run_hil(
         agents: AgentCommand {
             remote: Vec::new(),
             exe,
-            run: run.clone(),
-            mode: r.mode,
-            period_ns: 1_000_000,
-            wait: r.wait,
-            trigger: r.trigger,
-            neighbours: report::Neighbours::Host,
-            controller: ControllerKind::Paper,
-            float: FloatType::F64,
-            scenario: hil::supervisor::ScenarioSource {
-                file,
-                duration: Some(duration),
-                from_sweep: None,
+            line: settings::AgentArgs {
+                run: run.clone(),
+                agent: 1,
+                source: settings::ScenarioArgs {
+                    scenario: file,
+                    duration: Some(duration),
+                    from_sweep: None,
+                    sample: None,
+                },
+                controller: ControllerKind::Paper,
+                mode: r.mode,
+                float: FloatType::F64,
+                period_ns: 1_000_000,
+                wait: r.wait,
+                trigger: r.trigger,
+                neighbours: settings::Neighbours::Host,
+                token: hil::host::new_token()?,
+                incarnation: 0,
+                rt: false,
+                firmware_image: None,
+                firmware_serial: None,
             },
-            rt: false,
-            token: hil::host::new_token()?,
             firmware: Vec::new(),
             firmware_image: PathBuf::new(),
             firmware_serial: Vec::new(),
@@ -473,6 +486,7 @@ fn run_hil(
         timeout: Duration::from_secs(2),
         lost_after: 100,
         allocations: CountingAllocator::count,
+        host_rt: Vec::new(),
     };
     let summary = {
         let mut hil = Hil::start(opts, s, &STOP)?;
