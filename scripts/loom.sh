@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The loom models of the lock-free code (docs/DESIGN.md, "Verification"): `sim::team`'s
-# hand-over and `hil::wake`'s doorbells, the real code built on loom's primitives
+# hand-over and `shm::wake`'s doorbells, the real code built on loom's primitives
 # (sync-shim, feature `loom`).
 #
 #   bash scripts/loom.sh             run the models; exits non-zero if one fails
@@ -14,7 +14,7 @@ ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 # Absolute before any cd: a relative CARGO_TARGET_DIR is relative to where we were called.
 TARGET_DIR="$(mkdir -p "${CARGO_TARGET_DIR:-$ROOT/target}" && cd "${CARGO_TARGET_DIR:-$ROOT/target}" && pwd)"
 export CARGO_TARGET_DIR="$TARGET_DIR"
-MODELS=(cargo test --release -p sim -p hil --features sim/loom,hil/loom --lib model)
+MODELS=(cargo test --release -p sim -p shm --features sim/loom,shm/loom --lib model)
 
 # Each mutant: FILE, the exact text it replaces (once), what replaces it, and what it breaks.
 # The text must be found exactly once: a mutant that no longer applies fails the check.
@@ -23,11 +23,11 @@ MUTANTS=(
     "sim/src/team.rs|s.generation.fetch_add(1, Ordering::Release);|s.generation.fetch_add(1, Ordering::Relaxed);|the caller's bump of the generation relaxed: the job pointer is published unordered"
     "sim/src/team.rs|s.done.fetch_add(1, Ordering::Release);|s.done.fetch_add(1, Ordering::Relaxed);|the worker's done count relaxed: the caller reads results unordered"
     "sim/src/team.rs|while s.done.load(Ordering::Acquire) <|while s.done.load(Ordering::Relaxed) <|the caller's look at the done count relaxed: results read unordered"
-    "hil/src/wake.rs|// Pairs with the waiter's fence: either it sees the new count, or this sees it asleep.
+    "shm/src/wake.rs|// Pairs with the waiter's fence: either it sees the new count, or this sees it asleep.
         fence(Ordering::SeqCst);||the ringer's fence dropped: a ring is lost to a waiter going to sleep"
-    "hil/src/wake.rs|// Pairs with the ringer's fence (above).
+    "shm/src/wake.rs|// Pairs with the ringer's fence (above).
             fence(Ordering::SeqCst);||the waiter's fence dropped: a ring is lost to a waiter going to sleep"
-    "hil/src/wake.rs|let c = self.count.load(Ordering::Acquire);|let c = self.count.load(Ordering::Relaxed);|the waiter's look at the count relaxed: what the ringer wrote is read unordered"
+    "shm/src/wake.rs|let c = self.count.load(Ordering::Acquire);|let c = self.count.load(Ordering::Relaxed);|the waiter's look at the count relaxed: what the ringer wrote is read unordered"
 )
 
 if [ "${1:-}" != "--mutants" ]; then

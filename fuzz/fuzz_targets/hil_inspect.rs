@@ -11,10 +11,10 @@
 #![no_main]
 
 use hil::inspect::{inspect, Expected, MAX_TORQUE};
-use hil::shm::{Input, Output};
 use libfuzzer_sys::fuzz_target;
 use project_fuzz::{read_padded, Expectation};
 use shared::{AgentId, Faults, PeerStatus, MAX_DYN_PARAMS, MAX_NEIGHBOURS};
+use shm::{Input, Output};
 use zerocopy::FromBytes;
 
 fuzz_target!(|data: &[u8]| {

@@ -1,13 +1,17 @@
 //! The controller process: one agent's core behind iceoryx2. Set-up (scenario, node, ports)
 //! happens once; the loop then only waits, receives, steps, sends.
+//!
+//! Over 800 lines with its tests, and one thing: the controller process, from its set-up to its
+//! three loops (lockstep, realtime on its clock, realtime on its input), which share one
+//! `Controller` (its core or firmware, its checks of every input, its output's status).
 
 use crate::link::{self, AgentPorts, OpenError, Stamp};
 use crate::peer::Peers;
-use crate::shm::{self, ctx, Input, LinkError, Output};
 use pil_host::{self as firmware, Firmware, FirmwareError};
 use scenario::Scenario;
 use settings::{AgentArgs, AgentOutOfRange, HilMode, Trigger};
 use shared::{AgentId, AgentStatus, Faults, Measurement, NeighbourSample, StepOutput};
+use shm::{self, Input, LinkError, Output};
 use sim::agents::{self, AgentStep};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -77,9 +81,18 @@ pub enum AgentError {
     /// `/dev/shm` has no room for this process's files.
     #[error(transparent)]
     ShmFull(shm::ShmFull),
+    /// A file of the run belongs to another user.
+    #[error(transparent)]
+    ForeignFile(#[from] shm::ForeignFile),
+    /// Its ports to the host did not open.
+    #[error(transparent)]
+    Ports(OpenError),
+    /// The host carries the neighbour data another way than this process was told.
+    #[error(transparent)]
+    Peer(#[from] crate::peer::PeerError),
     /// The user's private folder, where the firmware's link socket goes.
     #[error("the private run folder")]
-    Private(#[source] crate::private::PrivateError),
+    Private(#[source] shm::private::PrivateError),
     /// The host runs another scenario, controller or float type than this process (another
     /// file, overlay, sweep sample or duration, `--controller`, `--float`, or another build).
     #[error("agent {agent}: the host runs another scenario, controller or float type (digest {host:016x}) than this process (`{name}`, digest {own:016x}): start the agent with the host's flags (--scenario, --duration, --from-sweep/--sample, --controller, --float), as the host prints them")]
@@ -455,8 +468,7 @@ pub fn run(args: AgentSetup, allocations: fn() -> u64) -> Result<Exit, AgentErro
     let run = args.line.run.clone();
     // Held from before this process makes any file of the run until it leaves: no host's sweep
     // takes the run for dead meanwhile (not while it waits for a host that has not started).
-    let member =
-        crate::private::join(&crate::private::folder(), &run).map_err(AgentError::Private)?;
+    let member = shm::private::join(&shm::private::folder(), &run).map_err(AgentError::Private)?;
     let exit = serve(args, allocations, &config);
     drop(member);
     // The last one out cleans up: an attached agent may outlive its host.
@@ -488,14 +500,11 @@ fn serve(
     shm::check_shm_space(shm::SHM_PER_AGENT).map_err(AgentError::ShmFull)?;
     let node = shm::node(config, &shm::agent_node(args.agent))?;
     // An agent started before its host creates the run's first files: private from the start.
-    ctx(
-        shm::make_run_files_private(&args.line.run),
-        "making the run's shared-memory files private",
-    )?;
+    shm::make_run_files_private(&args.line.run)?;
     let agents = args.scenario.agents.len();
     let waking = link::Waking {
         wait: args.line.wait,
-        cores: crate::wake::Cores::for_run(agents),
+        cores: shm::wake::Cores::for_run(agents),
     };
     let own = link::run_digest(&args.scenario, args.line.controller, args.line.float);
     let opened = AgentPorts::open(
@@ -510,7 +519,7 @@ fn serve(
     let mut ports = match opened {
         Ok(ports) => ports,
         Err(OpenError::OtherRun { host }) => return Err(refusal(&args, own, host)),
-        Err(OpenError::Link(e)) => return Err(e.into()),
+        Err(e) => return Err(AgentError::Ports(e)),
     };
     if ports.transport() == link::Transport::Boards {
         crate::peer::check_host_made(&node, &args.line.run, args.agent, args.line.neighbours)?;
@@ -544,8 +553,8 @@ fn boot(args: &AgentSetup, image: &std::path::Path) -> Result<Firmware, AgentErr
         agent: args.agent,
         cause,
     };
-    let folder = crate::private::folder();
-    crate::private::ensure(&folder).map_err(AgentError::Private)?;
+    let folder = shm::private::folder();
+    shm::private::ensure(&folder).map_err(AgentError::Private)?;
     let socket = folder.join(format!(
         "{}-fw{}-{}.sock",
         args.line.run,

@@ -10,8 +10,8 @@
 //! ```
 
 use crate::inspect::BadOutput;
-use crate::shm::Output;
 use shared::{Faults, Measurement, StepOutput};
+use shm::Output;
 
 /// An agent's answer to the tick under way, as the host judged it.
 // Kept inline in the slot: boxing the large variant would allocate on every tick.

@@ -3,12 +3,15 @@
 //! restarted); its process is the [`Supervisor`]'s. A lost agent gets the brake torque
 //! ([`crate::brake`]), its neighbours keep its last delivered sample (the network holds it), and
 //! with `restart_faulted` the process is started again and rejoins.
+//!
+//! Over 800 lines with its tests, and one thing: [`Hil`], the one type that owns a run's ports,
+//! processes and per-agent state, and its tick (send, wait, take, inspect, lose or restart),
+//! whose steps share that state at every line; the parts that stand alone are already their own
+//! modules (`health`, `inspect`, `supervisor`, `link`, `request`).
 
 use crate::health::{AgentSlot, Answer};
 use crate::inspect::{inspect, Expected};
 use crate::link::{self, HostPorts};
-use crate::private;
-use crate::shm::{self, Input, Ipc, LinkError};
 use crate::supervisor::{AgentCommand, Supervisor};
 use iceoryx2::prelude::{Config, Node};
 use report::{
@@ -16,6 +19,8 @@ use report::{
 };
 use settings::{HilMode, Neighbours};
 use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput};
+use shm::private;
+use shm::{self, Input, Ipc, LinkError};
 use sim::{BankError, ControllerBank, TickError};
 use std::process::ExitStatus;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -47,6 +52,18 @@ pub struct HilOptions {
     /// What the host process's `--rt` was granted, for the summary: the binary owns the
     /// process's scheduling and affinity (`timing::make_realtime`) and asks before the start.
     pub host_rt: Vec<String>,
+}
+
+/// Why an input could not be sent.
+#[derive(Debug, thiserror::Error)]
+enum SendError {
+    /// Its port or its wake-up.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// A test's injection.
+    #[cfg(feature = "fault-injection")]
+    #[error(transparent)]
+    Injected(crate::inject::InjectedSendFailure),
 }
 
 /// Most restarts of one agent's process in a run (`--restart-faulted`).
@@ -308,7 +325,7 @@ impl Hil {
         shm::make_run_files_private(&run)?;
         let waking = link::Waking {
             wait: opts.agents.line.wait,
-            cores: crate::wake::Cores::for_run(agents),
+            cores: shm::wake::Cores::for_run(agents),
         };
         if waking.wait == settings::Wait::Busy && waking.cores.oversubscribed() {
             log::warn!(
@@ -576,17 +593,14 @@ impl Hil {
         m: &Measurement<f64>,
         delivered: &[NeighbourSample<f64>],
         sent: u64,
-    ) -> Result<(), LinkError> {
+    ) -> Result<(), SendError> {
         #[cfg(feature = "fault-injection")]
         if self
             .injections
             .iter()
             .any(|i| i.kind == crate::inject::Kind::SendFail && i.hits(m.agent, k))
         {
-            return Err(shm::failed(
-                crate::inject::InjectedSendFailure,
-                "publishing",
-            ));
+            return Err(SendError::Injected(crate::inject::InjectedSendFailure));
         }
         #[cfg(not(feature = "fault-injection"))]
         let _ = k;

@@ -2,9 +2,9 @@
 //! the host expects of that agent at that tick before anything of it is applied, recorded or
 //! published. A bad output is that agent's fault (`Faults::BAD_OUTPUT`), never a panic.
 
-use crate::shm::Output;
 pub use report::{BadOutput, Field};
 use shared::{AgentId, Faults, NeighbourSample, MAX_DYN_PARAMS, MAX_NEIGHBOURS};
+use shm::Output;
 
 /// What the host expects of one agent's answer to one tick.
 #[derive(Clone, Copy, Debug, PartialEq)]

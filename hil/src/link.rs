@@ -1,22 +1,26 @@
-//! The iceoryx2 ports both sides share, set up once before any loop on [`crate::shm`]'s
-//! per-run configuration and nodes: per agent and direction one service holding the latest value (sample and hold, as the signals are), and the wake-ups of
-//! [`crate::wake`]. Both sides open every service through the functions here, so their settings
-//! always agree. The services are blackboards ([`Transport::Boards`], the default): an update
-//! and a read are copies into and out of shared memory, and nothing in the loop allocates. For
-//! agents on other hosts they are publish-subscribe topics ([`Transport::Topics`]), which
-//! iceoryx2's link tunnel relays and whose samples allocate (iceoryx2 0.10).
+//! The iceoryx2 ports both sides share, set up once before any loop on [`shm`]'s per-run
+//! configuration and nodes: per agent and direction one service holding the latest value
+//! (sample and hold, as the signals are), and the wake-ups of [`shm::wake`]. Both sides open
+//! every service through the functions here, so their settings always agree. The services are
+//! blackboards ([`Transport::Boards`], the default): an update and a read are copies into and
+//! out of shared memory, and nothing in the loop allocates. For agents on other hosts they are
+//! publish-subscribe topics ([`Transport::Topics`]), which iceoryx2's link tunnel relays and
+//! whose samples allocate (iceoryx2 0.10).
+//!
+//! Over 800 lines, and one thing: the run's layout on shared memory as both ends see it. The
+//! host's ports ([`HostPorts`]) and the agent's ([`AgentPorts`]) open the same names with the
+//! same sizes in the same order (the stamp before the services, the doorbells before both), and
+//! that agreement is what this file keeps; split in two, each half would have to repeat it.
 
-use crate::shm::{
-    agent_node, await_open, ctx, failed, open_publish_subscribe, opened, service_name, Input, Ipc,
-    LinkError, Output, Topic, ATTACH_WAIT, HOST_WAIT, LINK_PORTS,
-};
-use crate::wake::{Cores, Doorbells, Ringer, Wait, Waiter};
+use crate::clock::HostClock;
 use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::writer::{EntryHandleMut, Writer};
 use iceoryx2::prelude::*;
 use shared::AgentId;
+use shm::board::{self, Board, Event, EventSize, Inbox, Outbox, Topic, TopicSize, LINK_PORTS};
+use shm::wake::{Cores, Doorbells, Ringer, Wait, Waiter};
+use shm::DoorbellError;
+use shm::{agent_node, await_open, Input, Ipc, LinkError, Output, ATTACH_WAIT, HOST_WAIT};
 use std::rc::Rc;
 
 /// Whether service `name` of a run is one that [`Transport::Topics`] uses, so one that a link
@@ -37,12 +41,6 @@ pub fn relayed(name: &str) -> bool {
     number && (what == "wake" || what == crate::peer::TOPIC || topic("in") || topic("out"))
 }
 
-/// A blackboard of the run: one entry ([`ENTRY`]) holding the latest value of one signal.
-pub type Board = iceoryx2::service::port_factory::blackboard::PortFactory<Ipc, u8>;
-
-/// The key of a board's one entry.
-pub const ENTRY: u8 = 0;
-
 /// The name of board `what` of agent `id`'s process `incarnation` (`agent3/input/0`, …).
 fn board_name(id: AgentId, incarnation: u32, what: &str) -> String {
     format!("{}/{what}/{incarnation}", agent_node(id))
@@ -62,15 +60,7 @@ fn create_board<T>(
 where
     T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
 {
-    let name = board_name(id, incarnation, what);
-    ctx(
-        node.service_builder(&service_name(&name)?)
-            .blackboard_creator::<u8>()
-            .max_readers(1)
-            .add::<T>(ENTRY, initial)
-            .create(),
-        format!("creating board `{name}`"),
-    )
+    board::create_board(node, &board_name(id, incarnation, what), 1, initial)
 }
 
 /// Opens board `what` of agent `id`'s process `incarnation`; `None` while its host has not
@@ -81,22 +71,7 @@ fn open_board(
     incarnation: u32,
     what: &str,
 ) -> Result<Option<Board>, LinkError> {
-    open_named_board(node, &board_name(id, incarnation, what), 1)
-}
-
-/// Opens board `name` of at least `readers` readers; `None` while it is not there.
-fn open_named_board(
-    node: &Node<Ipc>,
-    name: &str,
-    readers: usize,
-) -> Result<Option<Board>, LinkError> {
-    opened(
-        node.service_builder(&service_name(name)?)
-            .blackboard_opener::<u8>()
-            .max_readers(readers)
-            .open(),
-        || format!("opening board `{name}`"),
-    )
+    board::open_board(node, &board_name(id, incarnation, what), 1)
 }
 
 /// The run's stamp board: the host's [`Stamp`], which an agent on this machine reads before it
@@ -105,32 +80,25 @@ fn open_named_board(
 /// come and go, any number at once up to [`STAMP_READERS`].
 const STAMP_BOARD: &str = "host/stamp";
 /// Readers the stamp board admits at once.
-const STAMP_READERS: usize = 2 * crate::shm::MAX_AGENTS;
+const STAMP_READERS: usize = 2 * shm::MAX_AGENTS;
 /// Its entries.
 const TOKEN_KEY: u8 = 0;
 const DIGEST_KEY: u8 = 1;
 
 /// Creates the run's stamp board, holding `stamp`.
 fn create_stamp_board(node: &Node<Ipc>, stamp: Stamp) -> Result<Board, LinkError> {
-    ctx(
-        node.service_builder(&service_name(STAMP_BOARD)?)
-            .blackboard_creator::<u8>()
-            .max_readers(STAMP_READERS)
-            .add::<u64>(TOKEN_KEY, stamp.token)
-            .add::<u64>(DIGEST_KEY, stamp.run_digest)
-            .create(),
-        format!("creating board `{STAMP_BOARD}`"),
+    board::create_u64s(
+        node,
+        STAMP_BOARD,
+        STAMP_READERS,
+        [(TOKEN_KEY, stamp.token), (DIGEST_KEY, stamp.run_digest)],
     )
 }
 
 /// The stamp on the run's stamp board.
 fn read_stamp(board: &Board) -> Result<Stamp, LinkError> {
-    let reader = ctx(board.reader_builder().create(), "stamp reader")?;
-    let entry = |key| ctx(reader.entry::<u64>(&key), "stamp entry").map(|e| *e.get());
-    Ok(Stamp {
-        token: entry(TOKEN_KEY)?,
-        run_digest: entry(DIGEST_KEY)?,
-    })
+    let [token, run_digest] = board::read_u64s(board, [TOKEN_KEY, DIGEST_KEY])?;
+    Ok(Stamp { token, run_digest })
 }
 
 /// How one agent's per-tick data travels between the host and the agent.
@@ -145,18 +113,12 @@ pub enum Transport {
     Topics,
 }
 
-/// Samples a topic's subscriber holds (overflow drops the oldest, so the newest is always
-/// there): a few, so that a relayed burst costs one look, not one per sample.
-const TOPIC_BUFFER: usize = 4;
-
 /// The name of topic `what` of agent `id`'s process `incarnation` (`agent3/in/0`, …).
 fn topic_name(id: AgentId, incarnation: u32, what: &str) -> String {
     format!("{}/{what}/{incarnation}", agent_node(id))
 }
 
-/// Creates agent `id`'s topic `what` (the host makes every topic of its remote agents). The
-/// newest sample is kept for a subscriber that comes late (history 1), and overflow drops the
-/// oldest: the signals are sample and hold.
+/// Creates agent `id`'s topic `what` (the host makes every topic of its remote agents).
 fn create_topic<T>(
     node: &Node<Ipc>,
     id: AgentId,
@@ -166,18 +128,11 @@ fn create_topic<T>(
 where
     T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
 {
-    let name = topic_name(id, incarnation, what);
-    ctx(
-        node.service_builder(&service_name(&name)?)
-            .publish_subscribe::<T>()
-            .max_publishers(1 + LINK_PORTS)
-            .max_subscribers(1 + LINK_PORTS)
-            .max_nodes(2 + LINK_PORTS)
-            .history_size(1)
-            .subscriber_max_buffer_size(TOPIC_BUFFER)
-            .enable_safe_overflow(true)
-            .create(),
-        format!("creating topic `{name}`"),
+    board::create_topic(
+        node,
+        &topic_name(id, incarnation, what),
+        TopicSize::SIGNAL,
+        false,
     )
 }
 
@@ -193,7 +148,7 @@ fn open_topic<T>(
 where
     T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
 {
-    open_publish_subscribe(node, &topic_name(id, incarnation, what))
+    board::open_topic(node, &topic_name(id, incarnation, what))
 }
 
 /// What a host and each of its agents must agree on to run the same controllers: the scenario
@@ -213,253 +168,14 @@ pub fn run_digest(
     d.0
 }
 
-/// Where a message stands in its sender's sequence: the session that sent it and a number
-/// that grows with every message of that session. A reader takes a value only if it is newer
-/// than the last one it took ([`Freshness`]).
-pub trait Sequenced {
-    /// The sending session.
-    fn session(&self) -> shared::Session;
-    /// The message's number in that session.
-    fn sequence(&self) -> u64;
-}
-
-impl Sequenced for Input {
-    fn session(&self) -> shared::Session {
-        self.session
-    }
-
-    /// The tick; a stop is newer than every tick (it carries the blank tick 0).
-    fn sequence(&self) -> u64 {
-        if self.stop != 0 {
-            u64::MAX
-        } else {
-            self.measurement.tick
-        }
-    }
-}
-
-impl Sequenced for Output {
-    fn session(&self) -> shared::Session {
-        self.status.session
-    }
-
-    fn sequence(&self) -> u64 {
-        self.status.sequence
-    }
-}
-
-/// The freshness rule every reader applies: a value is news only if it comes from another
-/// session than the last one taken, or from the same session with a larger sequence number.
-/// iceoryx2 0.10's blackboard `get` reads the entry's generation before its value, so a write
-/// landing during a `get` leaves the reader holding the new value under the old generation: the
-/// next "is it newer" check says yes and the same value is read again (seen thousands of times
-/// in millions of reads with a writer at full speed). Counting what is refused shows it.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Freshness {
-    last: Option<(shared::Session, u64)>,
-    stale: u64,
-}
-
-impl Freshness {
-    /// Whether `v` is news; if it is, it becomes the last value taken, else it is counted.
-    pub fn admit(&mut self, v: &impl Sequenced) -> bool {
-        let (session, sequence) = (v.session(), v.sequence());
-        let news = self.last.is_none_or(|(s, q)| s != session || sequence > q);
-        if news {
-            self.last = Some((session, sequence));
-        } else {
-            self.stale += 1;
-        }
-        news
-    }
-
-    /// Values refused as not newer than the last one taken.
-    pub fn stale(&self) -> u64 {
-        self.stale
-    }
-}
-
-/// The latest value of a board's entry or a topic, taken once: [`Inbox::take`] answers only
-/// what was written since it last looked and is newer than what it answered before
-/// ([`Freshness`]). A board's read copies the value out and never allocates; a topic's receive
-/// does (iceoryx2 0.10).
-pub struct Inbox<T: Copy + std::fmt::Debug + ZeroCopySend + Sequenced + 'static> {
-    end: InEnd<T>,
-    fresh: Freshness,
-}
-
-enum InEnd<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
-    Board {
-        entry: EntryHandle<Ipc, u8, T>,
-        seen: BlackboardValue<T>,
-        _reader: Reader<Ipc, u8>,
-    },
-    Topic(Subscriber<Ipc, T, ()>),
-}
-
-impl<T: Copy + std::fmt::Debug + ZeroCopySend + Sequenced + 'static> Inbox<T> {
-    fn open(board: &Board, what: &str) -> Result<Self, LinkError> {
-        use iceoryx2::port::reader::ReaderCreateError::ExceedsMaxSupportedReaders;
-        let reader = board.reader_builder().create().map_err(|e| match e {
-            ExceedsMaxSupportedReaders => failed(PortHeld, format!("{what} reader")),
-            e => failed(e, format!("{what} reader")),
-        })?;
-        let entry = ctx(reader.entry::<T>(&ENTRY), format!("{what} entry"))?;
-        // What the board held before this reader came (its initial value) is not news.
-        let seen = entry.get();
-        Ok(Self {
-            end: InEnd::Board {
-                entry,
-                seen,
-                _reader: reader,
-            },
-            fresh: Freshness::default(),
-        })
-    }
-
-    fn subscribe(topic: &Topic<T>, what: &str) -> Result<Self, LinkError> {
-        let sub = ctx(
-            topic.subscriber_builder().create(),
-            format!("{what} subscriber"),
-        )?;
-        Ok(Self {
-            end: InEnd::Topic(sub),
-            fresh: Freshness::default(),
-        })
-    }
-
-    /// Whether [`Inbox::take`] may answer a value (without taking it).
-    fn has_new(&self) -> bool {
-        match &self.end {
-            InEnd::Board { entry, seen, .. } => !entry.is_up_to_date(seen),
-            InEnd::Topic(sub) => sub.has_samples().unwrap_or(false),
-        }
-    }
-
-    /// The value written since the last take, if any (only the newest) and if it is newer than
-    /// the last one taken. A topic's receive that fails counts as nothing new: the caller's
-    /// time-outs decide what silence means.
-    pub fn take(&mut self) -> Option<T> {
-        self.take_where(|_| true)
-    }
-
-    /// [`Inbox::take`], of the values `keep` admits: on a topic, which more than one process
-    /// may publish into, the newest that `keep` admits (a board has one writer).
-    pub fn take_where(&mut self, keep: impl Fn(&T) -> bool) -> Option<T> {
-        match &mut self.end {
-            InEnd::Board { entry, seen, .. } => {
-                if entry.is_up_to_date(seen) {
-                    return None;
-                }
-                *seen = entry.get();
-                let value = **seen;
-                (keep(&value) && self.fresh.admit(&value)).then_some(value)
-            }
-            InEnd::Topic(sub) => {
-                let mut newest = None;
-                while let Ok(Some(sample)) = sub.receive() {
-                    let value = *sample.payload();
-                    if keep(&value) && self.fresh.admit(&value) {
-                        newest = Some(value);
-                    }
-                }
-                newest
-            }
-        }
-    }
-
-    /// Values read and refused as not newer than the last one taken ([`Freshness`]).
-    pub fn stale(&self) -> u64 {
-        self.fresh.stale()
-    }
-}
-
-/// The writing end of a board's entry or a topic: [`Outbox::put`] replaces the value (a board:
-/// a copy into shared memory, never an allocation; a topic: a sample).
-pub struct Outbox<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
-    end: OutEnd<T>,
-}
-
-// One per agent and process, made once: the board's handle stays inline, as it is used every tick.
-#[allow(clippy::large_enum_variant)]
-enum OutEnd<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> {
-    Board {
-        entry: EntryHandleMut<Ipc, u8, T>,
-        _writer: Writer<Ipc, u8>,
-    },
-    Topic(Publisher<Ipc, T, ()>),
-}
-
-impl<T: Copy + std::fmt::Debug + ZeroCopySend + 'static> Outbox<T> {
-    fn open(board: &Board, what: &str) -> Result<Self, LinkError> {
-        use iceoryx2::port::writer::{
-            EntryHandleMutError::HandleAlreadyExists, WriterCreateError::ExceedsMaxSupportedWriters,
-        };
-        let writer = board.writer_builder().create().map_err(|e| match e {
-            ExceedsMaxSupportedWriters => failed(PortHeld, format!("{what} writer")),
-            e => failed(e, format!("{what} writer")),
-        })?;
-        let entry = writer.entry::<T>(&ENTRY).map_err(|e| match e {
-            HandleAlreadyExists => failed(PortHeld, format!("{what} entry")),
-            e => failed(e, format!("{what} entry")),
-        })?;
-        Ok(Self {
-            end: OutEnd::Board {
-                entry,
-                _writer: writer,
-            },
-        })
-    }
-
-    fn publish(topic: &Topic<T>, what: &str) -> Result<Self, LinkError> {
-        let publisher = ctx(
-            topic.publisher_builder().create(),
-            format!("{what} publisher"),
-        )?;
-        Ok(Self {
-            end: OutEnd::Topic(publisher),
-        })
-    }
-
-    /// Publishes `value` (a board's update cannot fail).
-    pub fn put(&self, value: T) -> Result<(), LinkError> {
-        match &self.end {
-            OutEnd::Board { entry, .. } => {
-                entry.update_with_copy(value);
-                Ok(())
-            }
-            OutEnd::Topic(p) => ctx(p.send_copy(value).map(drop), "publishing"),
-        }
-    }
-}
-
 /// The event that wakes agent `id` (its input is there).
-pub fn agent_wake(
-    node: &Node<Ipc>,
-    id: AgentId,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, LinkError> {
-    let name = agent_wake_name(id);
-    ctx(
-        node.service_builder(&service_name(&name)?)
-            .event()
-            .max_notifiers(2)
-            .max_listeners(2)
-            .open_or_create(),
-        format!("service `{name}`"),
-    )
-}
-
-/// An event service of the run that an agent only opens: its host made it (or, on another
-/// host, the link mirrored it); `None` until then. An agent that made one itself would race
-/// the link's mirror of it.
-fn open_event(
-    node: &Node<Ipc>,
-    name: &str,
-) -> Result<Option<iceoryx2::service::port_factory::event::PortFactory<Ipc>>, LinkError> {
-    opened(
-        node.service_builder(&service_name(name)?).event().open(),
-        || format!("opening service `{name}`"),
-    )
+pub fn agent_wake(node: &Node<Ipc>, id: AgentId) -> Result<Event, LinkError> {
+    let size = EventSize {
+        notifiers: 2,
+        listeners: 2,
+        nodes: None,
+    };
+    board::event(node, &agent_wake_name(id), size)
 }
 
 /// The name of the service on which agents announce themselves.
@@ -480,40 +196,25 @@ pub const ANNOUNCE_LINGER: std::time::Duration = std::time::Duration::from_milli
 pub fn announce_service(
     node: &Node<Ipc>,
     agents: usize,
-) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, shared::Announce, ()>,
-    LinkError,
-> {
-    let name = ANNOUNCE;
-    ctx(
-        node.service_builder(&service_name(name)?)
-            .publish_subscribe::<shared::Announce>()
-            .max_publishers(4 * agents + 4 + LINK_PORTS)
-            .max_subscribers(1 + LINK_PORTS)
-            .max_nodes(4 * agents + 8)
-            .subscriber_max_buffer_size(4 * agents + 4)
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create(),
-        format!("service `{name}`"),
-    )
+) -> Result<Topic<shared::Announce>, LinkError> {
+    let size = TopicSize {
+        publishers: 4 * agents + 4 + LINK_PORTS,
+        subscribers: 1 + LINK_PORTS,
+        nodes: 4 * agents + 8,
+        buffer: 4 * agents + 4,
+        history: 0,
+    };
+    board::create_topic(node, ANNOUNCE, size, true)
 }
 
 /// The event that wakes the host (an output is there); every agent notifies it.
-pub fn host_wake(
-    node: &Node<Ipc>,
-    agents: usize,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, LinkError> {
-    let name = HOST_WAKE;
-    ctx(
-        node.service_builder(&service_name(name)?)
-            .event()
-            .max_notifiers(2 * agents + 2)
-            .max_listeners(2)
-            .max_nodes(2 * agents + 4)
-            .open_or_create(),
-        format!("service `{name}`"),
-    )
+pub fn host_wake(node: &Node<Ipc>, agents: usize) -> Result<Event, LinkError> {
+    let size = EventSize {
+        notifiers: 2 * agents + 2,
+        listeners: 2,
+        nodes: Some(2 * agents + 4),
+    };
+    board::event(node, HOST_WAKE, size)
 }
 
 /// An input for agent `id` of `session` and `run_digest` with nothing in it: the base of every
@@ -578,7 +279,7 @@ impl Stamp {
     }
 }
 
-/// How a run's processes wait and wake each other ([`crate::wake`]), and the cores they share.
+/// How a run's processes wait and wake each other ([`shm::wake`]), and the cores they share.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Waking {
     /// The strategy.
@@ -617,7 +318,6 @@ fn host_ends(
     incarnation: u32,
     transport: Transport,
 ) -> Result<(Outbox<Input>, Inbox<Output>, Services), LinkError> {
-    let (what_in, what_out) = (format!("agent {id} input"), format!("agent {id} output"));
     Ok(match transport {
         Transport::Boards => {
             let input = create_board(
@@ -629,8 +329,8 @@ fn host_ends(
             )?;
             let output = create_board(node, id, incarnation, "output", blank_output(id))?;
             (
-                Outbox::open(&input, &what_in)?,
-                Inbox::open(&output, &what_out)?,
+                Outbox::open(&input)?,
+                Inbox::open(&output)?,
                 Services::Boards { input, output },
             )
         }
@@ -638,8 +338,8 @@ fn host_ends(
             let input = create_topic::<Input>(node, id, incarnation, "in")?;
             let output = create_topic::<Output>(node, id, incarnation, "out")?;
             (
-                Outbox::publish(&input, &what_in)?,
-                Inbox::subscribe(&output, &what_out)?,
+                Outbox::publish(&input)?,
+                Inbox::subscribe(&output)?,
                 Services::Topics {
                     _input: input,
                     _output: output,
@@ -718,32 +418,33 @@ impl HostPorts {
             Wait::Event => {
                 // A killed host of this run name may have left its doorbells: gone, or agents
                 // would take them for ours and refuse (the caller holds the run's lock).
-                match std::fs::remove_file(Doorbells::path(run)) {
-                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                        return Err(failed(e, "removing a dead host's doorbells"));
+                let path = Doorbells::path(run);
+                match std::fs::remove_file(&path) {
+                    Err(cause) if cause.kind() != std::io::ErrorKind::NotFound => {
+                        return Err(DoorbellError::Io { path, cause }.into());
                     }
                     _ => None,
                 }
             }
-            _ => Some(Rc::new(ctx(
-                Doorbells::create(run, agents),
-                "the doorbells",
-            )?)),
+            _ => Some(Rc::new(Doorbells::create(run, agents)?)),
         };
         let waiter = match &bells {
-            None => Waiter::Event(Box::new(ctx(
-                host_wake(node, agents)?.listener_builder().create(),
-                "host listener",
-            )?)),
+            None => Waiter::Event(
+                Box::new(
+                    host_wake(node, agents)?
+                        .listener_builder()
+                        .create()
+                        .map_err(LinkError::of(HOST_WAKE))?,
+                ),
+                HOST_WAKE.to_owned(),
+            ),
             Some(b) => Waiter::bell(b.clone(), b.host(), waking.wait, waking.cores),
         };
-        let announcements = ctx(
-            announce_service(node, agents)?
-                .subscriber_builder()
-                .buffer_size(4 * agents + 4)
-                .create(),
-            "announcement subscriber",
-        )?;
+        let announcements = announce_service(node, agents)?
+            .subscriber_builder()
+            .buffer_size(4 * agents + 4)
+            .create()
+            .map_err(LinkError::of(ANNOUNCE))?;
         // Before the agents' services: an agent that finds them finds the stamp.
         let _stamp = create_stamp_board(node, stamp)?;
         // Before the agents' services: an agent that finds its services on this machine finds
@@ -763,10 +464,14 @@ impl HostPorts {
                 };
                 let (input, output, services) = host_ends(node, id, 0, transport)?;
                 let wake = match &bells {
-                    None => Ringer::Event(Box::new(ctx(
-                        agent_wake(node, id)?.notifier_builder().create(),
-                        format!("agent {id} wake notifier"),
-                    )?)),
+                    None => {
+                        let name = agent_wake_name(id);
+                        let notifier = agent_wake(node, id)?
+                            .notifier_builder()
+                            .create()
+                            .map_err(LinkError::of(&name))?;
+                        Ringer::Event(Box::new(notifier), name)
+                    }
                     Some(b) => Ringer::Bell {
                         bells: b.clone(),
                         line: id.index(),
@@ -827,11 +532,6 @@ pub const RELAY_SLICE: std::time::Duration = std::time::Duration::from_millis(1)
 /// See [`RELAY_SLICE`].
 pub const RELAY_POLL: std::time::Duration = std::time::Duration::from_micros(20);
 
-/// The smallest (agent's clock − host's send time) taken for two clocks: below it the two are
-/// taken for one clock and the difference for the latency (between processes of one machine or
-/// its namespaces it is µs; two machines' monotonic clocks differ by their boot times).
-pub const SAME_CLOCK: std::time::Duration = std::time::Duration::from_millis(10);
-
 /// How often an agent on topics says its announcement again until its first input.
 const ANNOUNCE_AGAIN: u64 = 100_000_000;
 
@@ -850,46 +550,13 @@ pub struct AgentPorts {
     pub host: Ringer,
     transport: Transport,
     /// The host's run lock, whose holder is the host: there exactly on boards (one machine).
-    host_lock: Option<crate::private::HostWatch>,
+    host_lock: Option<shm::private::HostWatch>,
     /// When it opened its ports, and when an input last came.
     opened_ns: u64,
     last_input_ns: Option<u64>,
     announced_ns: u64,
     /// On topics: the host's clock, which on another machine counts from another boot.
     host_clock: HostClock,
-}
-
-/// The host's clock as an agent on topics sees it: the least (the agent's clock − an input's
-/// send time) over the inputs so far puts the host's clock in the agent's, up to the fastest
-/// input's latency; an offset under [`SAME_CLOCK`] is taken for that latency on one clock.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct HostClock {
-    least: Option<i64>,
-}
-
-impl HostClock {
-    /// An input sent at `sent_ns` (host's clock) arrived at `now_ns` (this clock).
-    pub fn observe(&mut self, now_ns: u64, sent_ns: u64) {
-        let d = (i128::from(now_ns) - i128::from(sent_ns))
-            .clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64;
-        self.least = Some(self.least.map_or(d, |o| o.min(d)));
-    }
-
-    fn offset(&self) -> i64 {
-        self.least
-            .filter(|o| o.unsigned_abs() >= SAME_CLOCK.as_nanos() as u64)
-            .unwrap_or(0)
-    }
-
-    /// A time of the host's clock (an input's `epoch_ns`) in this one's.
-    pub fn local(&self, host_ns: u64) -> u64 {
-        (i128::from(host_ns) + i128::from(self.offset())).clamp(0, i128::from(u64::MAX)) as u64
-    }
-
-    /// A time of this clock in the host's (an output's `sent_ns`).
-    pub fn host(&self, local_ns: u64) -> u64 {
-        (i128::from(local_ns) - i128::from(self.offset())).clamp(0, i128::from(u64::MAX)) as u64
-    }
 }
 
 /// The two services of agent `id`'s process `incarnation`: boards, or topics (all that reach
@@ -929,11 +596,6 @@ pub struct WaitMismatch {
     pub host_rings_doorbells: bool,
 }
 
-/// A port of a board that another process holds: iceoryx2 lets one reader and one writer in.
-#[derive(Debug, thiserror::Error)]
-#[error("another process holds it: this agent's process already runs (a duplicate was started)")]
-pub struct PortHeld;
-
 /// Why an agent's ports did not open.
 #[derive(Debug, thiserror::Error)]
 pub enum OpenError {
@@ -947,6 +609,20 @@ pub enum OpenError {
         /// The host's stamp.
         host: Stamp,
     },
+    /// The host wakes its agents another way than this process was told.
+    #[error("run `{run}`, agent {agent}")]
+    Wait {
+        /// The run.
+        run: String,
+        /// The agent.
+        agent: AgentId,
+        /// How they differ.
+        #[source]
+        cause: WaitMismatch,
+    },
+    /// The host's run lock cannot be watched (the host's death is seen through it).
+    #[error("watching the host's run lock")]
+    HostLock(#[source] shm::private::PrivateError),
 }
 
 impl AgentPorts {
@@ -967,12 +643,12 @@ impl AgentPorts {
     ) -> Result<Self, OpenError> {
         let until = std::time::Instant::now() + HOST_WAIT;
         let announce = await_open(run, id, until, || {
-            open_publish_subscribe::<shared::Announce>(node, ANNOUNCE)
+            board::open_topic::<shared::Announce>(node, ANNOUNCE)
         })?;
-        let announce = ctx(
-            announce.publisher_builder().create(),
-            "announcement publisher",
-        )?;
+        let announce = announce
+            .publisher_builder()
+            .create()
+            .map_err(LinkError::of(ANNOUNCE))?;
         let me = shared::Announce {
             agent: id,
             reserved: 0,
@@ -987,7 +663,7 @@ impl AgentPorts {
             })?;
             if let Services::Boards { .. } = services {
                 let board = await_open(run, id, until, || {
-                    open_named_board(node, STAMP_BOARD, STAMP_READERS)
+                    board::open_board(node, STAMP_BOARD, STAMP_READERS)
                 })?;
                 let host = read_stamp(&board)?;
                 if host != mine {
@@ -1000,33 +676,35 @@ impl AgentPorts {
             // said plainly.
             let host_rings_doorbells = Doorbells::path(run).exists();
             if host_rings_doorbells == (waking.wait == Wait::Event) {
-                return Err(failed(
-                    WaitMismatch {
+                return Err(OpenError::Wait {
+                    run: run.to_owned(),
+                    agent: id,
+                    cause: WaitMismatch {
                         agent: waking.wait,
                         host_rings_doorbells,
                     },
-                    format!("run `{run}`, agent {id}"),
-                )
-                .into());
+                });
             }
             let (waiter, host) = match waking.wait {
                 Wait::Event => {
-                    let mine =
-                        await_open(run, id, until, || open_event(node, &agent_wake_name(id)))?;
-                    let host = await_open(run, id, until, || open_event(node, HOST_WAKE))?;
+                    let name = agent_wake_name(id);
+                    let mine = await_open(run, id, until, || board::open_event(node, &name))?;
+                    let host = await_open(run, id, until, || board::open_event(node, HOST_WAKE))?;
+                    let listener = mine
+                        .listener_builder()
+                        .create()
+                        .map_err(LinkError::of(&name))?;
+                    let notifier = host
+                        .notifier_builder()
+                        .create()
+                        .map_err(LinkError::of(HOST_WAKE))?;
                     (
-                        Waiter::Event(Box::new(ctx(
-                            mine.listener_builder().create(),
-                            "wake listener",
-                        )?)),
-                        Ringer::Event(Box::new(ctx(
-                            host.notifier_builder().create(),
-                            "host notifier",
-                        )?)),
+                        Waiter::Event(Box::new(listener), name),
+                        Ringer::Event(Box::new(notifier), HOST_WAKE.to_owned()),
                     )
                 }
                 _ => {
-                    let b = Rc::new(ctx(Doorbells::open(run, agents), "the doorbells")?);
+                    let b = Rc::new(Doorbells::open(run, agents).map_err(LinkError::from)?);
                     (
                         Waiter::bell(b.clone(), id.index(), waking.wait, waking.cores),
                         Ringer::Bell {
@@ -1038,17 +716,17 @@ impl AgentPorts {
             };
             let (input, output, transport, host_lock) = match &services {
                 Services::Boards { input, output } => (
-                    Inbox::open(input, "input")?,
-                    Outbox::open(output, "output")?,
+                    Inbox::open(input)?,
+                    Outbox::open(output)?,
                     Transport::Boards,
-                    Some(ctx(
-                        crate::private::watch_host(&crate::private::folder(), run),
-                        "watching the host's run lock",
-                    )?),
+                    Some(
+                        shm::private::watch_host(&shm::private::folder(), run)
+                            .map_err(OpenError::HostLock)?,
+                    ),
                 ),
                 Services::Topics { _input, _output } => (
-                    Inbox::subscribe(_input, "input")?,
-                    Outbox::publish(_output, "output")?,
+                    Inbox::subscribe(_input)?,
+                    Outbox::publish(_output)?,
                     Transport::Topics,
                     None,
                 ),
@@ -1057,7 +735,7 @@ impl AgentPorts {
         })();
         // Said once the services are there (so that a host hears of a duplicate before its
         // ports fail), and even when they failed; their failure is the one to report.
-        let said = ctx(announce.send_copy(me), "announcing");
+        let said = announce.send_copy(me).map_err(LinkError::of(ANNOUNCE));
         match ports {
             Ok((input, output, waiter, host, transport, host_lock)) => Ok(said.map(|_| Self {
                 announce,
@@ -1155,54 +833,6 @@ impl AgentPorts {
 mod tests {
     use super::*;
 
-    /// An input of no run's stamp.
-    fn unstamped(id: AgentId) -> Input {
-        blank_input(id, Default::default(), 0)
-    }
-
-    /// Agent `id`'s input board of process `incarnation`, holding [`unstamped`].
-    fn input_board(node: &Node<Ipc>, id: AgentId, incarnation: u32) -> Board {
-        create_board(node, id, incarnation, "input", unstamped(id)).unwrap()
-    }
-    use crate::shm::{config, node, remove_run_files, run_prefix, SETTLE};
-    use shared::{
-        AgentStatus, Command, Faults, Measurement, NeighbourSample, Session, StepOutput, Telemetry,
-        MAX_NEIGHBOURS,
-    };
-
-    fn sample(k: i64) -> NeighbourSample<f64> {
-        NeighbourSample {
-            sent_tick: -k,
-            sent_t: k as f64 * 1.5e-3,
-            dxh: [k as f64, -0.25],
-            dxh_dot: [1e-300, 3.0],
-            from: AgentId::from_index(k as usize % 7),
-            reserved: Default::default(),
-        }
-    }
-
-    /// One clock (namespaces): no shift, the least difference being the latency. Two clocks
-    /// (another boot, earlier or later): the host's times shift by the least difference, and
-    /// back; nothing overflows at the ends of the range.
-    #[test]
-    fn the_host_clock_is_shifted_only_when_it_is_another_clock() {
-        let mut one = HostClock::default();
-        one.observe(1_000_400_000, 1_000_000_000);
-        one.observe(2_000_300_000, 2_000_000_000);
-        assert_eq!(one.local(5_000), 5_000, "300 µs is a latency, not a clock");
-        let mut later = HostClock::default();
-        for (sent, lat) in [(7_000_000_000u64, 900_000u64), (8_000_000_000, 350_000)] {
-            later.observe(sent + 3_600_000_000_000 + lat, sent);
-        }
-        let offset = 3_600_000_000_000 + 350_000;
-        assert_eq!(later.local(9_000_000_000), 9_000_000_000 + offset);
-        assert_eq!(later.host(later.local(9_000_000_000)), 9_000_000_000);
-        let mut earlier = HostClock::default();
-        earlier.observe(5, u64::MAX);
-        assert_eq!(earlier.local(1_000), 0, "clamped at the clock's start");
-        assert_eq!(earlier.host(u64::MAX), u64::MAX, "clamped at its end");
-    }
-
     /// The link relays exactly the services of the topic transport: not the boards, nor
     /// anything else that happens to share the run's prefix.
     #[test]
@@ -1250,288 +880,5 @@ mod tests {
             assert!(all[..i].iter().all(|b| b != a), "{all:x?}");
         }
         assert_eq!(run_digest(&paper, Paper, F64), all[0], "deterministic");
-    }
-
-    #[test]
-    fn a_reader_takes_only_values_newer_than_the_last_it_took() {
-        let id = AgentId::from_index(0);
-        let input = |token, incarnation, tick| {
-            let mut i = unstamped(id);
-            i.session = Session {
-                token,
-                incarnation,
-                reserved: 0,
-            };
-            i.measurement.tick = tick;
-            i
-        };
-        let mut f = Freshness::default();
-        assert!(f.admit(&input(7, 0, 0)), "the first value");
-        assert!(!f.admit(&input(7, 0, 0)), "the same value again");
-        assert!(f.admit(&input(7, 0, 1)));
-        assert!(!f.admit(&input(7, 0, 0)), "an older one");
-        assert!(
-            f.admit(&input(7, 1, 0)),
-            "another incarnation starts afresh"
-        );
-        assert!(f.admit(&input(8, 1, 0)), "another token too");
-        let mut stop = input(8, 1, 0);
-        stop.stop = 1;
-        assert!(f.admit(&stop), "a stop is newer than any tick");
-        assert_eq!(f.stale(), 2);
-        let mut o = blank_output(id);
-        o.status.sequence = 3;
-        let mut g = Freshness::default();
-        assert!(g.admit(&o) && !g.admit(&o));
-        o.status.sequence = 4;
-        assert!(g.admit(&o));
-    }
-
-    /// iceoryx2 0.10's blackboard can hand a reader the value it read before (it reads the
-    /// generation before the value): with a writer at full speed on another thread, a reader
-    /// that took everything it was handed saw thousands of repeats in millions of reads. An
-    /// inbox answers each value once, in order.
-    #[test]
-    fn a_board_read_while_written_at_full_speed_answers_each_value_once_in_order() {
-        use std::sync::atomic::{AtomicBool, Ordering};
-        let run = format!("unit-fresh-{}", std::process::id());
-        let config = config(&run).unwrap();
-        let reader_node = node(&config, "reader").unwrap();
-        let id = AgentId::from_index(0);
-        let board = input_board(&reader_node, id, 0);
-        let mut rx = Inbox::<Input>::open(&board, "input").unwrap();
-        let stop = std::sync::Arc::new(AtomicBool::new(false));
-        let writer = {
-            let (stop, config) = (stop.clone(), config.clone());
-            std::thread::spawn(move || {
-                let node = node(&config, "writer").unwrap();
-                let board = open_board(&node, id, 0, "input").unwrap().unwrap();
-                let tx = Outbox::<Input>::open(&board, "input").unwrap();
-                let mut i = unstamped(id);
-                i.session.token = 1;
-                let mut k = 0;
-                while !stop.load(Ordering::Relaxed) {
-                    k += 1;
-                    i.measurement.tick = k;
-                    i.measurement.t = k as f64;
-                    tx.put(i).unwrap();
-                }
-                k
-            })
-        };
-        let (mut last, mut taken) = (0, 0u64);
-        // Bounded in reads and in time (a loaded machine reads slower, the property holds all
-        // the same).
-        let until = std::time::Instant::now() + std::time::Duration::from_secs(20);
-        for _ in 0..50_000_000u64 {
-            if taken >= 1_000_000 || std::time::Instant::now() > until {
-                break;
-            }
-            if let Some(i) = rx.take() {
-                let k = i.measurement.tick;
-                assert!(k > last, "tick {k} after tick {last}");
-                assert_eq!(i.measurement.t, k as f64, "a torn value");
-                (last, taken) = (k, taken + 1);
-            }
-        }
-        stop.store(true, Ordering::Relaxed);
-        let written = writer.join().unwrap();
-        let stale = rx.stale();
-        drop((rx, board, reader_node));
-        remove_run_files(&config, &run);
-        assert!(taken > 0 && last <= written);
-        eprintln!("{taken} values taken of {written} written, {stale} repeats refused");
-    }
-
-    /// Every message crosses iceoryx2 shared memory unchanged, bit for bit.
-    #[test]
-    fn every_message_round_trips_through_shared_memory() {
-        let run = format!("unit-roundtrip-{}", std::process::id());
-        let config = config(&run).unwrap();
-        let node = node(&config, "roundtrip").unwrap();
-        let id = AgentId::from_index(2);
-        let input = Input {
-            measurement: Measurement {
-                tick: 42,
-                t: 0.042,
-                q: [-0.5, 2.3],
-                q_dot: [0.1, f64::MIN_POSITIVE],
-                x: [0.6, 0.5],
-                agent: id,
-                reserved: Default::default(),
-            },
-            samples: core::array::from_fn(|k| sample(k as i64)),
-            n_samples: MAX_NEIGHBOURS as u32,
-            stop: 1,
-            sent_ns: u64::MAX,
-            epoch_ns: 7,
-            session: Session {
-                token: 11,
-                incarnation: 2,
-                reserved: 0,
-            },
-            run_digest: 0x0123_4567_89ab_cdef,
-        };
-        let output = Output {
-            output: StepOutput {
-                command: Command {
-                    tick: 42,
-                    tau: [25.5, -1e-9],
-                    agent: id,
-                    reserved: Default::default(),
-                },
-                sample: sample(3),
-                telemetry: Telemetry {
-                    xh: [0.1, 0.2],
-                    theta_k: [1.0, 1.1],
-                    theta_d: [0.5, 0.4, 0.3, 0.2, 0.1],
-                    s: [1e10, -1e-10],
-                    n_theta_d: 5,
-                    projected: 1,
-                    reserved: Default::default(),
-                },
-            },
-            status: AgentStatus {
-                sequence: 9,
-                faults: Faults::NON_FINITE_MEASUREMENT | Faults::BAD_NEIGHBOUR_SAMPLE,
-                refused: 3,
-                pid: 4321,
-                reserved: 0,
-                step_ns: 250,
-                lateness_ns: 1,
-                allocations: 0,
-                transport_allocations: 2,
-                input_sent_ns: 5,
-                sent_ns: 6,
-                stale_inputs: 8,
-                run_digest: u64::MAX - 1,
-                session: Session {
-                    token: u64::MAX - 3,
-                    incarnation: 4,
-                    reserved: 0,
-                },
-                firmware: shared::FirmwareStatus {
-                    present: 1,
-                    step_instructions: 1080,
-                    link_ns: u64::MAX,
-                    bytes: 207,
-                    counters: shared::LinkCounters {
-                        overruns: 1,
-                        target_frame_errors: 2,
-                        host_frame_errors: 3,
-                        duplicates: 4,
-                        gaps: 5,
-                        stale_replies: 6,
-                        retransmissions: 7,
-                        safe_entries: 8,
-                    },
-                    reserved: 0,
-                },
-                peer: shared::PeerStatus {
-                    present: 1,
-                    received: 5,
-                    refused: 2,
-                    reserved: 0,
-                    transit_max_ns: u64::MAX - 1,
-                    shortfall_ticks: core::array::from_fn(|i| i as u32 * 3),
-                },
-            },
-        };
-        let ins = input_board(&node, id, 0);
-        let (tx, mut rx) = (
-            Outbox::<Input>::open(&ins, "input").unwrap(),
-            Inbox::<Input>::open(&ins, "input").unwrap(),
-        );
-        assert_eq!(rx.take(), None, "the board's initial value is not news");
-        tx.put(input).unwrap();
-        let got = rx.take().expect("input delivered");
-        assert_eq!(rx.take(), None, "a value is taken once");
-        let outs = create_board(&node, id, 0, "output", blank_output(id)).unwrap();
-        let (otx, mut orx) = (
-            Outbox::<Output>::open(&outs, "output").unwrap(),
-            Inbox::<Output>::open(&outs, "output").unwrap(),
-        );
-        otx.put(output).unwrap();
-        otx.put(output).unwrap();
-        let got_out = orx.take().expect("output delivered");
-        assert_eq!(
-            orx.take(),
-            None,
-            "two writes before a read: the newest, once"
-        );
-        assert_eq!(got, input);
-        assert_eq!(got_out, output);
-        assert_eq!(got.samples().len(), MAX_NEIGHBOURS);
-        drop((tx, rx, otx, orx, ins, outs, node));
-        remove_run_files(&config, &run);
-        assert!(std::fs::read_dir("/dev/shm").unwrap().flatten().all(|e| !e
-            .file_name()
-            .to_string_lossy()
-            .starts_with(&run_prefix(&run))));
-    }
-    /// A board caught between being made and being ready (iceoryx2 0.10 calls it corrupted;
-    /// here its memory is taken away, as a maker paused by the VM in that window would leave
-    /// it) is looked at again: opened once it is whole, and named as corrupted only after
-    /// [`SETTLE`], not taken for a missing host.
-    #[test]
-    fn a_board_still_being_made_is_waited_for_and_a_corrupted_one_named() {
-        let run = format!("unit-settle-{}", std::process::id());
-        let config = config(&run).unwrap();
-        let id = AgentId::from_index(0);
-        // Takes a board's memory away, as if its maker had not made it yet.
-        let unmake = |prefix: &str| {
-            for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
-                if name.starts_with(prefix) && name.ends_with(".blackboard_data") {
-                    std::fs::remove_file(e.path()).unwrap();
-                }
-            }
-        };
-        let (half_made, whole) = (
-            std::sync::mpsc::channel::<()>(),
-            std::sync::mpsc::channel::<()>(),
-        );
-        let maker = {
-            let (config, prefix) = (config.clone(), run_prefix(&run));
-            std::thread::spawn(move || {
-                let node = node(&config, "maker").unwrap();
-                let board = input_board(&node, id, 0);
-                unmake(&prefix);
-                half_made.0.send(()).unwrap();
-                std::thread::sleep(std::time::Duration::from_millis(300));
-                drop(board);
-                let board = input_board(&node, id, 0);
-                whole.1.recv().unwrap();
-                drop(board);
-                // Half made for good.
-                let board = input_board(&node, id, 1);
-                unmake(&prefix);
-                half_made.0.send(()).unwrap();
-                whole.1.recv().unwrap();
-                drop(board);
-            })
-        };
-        let node = node(&config, "opener").unwrap();
-        let until = || std::time::Instant::now() + HOST_WAIT;
-        half_made.1.recv().unwrap();
-        let first = open_board(&node, id, 0, "input").map(|b| b.is_some());
-        assert!(first.as_ref().is_err_and(LinkError::settling), "{first:?}");
-        let board = await_open(&run, id, until(), || open_board(&node, id, 0, "input"));
-        assert!(board.is_ok(), "opened once whole: {:?}", board.err());
-        drop(board);
-        whole.0.send(()).unwrap();
-        half_made.1.recv().unwrap();
-        let start = std::time::Instant::now();
-        let corrupted = await_open(&run, id, until(), || open_board(&node, id, 1, "input"));
-        assert!(
-            corrupted.as_ref().is_err_and(LinkError::settling) && start.elapsed() >= SETTLE,
-            "named corrupted after {:?}: {:?}",
-            start.elapsed(),
-            corrupted.err()
-        );
-        whole.0.send(()).unwrap();
-        maker.join().unwrap();
-        drop(node);
-        remove_run_files(&config, &run);
     }
 }

@@ -11,12 +11,13 @@
 //! not its tick's, or with a value that is not finite and plausible, is refused and counted.
 
 use crate::inspect::PEER_BUFFER;
-use crate::shm::{self, ctx, Ipc, LinkError, Topic};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use scenario::{Edge, Scenario};
 use shared::{AgentId, NeighbourSample, PeerStatus, Session};
+use shm::board::{self, TopicSize, LINK_PORTS};
+use shm::{Ipc, LinkError, Topic};
 use sim::network::Network;
 
 /// What crosses a peer topic.
@@ -44,21 +45,16 @@ pub fn create_topic(
     id: AgentId,
     agents: usize,
 ) -> Result<Topic<Peer>, LinkError> {
-    let name = topic_name(id);
-    ctx(
-        node.service_builder(&shm::service_name(&name)?)
-            .publish_subscribe::<Peer>()
-            // A restarted sender's publisher next to its dead predecessor's, and the link's.
-            .max_publishers(2 + shm::LINK_PORTS)
-            .max_subscribers(agents + shm::LINK_PORTS)
-            // The host, the sender and its predecessor, the receivers, the link.
-            .max_nodes(agents + 3 + shm::LINK_PORTS)
-            .history_size(0)
-            .subscriber_max_buffer_size(PEER_BUFFER)
-            .enable_safe_overflow(true)
-            .create(),
-        format!("creating topic `{name}`"),
-    )
+    let size = TopicSize {
+        // A restarted sender's publisher next to its dead predecessor's, and the link's.
+        publishers: 2 + LINK_PORTS,
+        subscribers: agents + LINK_PORTS,
+        // The host, the sender and its predecessor, the receivers, the link.
+        nodes: agents + 3 + LINK_PORTS,
+        buffer: PEER_BUFFER,
+        history: 0,
+    };
+    board::create_topic(node, &topic_name(id), size, false)
 }
 
 /// An agent started with another `--neighbours` than its host's.
@@ -71,6 +67,25 @@ pub struct NeighboursMismatch {
     pub host_made_topics: bool,
 }
 
+/// Why an agent's peer topics cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum PeerError {
+    /// Opening them failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The host carries the neighbour data another way than this process was told.
+    #[error("run `{run}`, agent {agent}")]
+    Neighbours {
+        /// The run.
+        run: String,
+        /// The agent.
+        agent: AgentId,
+        /// How they differ.
+        #[source]
+        cause: NeighboursMismatch,
+    },
+}
+
 /// Refuses agent `me` told `told` when its host, on this machine, made otherwise (it makes the
 /// peer topics before the agents' services, so they are there by now). On another host the
 /// link mirrors each service on its own: there a peer agent waits for the topics instead.
@@ -79,18 +94,19 @@ pub fn check_host_made(
     run: &str,
     me: AgentId,
     told: settings::Neighbours,
-) -> Result<(), LinkError> {
-    let host_made_topics = shm::open_publish_subscribe::<Peer>(node, &topic_name(me))?.is_some();
+) -> Result<(), PeerError> {
+    let host_made_topics = board::open_topic::<Peer>(node, &topic_name(me))?.is_some();
     if host_made_topics == (told == settings::Neighbours::Peer) {
         return Ok(());
     }
-    Err(shm::failed(
-        NeighboursMismatch {
+    Err(PeerError::Neighbours {
+        run: run.to_owned(),
+        agent: me,
+        cause: NeighboursMismatch {
             agent: told,
             host_made_topics,
         },
-        format!("run `{run}`, agent {me}"),
-    ))
+    })
 }
 
 /// Why a peer sample was refused.
@@ -313,24 +329,26 @@ impl Peers {
         let until = std::time::Instant::now() + shm::HOST_WAIT;
         let topic = |id: AgentId| {
             shm::await_open(run, me, until, || {
-                shm::open_publish_subscribe::<Peer>(node, &topic_name(id))
+                board::open_topic::<Peer>(node, &topic_name(id))
             })
         };
         let own_topic = topic(me)?;
-        let own = ctx(
-            own_topic.publisher_builder().create(),
-            "peer sample publisher",
-        )?;
+        let own = own_topic
+            .publisher_builder()
+            .create()
+            .map_err(LinkError::of(&topic_name(me)))?;
         let receiver = Receiver::new(scenario, me, session.token);
         let mut topics = vec![own_topic];
         let mut from = Vec::new();
         for link in 0..receiver.links.len() {
             let sender = receiver.sender(link);
             let t = topic(sender)?;
-            from.push(ctx(
-                t.subscriber_builder().buffer_size(PEER_BUFFER).create(),
-                format!("agent {sender}'s peer samples"),
-            )?);
+            from.push(
+                t.subscriber_builder()
+                    .buffer_size(PEER_BUFFER)
+                    .create()
+                    .map_err(LinkError::of(&topic_name(sender)))?,
+            );
             topics.push(t);
         }
         Ok(Self {
@@ -369,17 +387,17 @@ impl Peers {
 
     /// Publishes this agent's own sample, sent at `sent_ns` (host clock).
     pub fn publish(&self, sample: NeighbourSample<f64>, sent_ns: u64) -> Result<(), LinkError> {
-        ctx(
-            self.own.send_copy(Peer {
+        self.own
+            .send_copy(Peer {
                 sample,
                 sent_ns,
                 session: self.session,
                 pid: std::process::id(),
                 reserved: 0,
-            }),
-            "publishing a peer sample",
-        )
-        .map(|_| ())
+            })
+            .map(|_| ())
+            // The name is made only on an error: no allocation per tick.
+            .map_err(|e| LinkError::service(topic_name(self.receiver.me), e))
     }
 }
 

@@ -1,11 +1,11 @@
 //! The agent processes of a run: started (or, with `--attach`, expected from the user),
 //! watched, killed, restarted. Nothing here touches the transport.
 
-use crate::shm;
 use iceoryx2::prelude::Config;
 use settings::flags::FlagError;
 use settings::AgentArgs;
 use shared::AgentId;
+use shm;
 use std::ffi::OsString;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;

@@ -11,12 +11,12 @@
 #![forbid(unsafe_code)]
 
 use hil::link;
-use hil::shm::{self, LinkError};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
 use iceoryx2_link_tunnel::Tunnel;
+use shm::{self, LinkError};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -108,7 +108,7 @@ pub enum LinkProcessError {
     Iceoryx(#[from] LinkError),
     /// The run's share in the user's private folder.
     #[error("joining the run")]
-    Private(#[source] hil::private::PrivateError),
+    Private(#[source] shm::private::PrivateError),
 }
 
 /// Why the link stopped.
@@ -241,15 +241,15 @@ pub fn run(opts: &LinkOptions, stop: &AtomicBool) -> Result<LinkReport, LinkProc
         return Err(LinkProcessError::RunName(opts.run.clone()));
     }
     // One link per run and host: a second would relay every sample twice.
-    let _one = hil::private::hold("links", &opts.run).map_err(|e| match e {
-        hil::private::PrivateError::Taken(run) => LinkProcessError::AnotherLink(run),
+    let _one = shm::private::hold("links", &opts.run).map_err(|e| match e {
+        shm::private::PrivateError::Taken(run) => LinkProcessError::AnotherLink(run),
         e => LinkProcessError::Private(e),
     })?;
     let zc = zenoh_config(opts)?;
     let mut config = shm::config(&opts.run)?;
     mirror_defaults(&mut config);
     // Held while the link runs: no host's sweep takes the run for dead meanwhile.
-    let member = hil::private::join(&hil::private::folder(), &opts.run)
+    let member = shm::private::join(&shm::private::folder(), &opts.run)
         .map_err(LinkProcessError::Private)?;
     let node = shm::node(&config, LINK_NODE)?;
     let own = *node.id();
@@ -352,7 +352,7 @@ mod tests {
     fn a_second_link_of_a_run_is_refused() {
         let mut o = opts(&[], &[]);
         o.run = format!("unit-twolinks-{}", std::process::id());
-        let _first = hil::private::hold("links", &o.run).unwrap();
+        let _first = shm::private::hold("links", &o.run).unwrap();
         let stop = AtomicBool::new(false);
         assert!(matches!(
             run(&o, &stop),

@@ -20,7 +20,7 @@ pub use args::{run_name, AgentArgs, AgentOutOfRange, ScenarioArgs};
 use serde::Serialize;
 
 /// How the host and the controller processes of a HIL run keep time.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum HilMode {
@@ -86,7 +86,7 @@ impl clap::ValueEnum for Mode {
 
 /// How the processes of a HIL run wait for each other (`--wait`; the mechanisms are in
 /// `hil::wake`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Wait {
@@ -102,7 +102,7 @@ pub enum Wait {
 }
 
 /// What makes a realtime agent step (`--trigger`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Trigger {
@@ -116,7 +116,7 @@ pub enum Trigger {
 }
 
 /// Who carries the neighbour samples of a HIL run (`--neighbours`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Neighbours {

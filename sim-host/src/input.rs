@@ -52,6 +52,9 @@ pub enum InputError {
         #[source]
         cause: pil_host::FirmwareError,
     },
+    /// HIL settings that cannot act together.
+    #[error(transparent)]
+    Rule(#[from] hil::RuleError),
     /// A file a sweep's folder keeps that is not as the sweep wrote it.
     #[error(transparent)]
     Kept(#[from] sweep::folder::KeptError),

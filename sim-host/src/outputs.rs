@@ -29,7 +29,7 @@ pub enum OutputError {
     },
     /// The user's private folder, where the output folders' locks are.
     #[error("the private folder for the output locks")]
-    Private(#[source] hil::private::PrivateError),
+    Private(#[source] shm::private::PrivateError),
     /// `--out` is a folder whose own files the outputs would replace (a sweep's, a spec's).
     #[error("--out {}: {why}; give another folder", .dir.display())]
     Protected {
@@ -150,14 +150,14 @@ fn is_temporary(f: &Path) -> bool {
 /// Takes `dir`'s lock for as long as the returned value lives: one writer per output folder (two
 /// runs or sweeps into one `--out` would mix their files). Named after the folder's absolute
 /// path (the folder itself may not exist yet), in the user's private folder.
-pub fn lock(dir: &Path) -> Result<hil::private::Held, OutputError> {
+pub fn lock(dir: &Path) -> Result<shm::private::Held, OutputError> {
     let absolute = absolute(dir);
     let name = format!(
         "{:016x}",
         gate::digest(absolute.as_os_str().as_encoded_bytes())
     );
-    hil::private::hold("outputs", &name).map_err(|e| match e {
-        hil::private::PrivateError::Taken(_) => OutputError::Busy(dir.to_path_buf()),
+    shm::private::hold("outputs", &name).map_err(|e| match e {
+        shm::private::PrivateError::Taken(_) => OutputError::Busy(dir.to_path_buf()),
         e => OutputError::Private(e),
     })
 }

@@ -3,29 +3,22 @@
 //! controllers are running, so a rejected run leaves a previous run's files alone.
 
 use crate::cli::RunArgs;
-use crate::input::{fail, rate_period_ns, scenario, within, FromSweep, InputError};
+use crate::input::{fail, rate_period_ns, scenario, FromSweep, InputError};
 use crate::outputs::{OutputError, Outputs};
 use hil::supervisor::AgentCommand;
 use hil::{Hil, HilError, HilOptions, RunFiles};
 use report::{RunSetup, Summary};
 use scenario::Scenario;
-use settings::{HilMode, Neighbours};
+use settings::HilMode;
 use shared::AgentId;
 use sim::agents::BuildError;
 use sim::{ControllerBank, InProcess, Outcome};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
 
 /// Set by Ctrl-C (SIGINT) or SIGTERM: the run stops after the current tick.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-/// Lockstep: how long the host waits for an answer by default, ms.
-const DEFAULT_AGENT_TIMEOUT_MS: u64 = 1000;
-/// Realtime: consecutive late ticks before an agent is lost, by default.
-const DEFAULT_LOST_AFTER: u32 = 100;
-use hil::shm::MAX_AGENTS as MAX_HIL_AGENTS;
 
 /// Rows of progress between redraws of the bar.
 const PROGRESS_EVERY: u64 = 500;
@@ -77,7 +70,8 @@ fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 15] {
     ]
 }
 
-/// The HIL set-up the flags ask for (`None` in process).
+/// The HIL set-up the flags ask for (`None` in process): the flags parsed here, the rules
+/// between them `hil::Request::validate`'s, then the files they name checked.
 fn hil_options(
     scenario: &Scenario,
     args: &RunArgs,
@@ -92,96 +86,48 @@ fn hil_options(
         }
         return Ok(None);
     };
-    // Flags of the other HIL mode, or that cannot act together, are refused, not ignored.
-    let conflict = match mode {
-        HilMode::Lockstep => [
-            ("--rate", args.rate.is_some()),
-            ("--lost-after", args.lost_after.is_some()),
-            ("--trigger", args.trigger.is_some()),
-        ]
-        .into_iter()
-        .find(|(_, given)| *given)
-        .map(|(flag, _)| (flag, "only applies to --mode realtime"))
-        .or_else(|| {
-            (args.neighbours == Some(Neighbours::Peer)).then_some((
-                "--neighbours",
-                "peer applies to --mode realtime only: in lockstep the host carries the samples, so the run is exact",
-            ))
-        }),
-        HilMode::Realtime => args
-            .agent_timeout_ms
-            .map(|_| ("--agent-timeout-ms", "only applies to --mode lockstep"))
-            .or_else(|| {
-                let flag = if args.firmware.is_some() {
-                    "--firmware"
-                } else {
-                    "--firmware-serial"
-                };
-                (args.firmware.is_some() || !args.firmware_serial.is_empty()).then_some((
-                    flag,
-                    "runs in lockstep only: the serial link takes about 3 ms per tick under QEMU, longer than the period (docs/PORTING.md)",
-                ))
-            }),
+    let n = scenario.agents.len();
+    let firmware = match &args.firmware {
+        Some(list) => {
+            firmware_runs(scenario, "--firmware")?;
+            agent_list("--firmware", list, n)?
+        }
+        None => Vec::new(),
+    };
+    let firmware_serial = serial_agents(scenario, &args.firmware_serial, &firmware)?;
+    let remote = match &args.remote {
+        Some(list) => agent_list("--remote", list, n)?,
+        None => Vec::new(),
+    };
+    let settled = hil::Request {
+        mode,
+        agents: n,
+        attach: args.attach,
+        restart_faulted: args.restart_faulted,
+        rt: args.rt,
+        agent_timeout_ms: args.agent_timeout_ms,
+        lost_after: args.lost_after,
+        rate: args.rate.is_some(),
+        wait: args.wait,
+        trigger: args.trigger,
+        neighbours: args.neighbours,
+        firmware: firmware.clone(),
+        firmware_serial: firmware_serial.iter().map(|(id, _)| *id).collect(),
+        firmware_image: args.firmware_image.is_some(),
+        remote: remote.clone(),
     }
-    .or_else(|| {
-        (args.attach && args.restart_faulted).then_some((
-            "--restart-faulted",
-            "cannot restart agents started by hand (--attach)",
-        ))
-    })
-    .or_else(|| {
-        (args.restart_faulted && args.neighbours == Some(Neighbours::Peer)).then_some((
-            "--restart-faulted",
-            "cannot be used with --neighbours peer: a restarted agent would have none of its neighbours' samples from before it started (up to the largest delay)",
-        ))
-    })
-    .or_else(|| {
-        (args.attach && args.firmware.is_some()).then_some((
-            "--firmware",
-            "boots QEMU from the agent processes the host spawns, not with --attach",
-        ))
-    })
-    .or_else(|| {
-        (args.attach && !args.firmware_serial.is_empty()).then_some((
-            "--firmware-serial",
-            "is opened by the agent processes the host spawns, not with --attach",
-        ))
-    })
-    .or_else(|| {
-        (args.firmware_image.is_some() && args.firmware.is_none())
-            .then_some(("--firmware-image", "only applies with --firmware AGENTS"))
-    });
-    if let Some((flag, why)) = conflict {
-        return Err(InputError::flag(flag, why));
+    .validate()?;
+    for (_, port) in &firmware_serial {
+        check_serial_port(port)?;
     }
-    if scenario.agents.len() > MAX_HIL_AGENTS {
-        return Err(InputError::flag(
-            "--mode",
-            format!(
-                "{} agents: the HIL modes run one process per agent, at most {MAX_HIL_AGENTS}; use --mode in-process",
-                scenario.agents.len()
-            ),
-        ));
-    }
-    let realtime = mode == HilMode::Realtime;
     let period_ns = match args.rate {
         Some(hz) => rate_period_ns("--rate", hz)?,
-        None if realtime => rate_period_ns(
+        None if mode == HilMode::Realtime => rate_period_ns(
             "--rate (1 / the scenario's period when not given)",
             1.0 / scenario.period,
         )?,
         None => (scenario.period * 1e9).round() as u64,
     };
-    let timeout_ms = within(
-        "--agent-timeout-ms",
-        args.agent_timeout_ms.unwrap_or(DEFAULT_AGENT_TIMEOUT_MS),
-        10..=600_000,
-    )?;
-    let lost_after = within(
-        "--lost-after",
-        args.lost_after.unwrap_or(DEFAULT_LOST_AFTER),
-        1..=1_000_000,
-    )?;
     let run = args.run_name.clone().unwrap_or_else(|| {
         format!(
             "{}-{}",
@@ -193,65 +139,6 @@ fn hil_options(
         path: PathBuf::from("(sim-host executable)"),
         cause,
     })?;
-    let firmware = match &args.firmware {
-        Some(list) => {
-            firmware_runs(scenario, "--firmware")?;
-            agent_list("--firmware", list, scenario.agents.len())?
-        }
-        None => Vec::new(),
-    };
-    let firmware_serial = serial_agents(scenario, &args.firmware_serial, &firmware)?;
-    let remote = match &args.remote {
-        Some(list) => agent_list("--remote", list, scenario.agents.len())?,
-        None => Vec::new(),
-    };
-    if let Some(id) = remote
-        .iter()
-        .find(|id| firmware.contains(id) || firmware_serial.iter().any(|(a, _)| a == *id))
-    {
-        return Err(InputError::flag(
-            "--remote",
-            format!(
-                "agent {id} is also under --firmware, which the host's own agent processes boot"
-            ),
-        ));
-    }
-    // Only iceoryx2 events cross hosts (the doorbells are this machine's shared memory).
-    let wait = match (args.wait, remote.is_empty()) {
-        (None, false) => settings::Wait::Event,
-        (Some(w), false) if w != settings::Wait::Event => {
-            return Err(InputError::flag(
-                "--wait",
-                "remote agents are woken by iceoryx2 events, which the link relays: use --wait event (the default with --remote)",
-            ))
-        }
-        (w, _) => w.unwrap_or_default(),
-    };
-    let cores = hil::wake::Cores::for_run(scenario.agents.len());
-    if args.rt && wait == settings::Wait::Busy && cores.oversubscribed() {
-        return Err(InputError::flag(
-            "--wait",
-            format!(
-                "busy with --rt: {} processes on {} CPUs; SCHED_FIFO spinners that share a CPU never let each other run (the agents would be lost at once): use --wait spin-then-wait or event, or run without --rt",
-                cores.processes, cores.available
-            ),
-        ));
-    }
-    if !remote.is_empty() && args.restart_faulted {
-        return Err(InputError::flag(
-            "--restart-faulted",
-            "cannot be used with --remote: a restart holds the run for up to 20 s, which remote agents take for a host that is gone",
-        ));
-    }
-    if !remote.is_empty() && Duration::from_millis(timeout_ms) >= hil::link::REMOTE_HOST_SILENCE {
-        return Err(InputError::flag(
-            "--agent-timeout-ms",
-            format!(
-                "with --remote it must stay below {:?}: a remote agent takes that much silence for a host that is gone",
-                hil::link::REMOTE_HOST_SILENCE
-            ),
-        ));
-    }
     if !(firmware.is_empty() && firmware_serial.is_empty()) && args.float != sim::FloatType::F32 {
         report::say!(
             "note: --firmware agents compute in f32 (the Cortex-M4F's FPU), whatever --float says"
@@ -300,9 +187,9 @@ fn hil_options(
                 mode,
                 float: args.float,
                 period_ns,
-                wait,
-                trigger: args.trigger.unwrap_or_default(),
-                neighbours: args.neighbours.unwrap_or_default(),
+                wait: settled.wait,
+                trigger: settled.trigger,
+                neighbours: settled.neighbours,
                 token,
                 incarnation: 0,
                 rt: args.rt,
@@ -316,8 +203,8 @@ fn hil_options(
         },
         attach: args.attach,
         restart_faulted: args.restart_faulted,
-        timeout: Duration::from_millis(timeout_ms),
-        lost_after,
+        timeout: settled.timeout,
+        lost_after: settled.lost_after,
         allocations,
         host_rt: Vec::new(),
     }))
@@ -346,14 +233,12 @@ fn agent_of(flag: &'static str, item: &str, n: usize) -> Result<AgentId, InputEr
         })
 }
 
-/// The agents of `--firmware-serial AGENT=PORT` (each once, none also under `--firmware`), each
-/// port a character device (a serial port).
+/// The agents of `--firmware-serial AGENT=PORT` (each once, none also under `--firmware`).
 fn serial_agents(
     scenario: &Scenario,
     items: &[String],
     qemu: &[AgentId],
 ) -> Result<Vec<(AgentId, PathBuf)>, InputError> {
-    use std::os::unix::fs::FileTypeExt;
     let flag = "--firmware-serial";
     if !items.is_empty() {
         firmware_runs(scenario, flag)?;
@@ -374,19 +259,25 @@ fn serial_agents(
             ));
         }
         let port = PathBuf::from(port);
-        match std::fs::metadata(&port) {
-            Ok(m) if m.file_type().is_char_device() => {}
-            Ok(_) => {
-                return Err(InputError::flag(
-                    flag,
-                    format!("{}: not a serial port (a character device)", port.display()),
-                ))
-            }
-            Err(cause) => return Err(InputError::File { path: port, cause }),
-        }
         out.push((id, port));
     }
     Ok(out)
+}
+
+/// A `--firmware-serial` port: a character device (a serial port).
+fn check_serial_port(port: &Path) -> Result<(), InputError> {
+    use std::os::unix::fs::FileTypeExt;
+    match std::fs::metadata(port) {
+        Ok(m) if m.file_type().is_char_device() => Ok(()),
+        Ok(_) => Err(InputError::flag(
+            "--firmware-serial",
+            format!("{}: not a serial port (a character device)", port.display()),
+        )),
+        Err(cause) => Err(InputError::File {
+            path: port.to_path_buf(),
+            cause,
+        }),
+    }
 }
 
 /// The agents a flag names (`--firmware`, `--remote`): numbers separated by commas, or `all`;

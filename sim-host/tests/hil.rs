@@ -207,7 +207,7 @@ fn shm_files_of(run: &str) -> Vec<String> {
         .map(|d| {
             d.flatten()
                 .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(&hil::shm::run_prefix(run)))
+                .filter(|n| n.starts_with(&shm::run_prefix(run)))
                 .collect()
         })
         .unwrap_or_default()
@@ -680,7 +680,7 @@ fn a_killed_host_stops_every_agent_within_a_second() {
     );
     // A run whose every process was killed leaves its files: the next run of this user,
     // whatever its name, sweeps them.
-    let left = Path::new("/dev/shm").join(format!("{}left", hil::shm::run_prefix(&run_name)));
+    let left = Path::new("/dev/shm").join(format!("{}left", shm::run_prefix(&run_name)));
     std::fs::write(&left, b"").unwrap();
     run_ok(&[
         "run",
@@ -1165,7 +1165,7 @@ fn another_user_can_run_after_this_one() {
     );
     // A file another user planted under this user's run prefix is refused, not used.
     let run_name = format!("planted-{}", std::process::id());
-    let planted = Path::new("/dev/shm").join(format!("{}planted", hil::shm::run_prefix(&run_name)));
+    let planted = Path::new("/dev/shm").join(format!("{}planted", shm::run_prefix(&run_name)));
     let touched = Command::new(setpriv)
         .args([
             "--reuid=65534",

@@ -1,12 +1,12 @@
 //! The raw transport ping-pong baseline: the host's `AgentInput` out, an `AgentOutput` back,
-//! the same payloads, boards and wake-ups (`hil::link`, `hil::wake`) as the hardware-in-the-loop
+//! the same payloads, boards and wake-ups (`hil::link`, `shm::wake`) as the hardware-in-the-loop
 //! path, without a controller or a plant: what the transport alone costs with each `--wait`.
 
 use benches::timing::{stamp, Recorder, TailReport};
 use hil::link::{self, AgentPorts, HostPorts, Waking};
-use hil::shm::{self, Input};
-use hil::wake::{Cores, Wait};
 use shared::AgentId;
+use shm::wake::{Cores, Wait};
+use shm::{self, Input};
 use std::time::Duration;
 
 fn waking(wait: Wait) -> Waking {
@@ -56,9 +56,9 @@ pub fn ping(
 ) -> Result<TailReport, Box<dyn std::error::Error>> {
     let config = shm::config(run)?;
     // Held as a host holds them: the pong looks at the run lock to see that its host lives.
-    let folder = hil::private::folder();
-    let _member = hil::private::join(&folder, run)?;
-    let _lock = hil::private::lock(&folder, run)?;
+    let folder = shm::private::folder();
+    let _member = shm::private::join(&folder, run)?;
+    let _lock = shm::private::lock(&folder, run)?;
     let node = shm::node(&config, "ping")?;
     let unstamped = link::Stamp {
         token: 0,

@@ -5,11 +5,11 @@
 //! as the message it was made from.
 
 use crate::{read_padded, Expectation};
-use hil::shm::{Input, Output};
 use shared::{
     AgentId, AgentStatus, Command, Faults, Measurement, NeighbourSample, PeerStatus, Session,
     StepOutput, Telemetry, MAX_NEIGHBOURS,
 };
+use shm::{Input, Output};
 use zerocopy::{FromBytes, IntoBytes};
 
 const TOKEN: u64 = 0x7e57_0000_5eed;

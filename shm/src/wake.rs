@@ -7,7 +7,8 @@
 //! One waiter per doorbell (an agent on its own, the host on its one), any number of ringers.
 //! Nothing here allocates after [`Doorbells::create`] / [`Doorbells::open`].
 
-use crate::shm::{self, Ipc, LinkError};
+use crate::error::{DoorbellError, LinkError};
+use crate::run::{self as shm, Ipc};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use rustix::fs::{fcntl_add_seals, fcntl_get_seals, memfd_create, MemfdFlags, SealFlags};
@@ -37,7 +38,7 @@ fn spin_ns(wait: Wait) -> u64 {
 }
 
 /// The machine's CPUs and a run's processes: whether each spinning process can have a core.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Cores {
     /// CPUs this process may run on.
     pub available: usize,
@@ -126,40 +127,6 @@ impl Line {
             }
         }
     }
-}
-
-/// A doorbell file that cannot be used.
-#[derive(Debug, thiserror::Error)]
-pub enum DoorbellError {
-    /// The OS refused.
-    #[error("{}", path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// What the OS said.
-        #[source]
-        cause: std::io::Error,
-    },
-    /// Not sealed against a change of size: not the memory the host of this run made (a
-    /// same-user process could shrink it under the mapping and kill every process of the run
-    /// with SIGBUS).
-    #[error("{}: not this run's doorbells (not sealed against shrinking and growing)", path.display())]
-    Unsealed {
-        /// The file.
-        path: PathBuf,
-    },
-    /// Not the file the host of this run made: another owner, or another size.
-    #[error("{}: not this run's doorbells (owner uid {owner}, {size} bytes; expected ours, {expected} bytes)", path.display())]
-    Foreign {
-        /// The file.
-        path: PathBuf,
-        /// Its owner.
-        owner: u32,
-        /// Its size.
-        size: u64,
-        /// The size the run's agent count gives.
-        expected: u64,
-    },
 }
 
 /// The doorbells of a run: one per agent (index = agent index) and the host's (the last), in
@@ -334,8 +301,8 @@ impl Drop for Doorbells {
 
 /// What a process waits on.
 pub enum Waiter {
-    /// iceoryx2's listener.
-    Event(Box<Listener<Ipc>>),
+    /// iceoryx2's listener, and its event's name for its errors.
+    Event(Box<Listener<Ipc>>, String),
     /// A doorbell.
     Bell {
         /// The run's doorbells.
@@ -369,10 +336,12 @@ impl Waiter {
         match self {
             // A time-out under a µs is a look: iceoryx2 rounds it down to whole µs, and a socket
             // time-out of zero blocks forever.
-            Self::Event(l) if timeout < Duration::from_micros(1) => {
-                Ok(shm::ctx(l.try_wait(|_| {}), "waiting")? > 0)
+            Self::Event(l, name) if timeout < Duration::from_micros(1) => {
+                Ok(l.try_wait(|_| {}).map_err(LinkError::of(name))? > 0)
             }
-            Self::Event(l) => Ok(shm::ctx(l.timed_wait(|_| {}, timeout), "waiting")? > 0),
+            Self::Event(l, name) => {
+                Ok(l.timed_wait(|_| {}, timeout).map_err(LinkError::of(name))? > 0)
+            }
             Self::Bell {
                 bells,
                 line,
@@ -386,8 +355,8 @@ impl Waiter {
 
 /// What a process rings to wake another.
 pub enum Ringer {
-    /// iceoryx2's notifier.
-    Event(Box<Notifier<Ipc>>),
+    /// iceoryx2's notifier, and its event's name for its errors.
+    Event(Box<Notifier<Ipc>>, String),
     /// A doorbell.
     Bell {
         /// The run's doorbells.
@@ -401,8 +370,8 @@ impl Ringer {
     /// Wakes the other side.
     pub fn ring(&self) -> Result<(), LinkError> {
         match self {
-            // The error's text is built only when there is an error: no allocation per tick.
-            Self::Event(n) => n.notify().map(drop).map_err(|e| shm::failed(e, "waking")),
+            // The error's name is copied only when there is an error: no allocation per tick.
+            Self::Event(n, name) => n.notify().map(drop).map_err(LinkError::of(name)),
             Self::Bell { bells, line } => {
                 bells.ring(*line);
                 Ok(())

@@ -1,11 +1,10 @@
-//! The shared-memory layer's base, beneath the ports, the wake-ups and the peer topics: the
-//! run's names and iceoryx2 configuration (a per-run prefix, so two runs on one machine never
-//! cross), one node per process, what a run may take of `/dev/shm` and how it is cleaned up, and
-//! the error every set-up step returns.
+//! A run on iceoryx2: its names and configuration (a per-run prefix, so two runs on one machine
+//! never cross), one node per process, what a run may take of `/dev/shm` and how it is cleaned
+//! up, and how a process waits for the services its host makes.
 
+use crate::error::{ConfigError, LinkError, NoHost, NodeError};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as TopicFactory;
 use shared::{AgentId, AgentInput, AgentOutput};
 
 /// Host → agent, once per tick.
@@ -43,86 +42,46 @@ pub fn run_of(file_name: &str) -> Option<&str> {
     rest.split_once('_').map(|(run, _)| run)
 }
 
-/// An iceoryx2 call that failed, with what it was for.
-#[derive(Debug, thiserror::Error)]
-#[error("iceoryx2: {what}")]
-pub struct LinkError {
-    /// What was being set up or done.
-    pub what: String,
-    /// iceoryx2's error.
-    #[source]
-    pub cause: Box<dyn std::error::Error + Send + Sync>,
-}
-
-impl LinkError {
-    /// Whether this is a board caught between being made and being ready: iceoryx2 0.10
-    /// finishes a blackboard's static config before it creates the board's memory, and an
-    /// opener in between is told the service is corrupted. Worth another look, for a while.
-    pub(crate) fn settling(&self) -> bool {
-        matches!(
-            self.cause
-                .downcast_ref::<iceoryx2::service::builder::blackboard::BlackboardOpenError>(),
-            Some(iceoryx2::service::builder::blackboard::BlackboardOpenError::ServiceInCorruptedState)
-        )
-    }
-}
-
-/// How long a board may look corrupted before it is: its maker needs µs between the two
-/// steps, a VM pause can stretch that to a few hundred ms.
-pub(crate) const SETTLE: std::time::Duration = std::time::Duration::from_secs(1);
-
-/// `r` with `what` it was for.
-pub fn ctx<T, E>(r: Result<T, E>, what: impl Into<String>) -> Result<T, LinkError>
-where
-    E: std::error::Error + Send + Sync + 'static,
-{
-    r.map_err(|e| failed(e, what))
-}
-
-/// iceoryx2's error `e` with `what` it was for.
-pub fn failed<E>(e: E, what: impl Into<String>) -> LinkError
-where
-    E: std::error::Error + Send + Sync + 'static,
-{
-    LinkError {
-        what: what.into(),
-        cause: Box::new(e),
-    }
-}
-
 /// The iceoryx2 configuration of run `run`: every file the run creates in `/dev/shm` starts
 /// with `tsc_<uid>_<run>_`, and its node and service directories are in the user's private
 /// folder ([`crate::private`]). `run` may hold letters, digits, `-` and `.`.
 pub fn config(run: &str) -> Result<Config, LinkError> {
+    let failed = |cause| LinkError::Config {
+        run: run.to_owned(),
+        cause,
+    };
     let mut c = Config::default();
-    c.global.prefix = ctx(
-        FileName::new(run_prefix(run).as_bytes()),
-        format!("run name `{run}`"),
-    )?;
+    c.global.prefix =
+        FileName::new(run_prefix(run).as_bytes()).map_err(|e| failed(ConfigError::Prefix(e)))?;
     // iceoryx2's node and service directories live in the user's private folder (0700), not in
     // the machine-wide /tmp/iceoryx2 that the first user to run would own.
     let folder = crate::private::folder();
-    ctx(crate::private::ensure(&folder), "the private folder")?;
+    crate::private::ensure(&folder).map_err(|e| failed(ConfigError::Private(e)))?;
     let root = format!("{}/iceoryx2/", folder.display());
-    c.global.set_root_path(&ctx(
-        Path::new(root.as_bytes()),
-        format!("iceoryx2 root `{root}`"),
-    )?);
+    let path = Path::new(root.as_bytes()).map_err(|cause| {
+        failed(ConfigError::Root {
+            path: root.clone(),
+            cause,
+        })
+    })?;
+    c.global.set_root_path(&path);
     Ok(c)
 }
 
 /// A node named `name` under `config`. iceoryx2's signal handlers are disabled: the host
 /// handles Ctrl-C itself, and agents stop on the host's word or death.
 pub fn node(config: &Config, name: &str) -> Result<Node<Ipc>, LinkError> {
-    let node_name = ctx(NodeName::new(name), format!("node name `{name}`"))?;
-    ctx(
-        NodeBuilder::new()
-            .name(&node_name)
-            .config(config)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Ipc>(),
-        format!("creating node `{name}`"),
-    )
+    let failed = |cause| LinkError::Node {
+        name: name.to_owned(),
+        cause,
+    };
+    let node_name = NodeName::new(name).map_err(|e| failed(NodeError::Name(e)))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| failed(NodeError::Create(e)))
 }
 
 /// Removes the resources of dead nodes of this run (a killed agent or host); how many.
@@ -275,10 +234,6 @@ pub fn node_alive(config: &Config, name: &str) -> bool {
     alive
 }
 
-pub(crate) fn service_name(s: &str) -> Result<ServiceName, LinkError> {
-    ctx(ServiceName::new(s), format!("service name `{s}`"))
-}
-
 /// How long an agent started before its host waits for the host's boards to appear.
 pub const HOST_WAIT: std::time::Duration = std::time::Duration::from_secs(30);
 
@@ -287,72 +242,14 @@ pub const HOST_WAIT: std::time::Duration = std::time::Duration::from_secs(30);
 /// agent is there).
 pub const ATTACH_WAIT: std::time::Duration = std::time::Duration::from_secs(600);
 
-/// An open error that only says the service is not there (yet, or any more).
-pub(crate) trait NotThere {
-    fn not_there(&self) -> bool;
-}
-
-impl NotThere for iceoryx2::service::builder::blackboard::BlackboardOpenError {
-    fn not_there(&self) -> bool {
-        matches!(self, Self::DoesNotExist | Self::IsMarkedForDestruction)
-    }
-}
-
-impl NotThere for iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError {
-    fn not_there(&self) -> bool {
-        matches!(self, Self::DoesNotExist | Self::IsMarkedForDestruction)
-    }
-}
-
-impl NotThere for iceoryx2::service::builder::event::EventOpenError {
-    fn not_there(&self) -> bool {
-        matches!(self, Self::DoesNotExist | Self::IsMarkedForDestruction)
-    }
-}
-
-/// An opener's answer: the service, `None` while it is not there, or the error with `what`.
-pub(crate) fn opened<T, E>(
-    r: Result<T, E>,
-    what: impl FnOnce() -> String,
-) -> Result<Option<T>, LinkError>
-where
-    E: NotThere + std::error::Error + Send + Sync + 'static,
-{
-    match r {
-        Ok(t) => Ok(Some(t)),
-        Err(e) if e.not_there() => Ok(None),
-        Err(e) => Err(failed(e, what())),
-    }
-}
-
-/// A topic of the run: one per agent and direction, for [`Transport::Topics`].
-pub type Topic<T> = TopicFactory<Ipc, T, ()>;
-
-/// Ports on a topic besides the host's and the agent's: the link process's own publisher and
-/// subscriber (it holds one of each on every service it relays).
-pub(crate) const LINK_PORTS: usize = 1;
-
-/// Opens publish-subscribe service `name` of payload `T` with whatever settings its maker gave
-/// it; `None` while it is not there.
-pub(crate) fn open_publish_subscribe<T>(
-    node: &Node<Ipc>,
-    name: &str,
-) -> Result<Option<Topic<T>>, LinkError>
-where
-    T: Copy + std::fmt::Debug + ZeroCopySend + 'static,
-{
-    opened(
-        node.service_builder(&service_name(name)?)
-            .publish_subscribe::<T>()
-            .open(),
-        || format!("opening service `{name}`"),
-    )
-}
+/// How long a board may look corrupted before it is: its maker needs µs between the two
+/// steps, a VM pause can stretch that to a few hundred ms.
+pub const SETTLE: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// What `open` finds, once it finds it (it answers `None` until the host, or the link
 /// mirroring the host's services, made it), by `until`. A board still being made
 /// ([`LinkError::settling`]) is looked at again for up to [`SETTLE`].
-pub(crate) fn await_open<T>(
+pub fn await_open<T>(
     run: &str,
     id: AgentId,
     until: std::time::Instant,
@@ -372,21 +269,14 @@ pub(crate) fn await_open<T>(
             Err(e) => return Err(e),
         }
         if std::time::Instant::now() > until {
-            return Err(failed(
-                NoHost { waited: HOST_WAIT },
-                format!("run `{run}`, agent {id}"),
-            ));
+            return Err(LinkError::NoHost {
+                run: run.to_owned(),
+                agent: id,
+                cause: NoHost { waited: HOST_WAIT },
+            });
         }
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
-}
-
-/// No host made the run's services in time.
-#[derive(Debug, thiserror::Error)]
-#[error("no host of this run created the agent's services within {waited:?} (is the host running, under this run name? on another host: is `sim-link` running on both?)")]
-pub struct NoHost {
-    /// How long the agent waited.
-    pub waited: std::time::Duration,
 }
 
 #[cfg(test)]
