@@ -34,7 +34,7 @@ pub fn calibrate(ms: u64) -> f64 {
 }
 
 /// Percentiles of the calls that were not stalls, and the stalls.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
 pub struct TailReport {
     /// Calls timed.
     pub calls: u64,

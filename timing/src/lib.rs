@@ -103,7 +103,7 @@ impl Schedule {
 }
 
 /// Percentiles of a set of durations, as the reports give them.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Tail {
     /// Samples.
     pub count: u64,
@@ -118,7 +118,7 @@ pub struct Tail {
 }
 
 /// Percentiles of a set of counts (instructions, bytes), as the reports give them.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Spread {
     /// Samples.
     pub count: u64,

@@ -14,6 +14,7 @@
 #![forbid(unsafe_code)]
 
 mod ipc;
+mod numbers;
 mod semaphore;
 
 use benches::replay::{self, Core, Tick};
@@ -21,11 +22,11 @@ use benches::timing::{calibrate, stamp, timer_overhead, Recorder, TailReport};
 use clap::{Parser, Subcommand, ValueEnum};
 use controller::Real;
 use hil::supervisor::AgentCommand;
-use hil::wake::{Cores, Wait};
 use hil::{Hil, HilOptions};
 use scenario::Scenario;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use settings::{HilMode, Trigger};
+use shm::wake::{Cores, Wait};
 use sim::{ControllerKind, FloatType, InProcess, Simulation};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -50,7 +51,7 @@ struct Cli {
     json: Option<PathBuf>,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
 enum Float {
     F64,
     F32,
@@ -136,10 +137,21 @@ enum Cmd {
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
     },
+    /// The README's numbers from the runs `scripts/measure.sh` made in DIR (and its `facts.txt`),
+    /// printed; with `--hil-doc`, that file's table of wait strategies rewritten from DIR's
+    /// `ipc.json`.
+    Numbers {
+        /// The folder of the runs.
+        #[arg(long)]
+        dir: PathBuf,
+        /// docs/HIL.md, whose `<!-- ipc-table` table is rewritten.
+        #[arg(long)]
+        hil_doc: Option<PathBuf>,
+    },
 }
 
 /// iceoryx2's event backends (the service type's `Event`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 enum EventBackend {
     /// `ipc::Service`'s: a Unix datagram per wake-up (what `--wait event` uses).
@@ -229,7 +241,7 @@ fn count_steps<F: Real>(calls: u64) {
     }
 }
 
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 struct StepFigures {
     float: Float,
     neighbours: usize,
@@ -279,7 +291,7 @@ fn jitter(seconds: f64, rate: f64, rt: bool) -> JitterFigures {
 }
 
 /// What one HIL run of `ipc` measured.
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 struct HilFigures {
     /// Lockstep: inputs published → every output held.
     tick_round_trip: Tail,
@@ -306,7 +318,7 @@ impl From<report::HilSummary> for HilFigures {
 }
 
 /// One wait strategy's figures.
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 struct WaitRow {
     wait: Wait,
     /// Transport only: input out, output back, one pong process.
@@ -318,13 +330,13 @@ struct WaitRow {
 }
 
 /// A wake-up round trip over one of iceoryx2's event backends, no data.
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 struct WakeupRow {
     backend: EventBackend,
     round_trip: TailReport,
 }
 
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 struct IpcFigures {
     iterations: u64,
     realtime_seconds: f64,
@@ -352,9 +364,9 @@ fn raw(wait: Wait, iterations: u64, per_ns: f64) -> Result<TailReport, Error> {
         .map_err(file_error(std::path::Path::new("pong (this executable)")))?;
     let r = ipc::ping(&run, wait, iterations, per_ns);
     let _ = child.wait();
-    let config = hil::shm::config(&run)?;
+    let config = shm::config(&run)?;
     // Its files in /dev/shm and the lock files the ping held.
-    let _ = hil::shm::remove_if_vacant(&config, &run);
+    let _ = shm::remove_if_vacant(&config, &run);
     r
 }
 
@@ -387,8 +399,8 @@ fn event_wakeup(backend: EventBackend, iterations: u64, per_ns: f64) -> Result<T
         }
     };
     let _ = child.wait();
-    let config = hil::shm::config(&run)?;
-    hil::shm::remove_run_files(&config, &run);
+    let config = shm::config(&run)?;
+    shm::remove_run_files(&config, &run);
     r
 }
 
@@ -497,8 +509,8 @@ fn run_hil(
         }
         hil.summary()
     };
-    let config = hil::shm::config(&run)?;
-    hil::shm::remove_run_files(&config, &run);
+    let config = shm::config(&run)?;
+    shm::remove_run_files(&config, &run);
     Ok(summary.into())
 }
 
@@ -611,7 +623,7 @@ fn print_ipc(f: &IpcFigures) {
     );
 }
 
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 struct ScaleRow {
     agents: usize,
     edges: usize,
@@ -765,6 +777,12 @@ fn main() -> ExitCode {
             scale(&agents, chords, seconds)
                 .and_then(|rows| write_json(&cli.json, "scale.json", &rows))
         }
+        Cmd::Numbers { dir, hil_doc } => numbers::numbers(&dir)
+            .and_then(|text| {
+                print!("{text}");
+                hil_doc.map_or(Ok(()), |doc| numbers::rewrite_table(&dir, &doc))
+            })
+            .map_err(Into::into),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
