@@ -4,8 +4,9 @@
 # Host A and host B are network namespaces joined by a veth pair (10.77.0.1 and 10.77.0.2),
 # each with its own /dev/shm and private folder, so iceoryx2's shared memory cannot reach from
 # one to the other: only the link can. Host A runs `sim-link --listen` and the simulation host
-# (`sim-host run --remote all`); host B runs `sim-link --connect` and the six agents. This VM's
-# kernel has no netem: extra delay or loss belongs in the scenario's network emulator.
+# (`sim-host run --remote all`); host B runs `sim-link --connect` and the remote agents, each
+# started with the arguments the host writes for it (`--agent-commands`). This VM's kernel has
+# no netem: extra delay or loss belongs in the scenario's network emulator.
 #
 #   bash scripts/multihost-demo.sh [--mode lockstep|realtime] [--duration S] [--out DIR]
 #                                  [--rate HZ] [--trigger time|event] [--neighbours host|peer]
@@ -65,10 +66,6 @@ case "$neighbours" in host|peer) ;; *) echo "multihost-demo: --neighbours host o
 if [ "$neighbours" = peer ] && [ "$mode" != realtime ]; then
   echo "multihost-demo: --neighbours peer needs --mode realtime" >&2; exit 2
 fi
-if [ "$remote" = all ]; then on_b="1 2 3 4 5 6"; else on_b="${remote//,/ }"; fi
-for i in $on_b; do
-  case "$i" in [1-6]) ;; *) echo "multihost-demo: --remote $remote: agent numbers 1-6 separated by commas, or all" >&2; exit 2 ;; esac
-done
 
 target="${CARGO_TARGET_DIR:-target}"
 sim_host="${SIM_HOST:-$target/release/sim-host}"
@@ -131,18 +128,14 @@ else
       env XDG_RUNTIME_DIR="$work/$name/xdg" bash -c 'mount -t tmpfs -o mode=1777 tmpfs /dev/shm && exec "$@"' side "$@"
   }
 fi
-dur=() host_rt=() agent_rt=()
+dur=() host_rt=()
 [ -n "$duration" ] && dur=(--duration "$duration")
 if [ "$mode" = realtime ]; then
   host_rt=(--trigger "$trigger" --neighbours "$neighbours")
-  agent_rt=(--trigger "$trigger" --neighbours "$neighbours")
-  if [ -n "$rate" ]; then
-    host_rt+=(--rate "$rate")
-    period_ns=$(awk -v r="$rate" 'BEGIN { if (r + 0 <= 0) exit 1; printf "%d", 1e9 / r + 0.5 }') \
-      || { echo "multihost-demo: --rate $rate: a positive number of Hz" >&2; exit 2; }
-    agent_rt+=(--period-ns "$period_ns")
-  fi
+  [ -z "$rate" ] || host_rt+=(--rate "$rate")
 fi
+# Microseconds of the wall clock (the same in both namespaces).
+now_us() { echo "${EPOCHREALTIME//[!0-9]/}"; }
 
 # Host A: the link and the simulation host.
 side "$ns_a" A bash -c '
@@ -154,32 +147,34 @@ side "$ns_a" A bash -c '
   wait $!
 ' a "$sim_link" "$run" "$work" \
   "$sim_host" run --mode "$mode" --remote "$remote" --run-name "$run" --token "$token" \
+  --agent-commands "$work/agents" \
   ${scenario[@]+"${scenario[@]}"} ${dur[@]+"${dur[@]}"} ${host_rt[@]+"${host_rt[@]}"} --no-figures \
   --out "$out" >"$work/A/host.log" 2>&1 &
 host_pid=$!
 
-# Host B: the link and the agents, started by hand as the host's message says.
+# Host B: the link and the agents, each started with the arguments the host wrote for it
+# (`--agent-commands`: its list of agents comes last, once every agent's file is there).
 side "$ns_b" B bash -c '
-  link="$1" run="$2" work="$3" host="$4" mode="$5" token="$6" on_b="$7"
-  shift 7
+  link="$1" run="$2" work="$3" host="$4"
   "$link" --run "$run" --connect tcp/10.77.0.1:7447 >"$work/B/link.log" 2>&1 &
   echo $! >"$work/B/link.pid"
   link_pid=$! agents=()
-  for i in $on_b; do
-    "$host" agent --run "$run" --agent "$i" --mode "$mode" --wait event --token "$token" "$@" \
-      >"$work/B/agent$i.log" 2>&1 &
+  for _ in $(seq 600); do [ -e "$work/agents/agents" ] && break; sleep 0.05; done
+  [ -e "$work/agents/agents" ] || { echo "no agent commands from the host in 30 s" >"$work/B/agents.log"; exit 1; }
+  while read -r i; do
+    mapfile -d "" args <"$work/agents/agent$i.args"
+    "$host" "${args[@]}" >"$work/B/agent$i.log" 2>&1 &
     echo $! >"$work/B/agent$i.pid"
     agents+=($!)
-  done
+  done <"$work/agents/agents"
   # The agents end with the run (or fail on their own); the link may never have seen one.
   wait "${agents[@]}" || true
   # Written whole, then renamed: a reader never sees it half made.
-  date +%s.%N >"$work/B/agents.done.part" && mv "$work/B/agents.done.part" "$work/B/agents.done"
+  echo "${EPOCHREALTIME//[!0-9]/}" >"$work/B/agents.done.part" && mv "$work/B/agents.done.part" "$work/B/agents.done"
   sleep 3
   kill "$link_pid" 2>/dev/null || true
   wait "$link_pid" 2>/dev/null || true
-' b "$sim_link" "$run" "$work" "$sim_host" "$mode" "$token" "$on_b" \
-  ${scenario[@]+"${scenario[@]}"} ${dur[@]+"${dur[@]}"} ${agent_rt[@]+"${agent_rt[@]}"} &
+' b "$sim_link" "$run" "$work" "$sim_host" &
 agents_pid=$!
 
 silenced=$((kill_link + cut + kill_host))
@@ -203,7 +198,7 @@ if [ -n "$kill_agent" ] || [ "$silenced" != 0 ]; then
     echo "multihost-demo: SIGKILL the simulation host on host A" >&2
     kill -9 "$(cat "$work/A/host.pid")" || true
   fi
-  fault_at=$(date +%s.%N)
+  fault_at=$(now_us)
 fi
 
 where="across the two hosts"
@@ -212,13 +207,17 @@ status=0
 wait "$host_pid" || status=$?
 if [ "$silenced" != 0 ]; then
   # The agents must stop by themselves; past the bound the demo fails (and its trap kills them).
-  deadline=$(awk -v t="$fault_at" -v b="$STOP_BOUND" 'BEGIN { printf "%.3f", t + b }')
-  while [ ! -e "$work/B/agents.done" ] && awk -v d="$deadline" -v n="$(date +%s.%N)" 'BEGIN { exit !(n < d) }'; do
+  deadline=$((fault_at + STOP_BOUND * 1000000))
+  while [ ! -e "$work/B/agents.done" ] && [ "$(now_us)" -lt "$deadline" ]; do
     sleep 0.1
   done
-  stopped=""
-  [ ! -e "$work/B/agents.done" ] || stopped=$(awk -v t="$fault_at" -v d="$(cat "$work/B/agents.done")" 'BEGIN { printf "%.2f", d - t }')
-  if [ -z "$stopped" ] || awk -v s="$stopped" -v b="$STOP_BOUND" 'BEGIN { exit !(s < 0 || s > b) }'; then
+  stopped="" stopped_us=-1
+  if [ -e "$work/B/agents.done" ]; then
+    stopped_us=$(( $(cat "$work/B/agents.done") - fault_at ))
+    cs=$(( (stopped_us + 5000) / 10000 ))
+    stopped=$(printf '%d.%02d' $((cs / 100)) $((cs % 100)))
+  fi
+  if [ -z "$stopped" ] || [ "$stopped_us" -lt 0 ] || [ "$stopped_us" -gt $((STOP_BOUND * 1000000)) ]; then
     echo "multihost-demo: the agents on host B did not stop within $STOP_BOUND s of the fault (${stopped:-still running})" >&2
     exit 1
   fi

@@ -67,7 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let x = arm.tip();
         let m = Measurement {
             tick,
-            t: tick as f64 * h,
+            t: controller::shared::tick_time(tick as i64, h),
             q: q.q,
             q_dot: q.q_dot,
             x,

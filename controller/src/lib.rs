@@ -109,7 +109,7 @@ pub use trajectory::{Circle, Reference, Ticked, Trajectory};
 /// build enables `num-traits/std`, so host and microcontroller would round differently. Here
 /// the same float type gives the same bits on every target.
 pub trait Real: nalgebra::RealField + Copy + shared::WireFloat {
-    /// (sin x, cos x): `libm` in f64, the project's pure-f32 [`trig::sincos`] in f32.
+    /// (sin x, cos x): [`trig::SinCos`], the project's one choice per float type.
     fn sincos(self) -> (Self, Self);
     /// (sin, cos) of the circle's angle φ + ω·k·h at tick `tick` ([`Ticked`]).
     fn sincos_at(circle: &Ticked<Self>, tick: u64) -> (Self, Self);
@@ -120,7 +120,7 @@ pub trait Real: nalgebra::RealField + Copy + shared::WireFloat {
 impl Real for f32 {
     #[inline]
     fn sincos(self) -> (f32, f32) {
-        trig::sincos(self)
+        trig::SinCos::sincos(self)
     }
 
     /// From the fixed-point turn: exact for any tick, where an f32 time would stop resolving a
@@ -139,7 +139,7 @@ impl Real for f32 {
 impl Real for f64 {
     #[inline]
     fn sincos(self) -> (f64, f64) {
-        libm::sincos(self)
+        trig::SinCos::sincos(self)
     }
 
     /// In float time t = k·h: after a day of 1 ms ticks the angle is still good to 1e-10 rad.

@@ -45,7 +45,7 @@ fn finite(v: &[f64]) -> bool {
 /// Whether a sample's send time is its tick's: within half a period (f32 agents widen their
 /// time).
 pub fn at_its_tick(s: &NeighbourSample<f64>, period: f64) -> bool {
-    let off = (s.sent_t - s.sent_tick as f64 * period).abs();
+    let off = (s.sent_t - shared::tick_time(s.sent_tick, period)).abs();
     !off.is_nan() && off <= period / 2.0
 }
 

@@ -58,7 +58,7 @@ impl AgentCommand {
     }
 
     /// The `sim-host` arguments that start agent `id` as its `incarnation`-th process.
-    fn args(&self, id: AgentId, incarnation: u32) -> Result<Vec<OsString>, FlagError> {
+    pub fn arguments(&self, id: AgentId, incarnation: u32) -> Result<Vec<OsString>, FlagError> {
         let mut args = vec![OsString::from(AGENT_SUBCOMMAND)];
         args.extend(self.line_of(id, incarnation).to_args()?);
         Ok(args)
@@ -67,7 +67,7 @@ impl AgentCommand {
     /// The command that starts agent `id`.
     pub fn command(&self, id: AgentId, incarnation: u32) -> Result<Command, FlagError> {
         let mut cmd = Command::new(&self.exe);
-        cmd.args(self.args(id, incarnation)?);
+        cmd.args(self.arguments(id, incarnation)?);
         // Own process group: a terminal's Ctrl-C reaches only the host, which stops the agents.
         cmd.stdin(Stdio::null()).process_group(0);
         Ok(cmd)
@@ -76,7 +76,7 @@ impl AgentCommand {
     /// How a user starts agent `id` by hand for `--attach`: the arguments a spawned agent gets,
     /// so an attached agent runs what the host runs.
     pub fn hint(&self, id: AgentId) -> String {
-        match self.args(id, 0) {
+        match self.arguments(id, 0) {
             Ok(args) => {
                 let args: Vec<String> = args
                     .iter()

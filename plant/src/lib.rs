@@ -88,7 +88,7 @@ impl Float for f32 {
         x as f32
     }
     fn sincos(self) -> (f32, f32) {
-        trig::sincos(self)
+        trig::SinCos::sincos(self)
     }
     fn sin(self) -> f32 {
         trig::sincos(self).0
@@ -101,7 +101,7 @@ impl Float for f64 {
         x
     }
     fn sincos(self) -> (f64, f64) {
-        libm::sincos(self)
+        trig::SinCos::sincos(self)
     }
     fn sin(self) -> f64 {
         libm::sin(self)

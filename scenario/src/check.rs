@@ -335,7 +335,7 @@ pub fn check_ticks(scenario: &Scenario, ticks: u64) -> Findings {
             let (mut lo, mut hi, mut clamped, mut seen) = (f64::INFINITY, 0.0f64, 0u64, 0u64);
             let mut due = 0u64;
             for k in (0..=ticks).step_by(stride as usize) {
-                let t = k as f64 * scenario.period;
+                let t = shared::tick_time(k as i64, scenario.period);
                 let d = e.delay.at(t);
                 lo = lo.min(d);
                 hi = hi.max(d);

@@ -144,7 +144,7 @@ impl Delay {
 /// edge whose unclamped delay is `raw` (s), m = min(⌊(t_k − max(0, raw)) / h⌋, k − 1), and
 /// whether the delay was clamped.
 pub fn sample_number(k: u64, period: f64, raw: f64) -> (i64, bool) {
-    let t = k as f64 * period;
+    let t = shared::tick_time(k as i64, period);
     let d = raw.max(0.0);
     let m = ((t - d) / period).floor() as i64;
     (m.min(k as i64 - 1), raw < 0.0)
@@ -264,7 +264,11 @@ impl Edge {
 
     /// The sample number of tick `k` over this edge ([`sample_number`]).
     pub fn sample_number(&self, k: u64, period: f64) -> (i64, bool) {
-        sample_number(k, period, self.delay.raw(k as f64 * period))
+        sample_number(
+            k,
+            period,
+            self.delay.raw(shared::tick_time(k as i64, period)),
+        )
     }
 }
 

@@ -45,6 +45,14 @@ mod zero_copy;
 /// Largest number of dynamic parameters any parameterization uses (`standard`, a1..a5).
 pub const MAX_DYN_PARAMS: usize = 5;
 
+/// The time of tick `k` (negative: before the run) for a controller period `period`, s:
+/// t = k·h, the one way every part of the project turns a tick into a time (the same bits
+/// wherever it is computed).
+#[inline]
+pub fn tick_time(k: i64, period: f64) -> f64 {
+    k as f64 * period
+}
+
 /// Largest number of neighbours of one agent that a message can carry (and the host's
 /// controllers accept).
 pub const MAX_NEIGHBOURS: usize = 16;

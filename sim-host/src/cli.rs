@@ -74,6 +74,11 @@ pub struct RunArgs {
     /// (so the run waits with `--wait event`); docs/HIL.md, "Across hosts".
     #[arg(long, value_name = "AGENTS")]
     pub remote: Option<String>,
+    /// With `--attach` or `--remote`: write into DIR, for each agent started by hand,
+    /// `agentI.args` (the `sim-host` arguments that start it, each ended by a NUL byte), then
+    /// `agents` (their numbers, one a line) once all are there: for scripts that start them.
+    #[arg(long, value_name = "DIR")]
+    pub agent_commands: Option<PathBuf>,
     /// Restart a lost controller process; it rejoins with fresh estimates.
     #[arg(long)]
     pub restart_faulted: bool,

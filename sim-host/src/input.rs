@@ -52,6 +52,9 @@ pub enum InputError {
         #[source]
         cause: pil_host::FirmwareError,
     },
+    /// An agent's command line that cannot be written (a path that is not UTF-8).
+    #[error("--agent-commands: an agent's command line")]
+    AgentLine(#[source] settings::flags::FlagError),
     /// HIL settings that cannot act together.
     #[error(transparent)]
     Rule(#[from] hil::RuleError),

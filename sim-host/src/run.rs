@@ -50,9 +50,10 @@ fn output_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
 }
 
 /// The flags that only a HIL mode uses, and whether each was given.
-fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 15] {
+fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 16] {
     [
         ("--remote", args.remote.is_some()),
+        ("--agent-commands", args.agent_commands.is_some()),
         ("--neighbours", args.neighbours.is_some()),
         ("--wait", args.wait.is_some()),
         ("--trigger", args.trigger.is_some()),
@@ -175,7 +176,7 @@ fn hil_options(
             cause,
         })?,
     };
-    Ok(Some(HilOptions {
+    let opts = HilOptions {
         agents: AgentCommand {
             exe,
             line: settings::AgentArgs {
@@ -207,7 +208,52 @@ fn hil_options(
         lost_after: settled.lost_after,
         allocations,
         host_rt: Vec::new(),
-    }))
+    };
+    if let Some(dir) = &args.agent_commands {
+        let by_hand: Vec<AgentId> = if opts.attach {
+            AgentId::all(n).collect()
+        } else {
+            opts.agents.remote.clone()
+        };
+        if by_hand.is_empty() {
+            return Err(InputError::flag(
+                "--agent-commands",
+                "only applies with --attach or --remote (the agents started by hand)",
+            ));
+        }
+        write_agent_commands(dir, &opts.agents, &by_hand)?;
+    }
+    Ok(Some(opts))
+}
+
+/// `dir/agentI.args` for each agent of `by_hand` (its arguments, each ended by NUL), then
+/// `dir/agents` (their numbers): each file written whole, then renamed, so a script that sees it
+/// sees all of it.
+fn write_agent_commands(
+    dir: &Path,
+    command: &AgentCommand,
+    by_hand: &[AgentId],
+) -> Result<(), InputError> {
+    use std::os::unix::ffi::OsStrExt;
+    let write = |name: String, bytes: Vec<u8>| {
+        let path = dir.join(&name);
+        let part = dir.join(format!("{name}.part"));
+        std::fs::create_dir_all(dir)
+            .and_then(|()| std::fs::write(&part, bytes))
+            .and_then(|()| std::fs::rename(&part, &path))
+            .map_err(|cause| InputError::File { path, cause })
+    };
+    for &id in by_hand {
+        let args = command.arguments(id, 0).map_err(InputError::AgentLine)?;
+        let mut bytes = Vec::new();
+        for a in &args {
+            bytes.extend_from_slice(a.as_bytes());
+            bytes.push(0);
+        }
+        write(format!("agent{id}.args"), bytes)?;
+    }
+    let list: String = by_hand.iter().map(|id| format!("{id}\n")).collect();
+    write("agents".into(), list.into_bytes())
 }
 
 /// The firmware runs the `masses` parameterization only.

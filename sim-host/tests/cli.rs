@@ -442,6 +442,23 @@ fn out_of_range_and_conflicting_flags_are_bad_input_before_anything_starts() {
             ],
             "--agent-timeout-ms",
         ),
+        // The agents' command files are for agents started by hand.
+        (
+            vec![
+                "run",
+                "--mode",
+                "in-process",
+                "--agent-commands",
+                o,
+                "--out",
+                o,
+            ],
+            "--agent-commands",
+        ),
+        (
+            vec!["run", "--agent-commands", o, "--out", o],
+            "--agent-commands",
+        ),
     ] {
         let r = sim_host(&args);
         let err = String::from_utf8_lossy(&r.stderr);

@@ -4,6 +4,7 @@
 mod common;
 
 use common::{exe, run, run_injected, run_injected_ok, run_ok, summary, temp_dir};
+use shared::Faults;
 use std::io::Read;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -211,6 +212,13 @@ fn shm_files_of(run: &str) -> Vec<String> {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+/// A summary's fault flags, as the number [`Faults::bits`] writes.
+fn bits(v: &serde_json::Value) -> u32 {
+    v.as_u64()
+        .and_then(|b| u32::try_from(b).ok())
+        .unwrap_or_else(|| panic!("fault flags, not {v}"))
 }
 
 #[test]
@@ -510,15 +518,15 @@ fn a_restarted_controller_rejoins() {
     let fault = column(&h, "fault2");
     let flags: Vec<u32> = rows.iter().map(|r| r[fault].parse().unwrap()).collect();
     // Rows every 10 ms: lost at tick 400 (t = 0.4 s), healthy again well before the end.
-    assert_eq!(flags[40], 16, "LOST at t = 0.4 s");
+    assert_eq!(flags[40], Faults::LOST.bits(), "LOST at t = 0.4 s");
     assert!(
         flags[50..].iter().all(|&f| f == 0),
         "rejoined: {:?}",
         &flags[40..60]
     );
     assert_eq!(
-        s["faults"][1]["flags"].as_u64().unwrap() & 32,
-        32,
+        bits(&s["faults"][1]["flags"]) & Faults::RESTARTED.bits(),
+        Faults::RESTARTED.bits(),
         "the rejoin was flagged RESTARTED"
     );
 }
@@ -544,11 +552,16 @@ fn an_agent_that_keeps_dying_is_restarted_a_bounded_number_of_times() {
 fn non_finite_and_misaddressed_measurements_are_refused_with_a_held_torque() {
     let (out, s) = injected("inject", "nan:2@300,badid:5@600", "1", &[]);
     assert_eq!(
-        s["faults"][1]["flags"], 1,
-        "agent 2: NON_FINITE_MEASUREMENT"
+        bits(&s["faults"][1]["flags"]),
+        Faults::NON_FINITE_MEASUREMENT.bits(),
+        "agent 2"
     );
     assert_eq!(s["faults"][1]["ticks"], 1);
-    assert_eq!(s["faults"][4]["flags"], 2, "agent 5: WRONG_AGENT");
+    assert_eq!(
+        bits(&s["faults"][4]["flags"]),
+        Faults::WRONG_AGENT.bits(),
+        "agent 5"
+    );
     assert_eq!(s["faults"][4]["first_tick"], 600);
     assert!(s["hil"]["lost"].as_array().unwrap().is_empty());
     let (h, rows) = csv_rows(&out);
@@ -590,8 +603,9 @@ fn a_controller_that_refuses_every_tick_completes_the_run_marked_faulted() {
         (Some(true), Some(true))
     );
     assert_eq!(
-        s["faults"][0]["flags"], 1,
-        "NON_FINITE_MEASUREMENT on every tick"
+        bits(&s["faults"][0]["flags"]),
+        Faults::NON_FINITE_MEASUREMENT.bits(),
+        "on every tick"
     );
     assert!(std::fs::read_to_string(out.join("report.md"))
         .unwrap()
@@ -909,7 +923,11 @@ fn peer_to_peer_agents_deliver_their_neighbours_samples_themselves() {
     }
     // Else the cores would have refused every tick (BAD_NEIGHBOUR_SAMPLE).
     for f in s["faults"].as_array().unwrap() {
-        assert_eq!(f["flags"].as_u64().unwrap() & 4, 0, "{f}");
+        assert_eq!(
+            bits(&f["flags"]) & Faults::BAD_NEIGHBOUR_SAMPLE.bits(),
+            0,
+            "{f}"
+        );
     }
     // Receiving peer samples is transport; the agents' own loop code allocates nothing.
     let own = h["agent_allocations"].as_array().unwrap();
@@ -939,7 +957,11 @@ fn outputs_that_lie_about_their_sender_tick_or_torque_are_refused_as_that_agents
     // Agent 5's absurd Δx̂ is its own fault, not that of the agents it would have reached.
     for (agent, tick) in [(2, 300), (4, 400), (6, 500), (3, 600), (5, 700)] {
         let f = &s["faults"][agent - 1];
-        assert_eq!(f["flags"], 256, "agent {agent}: BAD_OUTPUT only: {f}");
+        assert_eq!(
+            bits(&f["flags"]),
+            Faults::BAD_OUTPUT.bits(),
+            "agent {agent}: BAD_OUTPUT only: {f}"
+        );
         assert_eq!(
             (f["ticks"].as_u64(), f["first_tick"].as_u64()),
             (Some(1), Some(tick))
@@ -1063,11 +1085,16 @@ fn a_second_process_for_an_agent_is_refused_and_the_run_is_unharmed() {
 fn finite_but_absurd_inputs_are_refused_and_nan_does_not_spread() {
     let (out, s) = injected("absurd", "huge:1@300,hugesample:2@400", "1", &[]);
     assert_eq!(
-        s["faults"][0]["flags"], 512,
-        "agent 1: IMPLAUSIBLE_MEASUREMENT"
+        bits(&s["faults"][0]["flags"]),
+        Faults::IMPLAUSIBLE_MEASUREMENT.bits(),
+        "agent 1"
     );
     assert_eq!(s["faults"][0]["first_tick"], 300);
-    assert_eq!(s["faults"][1]["flags"], 4, "agent 2: BAD_NEIGHBOUR_SAMPLE");
+    assert_eq!(
+        bits(&s["faults"][1]["flags"]),
+        Faults::BAD_NEIGHBOUR_SAMPLE.bits(),
+        "agent 2"
+    );
     assert_eq!(s["faults"][1]["first_tick"], 400);
     let (_, rows) = csv_rows(&out);
     for r in &rows {

@@ -387,7 +387,7 @@ impl Metrics {
     }
 
     fn push_checkpoint(&mut self, k: u64) {
-        let t = k as f64 * self.period;
+        let t = shared::tick_time(k as i64, self.period);
         if self.checkpoints.last().is_some_and(|c| c.t >= t) {
             return;
         }

@@ -265,7 +265,7 @@ impl Publishing {
         for imp in &mut outbox.impaired {
             imp.draw(
                 sample.sent_tick,
-                sample.sent_tick as f64 * self.period,
+                shared::tick_time(sample.sent_tick, self.period),
                 self.period,
                 capacity,
             );
@@ -309,7 +309,7 @@ impl Senders<'_> {
             out.len() >= routes.len(),
             "delivery buffer shorter than the links"
         );
-        let t = k as f64 * self.period;
+        let t = shared::tick_time(k as i64, self.period);
         for (route, slot) in routes.iter_mut().zip(out.iter_mut()) {
             let (m, raw) = (route.due, route.raw);
             let j = route.from.index();
@@ -335,7 +335,7 @@ impl Senders<'_> {
                 None => {
                     // Before j sent anything that old: j rests at its initial state (docs/SPEC.md §5).
                     let m = m.min(-1);
-                    let s = m as f64 * self.period;
+                    let s = shared::tick_time(m, self.period);
                     let r = self.trajectory.at(s);
                     let xh0 = self.xh0[j];
                     NeighbourSample {
@@ -501,7 +501,7 @@ impl Network {
     /// sin(ω t_k + φ) of every delay class, once per tick.
     fn update_sines(&mut self, k: u64) {
         if self.sines_tick != Some(k) {
-            let t = k as f64 * self.period;
+            let t = shared::tick_time(k as i64, self.period);
             for (s, &(w, phase)) in self.sines.iter_mut().zip(&self.omegas) {
                 *s = (w * t + phase).sin();
             }

@@ -363,7 +363,7 @@ pub fn run<W: Write>(
             ending = Ending::Failed(e);
             break;
         }
-        let t = k as f64 * h;
+        let t = shared::tick_time(k as i64, h);
         let r = traj.at(t);
         let (xd, xd_dot) = ([r.x.x, r.x.y], [r.v.x, r.v.y]);
         let ticks = sim.agent_ticks();

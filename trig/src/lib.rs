@@ -10,6 +10,9 @@
 //!   phase of the controller's trajectory): the quadrant falls out of the integer exactly, so
 //!   the phase can grow for years without losing a bit.
 //!
+//! - [`SinCos`]: the project's one choice of sin and cos per float type, which the controller
+//!   and the plant both take: this crate's in `f32`, `libm`'s in `f64`.
+//!
 //! The kernels are Cephes' single-precision minimax polynomials on [−π/4, π/4].
 //!
 //! ```
@@ -67,6 +70,28 @@ fn by_quadrant(r: f32, q: u32) -> (f32, f32) {
         1 => (c, -s),
         2 => (-s, -c),
         _ => (-c, s),
+    }
+}
+
+/// (sin x, cos x) as the project computes them in each float type: [`sincos`] in `f32` (the same
+/// bits on the host and a Cortex-M4F), `libm`'s in `f64`. The controller's and the plant's float
+/// traits both take it, so the two never round differently.
+pub trait SinCos: Sized {
+    /// (sin x, cos x).
+    fn sincos(self) -> (Self, Self);
+}
+
+impl SinCos for f32 {
+    #[inline]
+    fn sincos(self) -> (f32, f32) {
+        sincos(self)
+    }
+}
+
+impl SinCos for f64 {
+    #[inline]
+    fn sincos(self) -> (f64, f64) {
+        libm::sincos(self)
     }
 }
 
