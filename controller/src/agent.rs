@@ -1,5 +1,8 @@
 //! One agent's controller: configuration checked once at construction, then
 //! [`Agent::step`] once per tick, allocation-free.
+//!
+//! Over 800 lines with its tests (more than a third), and one thing: [`Agent`], whose checks at
+//! construction and at every tick guard the one state the law advances.
 
 use crate::gains::Gains;
 use crate::law::{self, Coupling, CouplingSums, Evaluation, Form, Input};

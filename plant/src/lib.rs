@@ -3,6 +3,10 @@
 //! simulates it in f64, the firmware carries an f32 copy as its on-board model. Written
 //! independently of the controller's regressors, so the regressor identities are real checks.
 //!
+//! Over 800 lines with its tests, and one thing: the arm's dynamics (M, C, g), their RK4
+//! integration, and the float types they run on (`Float`: f32, f64, and `Lanes`, eight arms side
+//! by side with the same bits), which every part of it is generic over.
+//!
 //! ```
 //! use plant::{ArmParams, Plant};
 //! // A 1 m + 0.8 m arm (rods of 2 kg and 1.5 kg), straight out along X, under gravity.

@@ -1,6 +1,10 @@
 //! The network emulator (docs/SPEC.md §5): per-edge time-varying delays clamped at zero, sample-and-hold
 //! delivery of the newest sample sent at or before t − d, never the current tick's, and a
 //! virtual prehistory in which each sender rests at its initial state.
+//!
+//! Over 800 lines with its tests (a third of it), and one thing: the delivery rule and the
+//! per-edge state it needs (routes, held samples, impairments), which every tick's deliveries
+//! and the prehistory share.
 
 use controller::Circle;
 use scenario::rng::{mix, sample_seed, Rng};
