@@ -81,16 +81,18 @@ pub struct AgentArgs {
     pub firmware_serial: Option<PathBuf>,
 }
 
+/// Not a run name ([`crate::valid_run_name`]).
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+#[error("use 1 to {} letters, digits, `-` and `.`", crate::MAX_RUN_NAME)]
+pub struct BadRunName;
+
 /// A run name's value parser ([`crate::valid_run_name`]): the host's `--run-name`, the agent's
 /// `--run`.
-pub fn run_name(s: &str) -> Result<String, String> {
+pub fn run_name(s: &str) -> Result<String, BadRunName> {
     if crate::valid_run_name(s) {
         Ok(s.to_owned())
     } else {
-        Err(format!(
-            "use 1 to {} letters, digits, `-` and `.`",
-            crate::MAX_RUN_NAME
-        ))
+        Err(BadRunName)
     }
 }
 

@@ -15,7 +15,7 @@ mod args;
 pub mod flags;
 
 #[cfg(feature = "clap")]
-pub use args::{run_name, AgentArgs, AgentOutOfRange, ScenarioArgs};
+pub use args::{run_name, AgentArgs, AgentOutOfRange, BadRunName, ScenarioArgs};
 
 use serde::Serialize;
 

@@ -92,17 +92,6 @@ impl LinkError {
             }
         )
     }
-
-    /// Whether another process holds the port this one wanted ([`PortHeld`]).
-    pub fn held(&self) -> bool {
-        matches!(
-            self,
-            Self::Service {
-                cause: ServiceError::Held(_),
-                ..
-            }
-        )
-    }
 }
 
 /// A part of a run's iceoryx2 configuration that could not be made.

@@ -235,11 +235,14 @@ fn write_agent_commands(
     by_hand: &[AgentId],
 ) -> Result<(), InputError> {
     use std::os::unix::ffi::OsStrExt;
+    std::fs::create_dir_all(dir).map_err(|cause| InputError::File {
+        path: dir.to_path_buf(),
+        cause,
+    })?;
     let write = |name: String, bytes: Vec<u8>| {
         let path = dir.join(&name);
         let part = dir.join(format!("{name}.part"));
-        std::fs::create_dir_all(dir)
-            .and_then(|()| std::fs::write(&part, bytes))
+        std::fs::write(&part, bytes)
             .and_then(|()| std::fs::rename(&part, &path))
             .map_err(|cause| InputError::File { path, cause })
     };

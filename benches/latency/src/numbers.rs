@@ -25,6 +25,15 @@ pub enum NumbersError {
         #[source]
         cause: std::io::Error,
     },
+    /// A file that cannot be written.
+    #[error("{}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        #[source]
+        cause: std::io::Error,
+    },
     /// A file that is not what its writer writes.
     #[error("{}", path.display())]
     Parse {
@@ -466,7 +475,7 @@ pub fn rewrite_table(dir: &Path, doc: &Path) -> Result<(), NumbersError> {
         .find(|&i| lines[i].is_empty())
         .unwrap_or(lines.len());
     lines.splice(start + 1..end, rows.iter().map(String::as_str));
-    std::fs::write(doc, lines.join("\n")).map_err(|cause| NumbersError::Read {
+    std::fs::write(doc, lines.join("\n")).map_err(|cause| NumbersError::Write {
         path: doc.to_path_buf(),
         cause,
     })
