@@ -71,7 +71,8 @@ else
     fact firmware_missing "(qemu-system-arm not installed: run bash scripts/setup.sh --tests)"
 fi
 
-# Across two hosts: network namespaces made by scripts/multihost-demo.sh (root only).
+# Across two hosts: network namespaces made by multihost-demo (scripts/multihost-demo.sh; root only).
+rm -rf "$out/mh" "$out/mh-same" "$out/mh-rt"
 if bash scripts/multihost-demo.sh --out "$out/mh" >"$out/mh.log" 2>&1; then
     bash scripts/multihost-demo.sh --same-host --out "$out/mh-same" >"$out/mh-same.log" 2>&1
     bash scripts/multihost-demo.sh --mode realtime --trigger event --rate 250 --duration 4 --out "$out/mh-rt" >"$out/mh-rt.log" 2>&1

@@ -10,6 +10,8 @@
 //! by itself once the run's processes on this host are gone, and removes what the run left.
 #![forbid(unsafe_code)]
 
+pub mod demo;
+
 use hil::link;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;

@@ -1,29 +1,26 @@
 //! Two test hosts on this machine (network namespaces joined by a veth pair, each with its own
 //! /dev/shm): the run's host on one, its six agents on the other, `sim-link` on both
-//! (`scripts/multihost-demo.sh`). Needs root; where namespaces cannot be made, each test says
-//! so and passes without running (the script's exit code 77), except under `CI=true`: CI runs
-//! as root, and a skip there would hide that the tests never ran.
+//! (`multihost::demo`, the program `multihost-demo`). Needs root; where namespaces cannot be
+//! made, each test says so and passes without running, except under `CI=true`: CI runs as
+//! root, and a skip there would hide that the tests never ran.
 
+use multihost::demo::{self, DemoArgs, DemoError, HostEnd, Outcome, Where};
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::atomic::AtomicBool;
 use std::sync::Mutex;
+use std::time::Duration;
 
 /// One demo at a time: two at once would share the two CPUs and the lockstep time-outs.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
-/// The script's exit code where namespaces cannot be made.
-const SKIPPED: i32 = 77;
-
 /// The longest a demo may take before it counts as hung, s (the longest here takes about
-/// 25 s; `timeout` sends SIGTERM, which the script's trap turns into its clean-up).
-const HUNG_AFTER_S: u32 = 180;
+/// 25 s); the demo then stops everything and fails.
+const HUNG_AFTER_S: &str = "180";
 
-/// `timeout`'s exit code when the time ran out.
-const TIMED_OUT: i32 = 124;
-
-/// What a demo printed and, when the host lived to write it, its summary.json.
+/// What a demo came to and, when the host lived to write it, its summary.json.
 struct Demo {
-    stdout: String,
+    outcome: Outcome,
     summary: Option<serde_json::Value>,
 }
 
@@ -33,26 +30,16 @@ impl Demo {
         self.summary.as_ref().expect("the host wrote summary.json")
     }
 
-    /// Seconds from the fault to the last agent on host B stopping, as the script printed it.
-    fn agents_stopped_after_s(&self) -> f64 {
-        let line = self
-            .stdout
-            .lines()
-            .find_map(|l| l.strip_prefix("multihost-demo: agents on host B stopped "))
-            .unwrap_or_else(|| panic!("no stop time printed:\n{}", self.stdout));
-        line.split_whitespace()
-            .next()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or_else(|| panic!("a stop time in seconds: {line}"))
+    /// From the fault to the last agent on host B stopping by itself.
+    fn agents_stopped_after(&self) -> Duration {
+        self.outcome
+            .agents_stopped_after
+            .expect("a fault that silenced the host, timed")
     }
 }
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// `scripts/multihost-demo.sh args`, with this build's `sim-link` and the `sim-host` beside it,
-/// which must exit 0 within [`HUNG_AFTER_S`]; `None` (said on stderr) where it cannot make
+/// `multihost-demo args` with this build's `sim-link` and the `sim-host` beside it, which must
+/// go as it should within [`HUNG_AFTER_S`]; `None` (said on stderr) where it cannot make
 /// namespaces.
 fn demo(args: &[&str], out: &Path) -> Option<Demo> {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -65,54 +52,51 @@ fn demo(args: &[&str], out: &Path) -> Option<Demo> {
     );
     let _ = std::fs::remove_dir_all(out);
     let before = demo_namespaces();
-    let o = Command::new("timeout")
-        .arg(HUNG_AFTER_S.to_string())
-        .args(["bash", "scripts/multihost-demo.sh"])
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .env("SIM_HOST", &host)
-        .env("SIM_LINK", &link)
-        .current_dir(workspace())
-        .output()
-        .expect("timeout and bash run");
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
-    if o.status.code() == Some(SKIPPED) {
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "CI=true but the namespace test cannot run (CI runs it as root):\n{stderr}"
-        );
-        eprintln!("SKIPPED: {stderr}");
-        return None;
-    }
-    // The script's trap removes its namespaces whatever happened, a failed demo's too.
+    let mut line: Vec<std::ffi::OsString> = vec!["multihost-demo".into()];
+    line.extend(args.iter().map(Into::into));
+    line.extend(["--give-up-after".into(), HUNG_AFTER_S.into()]);
+    line.extend(["--out".into(), out.into()]);
+    line.extend([
+        "--sim-host".into(),
+        host.into(),
+        "--sim-link".into(),
+        link.into(),
+    ]);
+    let parsed = <DemoArgs as clap::Parser>::parse_from(line);
+    let result = demo::run(&parsed, &AtomicBool::new(false));
+    // The demo removes its namespaces whatever happened, a failed demo's too.
     let left: Vec<_> = demo_namespaces()
         .into_iter()
         .filter(|n| !before.contains(n))
         .collect();
     assert!(
         left.is_empty(),
-        "multihost-demo {args:?} left namespaces {left:?}:\n{stderr}"
+        "multihost-demo {args:?} left namespaces {left:?}"
     );
-    assert_ne!(
-        o.status.code(),
-        Some(TIMED_OUT),
-        "multihost-demo {args:?} hung: still running after {HUNG_AFTER_S} s:\n{stdout}\n{stderr}"
-    );
-    assert!(
-        o.status.success(),
-        "multihost-demo {args:?} failed ({}):\n{stdout}\n{stderr}",
-        o.status
-    );
-    let summary = std::fs::read_to_string(out.join("summary.json"))
+    let outcome = match result {
+        Ok(o) => o,
+        Err(DemoError::NoNamespaces(why)) => {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "CI=true but the namespace test cannot run (CI runs it as root): {why}"
+            );
+            eprintln!("SKIPPED: {why}");
+            return None;
+        }
+        Err(e) => panic!(
+            "multihost-demo {args:?} failed: {}\n{}",
+            report::error_chain(&e),
+            demo::log_tails(out, 12)
+        ),
+    };
+    let summary = std::fs::read_to_string(outcome.out.join("summary.json"))
         .ok()
         .map(|s| serde_json::from_str(&s).expect("summary.json is JSON"));
-    Some(Demo { stdout, summary })
+    Some(Demo { outcome, summary })
 }
 
-/// The network namespaces the demo makes (tscA<pid>, tscB<pid>) that exist now; none where
-/// `ip` cannot list them.
+/// The network namespaces the demo makes (tscA<id>, tscB<id>) that exist now; none where `ip`
+/// cannot list them.
 fn demo_namespaces() -> Vec<String> {
     Command::new("ip")
         .args(["netns", "list"])
@@ -133,12 +117,17 @@ fn out_dir(name: &str) -> PathBuf {
 }
 
 /// The paper's run in lockstep, host and agents in two namespaces, gives the in-process
-/// run's timeseries.csv byte for byte (the script compares; its exit code says), and every
-/// tick's round trip went through the link.
+/// run's timeseries.csv byte for byte, and every tick's round trip went through the link.
 #[test]
 fn lockstep_across_namespaces_equals_in_process() {
     let out = out_dir("lockstep");
     let Some(d) = demo(&[], &out) else { return };
+    let o = &d.outcome;
+    assert_eq!(o.where_, Where::TwoHosts);
+    assert_eq!(o.remote, [1, 2, 3, 4, 5, 6]);
+    assert_eq!(o.host, HostEnd::Completed);
+    // The demo compared the CSVs byte for byte (a difference is its error, `Differs`).
+    assert!(o.equal_to_in_process.is_some(), "compared: {o:?}");
     let hil = &d.summary()["hil"];
     assert_eq!(hil["lost"], serde_json::json!([]), "nobody lost: {hil}");
     assert_eq!(
@@ -184,8 +173,8 @@ fn assert_lost_during(s: &serde_json::Value, agents: &[u64], ticks: u64, reason:
 
 /// The link between the hosts killed (host B's `sim-link`) or the network cut (the veth pair
 /// down): every remote agent is lost, braked and recorded, the run completes on the host, and
-/// the agents, whose host has gone silent, stop by themselves (the script fails if they take
-/// longer than its bound, and the test if the demo hangs).
+/// the agents, whose host has gone silent, stop by themselves (the demo fails if they take
+/// longer than [`demo::STOP_BOUND`]).
 #[test]
 fn the_link_killed_or_the_network_cut_loses_every_remote_agent_and_they_stop() {
     for fault in ["--kill-link", "--cut"] {
@@ -212,14 +201,22 @@ fn the_link_killed_or_the_network_cut_loses_every_remote_agent_and_they_stop() {
             "{fault}: lost at ticks {ticks:?}"
         );
         // They stop on the host's silence (5 s), not at once and not never.
-        let stop = d.agents_stopped_after_s();
-        assert!(stop >= 4.0, "{fault}: the agents stopped {stop} s after it");
+        let stop = d.agents_stopped_after();
+        assert!(
+            stop >= SILENCE_SEEN,
+            "{fault}: the agents stopped {stop:?} after it"
+        );
         let _ = std::fs::remove_dir_all(out);
     }
 }
 
+/// The least time from a fault that silences the host to its agents stopping: they wait for
+/// `REMOTE_HOST_SILENCE` (5 s) of silence, measured from the last word they had, which came
+/// up to a lockstep tick's time-out before the fault.
+const SILENCE_SEEN: Duration = Duration::from_secs(4);
+
 /// The simulation host killed (SIGKILL, mid-run): every agent on the other host stops by
-/// itself once the host has been silent for `REMOTE_HOST_SILENCE` (the script checks the
+/// itself once the host has been silent for `REMOTE_HOST_SILENCE` (the demo checks the
 /// bound; the host writes no summary: it had no chance to).
 #[test]
 fn the_host_killed_stops_every_remote_agent() {
@@ -227,9 +224,13 @@ fn the_host_killed_stops_every_remote_agent() {
     let Some(d) = demo(&["--duration", "20", "--at", "3", "--kill-host"], &out) else {
         return;
     };
+    assert_eq!(d.outcome.host, HostEnd::Killed);
     assert!(d.summary.is_none(), "a killed host wrote a summary");
-    let stop = d.agents_stopped_after_s();
-    assert!(stop >= 4.0, "the agents stopped {stop} s after the host");
+    let stop = d.agents_stopped_after();
+    assert!(
+        stop >= SILENCE_SEEN,
+        "the agents stopped {stop:?} after the host"
+    );
     let _ = std::fs::remove_dir_all(out);
 }
 

@@ -348,7 +348,7 @@ pub fn numbers(dir: &Path) -> Result<String, NumbersError> {
         big.real_time_factor, big.recorded_real_time_factor
     );
     let _ = writeln!(w, "- Cortex-M4F under QEMU: {}", firmware(&runs)?);
-    let _ = writeln!(w, "- Across two hosts (network namespaces through sim-link, `bash scripts/multihost-demo.sh`): {}", across_hosts(&runs)?);
+    let _ = writeln!(w, "- Across two hosts (network namespaces through sim-link, `bash scripts/multihost-demo.sh`, `multihost-demo`): {}", across_hosts(&runs)?);
     Ok(s)
 }
 
@@ -390,10 +390,11 @@ fn across_hosts(runs: &Runs) -> Result<String, NumbersError> {
     if let Ok(why) = runs.fact("multihost_missing") {
         return Ok(why.to_owned());
     }
+    // Each demo's folder holds the host's outputs in `run/` (multihost::demo::RUN).
     let (mh, same, rt) = (
-        runs.summary("mh")?,
-        runs.summary("mh-same")?,
-        runs.hil("mh-rt")?,
+        runs.summary("mh/run")?,
+        runs.summary("mh-same/run")?,
+        runs.hil("mh-rt/run")?,
     );
     let hil = |s: &Summary, name: &str| {
         s.hil
@@ -403,9 +404,9 @@ fn across_hosts(runs: &Runs) -> Result<String, NumbersError> {
     };
     Ok(format!(
         "lockstep tick round trip {}, the 20 s run's loop\n  {:.1} s, the CSV equal to in-process (one host on the same topics, `--same-host`: {},\n  {:.1} s); realtime at 250 Hz, event-triggered: input → output {}",
-        hil(&mh, "mh/summary.json")?,
+        hil(&mh, "mh/run/summary.json")?,
         mh.wall_time_s,
-        hil(&same, "mh-same/summary.json")?,
+        hil(&same, "mh-same/run/summary.json")?,
         same.wall_time_s,
         tail3(&rt.input_to_output)
     ))
