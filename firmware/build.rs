@@ -1,5 +1,5 @@
-//! Puts the board's memory map where cortex-m-rt's `link.x` finds it. The MPS2 board has no
-//! device crate: the firmware defines its interrupt vectors itself (`src/board/mps2_an386.rs`)
+//! Puts the board's memory map where cortex-m-rt's `link.x` finds it. The MPS2 boards have no
+//! device crate: the firmware defines its interrupt vectors itself (`src/board/mps2.rs`)
 //! and `device.x`, which cortex-m-rt's `device` feature includes, is empty; the STM32F407's
 //! device crate brings its own.
 use std::{env, fs, path::PathBuf};
@@ -9,11 +9,11 @@ fn main() {
     let board = if env::var_os("CARGO_FEATURE_STM32F407").is_some() {
         "stm32f407"
     } else {
-        "mps2-an386"
+        "mps2"
     };
     let memory = format!("memory/{board}.x");
     fs::copy(&memory, out.join("memory.x")).expect("the board's memory map copies");
-    if board == "mps2-an386" {
+    if board == "mps2" {
         fs::write(out.join("device.x"), "").expect("device.x writes");
     }
     println!("cargo:rustc-link-search={}", out.display());

@@ -17,7 +17,7 @@ cd "$(dirname "$0")/.."
 target=${CARGO_TARGET_DIR:-target}
 out=results/measure
 mkdir -p "$out"
-cargo build --release -q -p sim-host -p latency -p multihost
+cargo build --release -q -p sim-host -p latency -p multihost -p pil-host
 bin="$target/release"
 # What this script times or counts itself, for `latency numbers` (key=value); every other figure
 # it reads, typed, from the runs' own JSON.
@@ -57,13 +57,9 @@ done
 "$bin/latency" scale --agents 10000 --seconds 0.5 --json "$out/scale10k.json" >/dev/null
 
 if command -v qemu-system-arm >/dev/null; then
-    report=$(bash firmware/size-report.sh 2>/dev/null)
-    fig() { echo "$report" | grep -E "^$1" | grep "$2" | sed -E "s/.*$2 ([0-9]+).*/\1/" | head -1; }
-    fact fw_literal "$(fig "literal:" "instructions per step")"
-    fact fw_chain "$(fig "chain-rule:" "instructions per step")"
-    fact fw_stack "$(fig "literal:" "stack of one step")"
-    fact fw_state "$(fig "controller state:" "controller state:")"
-    fact fw_flash "$(echo "$report" | grep "total: step code" | awk '{print $1}')"
+    # Every board's self-test (scripts/ports.sh's measurements, without rewriting the docs).
+    "$bin/ports" --json "$out/ports.json" >"$out/ports.log" 2>&1 ||
+        { echo "measure: ports failed:" >&2; cat "$out/ports.log" >&2; exit 1; }
     fwimg=${CARGO_TARGET_DIR:-firmware/target}/thumbv7em-none-eabihf/release/pil
     elapsed pil1_s "$bin/sim-host" run --float f32 --firmware 1 --firmware-image "$fwimg" --no-figures --out "$out/pil1"
     "$bin/sim-host" run --float f32 --firmware all --firmware-image "$fwimg" --duration 2 --no-figures --out "$out/pil6" >/dev/null 2>&1

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what the project needs beyond the Rust toolchain that rust-toolchain.toml pins
-# (rustup installs that toolchain, and the thumbv7em-none-eabihf target it lists, on first use).
+# (rustup installs that toolchain, and the firmware targets it lists, on first use).
 #
 #   bash scripts/setup.sh           what building and running need: libclang (iceoryx2's bindgen)
 #   bash scripts/setup.sh --tests   and what the tests need besides: QEMU and the ARM binutils
@@ -24,9 +24,11 @@ for arg in "$@"; do
     esac
 done
 
-if $tests && ! rustup target list --installed | grep -qx thumbv7em-none-eabihf; then
+if $tests; then
     # An already installed toolchain does not pick up a target added to rust-toolchain.toml.
-    rustup target add thumbv7em-none-eabihf
+    for target in thumbv7em-none-eabihf thumbv7m-none-eabi; do
+        rustup target list --installed | grep -qx "$target" || rustup target add "$target"
+    done
 fi
 
 missing=()

@@ -1,4 +1,6 @@
-//! The controller core on a Cortex-M4F at a fixed 1 kHz rate: what the two programs share.
+//! The controller core on a Cortex-M (M3, M4F, M7) at a fixed 1 kHz rate: what the two programs
+//! share. It computes in [`Float`]: f32, or f64 with the `f64` feature (the Cortex-M7's
+//! double-precision FPU).
 //!
 //! - [`board`]: the UART (received bytes queued by its interrupt), the clock, how to end.
 //! - [`clock`]: SysTick interrupts at 1 kHz counted as the integer tick; a counter read for the
@@ -11,6 +13,16 @@
 #![no_std]
 
 pub mod board;
+
+/// The float the controller computes in (feature `f64`).
+#[cfg(not(feature = "f64"))]
+pub type Float = f32;
+/// The float the controller computes in (feature `f64`).
+#[cfg(feature = "f64")]
+pub type Float = f64;
+
+/// [`Float`]'s name, for the self-test's report.
+pub const FLOAT: &str = if cfg!(feature = "f64") { "f64" } else { "f32" };
 
 use core::fmt::Write;
 

@@ -29,9 +29,11 @@ use shared::MAX_NEIGHBOURS;
 
 /// The firmware's controller size (firmware/src/bin/pil.rs).
 const N: usize = MAX_NEIGHBOURS;
+/// The float of the target modelled: a Cortex-M4F's (the f64 target differs only in the type).
+type F = f32;
 
 fuzz_target!(|data: &[u8]| {
-    let mut target = Target::<N>::default();
+    let mut target = Target::<F, N>::default();
     let mut model = Model::default();
     let mut decoder = Decoder::default();
     assert_eq!(target.torque(), [0.0; 2], "zero before the first step");
@@ -39,7 +41,7 @@ fuzz_target!(|data: &[u8]| {
         match op {
             Op::Raw(_) | Op::Framed(_) => {
                 for &b in line_bytes(op).iter() {
-                    if let Some(frame) = decoder.push::<ToTarget>(b) {
+                    if let Some(frame) = decoder.push::<ToTarget<F>>(b) {
                         let expected = model.receive(frame.clone());
                         let got = target.receive(frame);
                         same(&got, &expected);
@@ -72,20 +74,20 @@ fuzz_target!(|data: &[u8]| {
 #[derive(Default)]
 struct Model {
     hello: bool,
-    core: Option<Core<N>>,
+    core: Option<Core<F, N>>,
     last_seq: u32,
-    pending: Option<Step>,
+    pending: Option<Step<F>>,
     silent_ticks: u32,
     safe: bool,
     tick: u64,
-    tau: [f32; 2],
-    last_reply: Option<Reply>,
+    tau: [F; 2],
+    last_reply: Option<Reply<F>>,
     status: TargetStatus,
 }
 
 impl Model {
     /// The answer to `frame`.
-    fn receive(&mut self, frame: Result<ToTarget, FrameError>) -> Option<FromTarget> {
+    fn receive(&mut self, frame: Result<ToTarget<F>, FrameError>) -> Option<FromTarget<F>> {
         let Ok(msg) = frame else {
             self.status.frame_errors += 1;
             return None;
@@ -101,6 +103,7 @@ impl Model {
                 Some(FromTarget::Hello {
                     version: VERSION,
                     capacity: N as u16,
+                    float_bytes: 4,
                 })
             }
             ToTarget::Hello { version } => Some(FromTarget::Refused(Refusal::Version(version))),
@@ -139,7 +142,7 @@ impl Model {
     }
 
     /// The answer to a timer tick.
-    fn tick(&mut self, instructions: u32) -> Option<FromTarget> {
+    fn tick(&mut self, instructions: u32) -> Option<FromTarget<F>> {
         self.tick += 1;
         // Before a set-up nothing runs and nothing is silent.
         let core = self.core.as_mut()?;
@@ -179,7 +182,7 @@ impl Model {
     }
 
     /// What the target shows is what the model holds.
-    fn check(&self, target: &Target<N>) {
+    fn check(&self, target: &Target<F, N>) {
         let tau = target.torque();
         assert!(tau.iter().all(|t| t.is_finite()), "torque {tau:?}");
         assert_eq!(
@@ -197,8 +200,8 @@ impl Model {
 
 /// The target's answer is the model's, bit for bit (floats compared by their frames: NaN is not
 /// equal to itself), and it fits a frame.
-fn same(got: &Option<FromTarget>, expected: &Option<FromTarget>) {
-    let frame = |m: &FromTarget| {
+fn same(got: &Option<FromTarget<F>>, expected: &Option<FromTarget<F>>) {
+    let frame = |m: &FromTarget<F>| {
         let mut out = [0u8; MAX_FRAME];
         let len = pil::encode(m, &mut out)
             .unwrap_or_else(|e| panic!("the answer {m:?} does not fit a frame: {e}"));

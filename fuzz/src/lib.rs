@@ -261,7 +261,7 @@ mod tests {
     #[test]
     fn a_framed_body_decodes_as_pil_decodes_it() {
         let mut out = [0u8; pil::MAX_FRAME];
-        let msg = pil::ToTarget::Hello {
+        let msg = pil::ToTarget::<f32>::Hello {
             version: pil::VERSION,
         };
         let len = pil::encode(&msg, &mut out).unwrap();

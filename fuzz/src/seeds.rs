@@ -17,7 +17,7 @@ use shared::{AgentId, Measurement, NeighbourSample};
 use std::path::Path;
 
 /// An agent 0 with links from `links` agents 1.. (the controller's test values).
-fn setup(form: Form, links: usize) -> Setup {
+fn setup(form: Form, links: usize) -> Setup<f32> {
     Setup {
         id: AgentId::from_index(0),
         arm: fixtures::arm().cast(),
@@ -50,7 +50,7 @@ fn setup(form: Form, links: usize) -> Setup {
 }
 
 /// Step `seq` at tick `tick` for agent `agent`, with a sample from each of `links` neighbours.
-fn step(seq: u32, tick: u64, agent: usize, links: usize) -> ToTarget {
+fn step(seq: u32, tick: u64, agent: usize, links: usize) -> ToTarget<f32> {
     ToTarget::Step(Step {
         seq,
         measurement: Measurement {
@@ -75,7 +75,7 @@ fn step(seq: u32, tick: u64, agent: usize, links: usize) -> ToTarget {
     })
 }
 
-fn hello() -> ToTarget {
+fn hello() -> ToTarget<f32> {
     ToTarget::Hello { version: VERSION }
 }
 
@@ -98,7 +98,7 @@ fn body<T: serde::Serialize>(msg: &T) -> Vec<u8> {
 /// What the target does in a seed: messages to it, or its timer.
 #[allow(clippy::large_enum_variant)] // a few dozen, once
 enum Event {
-    Send(ToTarget),
+    Send(ToTarget<f32>),
     Tick(u16),
     Overrun,
 }
@@ -172,8 +172,8 @@ fn line(events: &[Event], raw: bool) -> Vec<u8> {
 }
 
 /// Every answer a real target gives to `events`.
-fn answers(events: &[Event]) -> Vec<FromTarget> {
-    let mut target = Target::<{ shared::MAX_NEIGHBOURS }>::default();
+fn answers(events: &[Event]) -> Vec<FromTarget<f32>> {
+    let mut target = Target::<f32, { shared::MAX_NEIGHBOURS }>::default();
     let mut out = Vec::new();
     for e in events {
         match e {
@@ -263,7 +263,7 @@ fn seeds() -> Vec<(String, Vec<u8>)> {
     let mut said = answers(&session(Form::Literal, 2));
     said.extend(answers(&refusals()));
     for kind in ["hello", "ready", "refused", "reply", "safe"] {
-        let of_kind = |m: &&FromTarget| {
+        let of_kind = |m: &&FromTarget<f32>| {
             kind == match m {
                 FromTarget::Hello { .. } => "hello",
                 FromTarget::Ready => "ready",
@@ -272,7 +272,7 @@ fn seeds() -> Vec<(String, Vec<u8>)> {
                 FromTarget::Safe { .. } => "safe",
             }
         };
-        let ones: Vec<&FromTarget> = said.iter().filter(of_kind).collect();
+        let ones: Vec<&FromTarget<f32>> = said.iter().filter(of_kind).collect();
         assert!(!ones.is_empty(), "no {kind} in the seeds' conversation");
         let raw: Vec<Vec<u8>> = ones.iter().map(frame).collect();
         let raw_ops: Vec<Op<'_>> = raw.iter().map(|b| Op::Raw(b)).collect();

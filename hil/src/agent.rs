@@ -7,7 +7,7 @@
 
 use crate::link::{self, AgentPorts, OpenError, Stamp};
 use crate::peer::Peers;
-use pil_host::{self as firmware, Firmware, FirmwareError};
+use pil_host::{Firmware, FirmwareError};
 use scenario::Scenario;
 use settings::{AgentArgs, AgentOutOfRange, HilMode, Trigger};
 use shared::{AgentId, AgentStatus, Faults, Measurement, NeighbourSample, StepOutput};
@@ -388,11 +388,8 @@ impl Controller {
             agent: spec.id,
             cause,
         };
-        match firmware::setup_of(s, spec, xh0, a.line.controller).map_err(fail)? {
-            Ok(setup) => {
-                fw.setup(setup).map_err(fail)?;
-                Ok(Core::Firmware(fw))
-            }
+        match fw.set_up(s, spec, xh0, a.line.controller).map_err(fail)? {
+            Ok(()) => Ok(Core::Firmware(fw)),
             Err(e) => {
                 log::warn!(
                     "{}",
@@ -495,6 +492,13 @@ fn serve(
         }
         None => None,
     };
+    if let Some(fw) = &firmware {
+        log::info!(
+            "agent {}: the firmware computes in {}",
+            args.agent,
+            settings::flag_value(&fw.float())
+        );
+    }
     // Its own files: checked before any is made (an agent whose page cannot be backed dies of
     // SIGBUS, naming nothing).
     shm::check_shm_space(shm::SHM_PER_AGENT).map_err(AgentError::ShmFull)?;
@@ -563,7 +567,8 @@ fn boot(args: &AgentSetup, image: &std::path::Path) -> Result<Firmware, AgentErr
     ));
     // The firmware agents' QEMUs are spread over the CPUs, one CPU each.
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-    Firmware::boot(image, socket, Some(args.agent.index() % cpus)).map_err(fail)
+    let board = args.line.firmware_board;
+    Firmware::boot(board, image, socket, Some(args.agent.index() % cpus)).map_err(fail)
 }
 
 /// The input written since the last look, if it is of this process's session or of another
@@ -704,6 +709,7 @@ mod tests {
                 incarnation: 0,
                 rt: false,
                 firmware_image: None,
+                firmware_board: settings::Board::default(),
                 firmware_serial: None,
             },
             agent: AgentId::from_index(1),

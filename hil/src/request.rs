@@ -50,6 +50,8 @@ pub struct Request {
     pub firmware_serial: Vec<AgentId>,
     /// Whether `--firmware-image` was given.
     pub firmware_image: bool,
+    /// Whether `--firmware-board` was given.
+    pub firmware_board: bool,
     /// The agents on other hosts (`--remote`).
     pub remote: Vec<AgentId>,
 }
@@ -107,6 +109,9 @@ pub enum RuleError {
     /// An image without agents to boot it.
     #[error("--firmware-image: only applies with --firmware AGENTS")]
     ImageWithoutFirmware,
+    /// A board without agents to boot on it.
+    #[error("--firmware-board: only applies with --firmware AGENTS")]
+    BoardWithoutFirmware,
     /// More agents than processes a run may have.
     #[error("--mode: {agents} agents: the HIL modes run one process per agent, at most {max}; use --mode in-process", max = shm::MAX_AGENTS)]
     TooManyAgents {
@@ -251,6 +256,10 @@ impl Request {
                 self.firmware_image && self.firmware.is_empty(),
                 RuleError::ImageWithoutFirmware,
             ),
+            (
+                self.firmware_board && self.firmware.is_empty(),
+                RuleError::BoardWithoutFirmware,
+            ),
         ];
         if let Some((_, e)) = broken.into_iter().find(|(b, _)| *b) {
             return Err(e);
@@ -295,6 +304,7 @@ mod tests {
             firmware: Vec::new(),
             firmware_serial: Vec::new(),
             firmware_image: false,
+            firmware_board: false,
             remote: Vec::new(),
         }
     }
@@ -444,6 +454,13 @@ mod tests {
                     ..lockstep()
                 },
                 RuleError::ImageWithoutFirmware,
+            ),
+            (
+                Request {
+                    firmware_board: true,
+                    ..lockstep()
+                },
+                RuleError::BoardWithoutFirmware,
             ),
             (
                 Request {

@@ -3,17 +3,27 @@
 //! UART, or speaks it to a real board over a serial port, and hands the host what the firmware
 //! answers, as any agent process does.
 //!
+//! The firmware says in its hello which float it computes in (`f32` on a Cortex-M3 or M4F,
+//! `f64` on a Cortex-M7's double-precision FPU); the host builds the agent's controller in that
+//! float, exactly as it builds its own controllers of that type, and rounds the inputs to it.
+//!
 //! QEMU runs with `-icount shift=0` (1 ns of virtual time per instruction, so the firmware's
 //! SysTick estimate counts instructions) and idles in real time, so the firmware's 1 kHz timer
 //! runs at 1 kHz of wall time; a step waits for the firmware's next tick.
 
+pub mod ports;
+
+use controller::nalgebra;
 use controller::Masses;
-use pil::{Decoder, FrameError, FromTarget, Refusal, Reply, Setup, Step, ToTarget, MAX_FRAME};
+use pil::{
+    Decoder, Float, FrameError, FromTarget, Refusal, Reply, Setup, Step, ToTarget, MAX_FRAME,
+};
 use scenario::{AgentSpec, Parameterization, Scenario};
+use settings::Board;
 use shared::{
     AgentId, Faults, FirmwareStatus, Measurement, NeighbourSample, StepOutput, MAX_NEIGHBOURS,
 };
-use sim::ControllerKind;
+use sim::{ControllerKind, FloatType};
 use std::io::{Read, Write};
 use std::os::fd::{AsFd, BorrowedFd};
 use std::os::unix::fs::OpenOptionsExt;
@@ -33,13 +43,23 @@ pub const REPLY: Duration = Duration::from_secs(2);
 /// Well inside the firmware's 100 ms before it goes safe.
 pub const RETRY: Duration = Duration::from_millis(25);
 
-/// QEMU's MPS2 AN386 (Cortex-M4F) booting `image`, its UART0 wired as `uart` says (QEMU's
-/// `-serial`/`-chardev` arguments), no other devices' back ends, semihosting on (the self-test
-/// ends through it), and the instruction-counting clock: 1 ns of virtual time per executed
-/// instruction, real time while the CPU sleeps.
-pub fn qemu(image: &Path, uart: &[&str]) -> Command {
+/// QEMU's machine and CPU of `board`.
+pub fn machine(board: Board) -> (&'static str, &'static str) {
+    match board {
+        Board::Mps2An385 => ("mps2-an385", "cortex-m3"),
+        Board::Mps2An386 => ("mps2-an386", "cortex-m4"),
+        Board::Mps2An500 => ("mps2-an500", "cortex-m7"),
+    }
+}
+
+/// QEMU's `board` booting `image`, its UART0 wired as `uart` says (QEMU's `-serial`/`-chardev`
+/// arguments), no other devices' back ends, semihosting on (the self-test ends through it), and
+/// the instruction-counting clock: 1 ns of virtual time per executed instruction, real time
+/// while the CPU sleeps.
+pub fn qemu(board: Board, image: &Path, uart: &[&str]) -> Command {
+    let (machine, cpu) = machine(board);
     let mut cmd = Command::new(QEMU);
-    cmd.args(["-cpu", "cortex-m4", "-machine", "mps2-an386", "-nodefaults"])
+    cmd.args(["-cpu", cpu, "-machine", machine, "-nodefaults"])
         .args(["-display", "none", "-monitor", "none"])
         .args(uart)
         .args(["-semihosting-config", "enable=on,target=native"])
@@ -48,11 +68,87 @@ pub fn qemu(image: &Path, uart: &[&str]) -> Command {
     cmd
 }
 
-/// Where `cd firmware && cargo build --release` puts the processor-in-the-loop
-/// image: under `$CARGO_TARGET_DIR` when it is set (now, or when this program was built), else
-/// in the firmware's own `target/`.
-pub fn default_image() -> PathBuf {
-    const IMAGE: &str = "thumbv7em-none-eabihf/release/pil";
+/// How the firmware is built for a board (docs/PORTING.md): `cargo build --release` in
+/// `firmware/` with these arguments.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FirmwareBuild {
+    /// Cargo's target.
+    pub target: &'static str,
+    /// The features (with `--no-default-features`).
+    pub features: &'static str,
+    /// `--config` values on top of `firmware/.cargo/config.toml` (arrays there are appended to).
+    pub config: &'static [&'static str],
+    /// The folder of its own below the firmware's target folder, where a build would otherwise
+    /// overwrite another board's of the same target.
+    pub folder: Option<&'static str>,
+}
+
+impl FirmwareBuild {
+    /// `cargo build --release` arguments for this build, its images below `target_dir`.
+    pub fn cargo_args(&self, target_dir: &Path) -> Vec<std::ffi::OsString> {
+        let mut a: Vec<std::ffi::OsString> = ["--target", self.target, "--no-default-features"]
+            .into_iter()
+            .map(Into::into)
+            .collect();
+        a.extend(["--features".into(), self.features.into()]);
+        for c in self.config {
+            a.extend(["--config".into(), (*c).into()]);
+        }
+        a.extend(["--target-dir".into(), self.target_dir(target_dir).into()]);
+        a
+    }
+
+    /// Its target folder, given the firmware's.
+    pub fn target_dir(&self, firmware_target: &Path) -> PathBuf {
+        self.folder.map_or_else(
+            || firmware_target.to_path_buf(),
+            |f| firmware_target.join(f),
+        )
+    }
+
+    /// Where its image `name` (`pil`, `rehearsal`) lands, given the firmware's target folder.
+    pub fn image(&self, firmware_target: &Path, name: &str) -> PathBuf {
+        self.target_dir(firmware_target)
+            .join(self.target)
+            .join("release")
+            .join(name)
+    }
+}
+
+/// The firmware's build for `board`.
+pub fn build_of(board: Board) -> FirmwareBuild {
+    match board {
+        Board::Mps2An385 => FirmwareBuild {
+            target: "thumbv7m-none-eabi",
+            features: "mps2-an385",
+            config: &[],
+            folder: None,
+        },
+        Board::Mps2An386 => FirmwareBuild {
+            target: "thumbv7em-none-eabihf",
+            features: "mps2-an386",
+            config: &[],
+            folder: None,
+        },
+        // The AN386's target with the Cortex-M7's double-precision FPU, in f64; `cargo run`
+        // boots the AN500.
+        Board::Mps2An500 => FirmwareBuild {
+            target: "thumbv7em-none-eabihf",
+            features: "mps2-an500,f64",
+            config: &[
+                "target.thumbv7em-none-eabihf.rustflags=[\"-C\", \"target-cpu=cortex-m7\"]",
+                "target.thumbv7em-none-eabihf.runner=\"qemu-system-arm -cpu cortex-m7 -machine mps2-an500 -nographic -semihosting-config enable=on,target=native -icount shift=0 -kernel\"",
+            ],
+            folder: Some("mps2-an500"),
+        },
+    }
+}
+
+/// Where `board`'s build puts the processor-in-the-loop image ([`build_of`]): under
+/// `$CARGO_TARGET_DIR` when it is set (now, or when this program was built), else in the
+/// firmware's own `target/`.
+pub fn default_image(board: Board) -> PathBuf {
+    let build = build_of(board);
     let candidates = [
         std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from),
         option_env!("CARGO_TARGET_DIR").map(PathBuf::from),
@@ -61,7 +157,7 @@ pub fn default_image() -> PathBuf {
     let images: Vec<PathBuf> = candidates
         .into_iter()
         .flatten()
-        .map(|d| d.join(IMAGE))
+        .map(|d| build.image(&d, "pil"))
         .collect();
     images
         .iter()
@@ -179,18 +275,29 @@ pub enum FirmwareError {
         /// What came (its kind).
         got: &'static str,
     },
+    /// The firmware computes in a float the host has no controller of.
+    #[error("the firmware computes in a float of {0} bytes (the host knows f32 and f64)")]
+    Float(u8),
     /// A message could not be framed (a bug: every message fits).
     #[error("framing a message")]
     Frame(#[source] FrameError),
 }
 
-fn kind_of(m: &FromTarget) -> &'static str {
+fn kind_of<F: Float>(m: &FromTarget<F>) -> &'static str {
     match m {
         FromTarget::Hello { .. } => "a hello",
         FromTarget::Ready => "ready",
         FromTarget::Refused(_) => "a refusal",
         FromTarget::Reply(_) => "a reply",
         FromTarget::Safe { .. } => "a safe-state notice",
+    }
+}
+
+/// The silent ticks of a safe-state notice; `None` for any other message.
+fn safe_ticks<F: Float>(m: &FromTarget<F>) -> Option<u32> {
+    match m {
+        FromTarget::Safe { silent_ticks, .. } => Some(*silent_ticks),
+        _ => None,
     }
 }
 
@@ -236,6 +343,8 @@ pub struct Firmware {
     at: usize,
     len: usize,
     seq: u32,
+    /// The float the firmware computes in (its hello says).
+    float: FloatType,
     status: FirmwareStatus,
     /// A fault to inject into the next step's link traffic (tests only).
     #[cfg(feature = "fault-injection")]
@@ -262,7 +371,12 @@ impl Firmware {
     /// the host sends wakes QEMU's I/O thread and then its CPU thread (the board's UART holds one
     /// byte); on one CPU those wake-ups cost a third of what they cost across CPUs on this VM
     /// (measured: 3.2 vs 10.5 ms per tick).
-    pub fn boot(image: &Path, socket: PathBuf, cpu: Option<usize>) -> Result<Self, FirmwareError> {
+    pub fn boot(
+        board: Board,
+        image: &Path,
+        socket: PathBuf,
+        cpu: Option<usize>,
+    ) -> Result<Self, FirmwareError> {
         check_image(image)?;
         let _ = std::fs::remove_file(&socket);
         let start = |what: &str| {
@@ -274,7 +388,11 @@ impl Firmware {
             .set_nonblocking(true)
             .map_err(start("the link socket"))?;
         let chardev = format!("socket,id=link,path={}", socket.display());
-        let mut cmd = qemu(image, &["-chardev", &chardev, "-serial", "chardev:link"]);
+        let mut cmd = qemu(
+            board,
+            image,
+            &["-chardev", &chardev, "-serial", "chardev:link"],
+        );
         cmd.stdin(Stdio::null()).stdout(Stdio::null());
         let cpu = cpu.map(|c| {
             let mut set = nix::sched::CpuSet::new();
@@ -335,6 +453,7 @@ impl Firmware {
             at: 0,
             len: 0,
             seq: 0,
+            float: FloatType::F32,
             #[cfg(feature = "fault-injection")]
             fault: None,
             status: FirmwareStatus {
@@ -344,14 +463,23 @@ impl Firmware {
         }
     }
 
+    /// Exchanges hellos and learns the firmware's float. A hello carries no float, so it is read
+    /// as an f32 message whatever the firmware's.
     fn hello(&mut self) -> Result<(), FirmwareError> {
-        self.send(&ToTarget::Hello {
+        self.send(&ToTarget::<f32>::Hello {
             version: pil::VERSION,
         })?;
-        match self.receive("a hello", BOOT)? {
-            FromTarget::Hello { version, capacity }
-                if version == pil::VERSION && usize::from(capacity) >= MAX_NEIGHBOURS =>
-            {
+        match self.receive::<f32>("a hello", BOOT)? {
+            FromTarget::Hello {
+                version,
+                capacity,
+                float_bytes,
+            } if version == pil::VERSION && usize::from(capacity) >= MAX_NEIGHBOURS => {
+                self.float = match usize::from(float_bytes) {
+                    4 => FloatType::F32,
+                    8 => FloatType::F64,
+                    _ => return Err(FirmwareError::Float(float_bytes)),
+                };
                 Ok(())
             }
             FromTarget::Refused(r) => Err(FirmwareError::Refused(r)),
@@ -401,7 +529,7 @@ impl Firmware {
     }
 
     /// Frames and writes `msg`; returns the bytes written.
-    fn send(&mut self, msg: &ToTarget) -> Result<usize, FirmwareError> {
+    fn send<F: Float>(&mut self, msg: &ToTarget<F>) -> Result<usize, FirmwareError> {
         let mut frame = [0u8; MAX_FRAME];
         let n = pil::encode(msg, &mut frame).map_err(FirmwareError::Frame)?;
         self.write(&frame[..n])?;
@@ -450,13 +578,16 @@ impl Firmware {
 
     /// The next good message (of any kind) before `until`, `None` if none came; corrupt frames
     /// are counted and skipped.
-    fn next_message(&mut self, until: Instant) -> Result<Option<FromTarget>, FirmwareError> {
+    fn next_message<F: Float>(
+        &mut self,
+        until: Instant,
+    ) -> Result<Option<FromTarget<F>>, FirmwareError> {
         loop {
             while self.at < self.len {
                 let b = self.buf[self.at];
                 self.at += 1;
                 self.status.bytes += 1;
-                match self.decoder.push::<FromTarget>(b) {
+                match self.decoder.push::<FromTarget<F>>(b) {
                     Some(Ok(msg)) => return Ok(Some(msg)),
                     Some(Err(_)) => self.status.counters.host_frame_errors += 1,
                     None => {}
@@ -474,11 +605,11 @@ impl Firmware {
 
     /// The next good message within `limit`, safe-state notices aside (the target's counters
     /// say how often it went safe).
-    fn receive(
+    fn receive<F: Float>(
         &mut self,
         what: &'static str,
         limit: Duration,
-    ) -> Result<FromTarget, FirmwareError> {
+    ) -> Result<FromTarget<F>, FirmwareError> {
         let until = Instant::now() + limit;
         loop {
             match self.next_message(until)? {
@@ -537,11 +668,51 @@ impl Firmware {
         }
     }
 
-    /// Sends the agent's configuration and initial state; the firmware builds its controller.
-    pub fn setup(&mut self, setup: Setup) -> Result<(), FirmwareError> {
+    /// The float the firmware computes in.
+    pub fn float(&self) -> FloatType {
+        self.float
+    }
+
+    /// Sets the firmware up as agent `spec` of `scenario`, with x̂(0) = `xh0`: its controller
+    /// built in the firmware's float exactly as the host builds its own of that float (so both
+    /// compute the same bits); `Ok(Err(_))` when the agent cannot be built (nothing sent).
+    pub fn set_up(
+        &mut self,
+        scenario: &Scenario,
+        spec: &AgentSpec,
+        xh0: [f64; 2],
+        kind: ControllerKind,
+    ) -> Result<Result<(), controller::ConfigError>, FirmwareError> {
+        match self.float {
+            FloatType::F32 => self.set_up_in::<f32>(scenario, spec, xh0, kind),
+            FloatType::F64 => self.set_up_in::<f64>(scenario, spec, xh0, kind),
+        }
+    }
+
+    fn set_up_in<F: Float>(
+        &mut self,
+        scenario: &Scenario,
+        spec: &AgentSpec,
+        xh0: [f64; 2],
+        kind: ControllerKind,
+    ) -> Result<Result<(), controller::ConfigError>, FirmwareError> {
+        if scenario.parameterization != Parameterization::Masses {
+            return Err(FirmwareError::Parameterization { agent: spec.id });
+        }
+        let core = sim::agents::core::<F, Masses<F>, 2, MAX_NEIGHBOURS>(
+            Masses::new,
+            scenario,
+            spec,
+            xh0,
+            kind,
+        );
+        let setup = match core {
+            Ok(core) => Setup::of(&core),
+            Err(e) => return Ok(Err(e)),
+        };
         self.send(&ToTarget::Setup(setup))?;
-        match self.receive("ready", REPLY)? {
-            FromTarget::Ready => Ok(()),
+        match self.receive::<F>("ready", REPLY)? {
+            FromTarget::Ready => Ok(Ok(())),
             FromTarget::Refused(r) => Err(FirmwareError::Refused(r)),
             other => Err(FirmwareError::Unexpected {
                 expected: "ready",
@@ -550,21 +721,33 @@ impl Firmware {
         }
     }
 
-    /// One tick on the firmware: the f64 inputs rounded to f32 (as the host's own f32 cores
-    /// round them), the reply widened back; `Err(faults)` for a tick the firmware refused.
+    /// One tick on the firmware: the f64 inputs rounded to its float (as the host's own cores of
+    /// that float round them), the reply widened back; `Err(faults)` for a tick the firmware
+    /// refused.
     pub fn step(
         &mut self,
         m: &Measurement<f64>,
         delivered: &[NeighbourSample<f64>],
     ) -> Result<Result<StepOutput<f64>, Faults>, FirmwareError> {
+        match self.float {
+            FloatType::F32 => self.step_in::<f32>(m, delivered),
+            FloatType::F64 => self.step_in::<f64>(m, delivered),
+        }
+    }
+
+    fn step_in<F: Float>(
+        &mut self,
+        m: &Measurement<f64>,
+        delivered: &[NeighbourSample<f64>],
+    ) -> Result<Result<StepOutput<f64>, Faults>, FirmwareError> {
         self.seq += 1;
-        let step = Step {
+        let step = Step::<F> {
             seq: self.seq,
-            measurement: m.map(|x| x as f32),
+            measurement: m.map(nalgebra::convert::<f64, F>),
             // At most MAX_NEIGHBOURS: the host's input carries no more.
             samples: delivered
                 .iter()
-                .map(|s| s.map(|x| x as f32))
+                .map(|s| s.map(nalgebra::convert::<f64, F>))
                 .take(MAX_NEIGHBOURS)
                 .collect(),
         };
@@ -574,7 +757,7 @@ impl Firmware {
         self.status.bytes = n as u32;
         self.send_step(&frame[..n])?;
         loop {
-            let msg = match self.receive("reply", RETRY) {
+            let msg = match self.receive::<F>("reply", RETRY) {
                 Err(FirmwareError::Silent { .. }) if started.elapsed() < REPLY => {
                     // The frame or its reply was lost: the same step again (the firmware never
                     // applies a step twice, and answers a repeated one with its reply).
@@ -612,7 +795,7 @@ impl Firmware {
             c.duplicates = status.duplicates;
             c.gaps = status.gaps;
             c.safe_entries = status.safe_entries;
-            return Ok(result.map(|o| o.map(f64::from)));
+            return Ok(result.map(|o| o.map(nalgebra::convert_unchecked::<F, f64>)));
         }
     }
 
@@ -626,8 +809,18 @@ impl Firmware {
     pub fn await_safe(&mut self, limit: Duration) -> Option<u32> {
         let until = Instant::now() + limit;
         loop {
-            if let FromTarget::Safe { silent_ticks, .. } = self.next_message(until).ok()?? {
-                return Some(silent_ticks);
+            let notice = match self.float {
+                FloatType::F32 => self
+                    .next_message::<f32>(until)
+                    .ok()?
+                    .map(|m| safe_ticks(&m)),
+                FloatType::F64 => self
+                    .next_message::<f64>(until)
+                    .ok()?
+                    .map(|m| safe_ticks(&m)),
+            };
+            if let Some(ticks) = notice? {
+                return Some(ticks);
             }
         }
     }
@@ -657,25 +850,4 @@ fn configure_serial(port: &std::fs::File) -> nix::Result<()> {
     termios::cfsetspeed(&mut t, BaudRate::B921600)?;
     termios::tcsetattr(port, SetArg::TCSANOW, &t)?;
     termios::tcflush(port, FlushArg::TCIOFLUSH)
-}
-
-/// The set-up of agent `spec`: its f32 controller built exactly as the host builds its own f32
-/// controllers (so the firmware computes the same bits), with x̂(0) = `xh0`.
-pub fn setup_of(
-    scenario: &Scenario,
-    spec: &AgentSpec,
-    xh0: [f64; 2],
-    kind: ControllerKind,
-) -> Result<Result<Setup, controller::ConfigError>, FirmwareError> {
-    if scenario.parameterization != Parameterization::Masses {
-        return Err(FirmwareError::Parameterization { agent: spec.id });
-    }
-    Ok(sim::agents::core::<f32, Masses<f32>, 2, MAX_NEIGHBOURS>(
-        Masses::new,
-        scenario,
-        spec,
-        xh0,
-        kind,
-    )
-    .map(|core| Setup::of(&core)))
 }

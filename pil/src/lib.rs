@@ -7,12 +7,16 @@
 //! [`MAX_FRAME`] bytes. The conversation (docs/PORTING.md):
 //! 1. host → [`ToTarget::Hello`], target → [`FromTarget::Hello`] (versions must match; a hello
 //!    starts a new session);
-//! 2. host → [`ToTarget::Setup`] (the agent's configuration and initial state, in f32), target →
-//!    [`FromTarget::Ready`] or [`FromTarget::Refused`];
+//! 2. host → [`ToTarget::Setup`] (the agent's configuration and initial state, in the float type
+//!    the target computes in, which its hello names), target → [`FromTarget::Ready`] or
+//!    [`FromTarget::Refused`];
 //! 3. per tick: host → [`ToTarget::Step`] (sequence number, measurement, delivered samples),
 //!    target → [`FromTarget::Reply`] at its next timer tick (output or refusal, and its status).
 //!
-//! [`Target`] is the firmware's side, target-independent so that it is tested on the host.
+//! Every message is generic over that float `F` (`f32` on a Cortex-M4F, `f64` on a Cortex-M7's
+//! double-precision FPU): the hello carries no float, so the host reads the target's before it
+//! sends one. [`Target`] is the firmware's side, target-independent so that it is tested on the
+//! host.
 //!
 //! # A frame's round trip
 //!
@@ -23,15 +27,15 @@
 //! use pil::{encode, Decoder, FrameError, ToTarget, MAX_FRAME, VERSION};
 //!
 //! let mut frame = [0u8; MAX_FRAME];
-//! let n = encode(&ToTarget::Hello { version: VERSION }, &mut frame).unwrap();
+//! let n = encode(&ToTarget::<f32>::Hello { version: VERSION }, &mut frame).unwrap();
 //! assert_eq!(frame[n - 1], 0, "a frame ends at its zero byte");
 //!
 //! let mut rx = Decoder::default();
-//! let got: Vec<_> = frame[..n].iter().filter_map(|&b| rx.push::<ToTarget>(b)).collect();
+//! let got: Vec<_> = frame[..n].iter().filter_map(|&b| rx.push::<ToTarget<f32>>(b)).collect();
 //! assert!(matches!(got[..], [Ok(ToTarget::Hello { version: VERSION })]));
 //!
 //! frame[1] ^= 0x40; // one bit flipped on the line
-//! let got: Vec<_> = frame[..n].iter().filter_map(|&b| rx.push::<ToTarget>(b)).collect();
+//! let got: Vec<_> = frame[..n].iter().filter_map(|&b| rx.push::<ToTarget<f32>>(b)).collect();
 //! assert!(matches!(got[..], [Err(FrameError::Cobs | FrameError::Crc)]), "{got:?}");
 //! ```
 #![no_std]
@@ -45,22 +49,22 @@ pub use target::{StepResult, Target, SAFE_AFTER_TICKS};
 use controller::agent::State;
 use controller::nalgebra::{SVector, Vector2};
 use controller::{
-    Agent, AgentConfig, ConfigError, Form, Gains, KinematicBox, Link, Masses, Plausible, Ticked,
-    TwoLink,
+    Agent, AgentConfig, ConfigError, Form, Gains, KinematicBox, Link, Masses, Plausible, Real,
+    Ticked, TwoLink,
 };
 use serde::{Deserialize, Serialize};
 use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput, MAX_NEIGHBOURS};
 
 /// The protocol's version: both ends must speak the same.
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
 
 /// The line rate of a board's UART, baud (8N1, no flow control): the board's firmware and the
 /// host's serial port are both set to it.
 pub const BAUD: u32 = 921_600;
 
 /// Largest frame on the line, delimiter included (a step with [`MAX_NEIGHBOURS`] samples is
-/// about 540 bytes).
-pub const MAX_FRAME: usize = 768;
+/// 404 bytes in f32, 752 in f64: `the_largest_step_fits_a_frame`).
+pub const MAX_FRAME: usize = 1024;
 
 /// Largest message before framing.
 const MAX_MESSAGE: usize = MAX_FRAME - MAX_FRAME / 254 - 1 - 4 - 1;
@@ -68,71 +72,77 @@ const MAX_MESSAGE: usize = MAX_FRAME - MAX_FRAME / 254 - 1 - 4 - 1;
 /// The CRC of a frame.
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
-/// The controller the firmware runs: `masses`, f32, up to `N` neighbours.
-pub type Core<const N: usize> = Agent<f32, Masses<f32>, Ticked<f32>, 2, N>;
+/// A float the link carries (`f32`, `f64`): one the core computes in, with its wire form.
+pub trait Float: Real + Serialize + serde::de::DeserializeOwned {}
+
+impl<F: Real + Serialize + serde::de::DeserializeOwned> Float for F {}
+
+/// The controller the firmware runs: `masses`, in `F`, up to `N` neighbours.
+pub type Core<F, const N: usize> = Agent<F, Masses<F>, Ticked<F>, 2, N>;
 
 /// What the host sends.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum ToTarget {
+pub enum ToTarget<F: Real> {
     /// The first frame: the host's protocol version.
     Hello {
         /// [`VERSION`].
         version: u16,
     },
     /// The agent to run.
-    Setup(Setup),
+    Setup(Setup<F>),
     /// One tick's inputs.
-    Step(Step),
+    Step(Step<F>),
 }
 
 /// One tick's inputs for the target.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Step {
+pub struct Step<F: Real> {
     /// 1 for the first step after the set-up, then one more each tick.
     pub seq: u32,
     /// The measurement.
-    pub measurement: Measurement<f32>,
+    pub measurement: Measurement<F>,
     /// The delivered neighbour samples, in link order.
-    pub samples: heapless::Vec<NeighbourSample<f32>, MAX_NEIGHBOURS>,
+    pub samples: heapless::Vec<NeighbourSample<F>, MAX_NEIGHBOURS>,
 }
 
 /// An agent's configuration and initial state in the float type the target computes in: the
-/// host rounds them exactly as it does for its own f32 controllers, so both run the same bits.
+/// host rounds them exactly as it does for its own controllers of that type, so both run the
+/// same bits.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Setup {
+pub struct Setup<F: Real> {
     /// The agent.
     pub id: AgentId,
     /// The known geometry.
-    pub arm: TwoLink<f32>,
+    pub arm: TwoLink<F>,
     /// x_d.
-    pub trajectory: Ticked<f32>,
+    pub trajectory: Ticked<F>,
     /// The gains.
-    pub gains: Gains<f32>,
+    pub gains: Gains<F>,
     /// The form of (15).
     pub form: Form,
     /// h, s.
-    pub period: f32,
+    pub period: F,
     /// Smallest |det Ĵ| inverted.
-    pub min_det: f32,
+    pub min_det: F,
     /// Input bounds.
-    pub plausible: Plausible<f32>,
+    pub plausible: Plausible<F>,
     /// θ̂k's box, if any.
-    pub theta_k_box: Option<KinematicBox<f32>>,
+    pub theta_k_box: Option<KinematicBox<F>>,
     /// The chain-rule form's ḋ filter weight ([`controller::AgentConfig::d_dot_gain`]).
-    pub d_dot_gain: f32,
+    pub d_dot_gain: F,
     /// The incoming links.
-    pub links: heapless::Vec<Link<f32>, MAX_NEIGHBOURS>,
+    pub links: heapless::Vec<Link<F>, MAX_NEIGHBOURS>,
     /// x̂(0), θ̂k(0), θ̂d(0).
-    pub xh0: [f32; 2],
+    pub xh0: [F; 2],
     /// θ̂k(0).
-    pub theta_k0: [f32; 2],
+    pub theta_k0: [F; 2],
     /// θ̂d(0) (`masses`: m1, m2).
-    pub theta_d0: [f32; 2],
+    pub theta_d0: [F; 2],
 }
 
-impl Setup {
+impl<F: Real> Setup<F> {
     /// The set-up that rebuilds `agent` exactly.
-    pub fn of<const N: usize>(agent: &Core<N>) -> Self {
+    pub fn of<const N: usize>(agent: &Core<F, N>) -> Self {
         let (c, st) = (agent.config(), agent.state());
         Self {
             id: c.id,
@@ -154,7 +164,7 @@ impl Setup {
     }
 
     /// The agent it describes, checked as every agent is ([`Agent::new`]).
-    pub fn agent<const N: usize>(&self) -> Result<Core<N>, ConfigError> {
+    pub fn agent<const N: usize>(&self) -> Result<Core<F, N>, ConfigError> {
         let config = AgentConfig {
             id: self.id,
             model: Masses::new(self.arm),
@@ -178,20 +188,22 @@ impl Setup {
 
 /// What the target sends.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum FromTarget {
+pub enum FromTarget<F: Real> {
     /// The answer to [`ToTarget::Hello`].
     Hello {
         /// [`VERSION`].
         version: u16,
         /// How many neighbours the target's controller can take.
         capacity: u16,
+        /// The bytes of the float it computes in (4: f32, 8: f64): every later message's.
+        float_bytes: u8,
     },
     /// The set-up was accepted: steps may come.
     Ready,
     /// The set-up was refused (before one, or with a different version, nothing is run).
     Refused(Refusal),
     /// The answer to a step.
-    Reply(Reply),
+    Reply(Reply<F>),
     /// The link was silent for [`SAFE_AFTER_TICKS`] ticks: the target commands zero torque until
     /// the next step arrives.
     Safe {
@@ -215,11 +227,11 @@ pub enum Refusal {
 
 /// The target's answer to step `seq`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Reply {
+pub struct Reply<F: Real> {
     /// The step's sequence number.
     pub seq: u32,
     /// The core's output, or the faults of a refused tick (the core's state unchanged).
-    pub result: Result<StepOutput<f32>, Faults>,
+    pub result: Result<StepOutput<F>, Faults>,
     /// The target's counters.
     pub status: TargetStatus,
 }
@@ -347,7 +359,7 @@ fn decode_frame<T: serde::de::DeserializeOwned>(frame: &mut [u8]) -> Result<T, F
 mod tests {
     use super::*;
 
-    pub(crate) fn step(seq: u32, samples: usize) -> ToTarget {
+    pub(crate) fn step(seq: u32, samples: usize) -> ToTarget<f32> {
         let id = AgentId::from_index(0);
         let sample = NeighbourSample {
             sent_tick: -3,
@@ -372,9 +384,36 @@ mod tests {
         })
     }
 
-    fn frames(bytes: &[u8]) -> heapless::Vec<Result<ToTarget, FrameError>, 8> {
+    fn frames(bytes: &[u8]) -> heapless::Vec<Result<ToTarget<f32>, FrameError>, 8> {
         let mut d = Decoder::default();
         bytes.iter().filter_map(|&b| d.push(b)).collect()
+    }
+
+    /// `step`'s message in f64 (each value widened exactly).
+    fn wide(msg: ToTarget<f32>) -> ToTarget<f64> {
+        let ToTarget::Step(s) = msg else {
+            unreachable!("a step")
+        };
+        ToTarget::Step(Step {
+            seq: s.seq,
+            measurement: s.measurement.map(f64::from),
+            samples: s.samples.iter().map(|x| x.map(f64::from)).collect(),
+        })
+    }
+
+    #[test]
+    fn an_f64_frame_decodes_to_its_message_and_never_as_an_f32_one() {
+        for n in [0, 3, MAX_NEIGHBOURS] {
+            let msg = wide(step(7, n));
+            let mut out = [0u8; MAX_FRAME];
+            let len = encode(&msg, &mut out).unwrap();
+            let mut d = Decoder::default();
+            let got: heapless::Vec<_, 2> = out[..len].iter().filter_map(|&b| d.push(b)).collect();
+            assert_eq!(got.as_slice(), &[Ok(msg)]);
+            // The same bytes read as f32 do not decode to a step of the same values.
+            let as_f32 = frames(&out[..len]);
+            assert_ne!(as_f32.as_slice(), &[Ok(step(7, n))], "{n} samples");
+        }
     }
 
     #[test]
@@ -430,9 +469,9 @@ mod tests {
     fn an_endless_frame_is_refused_and_the_decoder_recovers() {
         let mut d = Decoder::default();
         for _ in 0..3 * MAX_FRAME {
-            assert!(d.push::<ToTarget>(0x55).is_none());
+            assert!(d.push::<ToTarget<f32>>(0x55).is_none());
         }
-        assert_eq!(d.push::<ToTarget>(0), Some(Err(FrameError::TooLong)));
+        assert_eq!(d.push::<ToTarget<f32>>(0), Some(Err(FrameError::TooLong)));
         let mut out = [0u8; MAX_FRAME];
         let len = encode(&step(2, 1), &mut out).unwrap();
         let last = out[..len].iter().filter_map(|&b| d.push(b)).last();
@@ -442,7 +481,16 @@ mod tests {
     #[test]
     fn the_largest_step_fits_a_frame() {
         let mut out = [0u8; MAX_FRAME];
-        let len = encode(&step(u32::MAX, MAX_NEIGHBOURS), &mut out).unwrap();
-        assert!(len <= MAX_FRAME, "{len}");
+        let f32_len = encode(&step(u32::MAX, MAX_NEIGHBOURS), &mut out).unwrap();
+        let f64_len = encode(&wide(step(u32::MAX, MAX_NEIGHBOURS)), &mut out).unwrap();
+        // MAX_FRAME's doc gives these sizes; a frame 10 % short of the bound leaves room for a
+        // field more.
+        assert_eq!((f32_len, f64_len), (F32_LARGEST_STEP, F64_LARGEST_STEP));
+        assert!(f64_len * 11 / 10 <= MAX_FRAME, "{f64_len}");
     }
+
+    /// The largest step's frame in f32, bytes (MAX_FRAME's doc).
+    const F32_LARGEST_STEP: usize = 404;
+    /// The same in f64.
+    const F64_LARGEST_STEP: usize = 752;
 }

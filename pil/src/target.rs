@@ -1,31 +1,32 @@
 //! The target's side of the link: what the firmware does with each frame and each timer tick.
 
 use crate::{Core, FrameError, FromTarget, Refusal, Reply, Step, TargetStatus, ToTarget, VERSION};
+use controller::Real;
 use shared::{StepOutput, MAX_NEIGHBOURS};
 
 /// What one step of the core gives.
-pub type StepResult = Result<StepOutput<f32>, controller::StepError>;
+pub type StepResult<F> = Result<StepOutput<F>, controller::StepError>;
 
 /// Timer ticks without a good frame after which a running target goes safe: 100 ticks, 100 ms
 /// at 1 kHz.
 pub const SAFE_AFTER_TICKS: u32 = 100;
 
-/// The conversation's state on the target, with a controller of up to `N` neighbours.
-pub struct Target<const N: usize> {
+/// The conversation's state on the target, with a controller in `F` of up to `N` neighbours.
+pub struct Target<F: Real, const N: usize> {
     hello: bool,
-    core: Option<Core<N>>,
+    core: Option<Core<F, N>>,
     last_seq: u32,
-    pending: Option<Step>,
+    pending: Option<Step<F>>,
     silent_ticks: u32,
     safe: bool,
     tick: u64,
-    tau: [f32; 2],
+    tau: [F; 2],
     /// The last reply, sent again when its step comes again (its reply was lost).
-    last_reply: Option<Reply>,
+    last_reply: Option<Reply<F>>,
     status: TargetStatus,
 }
 
-impl<const N: usize> Default for Target<N> {
+impl<F: Real, const N: usize> Default for Target<F, N> {
     fn default() -> Self {
         Self {
             hello: false,
@@ -35,17 +36,17 @@ impl<const N: usize> Default for Target<N> {
             silent_ticks: 0,
             safe: false,
             tick: 0,
-            tau: [0.0; 2],
+            tau: [F::zero(); 2],
             last_reply: None,
             status: TargetStatus::default(),
         }
     }
 }
 
-impl<const N: usize> Target<N> {
+impl<F: Real, const N: usize> Target<F, N> {
     /// A frame (or a frame that failed its checks) arrived; returns the immediate answer, if any.
     /// A step is kept for the next timer tick; a newer one replaces an older one not yet run.
-    pub fn receive(&mut self, frame: Result<ToTarget, FrameError>) -> Option<FromTarget> {
+    pub fn receive(&mut self, frame: Result<ToTarget<F>, FrameError>) -> Option<FromTarget<F>> {
         let Ok(msg) = frame else {
             self.status.frame_errors += 1;
             return None;
@@ -63,6 +64,7 @@ impl<const N: usize> Target<N> {
                 Some(FromTarget::Hello {
                     version: VERSION,
                     capacity: N.min(MAX_NEIGHBOURS) as u16,
+                    float_bytes: core::mem::size_of::<F>() as u8,
                 })
             }
             ToTarget::Hello { version } => Some(FromTarget::Refused(Refusal::Version(version))),
@@ -105,15 +107,15 @@ impl<const N: usize> Target<N> {
     /// and goes safe after [`SAFE_AFTER_TICKS`].
     pub fn tick(
         &mut self,
-        timed: impl FnOnce(&mut dyn FnMut() -> StepResult) -> (StepResult, u32),
-    ) -> Option<FromTarget> {
+        timed: impl FnOnce(&mut dyn FnMut() -> StepResult<F>) -> (StepResult<F>, u32),
+    ) -> Option<FromTarget<F>> {
         self.tick += 1;
         let (Some(core), Some(step)) = (self.core.as_mut(), self.pending.take()) else {
             if self.core.is_some() && !self.safe {
                 self.silent_ticks += 1;
                 if self.silent_ticks >= SAFE_AFTER_TICKS {
                     self.safe = true;
-                    self.tau = [0.0; 2];
+                    self.tau = [F::zero(); 2];
                     self.status.safe_entries += 1;
                     return Some(FromTarget::Safe {
                         at_tick: self.tick,
@@ -148,7 +150,7 @@ impl<const N: usize> Target<N> {
     }
 
     /// The torque to command now: the last step's, zero before the first and when safe.
-    pub fn torque(&self) -> [f32; 2] {
+    pub fn torque(&self) -> [F; 2] {
         self.tau
     }
 
@@ -170,36 +172,42 @@ mod tests {
     use controller::{fixtures, Form, Link, Plausible};
     use shared::{AgentId, Measurement, NeighbourSample};
 
-    fn setup() -> Setup {
+    fn setup() -> Setup<f32> {
+        setup_in()
+    }
+
+    /// The set-up, in `F`.
+    fn setup_in<F: Real>() -> Setup<F> {
+        let c = |x: f64| -> F { controller::nalgebra::convert(x) };
         Setup {
             id: AgentId::from_index(0),
             arm: fixtures::arm().cast(),
             trajectory: fixtures::circle().ticked_as(1e-3),
             gains: fixtures::gains().cast(),
             form: Form::Literal,
-            period: 1e-3,
-            min_det: 1e-6,
+            period: c(1e-3),
+            min_det: c(1e-6),
             plausible: Plausible {
-                position: 10.0,
-                rate: 100.0,
+                position: c(10.0),
+                rate: c(100.0),
             },
             theta_k_box: None,
-            d_dot_gain: 1.0,
+            d_dot_gain: c(1.0),
             links: [Link {
                 from: AgentId::from_index(1),
-                w: 0.5,
-                gamma1: 1.0,
-                gamma2: 0.5,
+                w: c(0.5),
+                gamma1: c(1.0),
+                gamma2: c(0.5),
             }]
             .into_iter()
             .collect(),
-            xh0: [0.9, 1.2],
-            theta_k0: [1.1, 0.9],
-            theta_d0: [0.4, 0.6],
+            xh0: [c(0.9), c(1.2)],
+            theta_k0: [c(1.1), c(0.9)],
+            theta_d0: [c(0.4), c(0.6)],
         }
     }
 
-    fn step(seq: u32, tick: u64) -> ToTarget {
+    fn step(seq: u32, tick: u64) -> ToTarget<f32> {
         ToTarget::Step(Step {
             seq,
             measurement: Measurement {
@@ -224,15 +232,19 @@ mod tests {
         })
     }
 
-    fn counted(f: &mut dyn FnMut() -> StepResult) -> (StepResult, u32) {
+    fn counted(f: &mut dyn FnMut() -> StepResult<f32>) -> (StepResult<f32>, u32) {
         (f(), 1)
     }
 
-    fn running() -> Target<4> {
-        let mut t = Target::<4>::default();
+    fn running() -> Target<f32, 4> {
+        let mut t = Target::<f32, 4>::default();
         assert!(matches!(
             t.receive(Ok(ToTarget::Hello { version: VERSION })),
-            Some(FromTarget::Hello { capacity: 4, .. })
+            Some(FromTarget::Hello {
+                capacity: 4,
+                float_bytes: 4,
+                ..
+            })
         ));
         assert_eq!(
             t.receive(Ok(ToTarget::Setup(setup()))),
@@ -241,7 +253,7 @@ mod tests {
         t
     }
 
-    fn reply(r: Option<FromTarget>) -> Reply {
+    fn reply(r: Option<FromTarget<f32>>) -> Reply<f32> {
         match r {
             Some(FromTarget::Reply(r)) => r,
             other => panic!("expected a reply, got {other:?}"),
@@ -304,7 +316,7 @@ mod tests {
 
     #[test]
     fn steps_before_a_setup_and_a_second_setup_are_refused() {
-        let mut t = Target::<4>::default();
+        let mut t = Target::<f32, 4>::default();
         let refused = Some(FromTarget::Refused(Refusal::OutOfOrder));
         assert_eq!(
             t.receive(Ok(ToTarget::Setup(setup()))),
@@ -316,7 +328,7 @@ mod tests {
         t.receive(Ok(ToTarget::Setup(setup())));
         assert_eq!(t.receive(Ok(ToTarget::Setup(setup()))), refused);
         assert_eq!(
-            Target::<4>::default().receive(Ok(ToTarget::Hello { version: 99 })),
+            Target::<f32, 4>::default().receive(Ok(ToTarget::Hello { version: 99 })),
             Some(FromTarget::Refused(Refusal::Version(99)))
         );
     }
@@ -348,7 +360,7 @@ mod tests {
 
     #[test]
     fn an_invalid_setup_is_refused() {
-        let mut t = Target::<4>::default();
+        let mut t = Target::<f32, 4>::default();
         t.receive(Ok(ToTarget::Hello { version: VERSION }));
         let mut s = setup();
         s.gains.k3 = -1.0;
@@ -383,5 +395,32 @@ mod tests {
         reply(t.tick(counted));
         assert!(!t.is_safe());
         assert_eq!(t.status().safe_entries, 1);
+    }
+
+    #[test]
+    fn an_f64_target_says_so_and_runs_the_f64_core_bit_for_bit() {
+        let mut t = Target::<f64, 4>::default();
+        assert!(matches!(
+            t.receive(Ok(ToTarget::Hello { version: VERSION })),
+            Some(FromTarget::Hello { float_bytes: 8, .. })
+        ));
+        assert_eq!(
+            t.receive(Ok(ToTarget::Setup(setup_in()))),
+            Some(FromTarget::Ready)
+        );
+        let ToTarget::Step(s) = step(1, 0) else {
+            unreachable!()
+        };
+        let s = Step {
+            seq: s.seq,
+            measurement: s.measurement.map(f64::from),
+            samples: s.samples.iter().map(|x| x.map(f64::from)).collect(),
+        };
+        t.receive(Ok(ToTarget::Step(s.clone())));
+        let Some(FromTarget::Reply(r)) = t.tick(|f| (f(), 1)) else {
+            panic!("a reply")
+        };
+        let mut core = setup_in::<f64>().agent::<4>().unwrap();
+        assert_eq!(r.result, Ok(core.step(&s.measurement, &s.samples).unwrap()));
     }
 }

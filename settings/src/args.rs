@@ -3,7 +3,7 @@
 //! ([`AgentArgs::to_args`]), so a new flag is one new field.
 
 use crate::flags::{self, FlagError};
-use crate::{ControllerKind, FloatType, HilMode, Neighbours, Trigger, Wait, PERIOD_NS};
+use crate::{Board, ControllerKind, FloatType, HilMode, Neighbours, Trigger, Wait, PERIOD_NS};
 use serde::Serialize;
 use shared::AgentId;
 use std::ffi::OsString;
@@ -76,6 +76,9 @@ pub struct AgentArgs {
     /// in this process.
     #[arg(long, value_name = "PATH", conflicts_with = "firmware_serial")]
     pub firmware_image: Option<PathBuf>,
+    /// The QEMU board `--firmware-image` boots on.
+    #[arg(long, value_enum, default_value = "mps2-an386")]
+    pub firmware_board: Board,
     /// The controller is the firmware on a board behind this serial port (921,600 baud, 8N1).
     #[arg(long, value_name = "PORT")]
     pub firmware_serial: Option<PathBuf>,
@@ -171,6 +174,7 @@ mod tests {
             incarnation: 3,
             rt: true,
             firmware_image: firmware_image.then(|| "/fw.elf".into()),
+            firmware_board: Board::Mps2An500,
             firmware_serial: (!firmware_image).then(|| "/dev/ttyUSB0".into()),
         }
     }
@@ -185,6 +189,7 @@ mod tests {
             source: ScenarioArgs::default(),
             rt: false,
             firmware_image: None,
+            firmware_board: Board::default(),
             firmware_serial: None,
             ..everything(true)
         };

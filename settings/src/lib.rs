@@ -1,7 +1,8 @@
 //! The run's settings, at the bottom of the host's crates: where the controllers run
 //! ([`Mode`], [`HilMode`]), how the processes wait ([`Wait`]) and step ([`Trigger`]), who
 //! carries the neighbour samples ([`Neighbours`]), which controller ([`ControllerKind`]) in which
-//! float type ([`FloatType`]), and the run's name ([`valid_run_name`]).
+//! float type ([`FloatType`]), the board a firmware image runs on ([`Board`]), and the run's
+//! name ([`valid_run_name`]).
 //!
 //! Every name here is kebab-case, the same in `summary.json`, on the command line and in a sweep
 //! file. With the `clap` feature: the agent process's one command line ([`AgentArgs`]), parsed
@@ -152,6 +153,26 @@ pub enum FloatType {
     F32,
 }
 
+/// The emulated board a firmware image runs on under QEMU (docs/PORTING.md's matrix): each
+/// name is QEMU's machine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Board {
+    /// MPS2 AN385: a Cortex-M3, no FPU (the firmware's floats in software).
+    Mps2An385,
+    /// MPS2 AN386: a Cortex-M4F, single-precision FPU.
+    #[default]
+    Mps2An386,
+    /// MPS2 AN500: a Cortex-M7, double-precision FPU (the firmware computes in f64).
+    Mps2An500,
+}
+
+impl Board {
+    /// Every board, in the order of docs/PORTING.md's matrix.
+    pub const ALL: [Self; 3] = [Self::Mps2An385, Self::Mps2An386, Self::Mps2An500];
+}
+
 /// The longest run name: it is part of every iceoryx2 file name of the run.
 pub const MAX_RUN_NAME: usize = 32;
 
@@ -207,6 +228,7 @@ mod tests {
         same::<Neighbours>();
         same::<ControllerKind>();
         same::<FloatType>();
+        same::<Board>();
     }
 
     #[test]

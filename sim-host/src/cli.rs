@@ -105,7 +105,7 @@ pub struct RunArgs {
     /// only, the agents themselves, peer to peer (docs/HIL.md).
     #[arg(long, value_enum)]
     pub neighbours: Option<Neighbours>,
-    /// Agents whose controller is the firmware image on a Cortex-M4F under QEMU, one QEMU each,
+    /// Agents whose controller is the firmware image under QEMU (`--firmware-board`), one QEMU each,
     /// over a serial link (processor in the loop): agent numbers separated by commas, or `all`.
     #[arg(long, value_name = "AGENTS")]
     pub firmware: Option<String>,
@@ -113,6 +113,10 @@ pub struct RunArgs {
     /// `cd firmware && cargo build --release`).
     #[arg(long, value_name = "PATH")]
     pub firmware_image: Option<PathBuf>,
+    /// The QEMU board `--firmware` agents boot on (default `mps2-an386`, the Cortex-M4F); the
+    /// default image is that board's build (docs/PORTING.md).
+    #[arg(long, value_enum, value_name = "BOARD")]
+    pub firmware_board: Option<settings::Board>,
     /// An agent whose controller is the firmware on a board behind a serial port (921,600 baud,
     /// 8N1), as AGENT=PORT (e.g. `1=/dev/ttyUSB0`); once per such agent.
     #[arg(long, value_name = "AGENT=PORT")]

@@ -50,7 +50,7 @@ fn output_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
 }
 
 /// The flags that only a HIL mode uses, and whether each was given.
-fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 16] {
+fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 17] {
     [
         ("--remote", args.remote.is_some()),
         ("--agent-commands", args.agent_commands.is_some()),
@@ -60,6 +60,7 @@ fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 16] {
         ("--firmware", args.firmware.is_some()),
         ("--firmware-serial", !args.firmware_serial.is_empty()),
         ("--firmware-image", args.firmware_image.is_some()),
+        ("--firmware-board", args.firmware_board.is_some()),
         ("--attach", args.attach),
         ("--run-name", args.run_name.is_some()),
         ("--token", args.token.is_some()),
@@ -115,6 +116,7 @@ fn hil_options(
         firmware: firmware.clone(),
         firmware_serial: firmware_serial.iter().map(|(id, _)| *id).collect(),
         firmware_image: args.firmware_image.is_some(),
+        firmware_board: args.firmware_board.is_some(),
         remote: remote.clone(),
     }
     .validate()?;
@@ -140,15 +142,11 @@ fn hil_options(
         path: PathBuf::from("(sim-host executable)"),
         cause,
     })?;
-    if !(firmware.is_empty() && firmware_serial.is_empty()) && args.float != sim::FloatType::F32 {
-        report::say!(
-            "note: --firmware agents compute in f32 (the Cortex-M4F's FPU), whatever --float says"
-        );
-    }
+    let firmware_board = args.firmware_board.unwrap_or_default();
     let firmware_image = args
         .firmware_image
         .clone()
-        .unwrap_or_else(pil_host::default_image);
+        .unwrap_or_else(|| pil_host::default_image(firmware_board));
     if !firmware.is_empty() {
         pil_host::check_image(&firmware_image).map_err(|cause| InputError::Firmware {
             flag: "--firmware-image",
@@ -195,6 +193,7 @@ fn hil_options(
                 incarnation: 0,
                 rt: args.rt,
                 firmware_image: None,
+                firmware_board,
                 firmware_serial: None,
             },
             firmware,

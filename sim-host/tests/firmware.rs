@@ -7,55 +7,32 @@ mod common;
 
 use common::{build_firmware, exe, firmware_dir, run_for, summary, temp_dir};
 use onboard::Rehearsal;
-use pil_host::Firmware;
+use pil_host::{ports, Firmware};
+use settings::Board;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::OnceLock;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-/// The firmware's images, built once per test process.
+/// The Cortex-M4F's firmware image `name`.
 fn image(name: &str) -> PathBuf {
-    static IMAGES: OnceLock<std::collections::HashMap<String, PathBuf>> = OnceLock::new();
-    IMAGES.get_or_init(|| build_firmware(&[]))[name].clone()
+    board_image(Board::Mps2An386, name)
 }
 
-/// Runs the self-test under QEMU (the same machine as `cargo run --release`); its UART output
-/// and whether it exited 0. A QEMU that fails
-/// shows its own stderr.
-fn run_rehearsal() -> (String, bool) {
-    let mut qemu = pil_host::qemu(&image("rehearsal"), &["-serial", "stdio"])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("qemu-system-arm is installed (bash scripts/setup.sh --tests)");
-    let started = Instant::now();
-    while qemu.try_wait().unwrap().is_none() {
-        if started.elapsed() > Duration::from_secs(120) {
-            let _ = qemu.kill();
-            let out = qemu.wait_with_output().unwrap();
-            panic!(
-                "the firmware did not finish within 120 s; QEMU's stderr:\n{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let out = qemu.wait_with_output().unwrap();
-    // The UART ends its lines with CR LF.
-    let stdout = String::from_utf8_lossy(&out.stdout).replace('\r', "");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    (
-        format!("{stdout}\nQEMU ({}) stderr:\n{stderr}", out.status),
-        out.status.success(),
-    )
+/// `board`'s firmware image `name`, built as `pil_host::build_of` says (the recipe
+/// docs/PORTING.md gives).
+fn board_image(board: Board, name: &str) -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map_or_else(|| firmware_dir().join("target"), PathBuf::from);
+    let args = pil_host::build_of(board).cargo_args(&target);
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    build_firmware(&args)[name].clone()
 }
 
-/// The self-test's literal-form sequence on the host: the first step alone (the firmware
+/// The self-test's literal-form sequence on the host in `F`: the first step alone (the firmware
 /// measures its stack on it), then the remaining 2,999 ticks.
-fn host_bits() -> String {
-    let mut r = Rehearsal::<f32>::paper_agent1();
+fn host_bits<F: onboard::Num>() -> String {
+    let mut r = Rehearsal::<F>::paper_agent1();
     let (m, s) = r.inputs();
     let first = r.core_mut().step(&m, &s).unwrap();
     r.apply(&first);
@@ -73,104 +50,6 @@ fn figure(out: &str, line: &str, key: &str) -> u64 {
         .find_map(|l| l.split_once(key))
         .and_then(|(_, rest)| rest.trim().split([' ', ',']).next()?.parse().ok())
         .unwrap_or_else(|| panic!("no `{line}` … `{key}` figure in:\n{out}"))
-}
-
-/// The figures docs/PORTING.md documents (its `firmware-figures` table): name → value.
-fn documented() -> std::collections::HashMap<String, u64> {
-    let doc =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/PORTING.md"))
-            .unwrap();
-    let table = doc
-        .split_once("<!-- firmware-figures")
-        .expect("docs/PORTING.md has the firmware-figures table")
-        .1;
-    table
-        .lines()
-        .skip_while(|l| !l.starts_with('|'))
-        .take_while(|l| l.starts_with('|'))
-        .filter_map(|l| {
-            let cells: Vec<&str> = l.split('|').map(str::trim).collect();
-            let value = cells.get(2)?.replace(',', "").parse().ok()?;
-            Some((cells[1].to_owned(), value))
-        })
-        .collect()
-}
-
-/// The bytes of the step's code and its math in the self-test's image (where the step is a
-/// function of its own): the symbols of the core and `trig`, their error formatting aside, as
-/// `firmware/size-report.sh` counts them.
-fn step_flash() -> u64 {
-    let nm = Command::new("arm-none-eabi-nm")
-        .args(["-S", "-C"])
-        .arg(image("rehearsal"))
-        .output()
-        .expect("arm-none-eabi-nm is installed (bash scripts/setup.sh --tests)");
-    String::from_utf8_lossy(&nm.stdout)
-        .lines()
-        .filter_map(|l| {
-            let mut parts = l.splitn(4, ' ');
-            let (_, size, kind, name) =
-                (parts.next()?, parts.next()?, parts.next()?, parts.next()?);
-            let core = name.starts_with("controller::")
-                || name.starts_with("<controller::")
-                || name.starts_with("trig::")
-                || name.contains("as controller::")
-                || name.contains("Ticked");
-            (kind.eq_ignore_ascii_case("t") && core && !name.contains("fmt"))
-                .then(|| u64::from_str_radix(size, 16).ok())
-                .flatten()
-        })
-        .sum()
-}
-
-#[test]
-fn the_self_test_converges_matches_the_host_bit_for_bit_and_its_figures_are_documented() {
-    let (out, ok) = run_rehearsal();
-    assert!(ok, "the firmware reported failure:\n{out}");
-    assert!(out.lines().any(|l| l == "PASS"), "{out}");
-    let target = out
-        .lines()
-        .find(|l| l.starts_with("bits "))
-        .unwrap_or_else(|| panic!("no bits line in:\n{out}"));
-    assert_eq!(target, host_bits(), "target and host f32 runs differ");
-    // A loop that overran for real would overrun every tick; a few come from the VM's pauses,
-    // during which QEMU's clock jumps (the firmware's PASS allows 1 %).
-    for form in ["literal", "chain-rule"] {
-        assert!(figure(&out, form, "overruns") <= 30, "{out}");
-    }
-    let doc = documented();
-    let measured = [
-        (
-            "literal step, instructions",
-            figure(&out, "literal:", "instructions per step"),
-        ),
-        (
-            "chain-rule step, instructions",
-            figure(&out, "chain-rule:", "instructions per step"),
-        ),
-        (
-            "stack of one step, bytes",
-            figure(&out, "literal:", "stack of one step"),
-        ),
-        (
-            "controller state, bytes",
-            figure(&out, "controller state:", "controller state:"),
-        ),
-        ("step and its math, flash bytes", step_flash()),
-    ];
-    for (name, value) in measured {
-        let want = *doc
-            .get(name)
-            .unwrap_or_else(|| panic!("docs/PORTING.md documents no `{name}`: {doc:?}"));
-        // 3 %: the instruction estimate moves by a SysTick count (40 instructions) at most;
-        // more means the code changed and the documented figure is stale.
-        let band = want.div_ceil(33);
-        assert!(
-            value.abs_diff(want) <= band,
-            "{name}: measured {value}, docs/PORTING.md says {want} (±{band}): re-measure with \
-             firmware/size-report.sh and update the table"
-        );
-    }
 }
 
 /// A lockstep run of the paper scenario for `duration` s with the agents `firmware` as firmware,
@@ -248,6 +127,93 @@ fn the_paper_run_with_agent_1_as_firmware_equals_the_in_process_f32_run_byte_for
     );
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("## Firmware in the loop"), "{report}");
+}
+
+/// The self-test on `board` passes at its fixed rate, its literal run's bits are the host's in
+/// `F`, and its figures are docs/PORTING.md's row (`bash scripts/ports.sh` writes it).
+fn assert_self_test_on<F: onboard::Num>(board: Board, float: &str) {
+    let image = board_image(board, "rehearsal");
+    let (out, exited_0) =
+        ports::run_self_test(board, &image).unwrap_or_else(|e| panic!("{board:?}: {e}"));
+    assert!(
+        exited_0 && out.lines().any(|l| l == "PASS"),
+        "{board:?}:\n{out}"
+    );
+    assert!(
+        out.contains(&format!("agent 1 of the paper, {float},")),
+        "{out}"
+    );
+    let bits = out.lines().find(|l| l.starts_with("bits ")).unwrap_or("");
+    assert_eq!(
+        bits,
+        host_bits::<F>(),
+        "{board:?}: target and host {float} runs differ"
+    );
+    // A loop that overran for real would overrun every tick; a few come from the VM's pauses,
+    // during which QEMU's clock jumps (the firmware's PASS allows 1 %).
+    for form in ["literal", "chain-rule"] {
+        assert!(figure(&out, form, "overruns") <= 30, "{out}");
+    }
+    let port = ports::Port::of(board, &out, exited_0, &image).unwrap_or_else(|e| panic!("{e}"));
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/PORTING.md"))
+            .unwrap();
+    if let Err(e) = port.check_documented(&doc) {
+        panic!("{e}: re-measure with bash scripts/ports.sh");
+    }
+}
+
+#[test]
+fn the_cortex_m4f_self_test_matches_the_host_bit_for_bit_and_its_figures_are_documented() {
+    assert_self_test_on::<f32>(Board::Mps2An386, "f32");
+}
+
+/// A 2 s lockstep paper run with agent 1 on `board`'s firmware, whose CSV must equal the
+/// in-process run's in `float` byte for byte.
+fn assert_pil_on(board: Board, float: &str, name: &str) {
+    let pil = board_image(board, "pil");
+    let board_name = settings::flag_value(&board);
+    let args = [
+        "--float",
+        float,
+        "--firmware",
+        "1",
+        "--firmware-board",
+        &board_name,
+        "--firmware-image",
+        pil.to_str().unwrap(),
+    ];
+    let out = run_for(name, "", "2", &args);
+    let reference = run_for(
+        &format!("{name}-ref"),
+        "",
+        "2",
+        &["--float", float, "--mode", "in-process"],
+    );
+    assert!(
+        csv(&out) == csv(&reference),
+        "{board:?}: timeseries.csv differs from the in-process {float} run's"
+    );
+    assert_eq!(
+        firmware_summary(&out, 0)["step_instructions"]["count"],
+        2_001
+    );
+}
+
+#[test]
+fn the_cortex_m7_computes_the_paper_run_in_f64_byte_for_byte() {
+    // The Cortex-M7's double-precision FPU: the self-test in f64 gives the host's f64 bits, and
+    // agent 1 of the paper on it gives the in-process f64 run's CSV, the project's headline run.
+    assert_self_test_on::<f64>(Board::Mps2An500, "f64");
+    assert_pil_on(Board::Mps2An500, "f64", "pil-m7");
+}
+
+#[test]
+fn the_cortex_m3_in_software_float_gives_the_f32_run_bit_for_bit() {
+    // No FPU: every float operation is a compiler-builtins call, IEEE 754 rounding to nearest as
+    // the hardware's, so the bits are the Cortex-M4F's and the host's.
+    assert_self_test_on::<f32>(Board::Mps2An385, "f32");
+    assert_pil_on(Board::Mps2An385, "f32", "pil-m3");
 }
 
 #[test]
@@ -341,11 +307,16 @@ fn the_firmware_goes_safe_when_its_link_falls_silent() {
     let spec = &scenario.agents[0];
     let x0 = sim::bank::initial_tips(&scenario)[0];
     let socket = temp_dir("pilsafe").join("uart.sock");
-    let mut fw = Firmware::boot(&image("pil"), socket, None).expect("the firmware boots");
-    let setup = pil_host::setup_of(&scenario, spec, x0, sim::ControllerKind::Paper)
+    let mut fw =
+        Firmware::boot(Board::Mps2An386, &image("pil"), socket, None).expect("the firmware boots");
+    assert_eq!(
+        fw.float(),
+        sim::FloatType::F32,
+        "the Cortex-M4F's firmware says f32"
+    );
+    fw.set_up(&scenario, spec, x0, sim::ControllerKind::Paper)
         .unwrap()
         .unwrap();
-    fw.setup(setup).unwrap();
     let m = shared::Measurement {
         tick: 0,
         t: 0.0,
@@ -493,7 +464,7 @@ fn the_firmware_builds_and_links_for_the_stm32f407_board() {
 fn a_board_behind_a_serial_port_runs_the_same_as_in_process() {
     // QEMU's UART on a pseudo-terminal stands in for a board's USB-serial adapter: the agent
     // process opens it as it would /dev/ttyUSB0.
-    let mut qemu = pil_host::qemu(&image("pil"), &["-serial", "pty"])
+    let mut qemu = pil_host::qemu(Board::Mps2An386, &image("pil"), &["-serial", "pty"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())

@@ -487,6 +487,7 @@ fn run_hil(
                 incarnation: 0,
                 rt: false,
                 firmware_image: None,
+                firmware_board: settings::Board::default(),
                 firmware_serial: None,
             },
             firmware: Vec::new(),

@@ -5,6 +5,7 @@
 //! The script only runs commands; every figure is picked and formatted here.
 
 use crate::{IpcFigures, ScaleRow, StepFigures};
+use pil_host::ports::Port;
 use serde::de::DeserializeOwned;
 use serde::Deserialize;
 use settings::Wait;
@@ -369,13 +370,31 @@ fn firmware(runs: &Runs) -> Result<String, NumbersError> {
         .iter()
         .map(|f| f.link_round_trip.p50_us)
         .fold(f64::NAN, f64::max);
+    // `ports --json` (scripts/ports.sh's measurements): the Cortex-M4F's row, then the others.
+    let ports: Vec<Port> = read(&runs.dir.join("ports.json"))?;
+    let m4f = ports
+        .iter()
+        .find(|p| p.board == pil_host::ports::board_name(settings::Board::Mps2An386))
+        .ok_or_else(|| runs.missing("ports.json", "the mps2-an386 row"))?;
+    let others: Vec<String> = ports
+        .iter()
+        .filter(|p| p.board != m4f.board)
+        .map(|p| {
+            format!(
+                "{} ({}, {}) {}",
+                p.board, p.test.core, p.test.float, p.test.literal.mean
+            )
+        })
+        .collect();
+    let t = &m4f.test;
     Ok(format!(
-        "{} instructions per literal-form f32 step ({} chain-rule), {} bytes of stack, {} bytes of\n  controller state, {} bytes of flash for the step and its math (self-test, QEMU instruction count).\n  Processor in the loop (`--float f32 --firmware 1`, lockstep, 20 s): {} s; link round trip {:.1} ms p50, {:.1} ms p99,\n  {} bytes per tick, the step {} instructions (p50); all six agents on firmware: link p50 up to {:.1} ms",
-        f("fw_literal")?,
-        f("fw_chain")?,
-        f("fw_stack")?,
-        f("fw_state")?,
-        f("fw_flash")?,
+        "{} instructions per literal-form f32 step ({} chain-rule), {} bytes of stack, {} bytes of\n  controller state, {} bytes of flash for the step and its math (self-test, QEMU instruction count;\n  `bash scripts/ports.sh`); literal steps on the other boards: {}.\n  Processor in the loop (`--float f32 --firmware 1`, lockstep, 20 s): {} s; link round trip {:.1} ms p50, {:.1} ms p99,\n  {} bytes per tick, the step {} instructions (p50); all six agents on firmware: link p50 up to {:.1} ms",
+        t.literal.mean,
+        t.chain_rule.mean,
+        t.literal.stack,
+        t.state,
+        m4f.flash,
+        others.join(", "),
         f("pil1_s")?,
         fw.link_round_trip.p50_us / 1e3,
         fw.link_round_trip.p99_us / 1e3,

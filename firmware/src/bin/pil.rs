@@ -1,4 +1,5 @@
-//! The processor-in-the-loop controller: one agent's core at 1 kHz, driven over the UART by a
+//! The processor-in-the-loop controller: one agent's core (in [`Float`], which its hello names)
+//! at 1 kHz, driven over the UART by a
 //! `sim-host run --firmware` (the protocol of the `pil` crate, docs/PORTING.md). Frames are
 //! decoded as their bytes arrive; a step waits for the next timer tick, runs, and its reply goes
 //! out at once. A link silent for 100 ticks makes the controller command zero torque until the
@@ -8,11 +9,11 @@
 
 use controller::shared::MAX_NEIGHBOURS;
 use cortex_m_rt::entry;
-use firmware::{board, clock};
+use firmware::{board, clock, Float};
 use pil::{Decoder, FromTarget, Target, ToTarget, MAX_FRAME};
 
 /// Encodes and sends one frame.
-fn send(msg: &FromTarget) {
+fn send(msg: &FromTarget<Float>) {
     let mut frame = [0u8; MAX_FRAME];
     // Every target message fits a frame (`pil`'s tests); an encoding error would send nothing,
     // and the host's time-out would report the agent lost.
@@ -26,12 +27,12 @@ fn main() -> ! {
     let cp = cortex_m::Peripherals::take().expect("peripherals are taken once");
     board::init();
     clock::start(cp.SYST);
-    let mut target = Target::<MAX_NEIGHBOURS>::default();
+    let mut target = Target::<Float, MAX_NEIGHBOURS>::default();
     let mut decoder = Decoder::default();
     let mut seen = clock::ticks();
     loop {
         while let Some(b) = board::receive() {
-            if let Some(frame) = decoder.push::<ToTarget>(b) {
+            if let Some(frame) = decoder.push::<ToTarget<Float>>(b) {
                 if let Some(answer) = target.receive(frame) {
                     send(&answer);
                 }

@@ -1,5 +1,5 @@
-//! The self-test: agent 1's core in f32 at 1 kHz (SysTick) in closed loop against its on-board
-//! f32 arm for 3 s, once in each form of (15). Prints on the UART the run's figures (instructions
+//! The self-test: agent 1's core in the firmware's float at 1 kHz (SysTick) in closed loop
+//! against its on-board arm in that float for 3 s, once in each form of (15). Prints on the UART the run's figures (instructions
 //! per step, the stack of one step, overruns), the exact bits of the literal run's final state
 //! for the host to compare, and PASS only if both runs converged and overran on at most 1 % of
 //! their ticks. (Under QEMU a pause of the machine running it makes the virtual clock jump while
@@ -11,7 +11,7 @@
 use controller::Form;
 use core::hint::black_box;
 use cortex_m_rt::entry;
-use firmware::{board, clock, say, stack};
+use firmware::{board, clock, say, stack, Float, FLOAT};
 use onboard::{Core, Rehearsal, Report};
 
 /// Ticks per run (1 ms each).
@@ -19,7 +19,7 @@ const TICKS: u64 = 3000;
 
 /// What one run showed.
 struct Figures {
-    report: Report<f32>,
+    report: Report<Float>,
     /// Mean and largest instructions of one step.
     mean: u64,
     max: u32,
@@ -30,7 +30,7 @@ struct Figures {
 }
 
 fn run(form: Form) -> Figures {
-    let mut r = Rehearsal::<f32>::paper_agent1_in(form);
+    let mut r = Rehearsal::<Float>::paper_agent1_in(form);
     let mut seen = clock::wait_after(clock::ticks());
     // The first step, on a painted stack.
     let (m, s) = r.inputs();
@@ -64,7 +64,10 @@ fn main() -> ! {
     let cp = cortex_m::Peripherals::take().expect("peripherals are taken once");
     board::init();
     clock::start(cp.SYST);
-    say!("firmware: agent 1 of the paper, f32, {TICKS} ticks at 1 kHz (SysTick) per form, Cortex-M4F");
+    say!(
+        "firmware: agent 1 of the paper, {FLOAT}, {TICKS} ticks at 1 kHz (SysTick) per form, {}",
+        board::CORE
+    );
     let literal = run(Form::Literal);
     let chain_rule = run(Form::ChainRule);
     let mut passed = true;
@@ -86,8 +89,8 @@ fn main() -> ! {
         passed &= r.passed() && u64::from(f.overruns) <= TICKS / 100;
     }
     say!(
-        "controller state: {} bytes (Agent<f32, Masses, Ticked, P = 2, N = 3>)",
-        core::mem::size_of::<Core<f32>>()
+        "controller state: {} bytes (Agent<{FLOAT}, Masses, Ticked, P = 2, N = 3>)",
+        core::mem::size_of::<Core<Float>>()
     );
     let r = &literal.report;
     say!(

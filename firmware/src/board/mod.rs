@@ -1,20 +1,24 @@
-//! The board: its UART (a byte queue filled by the receive interrupt), its clock and how the
-//! program ends. One module per board, chosen by a cargo feature; the same interface for each.
+//! The board: its UART (a byte queue filled by the receive interrupt), its clock, its core's
+//! name and how the program ends. One module per board family, chosen by a cargo feature; the
+//! same interface for each (`init`, `send`, `exit`, `CLOCK_HZ`, `INSTRUCTIONS_PER_COUNT`,
+//! `CORE`): a new board is one file here and its memory map in `memory/`.
 
 use heapless::spsc::{Consumer, Producer, Queue};
 
-#[cfg(feature = "mps2-an386")]
-mod mps2_an386;
-#[cfg(feature = "mps2-an386")]
-pub use mps2_an386::{exit, init, send, CLOCK_HZ, INSTRUCTIONS_PER_COUNT};
+#[cfg(feature = "mps2")]
+mod mps2;
+#[cfg(feature = "mps2")]
+pub use mps2::{exit, init, send, CLOCK_HZ, CORE, INSTRUCTIONS_PER_COUNT};
 
-#[cfg(all(feature = "stm32f407", not(feature = "mps2-an386")))]
+#[cfg(all(feature = "stm32f407", not(feature = "mps2")))]
 mod stm32f407;
-#[cfg(all(feature = "stm32f407", not(feature = "mps2-an386")))]
-pub use stm32f407::{exit, init, send, CLOCK_HZ, INSTRUCTIONS_PER_COUNT};
+#[cfg(all(feature = "stm32f407", not(feature = "mps2")))]
+pub use stm32f407::{exit, init, send, CLOCK_HZ, CORE, INSTRUCTIONS_PER_COUNT};
 
-#[cfg(not(any(feature = "mps2-an386", feature = "stm32f407")))]
-compile_error!("choose a board: feature `mps2-an386` (the default) or `stm32f407`");
+#[cfg(not(any(feature = "mps2", feature = "stm32f407")))]
+compile_error!(
+    "choose a board: feature `mps2-an386` (the default), `mps2-an385`, `mps2-an500` or `stm32f407`"
+);
 
 /// The receive queue's slots: two of the largest frames, and the one slot heapless keeps empty
 /// to tell a full queue from an empty one.

@@ -8,6 +8,9 @@ use stm32f4xx_hal::pac::{self, interrupt};
 use stm32f4xx_hal::prelude::*;
 use stm32f4xx_hal::serial::{config::Config, Rx, Tx};
 
+/// The core, as the self-test names it.
+pub const CORE: &str = "Cortex-M4F (STM32F407)";
+
 /// SysTick's clock: the 168 MHz core clock.
 pub const CLOCK_HZ: u32 = 168_000_000;
 /// SysTick counts core cycles here: what `clock::instructions` reports on this board are

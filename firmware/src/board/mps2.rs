@@ -1,7 +1,19 @@
-//! QEMU's MPS2 AN386 board: a Cortex-M4F at 25 MHz, CMSDK APB UART0 at 0x4000_4000 with its
-//! receive interrupt on IRQ 0 (QEMU's `mps2.c`), and semihosting, used only to end the program.
+//! QEMU's MPS2 boards AN385 (Cortex-M3), AN386 (Cortex-M4F) and AN500 (Cortex-M7): one memory
+//! map and one set of devices (QEMU's `mps2.c` models them alike): the core at 25 MHz, CMSDK
+//! APB UART0 at 0x4000_4000 with its receive interrupt on IRQ 0, and semihosting, used only to
+//! end the program.
 
 use core::ptr::{read_volatile, write_volatile};
+
+/// The core, as the self-test names it.
+#[cfg(feature = "mps2-an385")]
+pub const CORE: &str = "Cortex-M3 (MPS2 AN385)";
+/// The core, as the self-test names it.
+#[cfg(feature = "mps2-an386")]
+pub const CORE: &str = "Cortex-M4F (MPS2 AN386)";
+/// The core, as the self-test names it.
+#[cfg(feature = "mps2-an500")]
+pub const CORE: &str = "Cortex-M7 (MPS2 AN500)";
 
 /// SysTick's clock: 25 MHz.
 pub const CLOCK_HZ: u32 = 25_000_000;

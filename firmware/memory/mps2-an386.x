@@ -1,6 +1,0 @@
-/* QEMU mps2-an386: 4 MiB of flash at 0, 4 MiB of RAM at 0x20000000. */
-MEMORY
-{
-  FLASH : ORIGIN = 0x00000000, LENGTH = 4M
-  RAM   : ORIGIN = 0x20000000, LENGTH = 4M
-}

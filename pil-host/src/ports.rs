@@ -1,0 +1,438 @@
+//! The porting matrix (docs/PORTING.md): each board's firmware built as [`build_of`] says, its
+//! self-test run under QEMU, the figures it prints read back ([`SelfTest`]), the flash of its
+//! step counted ([`step_flash`]), one [`Port`] each, whose [`Port::row`] is the table's row.
+
+use crate::{build_of, qemu, FirmwareBuild};
+use serde::{Deserialize, Serialize};
+use settings::Board;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// How long a self-test may run (3 s of its own clock per form, plus QEMU's start and the VM).
+pub const SELF_TEST_LIMIT: Duration = Duration::from_secs(120);
+
+/// Why a board's row could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum PortError {
+    /// cargo or QEMU could not be started.
+    #[error("starting {what}")]
+    Start {
+        /// What.
+        what: String,
+        /// Why.
+        #[source]
+        cause: std::io::Error,
+    },
+    /// The build (or its lint) failed.
+    #[error("{board:?}: cargo failed on the firmware:\n{stderr}")]
+    Build {
+        /// The board.
+        board: Board,
+        /// cargo's words.
+        stderr: String,
+    },
+    /// The self-test ran past [`SELF_TEST_LIMIT`].
+    #[error("{board:?}: the self-test ran past {SELF_TEST_LIMIT:?}")]
+    Hung {
+        /// The board.
+        board: Board,
+    },
+    /// The self-test's output lacks a figure.
+    #[error("the self-test printed no `{0}`")]
+    Missing(&'static str),
+    /// A documented row's cell is not what was measured.
+    #[error("{board}: docs/PORTING.md's `{cell}` is {documented:?}, measured {measured:?}")]
+    Stale {
+        /// The board's name.
+        board: String,
+        /// The column.
+        cell: &'static str,
+        /// What the table says (`None`: no row for the board).
+        documented: Option<String>,
+        /// What was measured.
+        measured: String,
+    },
+}
+
+/// The firmware's own folder (its workspace).
+pub fn firmware_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware")
+}
+
+/// The firmware's target folder: `$CARGO_TARGET_DIR` when set, else the firmware's `target/`.
+pub fn firmware_target() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map_or_else(|| firmware_dir().join("target"), PathBuf::from)
+}
+
+/// Builds `board`'s firmware; where its images are.
+pub fn build(board: Board) -> Result<FirmwareBuild, PortError> {
+    cargo(board, &["build", "--release"], &[])?;
+    Ok(build_of(board))
+}
+
+/// Lints `board`'s firmware as it is built (`cargo clippy`, warnings denied).
+pub fn lint(board: Board) -> Result<(), PortError> {
+    cargo(board, &["clippy", "--release"], &["--", "-D", "warnings"])
+}
+
+/// Runs cargo's `command` in the firmware's folder with `board`'s build arguments, then `tail`.
+fn cargo(board: Board, command: &[&str], tail: &[&str]) -> Result<(), PortError> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let o = Command::new(&cargo)
+        .current_dir(firmware_dir())
+        .args(command)
+        .args(build_of(board).cargo_args(&firmware_target()))
+        .args(tail)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|cause| PortError::Start { what: cargo, cause })?;
+    if !o.status.success() {
+        return Err(PortError::Build {
+            board,
+            stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+        });
+    }
+    Ok(())
+}
+
+/// Runs the self-test `image` on `board` under QEMU: its UART's lines (CR LF made LF) and
+/// whether QEMU exited 0 (the firmware's PASS).
+pub fn run_self_test(board: Board, image: &Path) -> Result<(String, bool), PortError> {
+    let mut q = qemu(board, image, &["-serial", "stdio"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|cause| PortError::Start {
+            what: crate::QEMU.into(),
+            cause,
+        })?;
+    let started = Instant::now();
+    while matches!(q.try_wait(), Ok(None)) {
+        if started.elapsed() > SELF_TEST_LIMIT {
+            let _ = q.kill();
+            let _ = q.wait();
+            return Err(PortError::Hung { board });
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = q.wait_with_output().map_err(|cause| PortError::Start {
+        what: crate::QEMU.into(),
+        cause,
+    })?;
+    let text = String::from_utf8_lossy(&out.stdout).replace('\r', "");
+    Ok((text, out.status.success()))
+}
+
+/// The bytes of the step's code and its math in the self-test image (where the step is a
+/// function of its own): the symbols of the core and `trig`, their error formatting aside.
+pub fn step_flash(image: &Path) -> Result<u64, PortError> {
+    const NM: &str = "arm-none-eabi-nm";
+    let o = Command::new(NM)
+        .args(["-S", "-C"])
+        .arg(image)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|cause| PortError::Start {
+            what: NM.into(),
+            cause,
+        })?;
+    Ok(String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter_map(|l| {
+            let mut parts = l.splitn(4, ' ');
+            let (_, size, kind, name) =
+                (parts.next()?, parts.next()?, parts.next()?, parts.next()?);
+            let core = name.starts_with("controller::")
+                || name.starts_with("<controller::")
+                || name.starts_with("trig::")
+                || name.contains("as controller::")
+                || name.contains("Ticked");
+            (kind.eq_ignore_ascii_case("t") && core && !name.contains("fmt"))
+                .then(|| u64::from_str_radix(size, 16).ok())
+                .flatten()
+        })
+        .sum())
+}
+
+/// One board measured: its self-test and its step's flash.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Port {
+    /// QEMU's machine.
+    pub board: String,
+    /// What the self-test printed; `passed` only if QEMU also exited 0.
+    pub test: SelfTest,
+    /// [`step_flash`] of the self-test image, bytes.
+    pub flash: u64,
+}
+
+impl Port {
+    /// Builds `board`'s firmware, runs its self-test and counts its step's flash.
+    pub fn measure(board: Board) -> Result<Self, PortError> {
+        let image = build(board)?.image(&firmware_target(), "rehearsal");
+        let (out, exited_0) = run_self_test(board, &image)?;
+        Self::of(board, &out, exited_0, &image)
+    }
+
+    /// The row of `board` whose self-test printed `out` (QEMU exiting 0 or not) from `image`.
+    pub fn of(board: Board, out: &str, exited_0: bool, image: &Path) -> Result<Self, PortError> {
+        let mut test = SelfTest::parse(out)?;
+        test.passed &= exited_0;
+        Ok(Self {
+            board: board_name(board).to_owned(),
+            test,
+            flash: step_flash(image)?,
+        })
+    }
+
+    /// docs/PORTING.md's row.
+    pub fn row(&self) -> String {
+        let (t, n) = (&self.test, group);
+        format!(
+            "| {} | {} | {} | {} ({}) | {} ({}) | {} B | {} B | {} B | {} |",
+            self.board,
+            t.core,
+            t.float,
+            n(t.literal.mean),
+            n(t.literal.max),
+            n(t.chain_rule.mean),
+            n(t.chain_rule.max),
+            n(t.literal.stack),
+            n(t.state),
+            n(self.flash),
+            if t.passed { "PASS" } else { "FAIL" }
+        )
+    }
+
+    /// Checks `doc`'s row for this board (the table after its `<!-- ports-table -->`) against
+    /// this measurement: every cell equal, the instruction counts within 3 % (the mean moves by a
+    /// SysTick count, 40 instructions, as the VM's pauses fall; more means the code changed).
+    pub fn check_documented(&self, doc: &str) -> Result<(), PortError> {
+        let stale = |cell, documented: Option<&str>, measured: &str| PortError::Stale {
+            board: self.board.clone(),
+            cell,
+            documented: documented.map(str::to_owned),
+            measured: measured.to_owned(),
+        };
+        let measured = self.row();
+        let start = format!("| {} |", self.board);
+        let Some(documented) = doc.lines().find(|l| l.starts_with(&start)) else {
+            return Err(stale("row", None, &measured));
+        };
+        let cells =
+            |row: &str| -> Vec<String> { row.split('|').map(|c| c.trim().to_owned()).collect() };
+        let close = |a: &str, b: &str| {
+            let n = |s: &str| -> Vec<u64> {
+                s.replace(',', "")
+                    .split(|c: char| !c.is_ascii_digit())
+                    .filter_map(|x| x.parse().ok())
+                    .collect()
+            };
+            let (a, b) = (n(a), n(b));
+            a.len() == b.len()
+                && a.iter()
+                    .zip(&b)
+                    .all(|(x, y)| x.abs_diff(*y) <= y.div_ceil(33))
+        };
+        for (i, (d, m)) in cells(documented).iter().zip(cells(&measured)).enumerate() {
+            let cell = COLUMNS.get(i.wrapping_sub(1)).copied().unwrap_or("row");
+            let instructions = cell.starts_with("instructions") || cell.starts_with("chain");
+            if !(d == &m || instructions && close(d, &m)) {
+                return Err(stale(cell, Some(d), &m));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The table's columns.
+const COLUMNS: [&str; 9] = [
+    "board",
+    "core",
+    "float",
+    "instructions per step, literal (max)",
+    "chain rule (max)",
+    "stack of one step",
+    "controller state",
+    "step and its math, flash",
+    "self-test",
+];
+
+/// The table's head, its rows follow.
+pub fn table_head() -> String {
+    format!(
+        "| {} |\n|{}",
+        COLUMNS.join(" | "),
+        "---|".repeat(COLUMNS.len())
+    )
+}
+
+/// One form's figures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StepFigures {
+    /// Mean instructions of a step.
+    pub mean: u64,
+    /// The most instructions of a step.
+    pub max: u64,
+    /// Stack of one step, bytes.
+    pub stack: u64,
+}
+
+/// What a self-test printed.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SelfTest {
+    /// `PASS`.
+    pub passed: bool,
+    /// The float it computed in (`f32`, `f64`).
+    pub float: String,
+    /// The core, as the firmware names it.
+    pub core: String,
+    /// The literal form of (15).
+    pub literal: StepFigures,
+    /// The chain-rule form.
+    pub chain_rule: StepFigures,
+    /// The controller's state, bytes.
+    pub state: u64,
+    /// The literal run's bits line.
+    pub bits: String,
+}
+
+impl SelfTest {
+    /// Reads the self-test's lines.
+    pub fn parse(out: &str) -> Result<Self, PortError> {
+        let line = |start: &str, what| {
+            out.lines()
+                .find(|l| l.starts_with(start))
+                .ok_or(PortError::Missing(what))
+        };
+        let number = |l: &str, key: &str, what| {
+            l.split_once(key)
+                .and_then(|(_, rest)| rest.trim().split([' ', ',', ')']).next()?.parse().ok())
+                .ok_or(PortError::Missing(what))
+        };
+        let step = |form: &str| -> Result<StepFigures, PortError> {
+            let l = line(&format!("{form}: instructions"), "instructions per step")?;
+            Ok(StepFigures {
+                mean: number(l, "instructions per step", "instructions per step")?,
+                max: number(l, "(max", "the most instructions")?,
+                stack: number(l, "stack of one step", "stack of one step")?,
+            })
+        };
+        let head = line("firmware: agent 1 of the paper, ", "the heading")?;
+        let float = head
+            .trim_start_matches("firmware: agent 1 of the paper, ")
+            .split(',')
+            .next()
+            .unwrap_or_default()
+            .to_owned();
+        let core = head
+            .rsplit("per form, ")
+            .next()
+            .unwrap_or_default()
+            .to_owned();
+        Ok(Self {
+            passed: out.lines().any(|l| l == "PASS"),
+            float,
+            core,
+            literal: step("literal")?,
+            chain_rule: step("chain-rule")?,
+            state: number(
+                line("controller state:", "controller state")?,
+                "controller state:",
+                "controller state",
+            )?,
+            bits: line("bits ", "the bits line")?.to_owned(),
+        })
+    }
+}
+
+/// `board`'s name: QEMU's machine.
+pub fn board_name(board: Board) -> &'static str {
+    crate::machine(board).0
+}
+
+/// `v` with thousands separated by commas, as the docs write numbers.
+fn group(v: u64) -> String {
+    let s = v.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const OUT: &str = "firmware: agent 1 of the paper, f64, 3000 ticks at 1 kHz (SysTick) per form, Cortex-M7 (MPS2 AN500)
+literal: tracking error 0.104302 m -> 0.032433 m, peak |tau| 8.641 N m, overruns 0
+literal: instructions per step 1450 (max 1480), stack of one step 1280 bytes
+chain-rule: tracking error 0.104302 m -> 0.032433 m, peak |tau| 8.641 N m, overruns 0
+chain-rule: instructions per step 1506 (max 1520), stack of one step 1280 bytes
+controller state: 632 bytes (Agent<f64, Masses, Ticked, P = 2, N = 3>)
+bits ticks=3000 digest=a4b3b59927cf7c8c 3fa09b0d5683c311
+PASS
+";
+
+    #[test]
+    fn a_self_test_s_figures_are_read_back() {
+        let t = SelfTest::parse(OUT).unwrap();
+        assert!(t.passed);
+        assert_eq!(
+            (t.float.as_str(), t.core.as_str()),
+            ("f64", "Cortex-M7 (MPS2 AN500)")
+        );
+        assert_eq!(
+            t.literal,
+            StepFigures {
+                mean: 1450,
+                max: 1480,
+                stack: 1280
+            }
+        );
+        assert_eq!(t.chain_rule.mean, 1506);
+        assert_eq!(t.state, 632);
+        let port = Port {
+            board: board_name(Board::Mps2An500).into(),
+            test: t,
+            flash: 6_012,
+        };
+        let row = "| mps2-an500 | Cortex-M7 (MPS2 AN500) | f64 | 1,450 (1,480) | 1,506 (1,520) | 1,280 B | 632 B | 6,012 B | PASS |";
+        assert_eq!(port.row(), row);
+        let doc = format!("<!-- ports-table -->\n{}\n{row}\n", table_head());
+        port.check_documented(&doc).unwrap();
+        // An instruction count 2 % off is the clock's; 4 % off, or a byte, is a stale table.
+        let near = doc.replace("1,506 (1,520)", "1,530 (1,520)");
+        port.check_documented(&near).unwrap();
+        for (from, to, cell) in [
+            ("1,506 (1,520)", "1,570 (1,520)", "chain rule (max)"),
+            ("1,280 B", "1,284 B", "stack of one step"),
+            ("6,012 B", "6,013 B", "step and its math, flash"),
+            ("| PASS |", "| FAIL |", "self-test"),
+            ("| f64 |", "| f32 |", "float"),
+        ] {
+            let stale = doc.replace(from, to);
+            assert!(
+                matches!(port.check_documented(&stale), Err(PortError::Stale { cell: c, .. }) if c == cell),
+                "{from} -> {to}"
+            );
+        }
+        let other = doc.replace("| mps2-an500 |", "| mps2-an385 |");
+        assert!(matches!(
+            port.check_documented(&other),
+            Err(PortError::Stale { cell: "row", .. })
+        ));
+        let failed = OUT.replace("PASS", "FAIL");
+        assert!(!SelfTest::parse(&failed).unwrap().passed);
+        let cut = OUT.replace("controller state", "state");
+        assert!(matches!(SelfTest::parse(&cut), Err(PortError::Missing(_))));
+        assert_eq!(group(23_576), "23,576");
+        assert_eq!(group(957), "957");
+    }
+}
