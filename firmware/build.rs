@@ -6,14 +6,20 @@ use std::{env, fs, path::PathBuf};
 
 fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
-    let board = if env::var_os("CARGO_FEATURE_STM32F407").is_some() {
-        "stm32f407"
+    let feature = |f: &str| env::var_os(format!("CARGO_FEATURE_{f}")).is_some();
+    // The memory map's file: the SSE-based boards have their own, the other MPS2 boards share.
+    let (memory, device_crate) = if feature("STM32F407") {
+        ("stm32f407", true)
+    } else if feature("MPS2_AN505") {
+        ("mps2-an505", false)
+    } else if feature("MPS3_AN547") {
+        ("mps3-an547", false)
     } else {
-        "mps2"
+        ("mps2", false)
     };
-    let memory = format!("memory/{board}.x");
+    let memory = format!("memory/{memory}.x");
     fs::copy(&memory, out.join("memory.x")).expect("the board's memory map copies");
-    if board == "mps2" {
+    if !device_crate {
         fs::write(out.join("device.x"), "").expect("device.x writes");
     }
     println!("cargo:rustc-link-search={}", out.display());

@@ -110,7 +110,7 @@ pub mod clock {
     #[inline(always)]
     pub fn instructions<R>(f: impl FnOnce() -> R) -> (R, u32) {
         let (r, n) = counts(f);
-        (r, n * crate::board::INSTRUCTIONS_PER_COUNT)
+        (r, crate::board::instructions(n))
     }
 }
 

@@ -49,6 +49,8 @@ pub fn machine(board: Board) -> (&'static str, &'static str) {
         Board::Mps2An385 => ("mps2-an385", "cortex-m3"),
         Board::Mps2An386 => ("mps2-an386", "cortex-m4"),
         Board::Mps2An500 => ("mps2-an500", "cortex-m7"),
+        Board::Mps2An505 => ("mps2-an505", "cortex-m33"),
+        Board::Mps3An547 => ("mps3-an547", "cortex-m55"),
     }
 }
 
@@ -74,8 +76,10 @@ pub fn qemu(board: Board, image: &Path, uart: &[&str]) -> Command {
 pub struct FirmwareBuild {
     /// Cargo's target.
     pub target: &'static str,
-    /// The features (with `--no-default-features`).
-    pub features: &'static str,
+    /// The board's feature (with `--no-default-features`).
+    pub feature: &'static str,
+    /// With the `f64` feature: the controller in double precision.
+    pub f64: bool,
     /// `--config` values on top of `firmware/.cargo/config.toml` (arrays there are appended to).
     pub config: &'static [&'static str],
     /// The folder of its own below the firmware's target folder, where a build would otherwise
@@ -90,7 +94,12 @@ impl FirmwareBuild {
             .into_iter()
             .map(Into::into)
             .collect();
-        a.extend(["--features".into(), self.features.into()]);
+        let features = if self.f64 {
+            format!("{},f64", self.feature)
+        } else {
+            self.feature.to_owned()
+        };
+        a.extend(["--features".into(), features.into()]);
         for c in self.config {
             a.extend(["--config".into(), (*c).into()]);
         }
@@ -115,40 +124,85 @@ impl FirmwareBuild {
     }
 }
 
-/// The firmware's build for `board`.
-pub fn build_of(board: Board) -> FirmwareBuild {
-    match board {
-        Board::Mps2An385 => FirmwareBuild {
-            target: "thumbv7m-none-eabi",
-            features: "mps2-an385",
-            config: &[],
-            folder: None,
-        },
-        Board::Mps2An386 => FirmwareBuild {
-            target: "thumbv7em-none-eabihf",
-            features: "mps2-an386",
-            config: &[],
-            folder: None,
-        },
-        // The AN386's target with the Cortex-M7's double-precision FPU, in f64; `cargo run`
-        // boots the AN500.
-        Board::Mps2An500 => FirmwareBuild {
-            target: "thumbv7em-none-eabihf",
-            features: "mps2-an500,f64",
-            config: &[
-                "target.thumbv7em-none-eabihf.rustflags=[\"-C\", \"target-cpu=cortex-m7\"]",
-                "target.thumbv7em-none-eabihf.runner=\"qemu-system-arm -cpu cortex-m7 -machine mps2-an500 -nographic -semihosting-config enable=on,target=native -icount shift=0 -kernel\"",
-            ],
-            folder: Some("mps2-an500"),
-        },
+/// One row of docs/PORTING.md's matrix: a board and the float its firmware computes in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Port {
+    /// The board.
+    pub board: Board,
+    /// The controller's float on it (the firmware's `f64` feature, or not).
+    pub float: FloatType,
+}
+
+impl Port {
+    /// Every port, in the matrix's order: each board in the float its FPU has (software float
+    /// where it has none), the Cortex-M55 in both of its FPU's.
+    pub const MATRIX: [Self; 6] = [
+        Self::new(Board::Mps2An385, FloatType::F32),
+        Self::new(Board::Mps2An386, FloatType::F32),
+        Self::new(Board::Mps2An500, FloatType::F64),
+        Self::new(Board::Mps2An505, FloatType::F32),
+        Self::new(Board::Mps3An547, FloatType::F32),
+        Self::new(Board::Mps3An547, FloatType::F64),
+    ];
+
+    const fn new(board: Board, float: FloatType) -> Self {
+        Self { board, float }
+    }
+
+    /// `board`'s port in `float` when the matrix has it, else the board's first (its hello then
+    /// names the float it computes in, and the host builds the agent in that one).
+    pub fn of(board: Board, float: FloatType) -> Self {
+        let mut ports = Self::MATRIX.into_iter().filter(|p| p.board == board);
+        let first = ports.clone().next().expect("every board has a port");
+        ports.find(|p| p.float == float).unwrap_or(first)
+    }
+
+    /// The firmware's build for this port.
+    pub fn build(self) -> FirmwareBuild {
+        let f64 = self.float == FloatType::F64;
+        let (target, feature, config, folder): (_, _, &'static [&'static str], _) =
+            match self.board {
+                Board::Mps2An385 => ("thumbv7m-none-eabi", "mps2-an385", &[], None),
+                Board::Mps2An386 => ("thumbv7em-none-eabihf", "mps2-an386", &[], None),
+                // The AN386's target with the Cortex-M7's double-precision FPU; `cargo run`
+                // boots the AN500.
+                Board::Mps2An500 => (
+                    "thumbv7em-none-eabihf",
+                    "mps2-an500",
+                    &[
+                        "target.thumbv7em-none-eabihf.rustflags=[\"-C\", \"target-cpu=cortex-m7\"]",
+                        "target.thumbv7em-none-eabihf.runner=\"qemu-system-arm -cpu cortex-m7 -machine mps2-an500 -nographic -semihosting-config enable=on,target=native -icount shift=0 -kernel\"",
+                    ],
+                    Some("mps2-an500"),
+                ),
+                Board::Mps2An505 => ("thumbv8m.main-none-eabihf", "mps2-an505", &[], None),
+                // The AN505's target tuned for the Cortex-M55 (its scheduling model, its
+                // double-precision FPU and Helium).
+                Board::Mps3An547 => (
+                    "thumbv8m.main-none-eabihf",
+                    "mps3-an547",
+                    &[
+                        "target.thumbv8m.main-none-eabihf.rustflags=[\"-C\", \"target-cpu=cortex-m55\"]",
+                        "target.thumbv8m.main-none-eabihf.runner=\"qemu-system-arm -cpu cortex-m55 -machine mps3-an547 -nographic -semihosting-config enable=on,target=native -icount shift=0 -kernel\"",
+                    ],
+                    Some(if f64 { "mps3-an547-f64" } else { "mps3-an547" }),
+                ),
+            };
+        FirmwareBuild {
+            target,
+            feature,
+            f64,
+            config,
+            folder,
+        }
     }
 }
 
-/// Where `board`'s build puts the processor-in-the-loop image ([`build_of`]): under
+/// Where `port`'s build puts the processor-in-the-loop image ([`Port::build`]): under
 /// `$CARGO_TARGET_DIR` when it is set (now, or when this program was built), else in the
 /// firmware's own `target/`.
-pub fn default_image(board: Board) -> PathBuf {
-    let build = build_of(board);
+pub fn default_image(port: Port) -> PathBuf {
+    let build = port.build();
     let candidates = [
         std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from),
         option_env!("CARGO_TARGET_DIR").map(PathBuf::from),
@@ -850,4 +904,32 @@ fn configure_serial(port: &std::fs::File) -> nix::Result<()> {
     termios::cfsetspeed(&mut t, BaudRate::B921600)?;
     termios::tcsetattr(port, SetArg::TCSANOW, &t)?;
     termios::tcflush(port, FlushArg::TCIOFLUSH)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_board_has_a_port_and_no_two_ports_share_an_image() {
+        for board in Board::ALL {
+            assert_eq!(Port::of(board, FloatType::F64).board, board);
+        }
+        let target = Path::new("t");
+        for (i, a) in Port::MATRIX.iter().enumerate() {
+            assert_eq!(Port::of(a.board, a.float), *a);
+            for b in &Port::MATRIX[i + 1..] {
+                assert_ne!(
+                    a.build().image(target, "pil"),
+                    b.build().image(target, "pil"),
+                    "{a:?} and {b:?} would overwrite each other's image"
+                );
+            }
+        }
+        // A float the board has no port in falls back to its own (its hello names it).
+        assert_eq!(
+            Port::of(Board::Mps2An386, FloatType::F64).float,
+            FloatType::F32
+        );
+    }
 }

@@ -1,8 +1,9 @@
-//! The porting matrix (docs/PORTING.md): each board's firmware built as [`build_of`] says, its
-//! self-test run under QEMU, the figures it prints read back ([`SelfTest`]), the flash of its
-//! step counted ([`step_flash`]), one [`Port`] each, whose [`Port::row`] is the table's row.
+//! The porting matrix (docs/PORTING.md): each [`Port`]'s firmware built as [`Port::build`]
+//! says, its self-test run under QEMU, the figures it prints read back ([`SelfTest`]), the flash
+//! of its step counted ([`step_flash`]), one [`Measured`] each, whose [`Measured::row`] is the
+//! table's row.
 
-use crate::{build_of, qemu, FirmwareBuild};
+use crate::{qemu, FirmwareBuild, Port};
 use serde::{Deserialize, Serialize};
 use settings::Board;
 use std::path::{Path, PathBuf};
@@ -25,10 +26,10 @@ pub enum PortError {
         cause: std::io::Error,
     },
     /// The build (or its lint) failed.
-    #[error("{board:?}: cargo failed on the firmware:\n{stderr}")]
+    #[error("{port:?}: cargo failed on the firmware:\n{stderr}")]
     Build {
-        /// The board.
-        board: Board,
+        /// The port.
+        port: Port,
         /// cargo's words.
         stderr: String,
     },
@@ -37,6 +38,14 @@ pub enum PortError {
     Hung {
         /// The board.
         board: Board,
+    },
+    /// The self-test computed in another float than its port's.
+    #[error("{port:?}: the self-test computed in {printed}")]
+    Float {
+        /// The port.
+        port: Port,
+        /// The float it printed.
+        printed: String,
     },
     /// The self-test's output lacks a figure.
     #[error("the self-test printed no `{0}`")]
@@ -48,7 +57,7 @@ pub enum PortError {
         board: String,
         /// The column.
         cell: &'static str,
-        /// What the table says (`None`: no row for the board).
+        /// What the table says (`None`: no row for the board in its float).
         documented: Option<String>,
         /// What was measured.
         measured: String,
@@ -66,31 +75,31 @@ pub fn firmware_target() -> PathBuf {
         .map_or_else(|| firmware_dir().join("target"), PathBuf::from)
 }
 
-/// Builds `board`'s firmware; where its images are.
-pub fn build(board: Board) -> Result<FirmwareBuild, PortError> {
-    cargo(board, &["build", "--release"], &[])?;
-    Ok(build_of(board))
+/// Builds `port`'s firmware; where its images are.
+pub fn build(port: Port) -> Result<FirmwareBuild, PortError> {
+    cargo(port, &["build", "--release"], &[])?;
+    Ok(port.build())
 }
 
-/// Lints `board`'s firmware as it is built (`cargo clippy`, warnings denied).
-pub fn lint(board: Board) -> Result<(), PortError> {
-    cargo(board, &["clippy", "--release"], &["--", "-D", "warnings"])
+/// Lints `port`'s firmware as it is built (`cargo clippy`, warnings denied).
+pub fn lint(port: Port) -> Result<(), PortError> {
+    cargo(port, &["clippy", "--release"], &["--", "-D", "warnings"])
 }
 
-/// Runs cargo's `command` in the firmware's folder with `board`'s build arguments, then `tail`.
-fn cargo(board: Board, command: &[&str], tail: &[&str]) -> Result<(), PortError> {
+/// Runs cargo's `command` in the firmware's folder with `port`'s build arguments, then `tail`.
+fn cargo(port: Port, command: &[&str], tail: &[&str]) -> Result<(), PortError> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let o = Command::new(&cargo)
         .current_dir(firmware_dir())
         .args(command)
-        .args(build_of(board).cargo_args(&firmware_target()))
+        .args(port.build().cargo_args(&firmware_target()))
         .args(tail)
         .stdin(Stdio::null())
         .output()
         .map_err(|cause| PortError::Start { what: cargo, cause })?;
     if !o.status.success() {
         return Err(PortError::Build {
-            board,
+            port,
             stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
         });
     }
@@ -157,9 +166,9 @@ pub fn step_flash(image: &Path) -> Result<u64, PortError> {
         .sum())
 }
 
-/// One board measured: its self-test and its step's flash.
+/// One port measured: its self-test and its step's flash.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Port {
+pub struct Measured {
     /// QEMU's machine.
     pub board: String,
     /// What the self-test printed; `passed` only if QEMU also exited 0.
@@ -168,20 +177,26 @@ pub struct Port {
     pub flash: u64,
 }
 
-impl Port {
-    /// Builds `board`'s firmware, runs its self-test and counts its step's flash.
-    pub fn measure(board: Board) -> Result<Self, PortError> {
-        let image = build(board)?.image(&firmware_target(), "rehearsal");
-        let (out, exited_0) = run_self_test(board, &image)?;
-        Self::of(board, &out, exited_0, &image)
+impl Measured {
+    /// Builds `port`'s firmware, runs its self-test and counts its step's flash.
+    pub fn measure(port: Port) -> Result<Self, PortError> {
+        let image = build(port)?.image(&firmware_target(), "rehearsal");
+        let (out, exited_0) = run_self_test(port.board, &image)?;
+        Self::of(port, &out, exited_0, &image)
     }
 
-    /// The row of `board` whose self-test printed `out` (QEMU exiting 0 or not) from `image`.
-    pub fn of(board: Board, out: &str, exited_0: bool, image: &Path) -> Result<Self, PortError> {
+    /// The row of `port` whose self-test printed `out` (QEMU exiting 0 or not) from `image`.
+    pub fn of(port: Port, out: &str, exited_0: bool, image: &Path) -> Result<Self, PortError> {
         let mut test = SelfTest::parse(out)?;
         test.passed &= exited_0;
+        if float_name(port.float) != test.float {
+            return Err(PortError::Float {
+                port,
+                printed: test.float,
+            });
+        }
         Ok(Self {
-            board: board_name(board).to_owned(),
+            board: board_name(port.board).to_owned(),
             test,
             flash: step_flash(image)?,
         })
@@ -206,7 +221,7 @@ impl Port {
         )
     }
 
-    /// Checks `doc`'s row for this board (the table after its `<!-- ports-table -->`) against
+    /// Checks `doc`'s row for this board and float (the table after its `<!-- ports-table -->`) against
     /// this measurement: every cell equal, the instruction counts within 3 % (the mean moves by a
     /// SysTick count, 40 instructions, as the VM's pauses fall; more means the code changed).
     pub fn check_documented(&self, doc: &str) -> Result<(), PortError> {
@@ -217,12 +232,14 @@ impl Port {
             measured: measured.to_owned(),
         };
         let measured = self.row();
-        let start = format!("| {} |", self.board);
-        let Some(documented) = doc.lines().find(|l| l.starts_with(&start)) else {
-            return Err(stale("row", None, &measured));
-        };
         let cells =
             |row: &str| -> Vec<String> { row.split('|').map(|c| c.trim().to_owned()).collect() };
+        let Some(documented) = doc.lines().find(|l| {
+            let c = cells(l);
+            c.len() > 3 && c[1] == self.board && c[3] == self.test.float
+        }) else {
+            return Err(stale("row", None, &measured));
+        };
         let close = |a: &str, b: &str| {
             let n = |s: &str| -> Vec<u64> {
                 s.replace(',', "")
@@ -353,6 +370,14 @@ pub fn board_name(board: Board) -> &'static str {
     crate::machine(board).0
 }
 
+/// `float`'s name as the summary and the command line spell it, and the firmware prints it.
+pub fn float_name(float: settings::FloatType) -> String {
+    match serde_json::to_value(float) {
+        Ok(serde_json::Value::String(s)) => s,
+        _ => unreachable!("a float type serializes as its name"),
+    }
+}
+
 /// `v` with thousands separated by commas, as the docs write numbers.
 fn group(v: u64) -> String {
     let s = v.to_string();
@@ -398,7 +423,7 @@ PASS
         );
         assert_eq!(t.chain_rule.mean, 1506);
         assert_eq!(t.state, 632);
-        let port = Port {
+        let port = Measured {
             board: board_name(Board::Mps2An500).into(),
             test: t,
             flash: 6_012,
@@ -415,7 +440,6 @@ PASS
             ("1,280 B", "1,284 B", "stack of one step"),
             ("6,012 B", "6,013 B", "step and its math, flash"),
             ("| PASS |", "| FAIL |", "self-test"),
-            ("| f64 |", "| f32 |", "float"),
         ] {
             let stale = doc.replace(from, to);
             assert!(
@@ -423,16 +447,21 @@ PASS
                 "{from} -> {to}"
             );
         }
-        let other = doc.replace("| mps2-an500 |", "| mps2-an385 |");
-        assert!(matches!(
-            port.check_documented(&other),
-            Err(PortError::Stale { cell: "row", .. })
-        ));
+        for other in [
+            doc.replace("| mps2-an500 |", "| mps2-an385 |"),
+            doc.replace("| f64 |", "| f32 |"),
+        ] {
+            assert!(matches!(
+                port.check_documented(&other),
+                Err(PortError::Stale { cell: "row", .. })
+            ));
+        }
         let failed = OUT.replace("PASS", "FAIL");
         assert!(!SelfTest::parse(&failed).unwrap().passed);
         let cut = OUT.replace("controller state", "state");
         assert!(matches!(SelfTest::parse(&cut), Err(PortError::Missing(_))));
         assert_eq!(group(23_576), "23,576");
         assert_eq!(group(957), "957");
+        assert_eq!(float_name(settings::FloatType::F64), "f64");
     }
 }

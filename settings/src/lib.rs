@@ -166,11 +166,21 @@ pub enum Board {
     Mps2An386,
     /// MPS2 AN500: a Cortex-M7, double-precision FPU (the firmware computes in f64).
     Mps2An500,
+    /// MPS2 AN505: a Cortex-M33 (Armv8-M Mainline, TrustZone), single-precision FPU.
+    Mps2An505,
+    /// MPS3 AN547: a Cortex-M55 (Armv8.1-M, Helium), FPU with single and double precision.
+    Mps3An547,
 }
 
 impl Board {
     /// Every board, in the order of docs/PORTING.md's matrix.
-    pub const ALL: [Self; 3] = [Self::Mps2An385, Self::Mps2An386, Self::Mps2An500];
+    pub const ALL: [Self; 5] = [
+        Self::Mps2An385,
+        Self::Mps2An386,
+        Self::Mps2An500,
+        Self::Mps2An505,
+        Self::Mps3An547,
+    ];
 }
 
 /// The longest run name: it is part of every iceoryx2 file name of the run.

@@ -114,7 +114,8 @@ pub struct RunArgs {
     #[arg(long, value_name = "PATH")]
     pub firmware_image: Option<PathBuf>,
     /// The QEMU board `--firmware` agents boot on (default `mps2-an386`, the Cortex-M4F); the
-    /// default image is that board's build (docs/PORTING.md).
+    /// default image is that board's build in the run's `--float` where the board has one, else
+    /// in the board's own float (docs/PORTING.md's matrix).
     #[arg(long, value_enum, value_name = "BOARD")]
     pub firmware_board: Option<settings::Board>,
     /// An agent whose controller is the firmware on a board behind a serial port (921,600 baud,

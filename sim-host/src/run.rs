@@ -146,7 +146,7 @@ fn hil_options(
     let firmware_image = args
         .firmware_image
         .clone()
-        .unwrap_or_else(|| pil_host::default_image(firmware_board));
+        .unwrap_or_else(|| pil_host::default_image(pil_host::Port::of(firmware_board, args.float)));
     if !firmware.is_empty() {
         pil_host::check_image(&firmware_image).map_err(|cause| InputError::Firmware {
             flag: "--firmware-image",

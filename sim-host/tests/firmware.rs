@@ -1,14 +1,14 @@
-//! The firmware (firmware) on a Cortex-M4F under QEMU (mps2-an386): its self-test at
-//! a fixed 1 kHz rate (the same bits as the host's f32 computation, the figures of
+//! The firmware under QEMU on every board of docs/PORTING.md's matrix: its self-test at a fixed
+//! 1 kHz rate (the same bits as the host's computation in the board's float, the figures of
 //! docs/PORTING.md), and processor-in-the-loop runs where its image controls agents of a
-//! `sim-host run` over the board's UART.
+//! `sim-host run` over the board's UART (most on the Cortex-M4F, mps2-an386).
 
 mod common;
 
 use common::{build_firmware, exe, firmware_dir, run_for, summary, temp_dir};
 use onboard::Rehearsal;
-use pil_host::{ports, Firmware};
-use settings::Board;
+use pil_host::{ports, Firmware, Port};
+use settings::{Board, FloatType};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -16,15 +16,15 @@ use std::time::Duration;
 
 /// The Cortex-M4F's firmware image `name`.
 fn image(name: &str) -> PathBuf {
-    board_image(Board::Mps2An386, name)
+    port_image(Port::of(Board::Mps2An386, FloatType::F32), name)
 }
 
-/// `board`'s firmware image `name`, built as `pil_host::build_of` says (the recipe
-/// docs/PORTING.md gives).
-fn board_image(board: Board, name: &str) -> PathBuf {
+/// `port`'s firmware image `name`, built as `Port::build` says (the recipe docs/PORTING.md
+/// gives).
+fn port_image(port: Port, name: &str) -> PathBuf {
     let target = std::env::var_os("CARGO_TARGET_DIR")
         .map_or_else(|| firmware_dir().join("target"), PathBuf::from);
-    let args = pil_host::build_of(board).cargo_args(&target);
+    let args = port.build().cargo_args(&target);
     let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
     build_firmware(&args)[name].clone()
 }
@@ -129,10 +129,19 @@ fn the_paper_run_with_agent_1_as_firmware_equals_the_in_process_f32_run_byte_for
     assert!(report.contains("## Firmware in the loop"), "{report}");
 }
 
+/// The matrix's port of `board` in `float`.
+fn port(board: Board, float: FloatType) -> Port {
+    let port = Port::of(board, float);
+    assert_eq!(port.float, float, "{board:?} has no {float:?} port");
+    port
+}
+
 /// The self-test on `board` passes at its fixed rate, its literal run's bits are the host's in
-/// `F`, and its figures are docs/PORTING.md's row (`bash scripts/ports.sh` writes it).
-fn assert_self_test_on<F: onboard::Num>(board: Board, float: &str) {
-    let image = board_image(board, "rehearsal");
+/// `F` (`float`), and its figures are docs/PORTING.md's row (`bash scripts/ports.sh` writes it).
+fn assert_self_test_on<F: onboard::Num>(board: Board, float: FloatType) {
+    let port = port(board, float);
+    let float = settings::flag_value(&float);
+    let image = port_image(port, "rehearsal");
     let (out, exited_0) =
         ports::run_self_test(board, &image).unwrap_or_else(|e| panic!("{board:?}: {e}"));
     assert!(
@@ -154,7 +163,7 @@ fn assert_self_test_on<F: onboard::Num>(board: Board, float: &str) {
     for form in ["literal", "chain-rule"] {
         assert!(figure(&out, form, "overruns") <= 30, "{out}");
     }
-    let port = ports::Port::of(board, &out, exited_0, &image).unwrap_or_else(|e| panic!("{e}"));
+    let port = ports::Measured::of(port, &out, exited_0, &image).unwrap_or_else(|e| panic!("{e}"));
     let doc =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/PORTING.md"))
             .unwrap();
@@ -165,34 +174,33 @@ fn assert_self_test_on<F: onboard::Num>(board: Board, float: &str) {
 
 #[test]
 fn the_cortex_m4f_self_test_matches_the_host_bit_for_bit_and_its_figures_are_documented() {
-    assert_self_test_on::<f32>(Board::Mps2An386, "f32");
+    assert_self_test_on::<f32>(Board::Mps2An386, FloatType::F32);
 }
 
-/// A 2 s lockstep paper run with agent 1 on `board`'s firmware, whose CSV must equal the
-/// in-process run's in `float` byte for byte.
-fn assert_pil_on(board: Board, float: &str, name: &str) {
-    let pil = board_image(board, "pil");
-    let board_name = settings::flag_value(&board);
+/// A 2 s lockstep paper run with agent 1 on `board`'s firmware in `float`, whose CSV must equal
+/// the in-process run's in `float` byte for byte. `sim-host run` picks the image of the port
+/// (the board in the run's float) itself; it is built here first.
+fn assert_pil_on(board: Board, float: FloatType, name: &str) {
+    port_image(port(board, float), "pil");
+    let (board, float) = (settings::flag_value(&board), settings::flag_value(&float));
     let args = [
         "--float",
-        float,
+        &float,
         "--firmware",
         "1",
         "--firmware-board",
-        &board_name,
-        "--firmware-image",
-        pil.to_str().unwrap(),
+        &board,
     ];
     let out = run_for(name, "", "2", &args);
     let reference = run_for(
         &format!("{name}-ref"),
         "",
         "2",
-        &["--float", float, "--mode", "in-process"],
+        &["--float", &float, "--mode", "in-process"],
     );
     assert!(
         csv(&out) == csv(&reference),
-        "{board:?}: timeseries.csv differs from the in-process {float} run's"
+        "{board}: timeseries.csv differs from the in-process {float} run's"
     );
     assert_eq!(
         firmware_summary(&out, 0)["step_instructions"]["count"],
@@ -204,16 +212,27 @@ fn assert_pil_on(board: Board, float: &str, name: &str) {
 fn the_cortex_m7_computes_the_paper_run_in_f64_byte_for_byte() {
     // The Cortex-M7's double-precision FPU: the self-test in f64 gives the host's f64 bits, and
     // agent 1 of the paper on it gives the in-process f64 run's CSV, the project's headline run.
-    assert_self_test_on::<f64>(Board::Mps2An500, "f64");
-    assert_pil_on(Board::Mps2An500, "f64", "pil-m7");
+    assert_self_test_on::<f64>(Board::Mps2An500, FloatType::F64);
+    assert_pil_on(Board::Mps2An500, FloatType::F64, "pil-m7");
 }
 
 #[test]
 fn the_cortex_m3_in_software_float_gives_the_f32_run_bit_for_bit() {
     // No FPU: every float operation is a compiler-builtins call, IEEE 754 rounding to nearest as
     // the hardware's, so the bits are the Cortex-M4F's and the host's.
-    assert_self_test_on::<f32>(Board::Mps2An385, "f32");
-    assert_pil_on(Board::Mps2An385, "f32", "pil-m3");
+    assert_self_test_on::<f32>(Board::Mps2An385, FloatType::F32);
+    assert_pil_on(Board::Mps2An385, FloatType::F32, "pil-m3");
+}
+
+#[test]
+fn the_armv8_m_cores_give_the_host_s_bits() {
+    // The Cortex-M33 (Armv8-M Mainline) and the Cortex-M55 (Armv8.1-M): one target, two
+    // scheduling models, the same IEEE arithmetic; the M55's FPU has double precision too, and
+    // its f64 port runs the paper's agent 1 as the in-process f64 run does.
+    assert_self_test_on::<f32>(Board::Mps2An505, FloatType::F32);
+    assert_self_test_on::<f32>(Board::Mps3An547, FloatType::F32);
+    assert_self_test_on::<f64>(Board::Mps3An547, FloatType::F64);
+    assert_pil_on(Board::Mps3An547, FloatType::F64, "pil-m55");
 }
 
 #[test]

@@ -5,7 +5,7 @@
 //! The script only runs commands; every figure is picked and formatted here.
 
 use crate::{IpcFigures, ScaleRow, StepFigures};
-use pil_host::ports::Port;
+use pil_host::ports::Measured;
 use serde::de::DeserializeOwned;
 use serde::Deserialize;
 use settings::Wait;
@@ -371,14 +371,14 @@ fn firmware(runs: &Runs) -> Result<String, NumbersError> {
         .map(|f| f.link_round_trip.p50_us)
         .fold(f64::NAN, f64::max);
     // `ports --json` (scripts/ports.sh's measurements): the Cortex-M4F's row, then the others.
-    let ports: Vec<Port> = read(&runs.dir.join("ports.json"))?;
+    let ports: Vec<Measured> = read(&runs.dir.join("ports.json"))?;
     let m4f = ports
         .iter()
         .find(|p| p.board == pil_host::ports::board_name(settings::Board::Mps2An386))
         .ok_or_else(|| runs.missing("ports.json", "the mps2-an386 row"))?;
     let others: Vec<String> = ports
         .iter()
-        .filter(|p| p.board != m4f.board)
+        .filter(|p| p != &m4f)
         .map(|p| {
             format!(
                 "{} ({}, {}) {}",

@@ -1,23 +1,25 @@
 //! The board: its UART (a byte queue filled by the receive interrupt), its clock, its core's
 //! name and how the program ends. One module per board family, chosen by a cargo feature; the
-//! same interface for each (`init`, `send`, `exit`, `CLOCK_HZ`, `INSTRUCTIONS_PER_COUNT`,
-//! `CORE`): a new board is one file here and its memory map in `memory/`.
+//! same interface for each (`init`, `send`, `exit`, `CLOCK_HZ`, `instructions`, `CORE`): a new
+//! board is a `Board` value in `mps2.rs` (its family's file) or one file here, and its memory map
+//! in `memory/`.
 
 use heapless::spsc::{Consumer, Producer, Queue};
 
 #[cfg(feature = "mps2")]
 mod mps2;
 #[cfg(feature = "mps2")]
-pub use mps2::{exit, init, send, CLOCK_HZ, CORE, INSTRUCTIONS_PER_COUNT};
+pub use mps2::{exit, init, instructions, send, CLOCK_HZ, CORE};
 
 #[cfg(all(feature = "stm32f407", not(feature = "mps2")))]
 mod stm32f407;
 #[cfg(all(feature = "stm32f407", not(feature = "mps2")))]
-pub use stm32f407::{exit, init, send, CLOCK_HZ, CORE, INSTRUCTIONS_PER_COUNT};
+pub use stm32f407::{exit, init, instructions, send, CLOCK_HZ, CORE};
 
 #[cfg(not(any(feature = "mps2", feature = "stm32f407")))]
 compile_error!(
-    "choose a board: feature `mps2-an386` (the default), `mps2-an385`, `mps2-an500` or `stm32f407`"
+    "choose a board: feature `mps2-an386` (the default), `mps2-an385`, `mps2-an500`, `mps2-an505`, \
+     `mps3-an547` or `stm32f407`"
 );
 
 /// The receive queue's slots: two of the largest frames, and the one slot heapless keeps empty

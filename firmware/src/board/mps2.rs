@@ -1,27 +1,78 @@
-//! QEMU's MPS2 boards AN385 (Cortex-M3), AN386 (Cortex-M4F) and AN500 (Cortex-M7): one memory
-//! map and one set of devices (QEMU's `mps2.c` models them alike): the core at 25 MHz, CMSDK
-//! APB UART0 at 0x4000_4000 with its receive interrupt on IRQ 0, and semihosting, used only to
-//! end the program.
+//! QEMU's MPS2 and MPS3 boards, one CMSDK family: AN385 (Cortex-M3), AN386 (Cortex-M4F), AN500
+//! (Cortex-M7), AN505 (Cortex-M33) and AN547 (Cortex-M55). The same CMSDK APB UART0, its receive
+//! interrupt feeding the queue, SysTick from the core's clock, and semihosting, used only to end
+//! the program; what differs per board (QEMU's `mps2.c` and `mps2-tz.c`) is the core's clock,
+//! UART0's address and its receive interrupt's number, below, and the memory map (`memory/`).
+//! The AN505 and AN547 boot in the Secure state and stay in it: with the SAU off every address is
+//! Secure, and the peripheral protection controllers admit Secure accesses by default.
 
 use core::ptr::{read_volatile, write_volatile};
 
-/// The core, as the self-test names it.
+/// One board's differences.
+struct Board {
+    /// The core, as the self-test names it.
+    core: &'static str,
+    /// The core's clock (SysTick's), Hz.
+    clock_hz: u32,
+    /// CMSDK APB UART0's registers.
+    uart0: usize,
+    /// UART0's receive interrupt.
+    uart0_rx_irq: u16,
+}
+
+/// AN385, AN386 and AN500: one memory map and one set of devices.
+#[cfg(any(feature = "mps2-an385", feature = "mps2-an386", feature = "mps2-an500"))]
+const MPS2: Board = Board {
+    core: "",
+    clock_hz: 25_000_000,
+    uart0: 0x4000_4000,
+    uart0_rx_irq: 0,
+};
 #[cfg(feature = "mps2-an385")]
-pub const CORE: &str = "Cortex-M3 (MPS2 AN385)";
-/// The core, as the self-test names it.
+const BOARD: Board = Board {
+    core: "Cortex-M3 (MPS2 AN385)",
+    ..MPS2
+};
 #[cfg(feature = "mps2-an386")]
-pub const CORE: &str = "Cortex-M4F (MPS2 AN386)";
-/// The core, as the self-test names it.
+const BOARD: Board = Board {
+    core: "Cortex-M4F (MPS2 AN386)",
+    ..MPS2
+};
 #[cfg(feature = "mps2-an500")]
-pub const CORE: &str = "Cortex-M7 (MPS2 AN500)";
+const BOARD: Board = Board {
+    core: "Cortex-M7 (MPS2 AN500)",
+    ..MPS2
+};
+/// The IoT Kit's expansion interrupts start at 32; UART0's receive is the first.
+#[cfg(feature = "mps2-an505")]
+const BOARD: Board = Board {
+    core: "Cortex-M33 (MPS2 AN505)",
+    clock_hz: 20_000_000,
+    uart0: 0x4020_0000,
+    uart0_rx_irq: 32,
+};
+/// The SSE-300's UART0 receive interrupt is 33.
+#[cfg(feature = "mps3-an547")]
+const BOARD: Board = Board {
+    core: "Cortex-M55 (MPS3 AN547)",
+    clock_hz: 32_000_000,
+    uart0: 0x4930_3000,
+    uart0_rx_irq: 33,
+};
 
-/// SysTick's clock: 25 MHz.
-pub const CLOCK_HZ: u32 = 25_000_000;
-/// Instructions per SysTick count under `qemu-system-arm -icount shift=0` (1 ns of virtual time
-/// per instruction, 40 ns per count).
-pub const INSTRUCTIONS_PER_COUNT: u32 = 40;
+/// The core, as the self-test names it.
+pub const CORE: &str = BOARD.core;
+/// SysTick's clock: the core's.
+pub const CLOCK_HZ: u32 = BOARD.clock_hz;
 
-const UART0: usize = 0x4000_4000;
+/// Instructions in `counts` SysTick counts under `qemu-system-arm -icount shift=0`, which
+/// advances its virtual clock 1 ns per executed instruction: the counts' nanoseconds (40 per
+/// count at 25 MHz, 50 at 20 MHz, 31.25 at 32 MHz).
+pub fn instructions(counts: u32) -> u32 {
+    (u64::from(counts) * 1_000_000_000 / u64::from(CLOCK_HZ)) as u32
+}
+
+const UART0: usize = BOARD.uart0;
 const DATA: usize = UART0;
 const STATE: usize = UART0 + 0x04;
 const CTRL: usize = UART0 + 0x08;
@@ -32,7 +83,7 @@ const STATE_RX_FULL: u32 = 1 << 1;
 const CTRL_TX_RX_RX_INTERRUPT: u32 = (1 << 0) | (1 << 1) | (1 << 3);
 const INT_RX: u32 = 1 << 1;
 /// UART0's receive interrupt.
-const UART0_RX_IRQ: u16 = 0;
+const UART0_RX_IRQ: u16 = BOARD.uart0_rx_irq;
 
 fn read(addr: usize) -> u32 {
     // SAFETY: a CMSDK UART0 register, always mapped on this board.
@@ -77,7 +128,7 @@ pub fn exit(success: bool) -> ! {
 #[derive(Clone, Copy)]
 struct Irq(u16);
 
-// SAFETY: IRQ 0 exists on this board.
+// SAFETY: only UART0_RX_IRQ is made, which exists on this board.
 unsafe impl cortex_m::interrupt::InterruptNumber for Irq {
     fn number(self) -> u16 {
         self.0
@@ -92,8 +143,15 @@ extern "C" fn uart0_rx() {
     }
 }
 
-/// The device interrupts cortex-m-rt places after the core exceptions: IRQ 0 only.
+/// An interrupt the firmware never enables.
+extern "C" fn unused() {}
+
+/// The device interrupts cortex-m-rt places after the core exceptions, up to UART0's receive.
 #[link_section = ".vector_table.interrupts"]
 #[no_mangle]
 #[used]
-static __INTERRUPTS: [extern "C" fn(); 1] = [uart0_rx];
+static __INTERRUPTS: [extern "C" fn(); UART0_RX_IRQ as usize + 1] = {
+    let mut v = [unused as extern "C" fn(); UART0_RX_IRQ as usize + 1];
+    v[UART0_RX_IRQ as usize] = uart0_rx;
+    v
+};

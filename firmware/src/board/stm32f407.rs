@@ -15,7 +15,9 @@ pub const CORE: &str = "Cortex-M4F (STM32F407)";
 pub const CLOCK_HZ: u32 = 168_000_000;
 /// SysTick counts core cycles here: what `clock::instructions` reports on this board are
 /// cycles (the Cortex-M4 retires at most one instruction per cycle).
-pub const INSTRUCTIONS_PER_COUNT: u32 = 1;
+pub fn instructions(counts: u32) -> u32 {
+    counts
+}
 
 /// The link's rate (`pil::BAUD`): a step frame and its reply (about 210 bytes, 2,100 bits) take
 /// 2.3 ms at 921,600 baud; see docs/PORTING.md for what a 1 kHz link needs.

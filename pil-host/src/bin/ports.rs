@@ -1,11 +1,11 @@
-//! `ports`: docs/PORTING.md's matrix, measured. Every board's firmware built, its self-test run
-//! under QEMU, one line each; `--doc FILE` rewrites the table after the file's
+//! `ports`: docs/PORTING.md's matrix, measured. Every port's firmware built (a board in a
+//! float, [`Port::MATRIX`]), its self-test run under QEMU, one line each; `--doc FILE` rewrites the table after the file's
 //! `<!-- ports-table -->` marker, `--json FILE` writes the measurements (`scripts/measure.sh`'s
-//! numbers read them). Exit 0 only when every board built and passed; the files are written
-//! only then. `--lint` instead runs clippy on every board's build (CI).
+//! numbers read them). Exit 0 only when every port built and passed; the files are written
+//! only then. `--lint` instead runs clippy on every port's build (CI).
 
-use pil_host::ports::{self, Port};
-use settings::Board;
+use pil_host::ports::{self, Measured};
+use pil_host::Port;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -34,9 +34,9 @@ fn main() -> ExitCode {
         *slot = Some(PathBuf::from(path));
     }
     let mut measured = Vec::new();
-    for board in Board::ALL {
-        let name = ports::board_name(board);
-        match Port::measure(board) {
+    for port in Port::MATRIX {
+        let name = ports::board_name(port.board);
+        match Measured::measure(port) {
             Ok(p) => {
                 let t = &p.test;
                 println!(
@@ -54,16 +54,16 @@ fn main() -> ExitCode {
                 );
                 measured.push(p);
             }
-            Err(e) => println!("{name}: FAIL: {e}"),
+            Err(e) => println!("{name} {}: FAIL: {e}", ports::float_name(port.float)),
         }
     }
-    let failed = measured.len() < Board::ALL.len() || measured.iter().any(|p| !p.test.passed);
+    let failed = measured.len() < Port::MATRIX.len() || measured.iter().any(|p| !p.test.passed);
     if failed {
         return ExitCode::FAILURE;
     }
     if let Some(doc) = &doc {
         let mut rows = vec![ports::table_head()];
-        rows.extend(measured.iter().map(Port::row));
+        rows.extend(measured.iter().map(Measured::row));
         if let Err(e) = rewrite(doc, &rows) {
             eprintln!("ports: {}: {e}", doc.display());
             return ExitCode::FAILURE;
@@ -80,11 +80,11 @@ fn main() -> ExitCode {
     ExitCode::SUCCESS
 }
 
-/// Clippy on every board's build; exit 0 only when all are clean.
+/// Clippy on every port's build; exit 0 only when all are clean.
 fn lint() -> ExitCode {
     let mut failed = false;
-    for board in Board::ALL {
-        if let Err(e) = ports::lint(board) {
+    for port in Port::MATRIX {
+        if let Err(e) = ports::lint(port) {
             eprintln!("{e}");
             failed = true;
         }
