@@ -14,6 +14,8 @@ fn main() {
         ("mps2-an505", false)
     } else if feature("MPS3_AN547") {
         ("mps3-an547", false)
+    } else if feature("MICROBIT") {
+        ("microbit", false)
     } else {
         ("mps2", false)
     };

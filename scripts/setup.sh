@@ -26,7 +26,7 @@ done
 
 if $tests; then
     # An already installed toolchain does not pick up a target added to rust-toolchain.toml.
-    for target in thumbv7em-none-eabihf thumbv7m-none-eabi thumbv8m.main-none-eabihf; do
+    for target in thumbv7em-none-eabihf thumbv7m-none-eabi thumbv8m.main-none-eabihf thumbv6m-none-eabi; do
         rustup target list --installed | grep -qx "$target" || rustup target add "$target"
     done
 fi

@@ -69,7 +69,12 @@ pub mod clock {
 
     #[exception]
     fn SysTick() {
-        TICKS.fetch_add(1, Ordering::Relaxed);
+        // The handler is the count's one writer and does not preempt itself: a load and a store
+        // (all a Cortex-M0 has; no read-modify-write atomics) lose nothing.
+        TICKS.store(
+            TICKS.load(Ordering::Relaxed).wrapping_add(1),
+            Ordering::Relaxed,
+        );
     }
 
     /// Ticks since [`start`] (wraps after 49 days; callers take differences).
@@ -116,9 +121,15 @@ pub mod clock {
 
 /// The stack depth of one call, from a pattern painted below the real stack pointer.
 pub mod stack {
-    /// Bytes painted: more than any step needs.
+    /// Bytes painted at most: more than any step needs, unless the RAM ends first.
     const PAINT: usize = 8 * 1024;
     const PATTERN: u32 = 0xDEAD_BEEF;
+
+    extern "C" {
+        /// cortex-m-rt's linker script: the first address past `.data`, `.bss` and `.uninit`
+        /// (where a heap would start); the stack may grow down to it and no further.
+        static __sheap: u32;
+    }
 
     /// Runs `f` and returns the bytes of stack it used below the caller's stack pointer.
     #[inline(always)]
@@ -126,14 +137,17 @@ pub mod stack {
         let sp: usize;
         // SAFETY: reads the stack pointer.
         unsafe { core::arch::asm!("mov {}, sp", out(reg) sp, options(nomem, nostack)) };
-        let bottom = sp - PAINT;
-        // SAFETY: [bottom, sp) lies below the live stack and above .bss (the boards have far
-        // more RAM than this program): nothing lives there until the stack grows into it. The
-        // loop uses registers only, so painting does not move the stack pointer.
+        // The paint stops at the statics' end (on a 16 KiB micro:bit they are close).
+        let statics_end = (&raw const __sheap as usize).next_multiple_of(4);
+        let bottom = sp.saturating_sub(PAINT).max(statics_end);
+        // SAFETY: [bottom, sp) lies below the live stack and at or above the end of the
+        // statics (`__sheap`, bounded above): nothing lives there until the stack grows into
+        // it. The loop uses registers only, so painting does not move the stack pointer.
         unsafe {
             core::arch::asm!(
                 "1:",
-                "str {pat}, [{p}], #4",
+                "str {pat}, [{p}]",
+                "adds {p}, #4",
                 "cmp {p}, {end}",
                 "blo 1b",
                 p = inout(reg) bottom => _,

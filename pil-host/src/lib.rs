@@ -46,6 +46,7 @@ pub const RETRY: Duration = Duration::from_millis(25);
 /// QEMU's machine and CPU of `board`.
 pub fn machine(board: Board) -> (&'static str, &'static str) {
     match board {
+        Board::Microbit => ("microbit", "cortex-m0"),
         Board::Mps2An385 => ("mps2-an385", "cortex-m3"),
         Board::Mps2An386 => ("mps2-an386", "cortex-m4"),
         Board::Mps2An500 => ("mps2-an500", "cortex-m7"),
@@ -136,7 +137,8 @@ pub struct Port {
 impl Port {
     /// Every port, in the matrix's order: each board in the float its FPU has (software float
     /// where it has none), the Cortex-M55 in both of its FPU's.
-    pub const MATRIX: [Self; 6] = [
+    pub const MATRIX: [Self; 7] = [
+        Self::new(Board::Microbit, FloatType::F32),
         Self::new(Board::Mps2An385, FloatType::F32),
         Self::new(Board::Mps2An386, FloatType::F32),
         Self::new(Board::Mps2An500, FloatType::F64),
@@ -162,6 +164,7 @@ impl Port {
         let f64 = self.float == FloatType::F64;
         let (target, feature, config, folder): (_, _, &'static [&'static str], _) =
             match self.board {
+                Board::Microbit => ("thumbv6m-none-eabi", "microbit", &[], None),
                 Board::Mps2An385 => ("thumbv7m-none-eabi", "mps2-an385", &[], None),
                 Board::Mps2An386 => ("thumbv7em-none-eabihf", "mps2-an386", &[], None),
                 // The AN386's target with the Cortex-M7's double-precision FPU; `cargo run`

@@ -159,6 +159,8 @@ pub enum FloatType {
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Board {
+    /// BBC micro:bit: an nRF51822, a Cortex-M0, no FPU, 16 KiB of RAM.
+    Microbit,
     /// MPS2 AN385: a Cortex-M3, no FPU (the firmware's floats in software).
     Mps2An385,
     /// MPS2 AN386: a Cortex-M4F, single-precision FPU.
@@ -174,7 +176,8 @@ pub enum Board {
 
 impl Board {
     /// Every board, in the order of docs/PORTING.md's matrix.
-    pub const ALL: [Self; 5] = [
+    pub const ALL: [Self; 6] = [
+        Self::Microbit,
         Self::Mps2An385,
         Self::Mps2An386,
         Self::Mps2An500,

@@ -225,6 +225,14 @@ fn the_cortex_m3_in_software_float_gives_the_f32_run_bit_for_bit() {
 }
 
 #[test]
+fn the_cortex_m0_with_16_kib_of_ram_gives_the_f32_run_bit_for_bit() {
+    // The smallest core: Armv6-M, no FPU, no hardware divide, the floats in software, and the
+    // controller, its receive queue and its stack in the micro:bit's 16 KiB.
+    assert_self_test_on::<f32>(Board::Microbit, FloatType::F32);
+    assert_pil_on(Board::Microbit, FloatType::F32, "pil-m0");
+}
+
+#[test]
 fn the_armv8_m_cores_give_the_host_s_bits() {
     // The Cortex-M33 (Armv8-M Mainline) and the Cortex-M55 (Armv8.1-M): one target, two
     // scheduling models, the same IEEE arithmetic; the M55's FPU has double precision too, and

@@ -1,0 +1,6 @@
+/* QEMU's microbit (nRF51822): 256 KiB of flash at 0, 16 KiB of RAM at 0x20000000. */
+MEMORY
+{
+  FLASH : ORIGIN = 0x00000000, LENGTH = 256K
+  RAM   : ORIGIN = 0x20000000, LENGTH = 16K
+}
