@@ -16,6 +16,8 @@ fn main() {
         ("mps3-an547", false)
     } else if feature("MICROBIT") {
         ("microbit", false)
+    } else if feature("VIRT") {
+        ("virt", false)
     } else {
         ("mps2", false)
     };
@@ -26,4 +28,11 @@ fn main() {
     }
     println!("cargo:rustc-link-search={}", out.display());
     println!("cargo:rerun-if-changed={memory}");
+    // The RISC-V cores are told apart by their target (stable `cfg(target_feature)` does not
+    // name RISC-V's F): `riscv_f` on a target with the single-precision extension.
+    println!("cargo:rustc-check-cfg=cfg(riscv_f)");
+    let target = env::var("TARGET").expect("cargo sets TARGET");
+    if target.starts_with("riscv32imafc") {
+        println!("cargo:rustc-cfg=riscv_f");
+    }
 }

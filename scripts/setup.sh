@@ -11,7 +11,7 @@
 set -euo pipefail
 
 BUILD_PACKAGES=(libclang-dev)
-TEST_PACKAGES=(qemu-system-arm binutils-arm-none-eabi iproute2 util-linux)
+TEST_PACKAGES=(qemu-system-arm qemu-system-misc binutils-arm-none-eabi iproute2 util-linux)
 
 cd "$(dirname "$0")/.."
 
@@ -26,7 +26,8 @@ done
 
 if $tests; then
     # An already installed toolchain does not pick up a target added to rust-toolchain.toml.
-    for target in thumbv7em-none-eabihf thumbv7m-none-eabi thumbv8m.main-none-eabihf thumbv6m-none-eabi; do
+    for target in thumbv7em-none-eabihf thumbv7m-none-eabi thumbv8m.main-none-eabihf thumbv6m-none-eabi \
+        riscv32imac-unknown-none-elf riscv32imafc-unknown-none-elf; do
         rustup target list --installed | grep -qx "$target" || rustup target add "$target"
     done
 fi

@@ -1,9 +1,11 @@
-//! The controller core on a Cortex-M (M3, M4F, M7) at a fixed 1 kHz rate: what the two programs
-//! share. It computes in [`Float`]: f32, or f64 with the `f64` feature (the Cortex-M7's
-//! double-precision FPU).
+//! The controller core on a microcontroller (Cortex-M0 to M55, RV32) at a fixed 1 kHz rate: what
+//! the two programs share. It computes in [`Float`]: f32, or f64 with the `f64` feature (the
+//! Cortex-M7's and M55's double-precision FPUs).
 //!
 //! - [`board`]: the UART (received bytes queued by its interrupt), the clock, how to end.
-//! - [`clock`]: SysTick interrupts at 1 kHz counted as the integer tick; a counter read for the
+//! - `arch`: the core's architecture (Cortex-M or RISC-V): the entry point, the control timer,
+//!   the counter a step is measured with, sleeping, the stack pointer.
+//! - [`clock`]: timer interrupts at 1 kHz counted as the integer tick; a counter read for the
 //!   instructions of a piece of code; overruns.
 //! - [`stack`]: the stack one call uses, painted from the real stack pointer.
 //! - [`Line`]: text lines on the UART (works without a debugger attached).
@@ -12,7 +14,9 @@
 //! figures; `pil` is the processor-in-the-loop controller a `sim-host run --firmware` drives.
 #![no_std]
 
+mod arch;
 pub mod board;
+pub use arch::{entry, TIMER};
 
 /// The float the controller computes in (feature `f64`).
 #[cfg(not(feature = "f64"))]
@@ -32,43 +36,25 @@ use core::fmt::Write;
 /// for (with interrupts on it would sleep until the next one, a period late). The interrupt is
 /// taken as soon as they are unmasked again.
 pub fn sleep_unless(ready: impl FnOnce() -> bool) {
-    let enabled = cortex_m::register::primask::read().is_active();
-    cortex_m::interrupt::disable();
-    if !ready() {
-        cortex_m::asm::wfi();
-    }
-    if enabled {
-        // SAFETY: restores the state found on entry, where interrupts were enabled; no critical
-        // section of the caller's spans this call.
-        unsafe { cortex_m::interrupt::enable() };
-    }
+    arch::sleep_unless(ready)
 }
 
-/// SysTick at 1 kHz and the tick count its interrupt keeps.
+/// The control timer at 1 kHz and the tick count its interrupt keeps.
 pub mod clock {
-    use crate::board::CLOCK_HZ;
-    use core::sync::atomic::{compiler_fence, AtomicU32, Ordering};
-    use cortex_m::peripheral::{syst::SystClkSource, SYST};
-    use cortex_m_rt::exception;
+    use core::sync::atomic::{AtomicU32, Ordering};
 
     /// Control ticks per second.
     pub const RATE_HZ: u32 = 1_000;
-    /// SysTick counts per tick.
-    const RELOAD: u32 = CLOCK_HZ / RATE_HZ;
 
     static TICKS: AtomicU32 = AtomicU32::new(0);
 
-    /// Starts SysTick: an interrupt every 1 ms.
-    pub fn start(mut syst: SYST) {
-        syst.set_clock_source(SystClkSource::Core);
-        syst.set_reload(RELOAD - 1);
-        syst.clear_current();
-        syst.enable_interrupt();
-        syst.enable_counter();
+    /// Starts the timer: an interrupt every 1 ms.
+    pub fn start() {
+        crate::arch::start_timer();
     }
 
-    #[exception]
-    fn SysTick() {
+    /// One tick: called only by the timer's interrupt.
+    pub(crate) fn tick() {
         // The handler is the count's one writer and does not preempt itself: a load and a store
         // (all a Cortex-M0 has; no read-modify-write atomics) lose nothing.
         TICKS.store(
@@ -93,28 +79,11 @@ pub mod clock {
         }
     }
 
-    /// What `f` returns and the SysTick counts it took (the counter runs down; one tick is far
-    /// longer than any step). Fenced, and the result forced to memory before the second read, so
-    /// that the compiler moves nothing of `f` out of the window.
-    #[inline(always)]
-    pub fn counts<R>(f: impl FnOnce() -> R) -> (R, u32) {
-        compiler_fence(Ordering::SeqCst);
-        let a = SYST::get_current();
-        compiler_fence(Ordering::SeqCst);
-        let r = f();
-        core::hint::black_box(&r);
-        compiler_fence(Ordering::SeqCst);
-        let b = SYST::get_current();
-        compiler_fence(Ordering::SeqCst);
-        // The counter reloads from RELOAD - 1 down to 0: a wrap adds RELOAD counts.
-        let n = if a >= b { a - b } else { a + RELOAD - b };
-        (r, n)
-    }
-
-    /// What `f` returns and the instructions it took, estimated from [`counts`].
+    /// What `f` returns and the instructions it took, from the architecture's counter
+    /// (`arch::counts`) as the board converts it.
     #[inline(always)]
     pub fn instructions<R>(f: impl FnOnce() -> R) -> (R, u32) {
-        let (r, n) = counts(f);
+        let (r, n) = crate::arch::counts(f);
         (r, crate::board::instructions(n))
     }
 }
@@ -126,36 +95,23 @@ pub mod stack {
     const PATTERN: u32 = 0xDEAD_BEEF;
 
     extern "C" {
-        /// cortex-m-rt's linker script: the first address past `.data`, `.bss` and `.uninit`
-        /// (where a heap would start); the stack may grow down to it and no further.
+        /// The runtime's linker script (cortex-m-rt's and riscv-rt's alike): the first address
+        /// past the statics, where a heap would start; the stack may grow down to it and no
+        /// further.
         static __sheap: u32;
     }
 
     /// Runs `f` and returns the bytes of stack it used below the caller's stack pointer.
     #[inline(always)]
     pub fn used_by(f: impl FnOnce()) -> usize {
-        let sp: usize;
-        // SAFETY: reads the stack pointer.
-        unsafe { core::arch::asm!("mov {}, sp", out(reg) sp, options(nomem, nostack)) };
+        let sp = crate::arch::stack_pointer();
         // The paint stops at the statics' end (on a 16 KiB micro:bit they are close).
         let statics_end = (&raw const __sheap as usize).next_multiple_of(4);
         let bottom = sp.saturating_sub(PAINT).max(statics_end);
         // SAFETY: [bottom, sp) lies below the live stack and at or above the end of the
-        // statics (`__sheap`, bounded above): nothing lives there until the stack grows into
-        // it. The loop uses registers only, so painting does not move the stack pointer.
-        unsafe {
-            core::arch::asm!(
-                "1:",
-                "str {pat}, [{p}]",
-                "adds {p}, #4",
-                "cmp {p}, {end}",
-                "blo 1b",
-                p = inout(reg) bottom => _,
-                end = in(reg) sp,
-                pat = in(reg) PATTERN,
-                options(nostack)
-            )
-        };
+        // statics (the runtime's linker symbol): nothing lives there until the stack grows
+        // into it; the stack pointer is word-aligned and far above the statics here.
+        unsafe { crate::arch::paint(bottom, sp, PATTERN) };
         f();
         let first_touched = (bottom..sp).step_by(4).find(|&a| {
             // SAFETY: the painted region.

@@ -373,6 +373,8 @@ impl Hil {
                 stale_inputs: vec![0; agents],
                 agent_transport_allocations: vec![0; agents],
                 neighbours: opts.agents.line.neighbours,
+                firmware_board: (!opts.agents.firmware.is_empty())
+                    .then_some(opts.agents.line.firmware_board),
                 ..HilSummary::default()
             },
             peer: (opts.agents.line.neighbours == Neighbours::Peer)

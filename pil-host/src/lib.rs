@@ -3,12 +3,13 @@
 //! UART, or speaks it to a real board over a serial port, and hands the host what the firmware
 //! answers, as any agent process does.
 //!
-//! The firmware says in its hello which float it computes in (`f32` on a Cortex-M3 or M4F,
-//! `f64` on a Cortex-M7's double-precision FPU); the host builds the agent's controller in that
+//! The firmware says in its hello which float it computes in (`f32`, or `f64` on a Cortex-M7's
+//! or M55's double-precision FPU); the host builds the agent's controller in that
 //! float, exactly as it builds its own controllers of that type, and rounds the inputs to it.
 //!
-//! QEMU runs with `-icount shift=0` (1 ns of virtual time per instruction, so the firmware's
-//! SysTick estimate counts instructions) and idles in real time, so the firmware's 1 kHz timer
+//! QEMU runs with `-icount shift=0` (1 ns of virtual time per instruction, so a Cortex-M's
+//! SysTick estimate counts instructions; a RISC-V hart counts them in `minstret`) and idles in
+//! real time, so the firmware's 1 kHz timer
 //! runs at 1 kHz of wall time; a step waits for the firmware's next tick.
 
 pub mod ports;
@@ -33,8 +34,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// The emulator.
-pub const QEMU: &str = "qemu-system-arm";
 /// How long QEMU may take to start and the firmware to answer its hello.
 pub const BOOT: Duration = Duration::from_secs(10);
 /// How long a reply may take in all: many firmware ticks, plus this VM's pauses of 100–200 ms.
@@ -43,29 +42,65 @@ pub const REPLY: Duration = Duration::from_secs(2);
 /// Well inside the firmware's 100 ms before it goes safe.
 pub const RETRY: Duration = Duration::from_millis(25);
 
-/// QEMU's machine and CPU of `board`.
-pub fn machine(board: Board) -> (&'static str, &'static str) {
+/// How QEMU emulates a board.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Emulator {
+    /// QEMU's system emulator.
+    pub binary: &'static str,
+    /// Its machine.
+    pub machine: &'static str,
+    /// Its CPU and the CPU's options.
+    pub cpu: &'static str,
+    /// What the machine needs besides: semihosting on the Cortex-M boards (the self-test ends
+    /// through it), no firmware of QEMU's own before the image on RISC-V's `virt`.
+    pub extra: &'static [&'static str],
+    /// The ELF machine of the images it boots (`e_machine`: 40 ARM, 243 RISC-V).
+    pub elf_machine: u16,
+}
+
+/// QEMU's emulation of `board`.
+pub fn emulator(board: Board) -> Emulator {
+    const ARM: &str = "qemu-system-arm";
+    const SEMIHOSTING: &[&str] = &["-semihosting-config", "enable=on,target=native"];
+    let arm = |machine, cpu| Emulator {
+        binary: ARM,
+        machine,
+        cpu,
+        extra: SEMIHOSTING,
+        elf_machine: 40,
+    };
+    let riscv = |cpu| Emulator {
+        binary: "qemu-system-riscv32",
+        machine: "virt",
+        cpu,
+        extra: &["-bios", "none"],
+        elf_machine: 243,
+    };
     match board {
-        Board::Microbit => ("microbit", "cortex-m0"),
-        Board::Mps2An385 => ("mps2-an385", "cortex-m3"),
-        Board::Mps2An386 => ("mps2-an386", "cortex-m4"),
-        Board::Mps2An500 => ("mps2-an500", "cortex-m7"),
-        Board::Mps2An505 => ("mps2-an505", "cortex-m33"),
-        Board::Mps3An547 => ("mps3-an547", "cortex-m55"),
+        Board::Microbit => arm("microbit", "cortex-m0"),
+        Board::Mps2An385 => arm("mps2-an385", "cortex-m3"),
+        Board::Mps2An386 => arm("mps2-an386", "cortex-m4"),
+        Board::Mps2An500 => arm("mps2-an500", "cortex-m7"),
+        Board::Mps2An505 => arm("mps2-an505", "cortex-m33"),
+        Board::Mps3An547 => arm("mps3-an547", "cortex-m55"),
+        // The `rv32` CPU has every standard extension; the ones the target lacks are switched
+        // off, so an instruction the build should not use traps.
+        Board::VirtRv32imac => riscv("rv32,f=false,d=false"),
+        Board::VirtRv32imafc => riscv("rv32,d=false"),
     }
 }
 
 /// QEMU's `board` booting `image`, its UART0 wired as `uart` says (QEMU's `-serial`/`-chardev`
-/// arguments), no other devices' back ends, semihosting on (the self-test ends through it), and
-/// the instruction-counting clock: 1 ns of virtual time per executed instruction, real time
-/// while the CPU sleeps.
+/// arguments), no other devices' back ends, what the machine needs besides
+/// ([`Emulator::extra`]), and the instruction-counting clock: 1 ns of virtual time per executed
+/// instruction, real time while the CPU sleeps.
 pub fn qemu(board: Board, image: &Path, uart: &[&str]) -> Command {
-    let (machine, cpu) = machine(board);
-    let mut cmd = Command::new(QEMU);
-    cmd.args(["-cpu", cpu, "-machine", machine, "-nodefaults"])
+    let e = emulator(board);
+    let mut cmd = Command::new(e.binary);
+    cmd.args(["-cpu", e.cpu, "-machine", e.machine, "-nodefaults"])
         .args(["-display", "none", "-monitor", "none"])
         .args(uart)
-        .args(["-semihosting-config", "enable=on,target=native"])
+        .args(e.extra)
         .args(["-icount", "shift=0", "-kernel"])
         .arg(image);
     cmd
@@ -137,7 +172,7 @@ pub struct Port {
 impl Port {
     /// Every port, in the matrix's order: each board in the float its FPU has (software float
     /// where it has none), the Cortex-M55 in both of its FPU's.
-    pub const MATRIX: [Self; 7] = [
+    pub const MATRIX: [Self; 9] = [
         Self::new(Board::Microbit, FloatType::F32),
         Self::new(Board::Mps2An385, FloatType::F32),
         Self::new(Board::Mps2An386, FloatType::F32),
@@ -145,6 +180,8 @@ impl Port {
         Self::new(Board::Mps2An505, FloatType::F32),
         Self::new(Board::Mps3An547, FloatType::F32),
         Self::new(Board::Mps3An547, FloatType::F64),
+        Self::new(Board::VirtRv32imac, FloatType::F32),
+        Self::new(Board::VirtRv32imafc, FloatType::F32),
     ];
 
     const fn new(board: Board, float: FloatType) -> Self {
@@ -179,6 +216,8 @@ impl Port {
                     Some("mps2-an500"),
                 ),
                 Board::Mps2An505 => ("thumbv8m.main-none-eabihf", "mps2-an505", &[], None),
+                Board::VirtRv32imac => ("riscv32imac-unknown-none-elf", "virt", &[], None),
+                Board::VirtRv32imafc => ("riscv32imafc-unknown-none-elf", "virt", &[], None),
                 // The AN505's target tuned for the Cortex-M55 (its scheduling model, its
                 // double-precision FPU and Helium).
                 Board::Mps3An547 => (
@@ -230,10 +269,11 @@ pub fn default_image(port: Port) -> PathBuf {
 /// Largest firmware image read, bytes (the `pil` image is about 1 MB with its debug info).
 pub const MAX_IMAGE_BYTES: u64 = 64 << 20;
 
-/// Checks that `path` is a firmware image QEMU's Cortex-M machines can boot: a regular file
-/// (read through the program's one gate for files), an ELF executable for 32-bit ARM, little
-/// endian. Anything else would boot into a lockup that looks like a silent firmware.
-pub fn check_image(path: &Path) -> Result<(), FirmwareError> {
+/// Checks that `path` is a firmware image `board` can boot: a regular file (read through the
+/// program's one gate for files), a 32-bit little-endian ELF executable for the board's
+/// architecture. Anything else would boot into a lockup that looks like a silent firmware.
+pub fn check_image(path: &Path, board: Board) -> Result<(), FirmwareError> {
+    let machine = emulator(board).elf_machine;
     let bytes = gate::bytes(path, MAX_IMAGE_BYTES).map_err(|cause| match cause {
         gate::ReadError::Io(e) if e.kind() == std::io::ErrorKind::NotFound => {
             FirmwareError::NoImage(path.to_path_buf())
@@ -244,20 +284,21 @@ pub fn check_image(path: &Path) -> Result<(), FirmwareError> {
         },
     })?;
     let not = |what| {
-        Err(FirmwareError::NotArm {
+        Err(FirmwareError::NotBootable {
             path: path.to_path_buf(),
+            board,
             what,
         })
     };
     // e_ident: magic, class (1: 32-bit), data (1: little endian); e_type (2: executable);
-    // e_machine (40: ARM).
+    // e_machine (the board's).
     match bytes.get(..20) {
         None => not("shorter than an ELF header"),
         Some(h) if h[..4] != *b"\x7fELF" => not("no ELF magic"),
         Some(h) if h[4] != 1 => not("not 32-bit"),
         Some(h) if h[5] != 1 => not("not little endian"),
         Some(h) if u16::from_le_bytes([h[16], h[17]]) != 2 => not("not an executable"),
-        Some(h) if u16::from_le_bytes([h[18], h[19]]) != 40 => not("not for ARM"),
+        Some(h) if u16::from_le_bytes([h[18], h[19]]) != machine => not("for another architecture"),
         Some(_) => Ok(()),
     }
 }
@@ -277,12 +318,14 @@ pub enum FirmwareError {
         #[source]
         cause: gate::ReadError,
     },
-    /// The image is not a 32-bit little-endian ARM ELF executable (QEMU would boot it into a
-    /// lockup).
-    #[error("firmware image {}: not a 32-bit little-endian ARM ELF executable ({what})", path.display())]
-    NotArm {
+    /// The image is not a 32-bit little-endian ELF executable for the board's architecture
+    /// (QEMU would boot it into a lockup).
+    #[error("firmware image {}: not a 32-bit little-endian ELF executable for {} ({what})", path.display(), crate::ports::name(.board))]
+    NotBootable {
         /// The image.
         path: PathBuf,
+        /// The board it was to boot on.
+        board: Board,
         /// What it is instead.
         what: &'static str,
     },
@@ -434,7 +477,7 @@ impl Firmware {
         socket: PathBuf,
         cpu: Option<usize>,
     ) -> Result<Self, FirmwareError> {
-        check_image(image)?;
+        check_image(image, board)?;
         let _ = std::fs::remove_file(&socket);
         let start = |what: &str| {
             let what = what.to_owned();
@@ -471,7 +514,7 @@ impl Firmware {
                 Ok(())
             });
         }
-        let qemu = cmd.spawn().map_err(start(QEMU))?;
+        let qemu = cmd.spawn().map_err(start(emulator(board).binary))?;
         // Replaced as soon as QEMU connects; a pair keeps the type simple until then.
         let pending = UnixStream::pair().map_err(start("the link socket"))?.0;
         let mut fw = Self::on(Line::Socket(pending), Some(qemu), Some(socket));

@@ -115,7 +115,7 @@ pub fn run_self_test(board: Board, image: &Path) -> Result<(String, bool), PortE
         .stderr(Stdio::piped())
         .spawn()
         .map_err(|cause| PortError::Start {
-            what: crate::QEMU.into(),
+            what: crate::emulator(board).binary.into(),
             cause,
         })?;
     let started = Instant::now();
@@ -128,7 +128,7 @@ pub fn run_self_test(board: Board, image: &Path) -> Result<(String, bool), PortE
         std::thread::sleep(Duration::from_millis(20));
     }
     let out = q.wait_with_output().map_err(|cause| PortError::Start {
-        what: crate::QEMU.into(),
+        what: crate::emulator(board).binary.into(),
         cause,
     })?;
     let text = String::from_utf8_lossy(&out.stdout).replace('\r', "");
@@ -169,7 +169,7 @@ pub fn step_flash(image: &Path) -> Result<u64, PortError> {
 /// One port measured: its self-test and its step's flash.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Measured {
-    /// QEMU's machine.
+    /// The board's name (the command line's).
     pub board: String,
     /// What the self-test printed; `passed` only if QEMU also exited 0.
     pub test: SelfTest,
@@ -189,14 +189,14 @@ impl Measured {
     pub fn of(port: Port, out: &str, exited_0: bool, image: &Path) -> Result<Self, PortError> {
         let mut test = SelfTest::parse(out)?;
         test.passed &= exited_0;
-        if float_name(port.float) != test.float {
+        if name(port.float) != test.float {
             return Err(PortError::Float {
                 port,
                 printed: test.float,
             });
         }
         Ok(Self {
-            board: board_name(port.board).to_owned(),
+            board: name(port.board),
             test,
             flash: step_flash(image)?,
         })
@@ -365,16 +365,12 @@ impl SelfTest {
     }
 }
 
-/// `board`'s name: QEMU's machine.
-pub fn board_name(board: Board) -> &'static str {
-    crate::machine(board).0
-}
-
-/// `float`'s name as the summary and the command line spell it, and the firmware prints it.
-pub fn float_name(float: settings::FloatType) -> String {
-    match serde_json::to_value(float) {
+/// `v`'s name as the summary and the command line spell it (a board's, a float's, which the
+/// firmware prints).
+pub fn name<T: Serialize>(v: T) -> String {
+    match serde_json::to_value(v) {
         Ok(serde_json::Value::String(s)) => s,
-        _ => unreachable!("a float type serializes as its name"),
+        _ => unreachable!("a name of the run's vocabulary serializes as a string"),
     }
 }
 
@@ -424,7 +420,7 @@ PASS
         assert_eq!(t.chain_rule.mean, 1506);
         assert_eq!(t.state, 632);
         let port = Measured {
-            board: board_name(Board::Mps2An500).into(),
+            board: name(Board::Mps2An500),
             test: t,
             flash: 6_012,
         };
@@ -462,6 +458,6 @@ PASS
         assert!(matches!(SelfTest::parse(&cut), Err(PortError::Missing(_))));
         assert_eq!(group(23_576), "23,576");
         assert_eq!(group(957), "957");
-        assert_eq!(float_name(settings::FloatType::F64), "f64");
+        assert_eq!(name(settings::FloatType::F64), "f64");
     }
 }

@@ -109,8 +109,11 @@ pub struct HilSummary {
     /// Per agent, the allocations inside iceoryx2 after start-up (publishing, waking, liveness
     /// checks; expected 0).
     pub agent_transport_allocations: Vec<u64>,
-    /// The agents whose controller was firmware under QEMU (`--firmware`), in agent order.
+    /// The agents whose controller was firmware (under QEMU or on a board), in agent order.
     pub firmware: Vec<FirmwareSummary>,
+    /// The board the `--firmware` agents booted on under QEMU (`--firmware-board`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub firmware_board: Option<settings::Board>,
     /// Who carried the neighbour samples.
     pub neighbours: settings::Neighbours,
     /// `--neighbours peer`: what the agents reported of their neighbour data.
@@ -153,8 +156,8 @@ pub struct PeerEdge {
 pub struct FirmwareSummary {
     /// The agent.
     pub agent: AgentId,
-    /// Instructions of the firmware's step per tick (its SysTick estimate under QEMU's
-    /// instruction-counting clock).
+    /// Instructions of the firmware's step per tick (its own count: SysTick's estimate under
+    /// QEMU's instruction-counting clock, or `minstret`; SysTick's cycles on a board).
     pub step_instructions: Spread,
     /// Serial link round trip per tick: step frame written → reply read, including the wait for
     /// the firmware's next 1 kHz timer tick.

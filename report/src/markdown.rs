@@ -200,7 +200,7 @@ fn hil(m: &mut String, s: &Summary, h: &HilSummary) {
     for n in &h.rt {
         let _ = writeln!(m, "- --rt: {n}");
     }
-    firmware(m, &h.firmware);
+    firmware(m, &h.firmware, h.firmware_board);
     if let Some(p) = &h.peer {
         peer(m, p);
     }
@@ -239,25 +239,25 @@ fn peer(m: &mut String, p: &crate::PeerSummary) {
 }
 
 /// The processor-in-the-loop agents: what their firmware and serial link reported.
-fn firmware(m: &mut String, fw: &[crate::FirmwareSummary]) {
+fn firmware(m: &mut String, fw: &[crate::FirmwareSummary], board: Option<settings::Board>) {
     if fw.is_empty() {
         return;
     }
-    let _ = writeln!(
-        m,
-        "\n## Firmware in the loop (Cortex-M4F under QEMU, serial link)\n"
-    );
-    let _ = writeln!(m, "| agent | step instructions p50 / p99 / max | ≈ µs at 168 MHz (p50, 1 instr/cycle) | link round trip p50 / p99 [µs] | bytes per tick | overruns | frame errors (target / host) | duplicates | gaps | stale replies | retransmissions | safe entries |\n|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let on = match board.map(serde_json::to_value) {
+        Some(Ok(serde_json::Value::String(b))) => format!("`{b}` under QEMU"),
+        _ => "a board".to_owned(),
+    };
+    let _ = writeln!(m, "\n## Firmware in the loop ({on}, serial link)\n");
+    let _ = writeln!(m, "| agent | step instructions p50 / p99 / max | link round trip p50 / p99 [µs] | bytes per tick | overruns | frame errors (target / host) | duplicates | gaps | stale replies | retransmissions | safe entries |\n|---|---|---|---|---|---|---|---|---|---|---|");
     for f in fw {
         let (i, l) = (&f.step_instructions, &f.link_round_trip);
         let _ = writeln!(
             m,
-            "| {} | {} / {} / {} | {:.1} | {:.0} / {:.0} | {} | {} | {} / {} | {} | {} | {} | {} | {} |",
+            "| {} | {} / {} / {} | {:.0} / {:.0} | {} | {} | {} / {} | {} | {} | {} | {} | {} |",
             f.agent,
             i.p50,
             i.p99,
             i.max,
-            i.p50 as f64 / 168.0,
             l.p50_us,
             l.p99_us,
             f.bytes_per_tick.p50,
@@ -271,7 +271,7 @@ fn firmware(m: &mut String, fw: &[crate::FirmwareSummary]) {
             f.counters.safe_entries
         );
     }
-    let _ = writeln!(m, "\nInstructions are the firmware's own SysTick estimate under QEMU's instruction-counting clock (`-icount shift=0`); the µs column assumes one instruction per cycle, which a board's DWT cycle counter would confirm or correct. The link round trip includes the wait for the firmware's next 1 kHz timer tick.");
+    let _ = writeln!(m, "\nInstructions are the firmware's own count: on a Cortex-M its SysTick estimate under QEMU's instruction-counting clock (`-icount shift=0`), on RISC-V `minstret`; on a board SysTick counts cycles. What they cost in time on a chip is docs/PORTING.md's matrix. The link round trip includes the wait for the firmware's next 1 kHz timer tick.");
 }
 
 fn figures(m: &mut String, files: &[String]) {

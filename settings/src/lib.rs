@@ -154,7 +154,7 @@ pub enum FloatType {
 }
 
 /// The emulated board a firmware image runs on under QEMU (docs/PORTING.md's matrix): each
-/// name is QEMU's machine.
+/// name is QEMU's machine, and on RISC-V's `virt` its hart's extensions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
@@ -172,17 +172,23 @@ pub enum Board {
     Mps2An505,
     /// MPS3 AN547: a Cortex-M55 (Armv8.1-M, Helium), FPU with single and double precision.
     Mps3An547,
+    /// RISC-V `virt` with an RV32IMAC hart: no FPU.
+    VirtRv32imac,
+    /// RISC-V `virt` with an RV32IMAFC hart: single-precision FPU.
+    VirtRv32imafc,
 }
 
 impl Board {
     /// Every board, in the order of docs/PORTING.md's matrix.
-    pub const ALL: [Self; 6] = [
+    pub const ALL: [Self; 8] = [
         Self::Microbit,
         Self::Mps2An385,
         Self::Mps2An386,
         Self::Mps2An500,
         Self::Mps2An505,
         Self::Mps3An547,
+        Self::VirtRv32imac,
+        Self::VirtRv32imafc,
     ];
 }
 

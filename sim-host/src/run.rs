@@ -148,9 +148,11 @@ fn hil_options(
         .clone()
         .unwrap_or_else(|| pil_host::default_image(pil_host::Port::of(firmware_board, args.float)));
     if !firmware.is_empty() {
-        pil_host::check_image(&firmware_image).map_err(|cause| InputError::Firmware {
-            flag: "--firmware-image",
-            cause,
+        pil_host::check_image(&firmware_image, firmware_board).map_err(|cause| {
+            InputError::Firmware {
+                flag: "--firmware-image",
+                cause,
+            }
         })?;
     }
     let absolute = |p: &PathBuf| {

@@ -206,6 +206,12 @@ fn assert_pil_on(board: Board, float: FloatType, name: &str) {
         firmware_summary(&out, 0)["step_instructions"]["count"],
         2_001
     );
+    assert_eq!(summary(&out)["hil"]["firmware_board"], board.as_str());
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains(&format!("## Firmware in the loop (`{board}` under QEMU")),
+        "{report}"
+    );
 }
 
 #[test]
@@ -230,6 +236,17 @@ fn the_cortex_m0_with_16_kib_of_ram_gives_the_f32_run_bit_for_bit() {
     // controller, its receive queue and its stack in the micro:bit's 16 KiB.
     assert_self_test_on::<f32>(Board::Microbit, FloatType::F32);
     assert_pil_on(Board::Microbit, FloatType::F32, "pil-m0");
+}
+
+#[test]
+fn the_risc_v_harts_give_the_f32_run_bit_for_bit() {
+    // RV32IMAC (the floats in software) and RV32IMAFC (the F extension), the `virt` machine's
+    // UART, CLINT timer and minstret: the same bits as the Cortex-Ms' and the host's.
+    for board in [Board::VirtRv32imac, Board::VirtRv32imafc] {
+        assert_self_test_on::<f32>(board, FloatType::F32);
+    }
+    assert_pil_on(Board::VirtRv32imac, FloatType::F32, "pil-rv32imac");
+    assert_pil_on(Board::VirtRv32imafc, FloatType::F32, "pil-rv32imafc");
 }
 
 #[test]
@@ -438,10 +455,10 @@ fn bad_firmware_flags_are_refused_naming_the_flag() {
             vec!["--firmware", "1", "--firmware-image", "/nonexistent/pil"],
             "/nonexistent/pil",
         ),
-        // Not an ARM image: QEMU would boot it into a lockup.
+        // Not an image for the board's architecture: QEMU would boot it into a lockup.
         (
             vec!["--firmware", "1", "--firmware-image", host_elf],
-            "not a 32-bit little-endian ARM ELF executable",
+            "not a 32-bit little-endian ELF executable for mps2-an386",
         ),
         (
             vec!["--firmware", "1", "--firmware-image", "/dev/zero"],

@@ -374,7 +374,7 @@ fn firmware(runs: &Runs) -> Result<String, NumbersError> {
     let ports: Vec<Measured> = read(&runs.dir.join("ports.json"))?;
     let m4f = ports
         .iter()
-        .find(|p| p.board == pil_host::ports::board_name(settings::Board::Mps2An386))
+        .find(|p| p.board == pil_host::ports::name(settings::Board::Mps2An386))
         .ok_or_else(|| runs.missing("ports.json", "the mps2-an386 row"))?;
     let others: Vec<String> = ports
         .iter()

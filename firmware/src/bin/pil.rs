@@ -8,8 +8,7 @@
 #![no_main]
 
 use controller::shared::MAX_NEIGHBOURS;
-use cortex_m_rt::entry;
-use firmware::{board, clock, Float};
+use firmware::{board, clock, entry, Float};
 use pil::{Decoder, FromTarget, Target, ToTarget, MAX_FRAME};
 
 /// Encodes and sends one frame.
@@ -24,9 +23,8 @@ fn send(msg: &FromTarget<Float>) {
 
 #[entry]
 fn main() -> ! {
-    let cp = cortex_m::Peripherals::take().expect("peripherals are taken once");
     board::init();
-    clock::start(cp.SYST);
+    clock::start();
     let mut target = Target::<Float, MAX_NEIGHBOURS>::default();
     let mut decoder = Decoder::default();
     let mut seen = clock::ticks();

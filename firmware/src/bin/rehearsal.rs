@@ -1,4 +1,4 @@
-//! The self-test: agent 1's core in the firmware's float at 1 kHz (SysTick) in closed loop
+//! The self-test: agent 1's core in the firmware's float at 1 kHz (its timer) in closed loop
 //! against its on-board arm in that float for 3 s, once in each form of (15). Prints on the UART the run's figures (instructions
 //! per step, the stack of one step, overruns), the exact bits of the literal run's final state
 //! for the host to compare, and PASS only if both runs converged and overran on at most 1 % of
@@ -10,8 +10,7 @@
 
 use controller::Form;
 use core::hint::black_box;
-use cortex_m_rt::entry;
-use firmware::{board, clock, say, stack, Float, FLOAT};
+use firmware::{board, clock, entry, say, stack, Float, FLOAT};
 use onboard::{Core, Rehearsal, Report};
 
 /// Ticks per run (1 ms each).
@@ -61,11 +60,11 @@ fn run(form: Form) -> Figures {
 
 #[entry]
 fn main() -> ! {
-    let cp = cortex_m::Peripherals::take().expect("peripherals are taken once");
     board::init();
-    clock::start(cp.SYST);
+    clock::start();
     say!(
-        "firmware: agent 1 of the paper, {FLOAT}, {TICKS} ticks at 1 kHz (SysTick) per form, {}",
+        "firmware: agent 1 of the paper, {FLOAT}, {TICKS} ticks at 1 kHz ({}) per form, {}",
+        firmware::TIMER,
         board::CORE
     );
     let literal = run(Form::Literal);

@@ -16,15 +16,25 @@ mod nrf51;
 #[cfg(all(feature = "microbit", not(feature = "mps2")))]
 pub use nrf51::{exit, init, instructions, send, CLOCK_HZ, CORE};
 
+#[cfg(feature = "virt")]
+mod virt;
+#[cfg(feature = "virt")]
+pub use virt::{exit, init, instructions, send, CLOCK_HZ, CORE, MTIME, MTIMECMP};
+
 #[cfg(all(feature = "stm32f407", not(feature = "mps2")))]
 mod stm32f407;
 #[cfg(all(feature = "stm32f407", not(feature = "mps2")))]
 pub use stm32f407::{exit, init, instructions, send, CLOCK_HZ, CORE};
 
-#[cfg(not(any(feature = "mps2", feature = "microbit", feature = "stm32f407")))]
+#[cfg(not(any(
+    feature = "mps2",
+    feature = "microbit",
+    feature = "virt",
+    feature = "stm32f407"
+)))]
 compile_error!(
     "choose a board: feature `mps2-an386` (the default), `mps2-an385`, `mps2-an500`, `mps2-an505`, \
-     `mps3-an547`, `microbit` or `stm32f407`"
+     `mps3-an547`, `microbit`, `virt` or `stm32f407`"
 );
 
 /// The receive queue's slots: two of the largest frames, and the one slot heapless keeps empty

@@ -35,7 +35,7 @@ fn main() -> ExitCode {
     }
     let mut measured = Vec::new();
     for port in Port::MATRIX {
-        let name = ports::board_name(port.board);
+        let name = ports::name(port.board);
         match Measured::measure(port) {
             Ok(p) => {
                 let t = &p.test;
@@ -54,7 +54,7 @@ fn main() -> ExitCode {
                 );
                 measured.push(p);
             }
-            Err(e) => println!("{name} {}: FAIL: {e}", ports::float_name(port.float)),
+            Err(e) => println!("{name} {}: FAIL: {e}", ports::name(port.float)),
         }
     }
     let failed = measured.len() < Port::MATRIX.len() || measured.iter().any(|p| !p.test.passed);
