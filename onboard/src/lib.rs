@@ -12,6 +12,8 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod stress;
+
 use controller::agent::State;
 use controller::nalgebra::{convert, SVector, Vector2};
 use controller::{Agent, AgentConfig, Link, Masses, Real, Ticked, Trajectory, TwoLink};

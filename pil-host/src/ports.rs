@@ -106,9 +106,10 @@ fn cargo(port: Port, command: &[&str], tail: &[&str]) -> Result<(), PortError> {
     Ok(())
 }
 
-/// Runs the self-test `image` on `board` under QEMU: its UART's lines (CR LF made LF) and
-/// whether QEMU exited 0 (the firmware's PASS).
-pub fn run_self_test(board: Board, image: &Path) -> Result<(String, bool), PortError> {
+/// Runs `image`, a program that ends itself (`rehearsal`, the self-test; `worst`, the worst
+/// case), on `board` under QEMU: its UART's lines (CR LF made LF) and whether QEMU exited 0 (the
+/// firmware's PASS).
+pub fn run_image(board: Board, image: &Path) -> Result<(String, bool), PortError> {
     let mut q = qemu(board, image, &["-serial", "stdio"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -166,38 +167,50 @@ pub fn step_flash(image: &Path) -> Result<u64, PortError> {
         .sum())
 }
 
-/// One port measured: its self-test and its step's flash.
+/// One port measured: its self-test, its step's worst case and its step's flash.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Measured {
     /// The board's name (the command line's).
     pub board: String,
-    /// What the self-test printed; `passed` only if QEMU also exited 0.
+    /// What the self-test printed; `passed` only if QEMU also exited 0, and the worst case
+    /// passed too.
     pub test: SelfTest,
+    /// What the worst-case program printed.
+    pub worst: WorstCase,
     /// [`step_flash`] of the self-test image, bytes.
     pub flash: u64,
 }
 
+/// A program's output and whether QEMU exited 0.
+pub type Ran<'a> = (&'a str, bool);
+
 impl Measured {
-    /// Builds `port`'s firmware, runs its self-test and counts its step's flash.
+    /// Builds `port`'s firmware, runs its self-test and its worst case, and counts its step's
+    /// flash.
     pub fn measure(port: Port) -> Result<Self, PortError> {
-        let image = build(port)?.image(&firmware_target(), "rehearsal");
-        let (out, exited_0) = run_self_test(port.board, &image)?;
-        Self::of(port, &out, exited_0, &image)
+        let build = build(port)?;
+        let image = build.image(&firmware_target(), "rehearsal");
+        let (test, test_0) = run_image(port.board, &image)?;
+        let (worst, worst_0) = run_image(port.board, &build.image(&firmware_target(), "worst"))?;
+        Self::of(port, (&test, test_0), (&worst, worst_0), &image)
     }
 
-    /// The row of `port` whose self-test printed `out` (QEMU exiting 0 or not) from `image`.
-    pub fn of(port: Port, out: &str, exited_0: bool, image: &Path) -> Result<Self, PortError> {
-        let mut test = SelfTest::parse(out)?;
-        test.passed &= exited_0;
-        if name(port.float) != test.float {
+    /// The row of `port` whose self-test (from `image`) and worst case printed and ended as
+    /// `test` and `worst` say.
+    pub fn of(port: Port, test: Ran, worst: Ran, image: &Path) -> Result<Self, PortError> {
+        let mut t = SelfTest::parse(test.0)?;
+        let w = WorstCase::parse(worst.0)?;
+        t.passed &= test.1 && worst.1;
+        if name(port.float) != t.float {
             return Err(PortError::Float {
                 port,
-                printed: test.float,
+                printed: t.float,
             });
         }
         Ok(Self {
             board: name(port.board),
-            test,
+            test: t,
+            worst: w,
             flash: step_flash(image)?,
         })
     }
@@ -205,8 +218,9 @@ impl Measured {
     /// docs/PORTING.md's row.
     pub fn row(&self) -> String {
         let (t, n) = (&self.test, group);
+        let (a, b) = self.worst.fit();
         format!(
-            "| {} | {} | {} | {} ({}) | {} ({}) | {} B | {} B | {} B | {} |",
+            "| {} | {} | {} | {} ({}) | {} ({}) | {} ({} + {}·n) | {} MHz | {} B | {} B | {} B | {} |",
             self.board,
             t.core,
             t.float,
@@ -214,6 +228,10 @@ impl Measured {
             n(t.literal.max),
             n(t.chain_rule.mean),
             n(t.chain_rule.max),
+            n(self.worst.at_capacity()),
+            n(a.round() as u64),
+            n(b.round() as u64),
+            self.worst.mhz_for_1_khz(),
             n(t.literal.stack),
             n(t.state),
             n(self.flash),
@@ -255,7 +273,10 @@ impl Measured {
         };
         for (i, (d, m)) in cells(documented).iter().zip(cells(&measured)).enumerate() {
             let cell = COLUMNS.get(i.wrapping_sub(1)).copied().unwrap_or("row");
-            let instructions = cell.starts_with("instructions") || cell.starts_with("chain");
+            let instructions = cell.starts_with("instructions")
+                || cell.starts_with("chain")
+                || cell.starts_with("worst")
+                || cell.starts_with("clock");
             if !(d == &m || instructions && close(d, &m)) {
                 return Err(stale(cell, Some(d), &m));
             }
@@ -264,13 +285,18 @@ impl Measured {
     }
 }
 
+// The worst-case column names the capacity.
+const _: () = assert!(shared::MAX_NEIGHBOURS == 16);
+
 /// The table's columns.
-const COLUMNS: [&str; 9] = [
+const COLUMNS: [&str; 11] = [
     "board",
     "core",
     "float",
     "instructions per step, literal (max)",
     "chain rule (max)",
+    "worst case at 16 neighbours (fit a + b·n)",
+    "clock for 1 kHz at the worst case (est., 1 instruction per cycle)",
     "stack of one step",
     "controller state",
     "step and its math, flash",
@@ -314,6 +340,85 @@ pub struct SelfTest {
     pub state: u64,
     /// The literal run's bits line.
     pub bits: String,
+}
+
+/// What the worst-case program printed: the most instructions of a step with every branch on
+/// (`onboard::stress`), for 0, 1, … `MAX_NEIGHBOURS` links, in each form.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WorstCase {
+    /// The literal form of (15).
+    pub literal: Vec<u64>,
+    /// The chain-rule form (the ḋ filter on).
+    pub chain_rule: Vec<u64>,
+}
+
+impl WorstCase {
+    /// Reads the worst-case program's lines: one figure per link count, none of them 0, and
+    /// its PASS.
+    pub fn parse(out: &str) -> Result<Self, PortError> {
+        let form = |form: &str| -> Result<Vec<u64>, PortError> {
+            let start = format!("worst case {form}, ");
+            let v: Vec<u64> = out
+                .lines()
+                .find(|l| l.starts_with(&start))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, rest)| rest.split_whitespace().filter_map(|w| w.parse().ok()))
+                .into_iter()
+                .flatten()
+                .collect();
+            if v.len() == shared::MAX_NEIGHBOURS + 1 && v.iter().all(|&w| w > 0) {
+                Ok(v)
+            } else {
+                Err(PortError::Missing("the worst case of every link count"))
+            }
+        };
+        if !out.lines().any(|l| l == "PASS") {
+            return Err(PortError::Missing("the worst case's PASS"));
+        }
+        Ok(Self {
+            literal: form("literal")?,
+            chain_rule: form("chain-rule")?,
+        })
+    }
+
+    /// Per link count, the worse of the two forms.
+    pub fn per_links(&self) -> impl Iterator<Item = u64> + '_ {
+        self.literal
+            .iter()
+            .zip(&self.chain_rule)
+            .map(|(a, b)| *a.max(b))
+    }
+
+    /// The worst case at `MAX_NEIGHBOURS` links, as measured.
+    pub fn at_capacity(&self) -> u64 {
+        self.per_links().last().unwrap_or(0)
+    }
+
+    /// The clock a 1 kHz loop needs for the worst case at one instruction per cycle, MHz
+    /// (rounded up): an estimate, see docs/PORTING.md for what each core's cycles per
+    /// instruction make of it.
+    pub fn mhz_for_1_khz(&self) -> u64 {
+        self.at_capacity().div_ceil(1000)
+    }
+
+    /// `a + b·n` fitted to [`per_links`](Self::per_links) by least squares: the cost of a step
+    /// with no links, and of each link.
+    pub fn fit(&self) -> (f64, f64) {
+        let points: Vec<(f64, f64)> = self
+            .per_links()
+            .enumerate()
+            .map(|(n, w)| (n as f64, w as f64))
+            .collect();
+        let len = points.len() as f64;
+        let (mx, my) = points
+            .iter()
+            .fold((0.0, 0.0), |(x, y), p| (x + p.0 / len, y + p.1 / len));
+        let (sxy, sxx) = points.iter().fold((0.0, 0.0), |(xy, xx), p| {
+            (xy + (p.0 - mx) * (p.1 - my), xx + (p.0 - mx) * (p.0 - mx))
+        });
+        let b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+        (my - b * mx, b)
+    }
 }
 
 impl SelfTest {
@@ -401,9 +506,16 @@ bits ticks=3000 digest=a4b3b59927cf7c8c 3fa09b0d5683c311
 PASS
 ";
 
+    const WORST: &str = "firmware: the step's worst case, f64, Cortex-M7 (MPS2 AN500)
+worst case literal, 0 to 16 links: 1000 1100 1200 1300 1400 1500 1600 1700 1800 1900 2000 2100 2200 2300 2400 2500 2600
+worst case chain-rule, 0 to 16 links: 1000 1120 1240 1360 1480 1600 1720 1840 1960 2080 2200 2320 2440 2560 2680 2800 2920
+PASS
+";
+
     #[test]
     fn a_self_test_s_figures_are_read_back() {
         let t = SelfTest::parse(OUT).unwrap();
+        let w = WorstCase::parse(WORST).unwrap();
         assert!(t.passed);
         assert_eq!(
             (t.float.as_str(), t.core.as_str()),
@@ -419,12 +531,21 @@ PASS
         );
         assert_eq!(t.chain_rule.mean, 1506);
         assert_eq!(t.state, 632);
+        // The chain-rule form is the worse at every link count: 1,000 + 120·n exactly.
+        assert_eq!(w.literal[16], 2_600);
+        assert_eq!(w.at_capacity(), 2_920);
+        let (a, b) = w.fit();
+        assert!(
+            (a - 1000.0).abs() < 1e-9 && (b - 120.0).abs() < 1e-9,
+            "{a} + {b}·n"
+        );
         let port = Measured {
             board: name(Board::Mps2An500),
             test: t,
+            worst: w,
             flash: 6_012,
         };
-        let row = "| mps2-an500 | Cortex-M7 (MPS2 AN500) | f64 | 1,450 (1,480) | 1,506 (1,520) | 1,280 B | 632 B | 6,012 B | PASS |";
+        let row = "| mps2-an500 | Cortex-M7 (MPS2 AN500) | f64 | 1,450 (1,480) | 1,506 (1,520) | 2,920 (1,000 + 120·n) | 3 MHz | 1,280 B | 632 B | 6,012 B | PASS |";
         assert_eq!(port.row(), row);
         let doc = format!("<!-- ports-table -->\n{}\n{row}\n", table_head());
         port.check_documented(&doc).unwrap();
@@ -433,6 +554,11 @@ PASS
         port.check_documented(&near).unwrap();
         for (from, to, cell) in [
             ("1,506 (1,520)", "1,570 (1,520)", "chain rule (max)"),
+            (
+                "+ 120·n",
+                "+ 130·n",
+                "worst case at 16 neighbours (fit a + b·n)",
+            ),
             ("1,280 B", "1,284 B", "stack of one step"),
             ("6,012 B", "6,013 B", "step and its math, flash"),
             ("| PASS |", "| FAIL |", "self-test"),
@@ -456,6 +582,14 @@ PASS
         assert!(!SelfTest::parse(&failed).unwrap().passed);
         let cut = OUT.replace("controller state", "state");
         assert!(matches!(SelfTest::parse(&cut), Err(PortError::Missing(_))));
+        // A link count short, a failed step (0), no PASS: refused.
+        for cut in [
+            WORST.replace(" 2920\n", "\n"),
+            WORST.replace(": 1000 1120", ": 0 1120"),
+            WORST.replace("PASS", "FAIL"),
+        ] {
+            assert!(matches!(WorstCase::parse(&cut), Err(PortError::Missing(_))));
+        }
         assert_eq!(group(23_576), "23,576");
         assert_eq!(group(957), "957");
         assert_eq!(name(settings::FloatType::F64), "f64");

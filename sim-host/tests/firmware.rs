@@ -143,7 +143,7 @@ fn assert_self_test_on<F: onboard::Num>(board: Board, float: FloatType) {
     let float = settings::flag_value(&float);
     let image = port_image(port, "rehearsal");
     let (out, exited_0) =
-        ports::run_self_test(board, &image).unwrap_or_else(|e| panic!("{board:?}: {e}"));
+        ports::run_image(board, &image).unwrap_or_else(|e| panic!("{board:?}: {e}"));
     assert!(
         exited_0 && out.lines().any(|l| l == "PASS"),
         "{board:?}:\n{out}"
@@ -163,7 +163,15 @@ fn assert_self_test_on<F: onboard::Num>(board: Board, float: FloatType) {
     for form in ["literal", "chain-rule"] {
         assert!(figure(&out, form, "overruns") <= 30, "{out}");
     }
-    let port = ports::Measured::of(port, &out, exited_0, &image).unwrap_or_else(|e| panic!("{e}"));
+    let worst = port_image(port, "worst");
+    let (worst_out, worst_0) =
+        ports::run_image(board, &worst).unwrap_or_else(|e| panic!("{board:?}: {e}"));
+    let port = ports::Measured::of(port, (&out, exited_0), (&worst_out, worst_0), &image)
+        .unwrap_or_else(|e| panic!("{e}"));
+    // Every branch on costs at least what the paper's agent 1 (three links) costs at most.
+    let paper_max = port.test.literal.max.max(port.test.chain_rule.max);
+    let worst_at_3 = port.worst.per_links().nth(3).unwrap();
+    assert!(worst_at_3 >= paper_max, "{worst_out}\n{out}");
     let doc =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/PORTING.md"))
             .unwrap();

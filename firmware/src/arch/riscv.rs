@@ -59,11 +59,15 @@ pub fn start_timer() {
     }
 }
 
+/// One interrupt per deadline reached; deadlines already past (the machine running QEMU paused
+/// and its clock jumped) are skipped, not made up, as SysTick does: one tick, the next deadline
+/// the first one ahead.
 #[riscv_rt::core_interrupt(Interrupt::MachineTimer)]
 fn machine_timer() {
+    let now = mtime();
     // SAFETY: only this handler, which does not preempt itself, touches `NEXT` once started.
     let next = unsafe {
-        NEXT += PERIOD;
+        NEXT += PERIOD * (now.saturating_sub(NEXT) / PERIOD + 1);
         NEXT
     };
     set_mtimecmp(next);

@@ -39,8 +39,9 @@ fn main() -> ExitCode {
         match Measured::measure(port) {
             Ok(p) => {
                 let t = &p.test;
+                let (a, b) = p.worst.fit();
                 println!(
-                    "{name} {} {}: {}, {} instructions per step (max {}; chain rule {}, max {}), {} B stack, {} B flash, {} B state",
+                    "{name} {} {}: {}, {} instructions per step (max {}; chain rule {}, max {}; worst case {} at {} neighbours, {a:.0} + {b:.0}·n), {} B stack, {} B flash, {} B state",
                     t.core,
                     t.float,
                     if t.passed { "PASS" } else { "FAIL" },
@@ -48,6 +49,8 @@ fn main() -> ExitCode {
                     t.literal.max,
                     t.chain_rule.mean,
                     t.chain_rule.max,
+                    p.worst.at_capacity(),
+                    shared::MAX_NEIGHBOURS,
                     t.literal.stack,
                     p.flash,
                     t.state
