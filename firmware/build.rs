@@ -8,6 +8,7 @@ fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     let feature = |f: &str| env::var_os(format!("CARGO_FEATURE_{f}")).is_some();
     // The memory map's file: the SSE-based boards have their own, the other MPS2 boards share.
+    // `device_crate`: the board's device crate brings cortex-m-rt its interrupts' device.x.
     let (memory, device_crate) = if feature("STM32F407") {
         ("stm32f407", true)
     } else if feature("MPS2_AN505") {
@@ -18,6 +19,8 @@ fn main() {
         ("microbit", false)
     } else if feature("VIRT") {
         ("virt", false)
+    } else if feature("RP2040") {
+        ("rp2040", true)
     } else {
         ("mps2", false)
     };

@@ -26,10 +26,10 @@ pub enum PortError {
         cause: std::io::Error,
     },
     /// The build (or its lint) failed.
-    #[error("{port:?}: cargo failed on the firmware:\n{stderr}")]
+    #[error("{what}: cargo failed on the firmware:\n{stderr}")]
     Build {
-        /// The port.
-        port: Port,
+        /// The port or board.
+        what: String,
         /// cargo's words.
         stderr: String,
     },
@@ -86,20 +86,82 @@ pub fn lint(port: Port) -> Result<(), PortError> {
     cargo(port, &["clippy", "--release"], &["--", "-D", "warnings"])
 }
 
+/// A real board's build: no emulator boots it, CI builds and lints it (`ports --lint`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BoardBuild {
+    /// The board and its core.
+    pub name: &'static str,
+    /// Its package's folder below `firmware/` (`.`: the firmware's own).
+    pub package: &'static str,
+    /// cargo's arguments besides `--release`.
+    pub args: &'static [&'static str],
+    /// Its target folder below the firmware's, its images' names being the QEMU images'.
+    pub folder: &'static str,
+}
+
+/// The real boards (docs/PORTING.md, "On a real board").
+pub const BOARDS: [BoardBuild; 2] = [
+    BoardBuild {
+        name: "STM32F407 (Cortex-M4F)",
+        package: ".",
+        args: &["--no-default-features", "--features", "stm32f407"],
+        folder: "stm32f407",
+    },
+    BoardBuild {
+        name: "Raspberry Pi Pico, RP2040 (Cortex-M0+)",
+        package: ".",
+        args: &[
+            "--target",
+            "thumbv6m-none-eabi",
+            "--no-default-features",
+            "--features",
+            "rp2040",
+        ],
+        folder: "rp2040",
+    },
+];
+
+/// Lints a real board's build (`cargo clippy`, warnings denied).
+pub fn lint_board(board: &BoardBuild) -> Result<(), PortError> {
+    let target = firmware_target().join(board.folder);
+    let mut args: Vec<std::ffi::OsString> = board.args.iter().map(Into::into).collect();
+    args.extend(["--target-dir".into(), target.into()]);
+    run_cargo(
+        board.name,
+        &firmware_dir().join(board.package),
+        &["clippy", "--release"],
+        &args,
+        &["--", "-D", "warnings"],
+    )
+}
+
 /// Runs cargo's `command` in the firmware's folder with `port`'s build arguments, then `tail`.
 fn cargo(port: Port, command: &[&str], tail: &[&str]) -> Result<(), PortError> {
+    let name = format!("{} in {}", name(port.board), name(port.float));
+    let args = port.build().cargo_args(&firmware_target());
+    run_cargo(&name, &firmware_dir(), command, &args, tail)
+}
+
+/// Runs cargo's `command` in `dir` with `args`, then `tail`; `what` names the build.
+fn run_cargo(
+    what: &str,
+    dir: &Path,
+    command: &[&str],
+    args: &[std::ffi::OsString],
+    tail: &[&str],
+) -> Result<(), PortError> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let o = Command::new(&cargo)
-        .current_dir(firmware_dir())
+        .current_dir(dir)
         .args(command)
-        .args(port.build().cargo_args(&firmware_target()))
+        .args(args)
         .args(tail)
         .stdin(Stdio::null())
         .output()
         .map_err(|cause| PortError::Start { what: cargo, cause })?;
     if !o.status.success() {
         return Err(PortError::Build {
-            port,
+            what: what.to_owned(),
             stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
         });
     }

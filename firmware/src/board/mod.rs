@@ -21,6 +21,11 @@ mod virt;
 #[cfg(feature = "virt")]
 pub use virt::{exit, init, instructions, send, CLOCK_HZ, CORE, MTIME, MTIMECMP};
 
+#[cfg(all(feature = "rp2040", not(feature = "mps2")))]
+mod rp2040;
+#[cfg(all(feature = "rp2040", not(feature = "mps2")))]
+pub use rp2040::{exit, init, instructions, send, CLOCK_HZ, CORE};
+
 #[cfg(all(feature = "stm32f407", not(feature = "mps2")))]
 mod stm32f407;
 #[cfg(all(feature = "stm32f407", not(feature = "mps2")))]
@@ -30,11 +35,12 @@ pub use stm32f407::{exit, init, instructions, send, CLOCK_HZ, CORE};
     feature = "mps2",
     feature = "microbit",
     feature = "virt",
+    feature = "rp2040",
     feature = "stm32f407"
 )))]
 compile_error!(
     "choose a board: feature `mps2-an386` (the default), `mps2-an385`, `mps2-an500`, `mps2-an505`, \
-     `mps3-an547`, `microbit`, `virt` or `stm32f407`"
+     `mps3-an547`, `microbit`, `virt`, `rp2040` or `stm32f407`"
 );
 
 /// The receive queue's slots: two of the largest frames, and the one slot heapless keeps empty

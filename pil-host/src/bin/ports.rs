@@ -2,7 +2,8 @@
 //! float, [`Port::MATRIX`]), its self-test run under QEMU, one line each; `--doc FILE` rewrites the table after the file's
 //! `<!-- ports-table -->` marker, `--json FILE` writes the measurements (`scripts/measure.sh`'s
 //! numbers read them). Exit 0 only when every port built and passed; the files are written
-//! only then. `--lint` instead runs clippy on every port's build (CI).
+//! only then. `--lint` instead runs clippy on every port's build and every real board's
+//! (`ports::BOARDS`, build-only: CI).
 
 use pil_host::ports::{self, Measured};
 use pil_host::Port;
@@ -83,11 +84,17 @@ fn main() -> ExitCode {
     ExitCode::SUCCESS
 }
 
-/// Clippy on every port's build; exit 0 only when all are clean.
+/// Clippy on every port's build and every real board's; exit 0 only when all are clean.
 fn lint() -> ExitCode {
     let mut failed = false;
     for port in Port::MATRIX {
         if let Err(e) = ports::lint(port) {
+            eprintln!("{e}");
+            failed = true;
+        }
+    }
+    for board in &ports::BOARDS {
+        if let Err(e) = ports::lint_board(board) {
             eprintln!("{e}");
             failed = true;
         }

@@ -1,0 +1,16 @@
+/* The Raspberry Pi Pico (RP2040): 2 MiB of QSPI flash at 0x10000000, its first 256 bytes the
+   second-stage boot loader, and 256 KiB of striped SRAM at 0x20000000. */
+MEMORY
+{
+  BOOT2 : ORIGIN = 0x10000000, LENGTH = 0x100
+  FLASH : ORIGIN = 0x10000100, LENGTH = 2048K - 0x100
+  RAM   : ORIGIN = 0x20000000, LENGTH = 256K
+}
+
+SECTIONS
+{
+  .boot2 ORIGIN(BOOT2) :
+  {
+    KEEP(*(.boot2));
+  } > BOOT2
+} INSERT BEFORE .text;
