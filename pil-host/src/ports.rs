@@ -100,7 +100,7 @@ pub struct BoardBuild {
 }
 
 /// The real boards (docs/PORTING.md, "On a real board").
-pub const BOARDS: [BoardBuild; 2] = [
+pub const BOARDS: [BoardBuild; 3] = [
     BoardBuild {
         name: "STM32F407 (Cortex-M4F)",
         package: ".",
@@ -118,6 +118,12 @@ pub const BOARDS: [BoardBuild; 2] = [
             "rp2040",
         ],
         folder: "rp2040",
+    },
+    BoardBuild {
+        name: "NUCLEO-H743ZI, STM32H743 (Cortex-M7, f64), as an RTIC v2 application",
+        package: "rtic-stm32h743",
+        args: &[],
+        folder: "rtic-stm32h743",
     },
 ];
 
