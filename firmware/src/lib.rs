@@ -86,6 +86,16 @@ pub mod clock {
         let (r, n) = crate::arch::counts(f);
         (r, crate::board::instructions(n))
     }
+
+    /// [`instructions`], or `None` when the timer's interrupt ran inside `f` (its handler's
+    /// instructions would be counted as `f`'s). Under QEMU that happens when a pause of the
+    /// machine running it makes the virtual clock jump mid-step.
+    #[inline(always)]
+    pub fn uninterrupted<R>(f: impl FnOnce() -> R) -> (R, Option<u32>) {
+        let before = ticks();
+        let (r, n) = instructions(f);
+        (r, (ticks() == before).then_some(n))
+    }
 }
 
 /// The stack depth of one call, from a pattern painted below the real stack pointer.

@@ -125,6 +125,20 @@ fn c2<F: Num>(v: [f64; 2]) -> [F; 2] {
     [c(v[0]), c(v[1])]
 }
 
+/// The controller's model of the paper's arm (its kinematic and dynamic structure; the
+/// parameters it adapts start from θ̂(0)).
+fn model_arm<F: Num>() -> TwoLink<F> {
+    let p = paper::ARM;
+    TwoLink {
+        l1: p.l1,
+        l2: p.l2,
+        lc1: p.lc1,
+        lc2: p.lc2,
+        g: p.g,
+    }
+    .cast()
+}
+
 /// The bits of a value, for the digest (f32 and f64 alike).
 pub fn bits<F: Num>(x: F) -> u64 {
     let v: f64 = controller::nalgebra::try_convert(x).unwrap_or(f64::NAN);
@@ -139,16 +153,8 @@ impl<F: Num> Rehearsal<F> {
 
     /// Agent 1 of the paper with (15) in form `form`.
     pub fn paper_agent1_in(form: controller::Form) -> Self {
-        let p = paper::ARM;
-        let plant = Plant::new(p, c2(Q0));
-        let arm = TwoLink {
-            l1: p.l1,
-            l2: p.l2,
-            lc1: p.lc1,
-            lc2: p.lc2,
-            g: p.g,
-        }
-        .cast();
+        let plant = Plant::new(paper::ARM, c2(Q0));
+        let arm = model_arm();
         let config = AgentConfig {
             id: AgentId::from_index(0),
             model: Masses::new(arm),

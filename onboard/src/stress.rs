@@ -12,8 +12,7 @@ use crate::{c, c2, paper, Num};
 use controller::agent::State;
 use controller::nalgebra::{SVector, Vector2};
 use controller::{
-    Agent, AgentConfig, ConfigError, Form, KinematicBox, Link, Masses, Plausible, Ticked, TwoLink,
-    MIN_DET,
+    Agent, AgentConfig, ConfigError, Form, KinematicBox, Link, Masses, Plausible, Ticked, MIN_DET,
 };
 use shared::{AgentId, Measurement, NeighbourSample, MAX_NEIGHBOURS};
 
@@ -22,6 +21,51 @@ pub type WideCore<F> = Agent<F, Masses<F>, Ticked<F>, 2, MAX_NEIGHBOURS>;
 
 /// Turns added to agent 1's joint angles: 2π·1,200 ≈ 7,540 rad, past `trig`'s near range.
 const TURNS: f64 = 1200.0;
+
+/// A guard of the step that refuses its input (a refusal leaves the agent unchanged).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Guard {
+    /// The measurement is another agent's: the first check.
+    WrongAgent,
+    /// A joint angle is NaN.
+    NonFiniteMeasurement,
+    /// One sample too few.
+    NeighbourCount,
+    /// The last link's sample is from another sender.
+    UnexpectedNeighbour,
+    /// The last link's sample is NaN: every other link's terms are added first.
+    NonFiniteSample,
+    /// Ĵ is singular (the elbow straight): found after the couplings and x̂̇ᵣ.
+    SingularJacobian,
+    /// A rate so large (and finite) that τ overflows: found after the whole law.
+    Diverged,
+}
+
+impl Guard {
+    /// Every guard, in the order the step meets them.
+    pub const ALL: [Self; 7] = [
+        Self::WrongAgent,
+        Self::NonFiniteMeasurement,
+        Self::NeighbourCount,
+        Self::UnexpectedNeighbour,
+        Self::NonFiniteSample,
+        Self::SingularJacobian,
+        Self::Diverged,
+    ];
+
+    /// Its name, as the firmware prints it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::WrongAgent => "wrong-agent",
+            Self::NonFiniteMeasurement => "non-finite-measurement",
+            Self::NeighbourCount => "neighbour-count",
+            Self::UnexpectedNeighbour => "unexpected-neighbour",
+            Self::NonFiniteSample => "non-finite-sample",
+            Self::SingularJacobian => "singular-jacobian",
+            Self::Diverged => "diverged",
+        }
+    }
+}
 
 /// Agent 1 with `n` links and every branch on, and the tick it is at.
 pub struct Stress<F: Num> {
@@ -34,15 +78,7 @@ impl<F: Num> Stress<F> {
     /// Agent 1 of the paper with `n` incoming links (from agents 2, 3, …; the paper's weights
     /// and delay bounds in turn) and (15) in `form`, every branch on.
     pub fn new(n: usize, form: Form) -> Result<Self, ConfigError> {
-        let p = paper::ARM;
-        let arm = TwoLink {
-            l1: p.l1,
-            l2: p.l2,
-            lc1: p.lc1,
-            lc2: p.lc2,
-            g: p.g,
-        }
-        .cast();
+        let arm = crate::model_arm();
         let theta_k = c2::<F>(paper::THETA_K0);
         // A box a hair around θ̂k(0): the adaptation leaves it at once and is projected back.
         let (lo, hi) = (c::<F>(1.0 - 1e-4), c::<F>(1.0 + 1e-4));
@@ -121,6 +157,41 @@ impl<F: Num> Stress<F> {
         (m, samples)
     }
 
+    /// This tick's inputs changed so that `guard` refuses them, and how many samples to deliver.
+    /// A guard of a link's sample fires at the last link (none with no links).
+    pub fn refused(
+        &self,
+        guard: Guard,
+    ) -> (Measurement<F>, [NeighbourSample<F>; MAX_NEIGHBOURS], usize) {
+        let (mut m, mut s) = self.inputs();
+        let mut n = self.n;
+        let last = n.checked_sub(1);
+        let nan: F = c(f64::NAN);
+        match guard {
+            Guard::WrongAgent => m.agent = AgentId::from_index(1),
+            Guard::NonFiniteMeasurement => m.q[1] = nan,
+            Guard::NeighbourCount => n = n.saturating_sub(1),
+            Guard::UnexpectedNeighbour => {
+                if let Some(l) = last {
+                    s[l].from = AgentId::from_index(MAX_NEIGHBOURS + 1);
+                }
+            }
+            Guard::NonFiniteSample => {
+                if let Some(l) = last {
+                    s[l].dxh[0] = nan;
+                }
+            }
+            Guard::SingularJacobian => m.q[1] = F::zero(),
+            Guard::Diverged => {
+                // Finite, and its square overflows: 1e200 in f64, 1e30 in f32.
+                let big: F = c(1e200);
+                let big = if big.is_finite() { big } else { c(1e30) };
+                m.q_dot = [big, -big];
+            }
+        }
+        (m, s, n)
+    }
+
     /// The number of links.
     pub fn links(&self) -> usize {
         self.n
@@ -178,6 +249,42 @@ mod tests {
     fn every_stressed_step_succeeds_and_takes_its_branches() {
         check::<f32>(20);
         check::<f64>(20);
+    }
+
+    #[test]
+    fn each_guard_refuses_its_input_at_full_capacity() {
+        for form in [Form::Literal, Form::ChainRule] {
+            check_guards::<f32>(form);
+            check_guards::<f64>(form);
+        }
+    }
+
+    fn check_guards<F: Num + core::fmt::Debug>(form: Form) {
+        use controller::StepError as E;
+        let mut s = Stress::<F>::new(MAX_NEIGHBOURS, form).unwrap();
+        // A step first, so that the links have send ticks (the ḋ branch) as in the sweep.
+        let (m, samples) = s.inputs();
+        s.core_mut().step(&m, &samples).unwrap();
+        s.advance();
+        for guard in Guard::ALL {
+            let (m, samples, n) = s.refused(guard);
+            let e = s.core_mut().step(&m, &samples[..n]).unwrap_err();
+            let matched = match guard {
+                Guard::WrongAgent => matches!(e, E::WrongAgent { .. }),
+                Guard::NonFiniteMeasurement => matches!(e, E::NonFinite(_)),
+                Guard::NeighbourCount => matches!(e, E::NeighbourCount { .. }),
+                Guard::UnexpectedNeighbour => {
+                    matches!(e, E::UnexpectedNeighbour { slot, .. } if slot == MAX_NEIGHBOURS - 1)
+                }
+                Guard::NonFiniteSample => matches!(e, E::NonFinite(_)),
+                Guard::SingularJacobian => matches!(e, E::SingularJacobian(_)),
+                Guard::Diverged => matches!(e, E::Diverged),
+            };
+            assert!(matched, "{form:?}, {}: {e:?}", guard.name());
+        }
+        // Refused inputs leave the agent as it was: the tick's own inputs still step.
+        let (m, samples) = s.inputs();
+        s.core_mut().step(&m, &samples).unwrap();
     }
 
     #[test]

@@ -58,36 +58,12 @@ pub struct Emulator {
     pub elf_machine: u16,
 }
 
-/// QEMU's emulation of `board`.
+/// QEMU's emulation of `board` (its first row in [`ROWS`]).
 pub fn emulator(board: Board) -> Emulator {
-    const ARM: &str = "qemu-system-arm";
-    const SEMIHOSTING: &[&str] = &["-semihosting-config", "enable=on,target=native"];
-    let arm = |machine, cpu| Emulator {
-        binary: ARM,
-        machine,
-        cpu,
-        extra: SEMIHOSTING,
-        elf_machine: 40,
-    };
-    let riscv = |cpu| Emulator {
-        binary: "qemu-system-riscv32",
-        machine: "virt",
-        cpu,
-        extra: &["-bios", "none"],
-        elf_machine: 243,
-    };
-    match board {
-        Board::Microbit => arm("microbit", "cortex-m0"),
-        Board::Mps2An385 => arm("mps2-an385", "cortex-m3"),
-        Board::Mps2An386 => arm("mps2-an386", "cortex-m4"),
-        Board::Mps2An500 => arm("mps2-an500", "cortex-m7"),
-        Board::Mps2An505 => arm("mps2-an505", "cortex-m33"),
-        Board::Mps3An547 => arm("mps3-an547", "cortex-m55"),
-        // The `rv32` CPU has every standard extension; the ones the target lacks are switched
-        // off, so an instruction the build should not use traps.
-        Board::VirtRv32imac => riscv("rv32,f=false,d=false"),
-        Board::VirtRv32imafc => riscv("rv32,d=false"),
-    }
+    ROWS.iter()
+        .find(|r| r.port.board == board)
+        .map(|r| r.emulator)
+        .expect("every board has a row (tested)")
 }
 
 /// QEMU's `board` booting `image`, its UART0 wired as `uart` says (QEMU's `-serial`/`-chardev`
@@ -169,24 +145,173 @@ pub struct Port {
     pub float: FloatType,
 }
 
-impl Port {
-    /// Every port, in the matrix's order: each board in the float its FPU has (software float
-    /// where it has none), the Cortex-M55 in both of its FPU's.
-    pub const MATRIX: [Self; 9] = [
-        Self::new(Board::Microbit, FloatType::F32),
-        Self::new(Board::Mps2An385, FloatType::F32),
-        Self::new(Board::Mps2An386, FloatType::F32),
-        Self::new(Board::Mps2An500, FloatType::F64),
-        Self::new(Board::Mps2An505, FloatType::F32),
-        Self::new(Board::Mps3An547, FloatType::F32),
-        Self::new(Board::Mps3An547, FloatType::F64),
-        Self::new(Board::VirtRv32imac, FloatType::F32),
-        Self::new(Board::VirtRv32imafc, FloatType::F32),
-    ];
+/// One port, everything about it in one place: docs/PORTING.md's matrix has a row for each.
+/// Adding a board is its firmware file, its memory map and a row here (and a name in
+/// `settings::Board`).
+#[derive(Clone, Copy, Debug)]
+pub struct Row {
+    /// The board and the float.
+    pub port: Port,
+    /// How QEMU emulates the board.
+    pub emulator: Emulator,
+    /// Cargo's target.
+    pub target: &'static str,
+    /// The board's cargo feature.
+    pub feature: &'static str,
+    /// `--config` values on top of `firmware/.cargo/config.toml`.
+    pub config: &'static [&'static str],
+    /// Its own target folder below the firmware's, where a build would otherwise overwrite
+    /// another port's of the same target.
+    pub folder: Option<&'static str>,
+}
 
-    const fn new(board: Board, float: FloatType) -> Self {
-        Self { board, float }
+const SEMIHOSTING: &[&str] = &["-semihosting-config", "enable=on,target=native"];
+
+/// A Cortex-M board under `qemu-system-arm`.
+const fn arm(machine: &'static str, cpu: &'static str) -> Emulator {
+    Emulator {
+        binary: "qemu-system-arm",
+        machine,
+        cpu,
+        extra: SEMIHOSTING,
+        elf_machine: 40,
     }
+}
+
+/// RISC-V's `virt` with one hart of `cpu` under `qemu-system-riscv32`. The `rv32` CPU has every
+/// standard extension; the ones the target lacks are switched off, so an instruction the build
+/// should not use traps.
+const fn riscv(cpu: &'static str) -> Emulator {
+    Emulator {
+        binary: "qemu-system-riscv32",
+        machine: "virt",
+        cpu,
+        extra: &["-bios", "none"],
+        elf_machine: 243,
+    }
+}
+
+/// A row without `--config` values or a folder of its own.
+const fn row(
+    board: Board,
+    float: FloatType,
+    emulator: Emulator,
+    target: &'static str,
+    feature: &'static str,
+) -> Row {
+    Row {
+        port: Port { board, float },
+        emulator,
+        target,
+        feature,
+        config: &[],
+        folder: None,
+    }
+}
+
+const M7: &[&str] = &[
+    "target.thumbv7em-none-eabihf.rustflags=[\"-C\", \"target-cpu=cortex-m7\"]",
+    "target.thumbv7em-none-eabihf.runner=\"qemu-system-arm -cpu cortex-m7 -machine mps2-an500 -nographic -semihosting-config enable=on,target=native -icount shift=0 -kernel\"",
+];
+const M55: &[&str] = &[
+    "target.thumbv8m.main-none-eabihf.rustflags=[\"-C\", \"target-cpu=cortex-m55\"]",
+    "target.thumbv8m.main-none-eabihf.runner=\"qemu-system-arm -cpu cortex-m55 -machine mps3-an547 -nographic -semihosting-config enable=on,target=native -icount shift=0 -kernel\"",
+];
+
+/// Every port, in the matrix's order: each board in the float its FPU has (software float where
+/// it has none), the Cortex-M55 in both of its FPU's.
+pub const ROWS: [Row; 9] = [
+    row(
+        Board::Microbit,
+        FloatType::F32,
+        arm("microbit", "cortex-m0"),
+        "thumbv6m-none-eabi",
+        "microbit",
+    ),
+    row(
+        Board::Mps2An385,
+        FloatType::F32,
+        arm("mps2-an385", "cortex-m3"),
+        "thumbv7m-none-eabi",
+        "mps2-an385",
+    ),
+    row(
+        Board::Mps2An386,
+        FloatType::F32,
+        arm("mps2-an386", "cortex-m4"),
+        "thumbv7em-none-eabihf",
+        "mps2-an386",
+    ),
+    // The AN386's target with the Cortex-M7's double-precision FPU; `cargo run` boots the AN500.
+    Row {
+        config: M7,
+        folder: Some("mps2-an500"),
+        ..row(
+            Board::Mps2An500,
+            FloatType::F64,
+            arm("mps2-an500", "cortex-m7"),
+            "thumbv7em-none-eabihf",
+            "mps2-an500",
+        )
+    },
+    row(
+        Board::Mps2An505,
+        FloatType::F32,
+        arm("mps2-an505", "cortex-m33"),
+        "thumbv8m.main-none-eabihf",
+        "mps2-an505",
+    ),
+    // The AN505's target tuned for the Cortex-M55 (its scheduling model, its double-precision
+    // FPU and Helium).
+    Row {
+        config: M55,
+        folder: Some("mps3-an547"),
+        ..row(
+            Board::Mps3An547,
+            FloatType::F32,
+            arm("mps3-an547", "cortex-m55"),
+            "thumbv8m.main-none-eabihf",
+            "mps3-an547",
+        )
+    },
+    Row {
+        config: M55,
+        folder: Some("mps3-an547-f64"),
+        ..row(
+            Board::Mps3An547,
+            FloatType::F64,
+            arm("mps3-an547", "cortex-m55"),
+            "thumbv8m.main-none-eabihf",
+            "mps3-an547",
+        )
+    },
+    row(
+        Board::VirtRv32imac,
+        FloatType::F32,
+        riscv("rv32,f=false,d=false"),
+        "riscv32imac-unknown-none-elf",
+        "virt",
+    ),
+    row(
+        Board::VirtRv32imafc,
+        FloatType::F32,
+        riscv("rv32,d=false"),
+        "riscv32imafc-unknown-none-elf",
+        "virt",
+    ),
+];
+
+impl Port {
+    /// Every port, in the matrix's order ([`ROWS`]).
+    pub const MATRIX: [Self; ROWS.len()] = {
+        let mut m = [ROWS[0].port; ROWS.len()];
+        let mut i = 0;
+        while i < ROWS.len() {
+            m[i] = ROWS[i].port;
+            i += 1;
+        }
+        m
+    };
 
     /// `board`'s port in `float` when the matrix has it, else the board's first (its hello then
     /// names the float it computes in, and the host builds the agent in that one).
@@ -196,46 +321,20 @@ impl Port {
         ports.find(|p| p.float == float).unwrap_or(first)
     }
 
-    /// The firmware's build for this port.
+    /// The firmware's build for this port: its row's (a port outside the matrix: its board's
+    /// first row, in its own float).
     pub fn build(self) -> FirmwareBuild {
-        let f64 = self.float == FloatType::F64;
-        let (target, feature, config, folder): (_, _, &'static [&'static str], _) =
-            match self.board {
-                Board::Microbit => ("thumbv6m-none-eabi", "microbit", &[], None),
-                Board::Mps2An385 => ("thumbv7m-none-eabi", "mps2-an385", &[], None),
-                Board::Mps2An386 => ("thumbv7em-none-eabihf", "mps2-an386", &[], None),
-                // The AN386's target with the Cortex-M7's double-precision FPU; `cargo run`
-                // boots the AN500.
-                Board::Mps2An500 => (
-                    "thumbv7em-none-eabihf",
-                    "mps2-an500",
-                    &[
-                        "target.thumbv7em-none-eabihf.rustflags=[\"-C\", \"target-cpu=cortex-m7\"]",
-                        "target.thumbv7em-none-eabihf.runner=\"qemu-system-arm -cpu cortex-m7 -machine mps2-an500 -nographic -semihosting-config enable=on,target=native -icount shift=0 -kernel\"",
-                    ],
-                    Some("mps2-an500"),
-                ),
-                Board::Mps2An505 => ("thumbv8m.main-none-eabihf", "mps2-an505", &[], None),
-                Board::VirtRv32imac => ("riscv32imac-unknown-none-elf", "virt", &[], None),
-                Board::VirtRv32imafc => ("riscv32imafc-unknown-none-elf", "virt", &[], None),
-                // The AN505's target tuned for the Cortex-M55 (its scheduling model, its
-                // double-precision FPU and Helium).
-                Board::Mps3An547 => (
-                    "thumbv8m.main-none-eabihf",
-                    "mps3-an547",
-                    &[
-                        "target.thumbv8m.main-none-eabihf.rustflags=[\"-C\", \"target-cpu=cortex-m55\"]",
-                        "target.thumbv8m.main-none-eabihf.runner=\"qemu-system-arm -cpu cortex-m55 -machine mps3-an547 -nographic -semihosting-config enable=on,target=native -icount shift=0 -kernel\"",
-                    ],
-                    Some(if f64 { "mps3-an547-f64" } else { "mps3-an547" }),
-                ),
-            };
+        let row = ROWS
+            .iter()
+            .find(|r| r.port == self)
+            .or_else(|| ROWS.iter().find(|r| r.port.board == self.board))
+            .expect("every board has a row (tested)");
         FirmwareBuild {
-            target,
-            feature,
-            f64,
-            config,
-            folder,
+            target: row.target,
+            feature: row.feature,
+            f64: self.float == FloatType::F64,
+            config: row.config,
+            folder: row.folder,
         }
     }
 }

@@ -292,9 +292,9 @@ impl Measured {
             self.board,
             t.core,
             t.float,
-            n(t.literal.mean),
+            n(t.literal.p50),
             n(t.literal.max),
-            n(t.chain_rule.mean),
+            n(t.chain_rule.p50),
             n(t.chain_rule.max),
             n(self.worst.at_capacity()),
             n(a.round() as u64),
@@ -308,8 +308,9 @@ impl Measured {
     }
 
     /// Checks `doc`'s row for this board and float (the table after its `<!-- ports-table -->`) against
-    /// this measurement: every cell equal, the instruction counts within 3 % (the mean moves by a
-    /// SysTick count, 40 instructions, as the VM's pauses fall; more means the code changed).
+    /// this measurement: every cell equal, the instruction counts within 3 % or one count of
+    /// the board's counter, whichever is more (a median on the edge between two counts moves by
+    /// one as the VM's pauses fall; more means the code changed).
     pub fn check_documented(&self, doc: &str) -> Result<(), PortError> {
         let stale = |cell, documented: Option<&str>, measured: &str| PortError::Stale {
             board: self.board.clone(),
@@ -318,6 +319,7 @@ impl Measured {
             measured: measured.to_owned(),
         };
         let measured = self.row();
+        let resolution = self.test.resolution;
         let cells =
             |row: &str| -> Vec<String> { row.split('|').map(|c| c.trim().to_owned()).collect() };
         let Some(documented) = doc.lines().find(|l| {
@@ -326,7 +328,8 @@ impl Measured {
         }) else {
             return Err(stale("row", None, &measured));
         };
-        let close = |a: &str, b: &str| {
+        // Numbers of a cell within 3 %, or within `slack`.
+        let close = |a: &str, b: &str, slack: u64| {
             let n = |s: &str| -> Vec<u64> {
                 s.replace(',', "")
                     .split(|c: char| !c.is_ascii_digit())
@@ -337,15 +340,18 @@ impl Measured {
             a.len() == b.len()
                 && a.iter()
                     .zip(&b)
-                    .all(|(x, y)| x.abs_diff(*y) <= y.div_ceil(33))
+                    .all(|(x, y)| x.abs_diff(*y) <= y.div_ceil(33).max(slack))
         };
         for (i, (d, m)) in cells(documented).iter().zip(cells(&measured)).enumerate() {
             let cell = COLUMNS.get(i.wrapping_sub(1)).copied().unwrap_or("row");
-            let instructions = cell.starts_with("instructions")
-                || cell.starts_with("chain")
-                || cell.starts_with("worst")
-                || cell.starts_with("clock");
-            if !(d == &m || instructions && close(d, &m)) {
+            // The median and the maximum of a run are counts of the counter: one count of
+            // slack. The worst case's fit and the clock: 3 %.
+            let slack = match cell.split(' ').next() {
+                Some("instructions" | "chain") => Some(resolution),
+                Some("worst" | "clock") => Some(0),
+                _ => None,
+            };
+            if !(d == &m || slack.is_some_and(|slack| close(d, &m, slack))) {
                 return Err(stale(cell, Some(d), &m));
             }
         }
@@ -361,8 +367,8 @@ const COLUMNS: [&str; 11] = [
     "board",
     "core",
     "float",
-    "instructions per step, literal (max)",
-    "chain rule (max)",
+    "instructions per step, literal p50 (max)",
+    "chain rule p50 (max)",
     "worst case at 16 neighbours (fit a + b·n)",
     "clock for 1 kHz at the worst case (est., 1 instruction per cycle)",
     "stack of one step",
@@ -383,8 +389,8 @@ pub fn table_head() -> String {
 /// One form's figures.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StepFigures {
-    /// Mean instructions of a step.
-    pub mean: u64,
+    /// The median of a step's instructions.
+    pub p50: u64,
     /// The most instructions of a step.
     pub max: u64,
     /// Stack of one step, bytes.
@@ -408,6 +414,9 @@ pub struct SelfTest {
     pub state: u64,
     /// The literal run's bits line.
     pub bits: String,
+    /// Instructions per count of the counter the figures come from (rounded up): their
+    /// resolution.
+    pub resolution: u64,
 }
 
 /// What the worst-case program printed: the most instructions of a step with every branch on
@@ -418,6 +427,9 @@ pub struct WorstCase {
     pub literal: Vec<u64>,
     /// The chain-rule form (the ḋ filter on).
     pub chain_rule: Vec<u64>,
+    /// At `MAX_NEIGHBOURS` links, chain-rule form: the most instructions of a step each guard
+    /// refuses (`onboard::stress::Guard`'s names).
+    pub refused: Vec<(String, u64)>,
 }
 
 impl WorstCase {
@@ -443,9 +455,23 @@ impl WorstCase {
         if !out.lines().any(|l| l == "PASS") {
             return Err(PortError::Missing("the worst case's PASS"));
         }
+        let words: Vec<&str> = out
+            .lines()
+            .find_map(|l| l.strip_prefix("refused at "))
+            .and_then(|l| l.split_once(':'))
+            .map(|(_, rest)| rest.split_whitespace().collect())
+            .unwrap_or_default();
+        let refused: Vec<(String, u64)> = words
+            .chunks(2)
+            .filter_map(|p| Some((p.first()?.to_string(), p.get(1)?.parse().ok()?)))
+            .collect();
+        if refused.is_empty() || 2 * refused.len() != words.len() {
+            return Err(PortError::Missing("the refused steps' figures"));
+        }
         Ok(Self {
             literal: form("literal")?,
             chain_rule: form("chain-rule")?,
+            refused,
         })
     }
 
@@ -455,6 +481,11 @@ impl WorstCase {
             .iter()
             .zip(&self.chain_rule)
             .map(|(a, b)| *a.max(b))
+    }
+
+    /// The most instructions of any refused step.
+    pub fn refused_max(&self) -> u64 {
+        self.refused.iter().map(|(_, w)| *w).max().unwrap_or(0)
     }
 
     /// The worst case at `MAX_NEIGHBOURS` links, as measured.
@@ -505,7 +536,7 @@ impl SelfTest {
         let step = |form: &str| -> Result<StepFigures, PortError> {
             let l = line(&format!("{form}: instructions"), "instructions per step")?;
             Ok(StepFigures {
-                mean: number(l, "instructions per step", "instructions per step")?,
+                p50: number(l, "instructions per step p50", "instructions per step")?,
                 max: number(l, "(max", "the most instructions")?,
                 stack: number(l, "stack of one step", "stack of one step")?,
             })
@@ -534,6 +565,12 @@ impl SelfTest {
                 "controller state",
             )?,
             bits: line("bits ", "the bits line")?.to_owned(),
+            resolution: number(
+                line("counter: ", "the counter")?,
+                ", ",
+                "the counter's instructions per 1000 counts",
+            )
+            .map(|per_1000: u64| per_1000.div_ceil(1000))?,
         })
     }
 }
@@ -566,10 +603,11 @@ mod tests {
 
     const OUT: &str = "firmware: agent 1 of the paper, f64, 3000 ticks at 1 kHz (SysTick) per form, Cortex-M7 (MPS2 AN500)
 literal: tracking error 0.104302 m -> 0.032433 m, peak |tau| 8.641 N m, overruns 0
-literal: instructions per step 1450 (max 1480), stack of one step 1280 bytes
+literal: instructions per step p50 1450 (max 1480), stack of one step 1280 bytes
 chain-rule: tracking error 0.104302 m -> 0.032433 m, peak |tau| 8.641 N m, overruns 0
-chain-rule: instructions per step 1506 (max 1520), stack of one step 1280 bytes
+chain-rule: instructions per step p50 1506 (max 1520), stack of one step 1280 bytes
 controller state: 632 bytes (Agent<f64, Masses, Ticked, P = 2, N = 3>)
+counter: SysTick, 40000 instructions per 1000 counts
 bits ticks=3000 digest=a4b3b59927cf7c8c 3fa09b0d5683c311
 PASS
 ";
@@ -577,6 +615,7 @@ PASS
     const WORST: &str = "firmware: the step's worst case, f64, Cortex-M7 (MPS2 AN500)
 worst case literal, 0 to 16 links: 1000 1100 1200 1300 1400 1500 1600 1700 1800 1900 2000 2100 2200 2300 2400 2500 2600
 worst case chain-rule, 0 to 16 links: 1000 1120 1240 1360 1480 1600 1720 1840 1960 2080 2200 2320 2440 2560 2680 2800 2920
+refused at 16 links: wrong-agent 40 diverged 2900
 PASS
 ";
 
@@ -592,15 +631,17 @@ PASS
         assert_eq!(
             t.literal,
             StepFigures {
-                mean: 1450,
+                p50: 1450,
                 max: 1480,
                 stack: 1280
             }
         );
-        assert_eq!(t.chain_rule.mean, 1506);
+        assert_eq!(t.chain_rule.p50, 1506);
         assert_eq!(t.state, 632);
         // The chain-rule form is the worse at every link count: 1,000 + 120·n exactly.
         assert_eq!(w.literal[16], 2_600);
+        assert_eq!(w.refused_max(), 2_900);
+        assert_eq!(w.refused[0], ("wrong-agent".to_owned(), 40));
         assert_eq!(w.at_capacity(), 2_920);
         let (a, b) = w.fit();
         assert!(
@@ -620,8 +661,15 @@ PASS
         // An instruction count 2 % off is the clock's; 4 % off, or a byte, is a stale table.
         let near = doc.replace("1,506 (1,520)", "1,530 (1,520)");
         port.check_documented(&near).unwrap();
+        // One count of the counter is slack for the median and the maximum (beyond 3 % with a
+        // coarse counter), not for the worst case's fit (below).
+        let one_count = doc.replace("1,450 (1,480)", "1,450 (1,540)");
+        assert!(port.check_documented(&one_count).is_err());
+        let mut coarse = port.clone();
+        coarse.test.resolution = 100;
+        coarse.check_documented(&one_count).unwrap();
         for (from, to, cell) in [
-            ("1,506 (1,520)", "1,570 (1,520)", "chain rule (max)"),
+            ("1,506 (1,520)", "1,570 (1,520)", "chain rule p50 (max)"),
             (
                 "+ 120·n",
                 "+ 130·n",
@@ -655,6 +703,8 @@ PASS
             WORST.replace(" 2920\n", "\n"),
             WORST.replace(": 1000 1120", ": 0 1120"),
             WORST.replace("PASS", "FAIL"),
+            WORST.replace(" diverged 2900", " diverged"),
+            WORST.replace("refused at", "refused:"),
         ] {
             assert!(matches!(WorstCase::parse(&cut), Err(PortError::Missing(_))));
         }

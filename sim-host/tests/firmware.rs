@@ -172,6 +172,11 @@ fn assert_self_test_on<F: onboard::Num>(board: Board, float: FloatType) {
     let paper_max = port.test.literal.max.max(port.test.chain_rule.max);
     let worst_at_3 = port.worst.per_links().nth(3).unwrap();
     assert!(worst_at_3 >= paper_max, "{worst_out}\n{out}");
+    // No guard's refusal costs more than the step it refuses (to a count of the counter).
+    assert!(
+        port.worst.refused_max() <= port.worst.at_capacity(),
+        "{worst_out}"
+    );
     let doc =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/PORTING.md"))
             .unwrap();
@@ -265,6 +270,8 @@ fn the_armv8_m_cores_give_the_host_s_bits() {
     assert_self_test_on::<f32>(Board::Mps2An505, FloatType::F32);
     assert_self_test_on::<f32>(Board::Mps3An547, FloatType::F32);
     assert_self_test_on::<f64>(Board::Mps3An547, FloatType::F64);
+    assert_pil_on(Board::Mps2An505, FloatType::F32, "pil-m33");
+    assert_pil_on(Board::Mps3An547, FloatType::F32, "pil-m55-f32");
     assert_pil_on(Board::Mps3An547, FloatType::F64, "pil-m55");
 }
 

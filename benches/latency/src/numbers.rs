@@ -382,15 +382,15 @@ fn firmware(runs: &Runs) -> Result<String, NumbersError> {
         .map(|p| {
             format!(
                 "{} ({}, {}) {}",
-                p.board, p.test.core, p.test.float, p.test.literal.mean
+                p.board, p.test.core, p.test.float, p.test.literal.p50
             )
         })
         .collect();
     let t = &m4f.test;
     Ok(format!(
         "{} instructions per literal-form f32 step ({} chain-rule), {} bytes of stack, {} bytes of\n  controller state, {} bytes of flash for the step and its math (self-test, QEMU instruction count;\n  `bash scripts/ports.sh`); literal steps on the other boards: {}.\n  Processor in the loop (`--float f32 --firmware 1`, lockstep, 20 s): {} s; link round trip {:.1} ms p50, {:.1} ms p99,\n  {} bytes per tick, the step {} instructions (p50); all six agents on firmware: link p50 up to {:.1} ms",
-        t.literal.mean,
-        t.chain_rule.mean,
+        t.literal.p50,
+        t.chain_rule.p50,
         t.literal.stack,
         t.state,
         m4f.flash,

@@ -19,13 +19,61 @@ const TICKS: u64 = 3000;
 /// What one run showed.
 struct Figures {
     report: Report<Float>,
-    /// Mean and largest instructions of one step.
-    mean: u64,
+    /// Median and largest instructions of one step.
+    p50: u32,
     max: u32,
     /// Stack of the first step, bytes.
     stack: usize,
     /// Ticks whose interrupt came before the previous tick's work was done.
     overruns: u32,
+    /// Steps the timer's interrupt ran inside, left out of the figures.
+    interrupted: u32,
+}
+
+/// Instructions counted per bucket around the first step counted.
+const BUCKETS: usize = 512;
+
+/// The median of the steps' instructions, from a histogram of one instruction per bucket
+/// centred on the first value: exact while the median lies within ±256 of it (the steps of a
+/// run differ by far less; a value beyond counts in the edge bucket, and the maximum is kept
+/// apart). 1 KiB, where the 2,999 values themselves would not fit a micro:bit.
+struct Median {
+    base: Option<u32>,
+    counts: [u16; BUCKETS],
+    n: u32,
+}
+
+impl Default for Median {
+    fn default() -> Self {
+        Self {
+            base: None,
+            counts: [0; BUCKETS],
+            n: 0,
+        }
+    }
+}
+
+impl Median {
+    fn add(&mut self, v: u32) {
+        let base = *self
+            .base
+            .get_or_insert(v.saturating_sub(BUCKETS as u32 / 2));
+        let i = (v.saturating_sub(base) as usize).min(BUCKETS - 1);
+        self.counts[i] = self.counts[i].saturating_add(1);
+        self.n += 1;
+    }
+
+    /// The smallest value with at least half of the values at or below it.
+    fn get(&self) -> u32 {
+        let mut seen = 0;
+        for (i, &c) in self.counts.iter().enumerate() {
+            seen += u32::from(c);
+            if 2 * seen >= self.n {
+                return self.base.unwrap_or(0) + i as u32;
+            }
+        }
+        0
+    }
 }
 
 fn run(form: Form) -> Figures {
@@ -36,7 +84,7 @@ fn run(form: Form) -> Figures {
     let mut first = None;
     let stack = stack::used_by(|| first = Some(r.core_mut().step(&m, &s)));
     r.apply(&first.expect("ran").expect("the first step is valid"));
-    let (mut total, mut max, mut overruns) = (0u64, 0u32, 0u32);
+    let (mut median, mut max, mut overruns, mut interrupted) = (Median::default(), 0, 0, 0);
     let report = r.run(TICKS - 1, |core, m, s| {
         let now = clock::wait_after(seen);
         // More than one tick since the last: the work of the last overran.
@@ -44,17 +92,25 @@ fn run(form: Form) -> Figures {
         seen = now;
         // The inputs are hidden from the optimizer before the clock starts.
         let (m, s) = (black_box(m), black_box(s));
-        let (out, n) = clock::instructions(|| core.step(m, s));
-        total += u64::from(n);
-        max = max.max(n);
-        out
+        match clock::uninterrupted(|| core.step(m, s)) {
+            (out, Some(n)) => {
+                median.add(n);
+                max = max.max(n);
+                out
+            }
+            (out, None) => {
+                interrupted += 1;
+                out
+            }
+        }
     });
     Figures {
         report,
-        mean: total / (TICKS - 1),
+        p50: median.get(),
         max,
         stack,
         overruns,
+        interrupted,
     }
 }
 
@@ -67,25 +123,32 @@ fn main() -> ! {
         firmware::TIMER,
         board::CORE
     );
+    // The counter's resolution: a step's figure is good to one count.
+    say!(
+        "counter: {}, {} instructions per 1000 counts",
+        firmware::TIMER,
+        board::instructions(1000)
+    );
     let literal = run(Form::Literal);
     let chain_rule = run(Form::ChainRule);
     let mut passed = true;
     for (name, f) in [("literal", &literal), ("chain-rule", &chain_rule)] {
         let r = &f.report;
         say!(
-            "{name}: tracking error {:.6} m -> {:.6} m, peak |tau| {:.3} N m, overruns {}",
+            "{name}: tracking error {:.6} m -> {:.6} m, peak |tau| {:.3} N m, overruns {}, steps interrupted {}",
             r.tracking_error[0],
             r.tracking_error[1],
             r.peak_tau,
-            f.overruns
+            f.overruns,
+            f.interrupted
         );
         say!(
-            "{name}: instructions per step {} (max {}), stack of one step {} bytes",
-            f.mean,
+            "{name}: instructions per step p50 {} (max {}), stack of one step {} bytes",
+            f.p50,
             f.max,
             f.stack
         );
-        passed &= r.passed() && u64::from(f.overruns) <= TICKS / 100;
+        passed &= r.passed() && u64::from(f.overruns + f.interrupted) <= TICKS / 100;
     }
     say!(
         "controller state: {} bytes (Agent<{FLOAT}, Masses, Ticked, P = 2, N = 3>)",

@@ -42,16 +42,17 @@ fn main() -> ExitCode {
                 let t = &p.test;
                 let (a, b) = p.worst.fit();
                 println!(
-                    "{name} {} {}: {}, {} instructions per step (max {}; chain rule {}, max {}; worst case {} at {} neighbours, {a:.0} + {b:.0}·n), {} B stack, {} B flash, {} B state",
+                    "{name} {} {}: {}, {} instructions per step p50 (max {}; chain rule {}, max {}; worst case {} at {} neighbours, {a:.0} + {b:.0}·n, refused at most {}), {} B stack, {} B flash, {} B state",
                     t.core,
                     t.float,
                     if t.passed { "PASS" } else { "FAIL" },
-                    t.literal.mean,
+                    t.literal.p50,
                     t.literal.max,
-                    t.chain_rule.mean,
+                    t.chain_rule.p50,
                     t.chain_rule.max,
                     p.worst.at_capacity(),
                     shared::MAX_NEIGHBOURS,
+                    p.worst.refused_max(),
                     t.literal.stack,
                     p.flash,
                     t.state
