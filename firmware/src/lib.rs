@@ -16,7 +16,7 @@
 
 mod arch;
 pub mod board;
-pub use arch::{entry, TIMER};
+pub use arch::{entry, COUNTER, TIMER};
 
 /// The float the controller computes in (feature `f64`).
 #[cfg(not(feature = "f64"))]
@@ -118,9 +118,14 @@ pub mod stack {
         // The paint stops at the statics' end (on a 16 KiB micro:bit they are close).
         let statics_end = (&raw const __sheap as usize).next_multiple_of(4);
         let bottom = sp.saturating_sub(PAINT).max(statics_end);
-        // SAFETY: [bottom, sp) lies below the live stack and at or above the end of the
-        // statics (the runtime's linker symbol): nothing lives there until the stack grows
-        // into it; the stack pointer is word-aligned and far above the statics here.
+        if bottom >= sp {
+            // No room below the stack pointer: nothing painted, nothing measured.
+            f();
+            return 0;
+        }
+        // SAFETY: [bottom, sp), not empty, lies below the live stack and at or above the end
+        // of the statics (the runtime's linker symbol): nothing lives there until the stack
+        // grows into it; both ends are word-aligned.
         unsafe { crate::arch::paint(bottom, sp, PATTERN) };
         f();
         let first_touched = (bottom..sp).step_by(4).find(|&a| {

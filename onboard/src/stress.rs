@@ -5,8 +5,8 @@
 //! The branches of a step that succeeds (a refused input returns before the law, so costs
 //! less): no finite input bounds, so every value's finiteness is checked besides; the kinematic
 //! box, θ̂k projected into it; in the chain-rule form the ḋ filter on (gain ½) with senders that
-//! advance by one or two ticks; joint angles past `trig`'s near range, so each sin and cos of
-//! the model takes the far reduction.
+//! advance by one tick, or by zero and two in turn; joint angles past `trig`'s near range, so
+//! each sin and cos of the model takes the far reduction.
 
 use crate::{c, c2, paper, Num};
 use controller::agent::State;
@@ -127,8 +127,8 @@ impl<F: Num> Stress<F> {
     }
 
     /// This tick's measurement and the `n` samples (the rest of the array unused): nothing zero,
-    /// the joints many turns around, sender `j` advancing by one tick or, every other tick for
-    /// odd `j`, two (so the filtered ḋ moves).
+    /// the joints many turns around; an even sender `j` advances by one tick, an odd one holds
+    /// its sample a tick and then advances by two (so the filtered ḋ moves).
     pub fn inputs(&self) -> (Measurement<F>, [NeighbourSample<F>; MAX_NEIGHBOURS]) {
         let k = self.tick;
         let turns = TURNS * core::f64::consts::TAU;

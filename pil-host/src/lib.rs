@@ -419,7 +419,7 @@ pub enum FirmwareError {
     },
     /// The image is not a 32-bit little-endian ELF executable for the board's architecture
     /// (QEMU would boot it into a lockup).
-    #[error("firmware image {}: not a 32-bit little-endian ELF executable for {} ({what})", path.display(), crate::ports::name(.board))]
+    #[error("firmware image {}: not a 32-bit little-endian ELF executable for {} ({what})", path.display(), crate::ports::name(*.board))]
     NotBootable {
         /// The image.
         path: PathBuf,

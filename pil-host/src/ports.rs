@@ -33,11 +33,21 @@ pub enum PortError {
         /// cargo's words.
         stderr: String,
     },
-    /// The self-test ran past [`SELF_TEST_LIMIT`].
-    #[error("{board:?}: the self-test ran past {SELF_TEST_LIMIT:?}")]
+    /// A program ran past [`SELF_TEST_LIMIT`].
+    #[error("{}: {} ran past {SELF_TEST_LIMIT:?}", name(*.board), .image.display())]
     Hung {
         /// The board.
         board: Board,
+        /// The image.
+        image: PathBuf,
+    },
+    /// `nm` could not read an image's symbols.
+    #[error("{}: arm-none-eabi-nm failed: {stderr}", .image.display())]
+    Symbols {
+        /// The image.
+        image: PathBuf,
+        /// nm's words.
+        stderr: String,
     },
     /// The self-test computed in another float than its port's.
     #[error("{port:?}: the self-test computed in {printed}")]
@@ -48,7 +58,7 @@ pub enum PortError {
         printed: String,
     },
     /// The self-test's output lacks a figure.
-    #[error("the self-test printed no `{0}`")]
+    #[error("the firmware's output has no `{0}`")]
     Missing(&'static str),
     /// A documented row's cell is not what was measured.
     #[error("{board}: docs/PORTING.md's `{cell}` is {documented:?}, measured {measured:?}")]
@@ -192,7 +202,10 @@ pub fn run_image(board: Board, image: &Path) -> Result<(String, bool), PortError
         if started.elapsed() > SELF_TEST_LIMIT {
             let _ = q.kill();
             let _ = q.wait();
-            return Err(PortError::Hung { board });
+            return Err(PortError::Hung {
+                board,
+                image: image.to_path_buf(),
+            });
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -217,6 +230,12 @@ pub fn step_flash(image: &Path) -> Result<u64, PortError> {
             what: NM.into(),
             cause,
         })?;
+    if !o.status.success() {
+        return Err(PortError::Symbols {
+            image: image.to_path_buf(),
+            stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+        });
+    }
     Ok(String::from_utf8_lossy(&o.stdout)
         .lines()
         .filter_map(|l| {
@@ -328,6 +347,9 @@ impl Measured {
         }) else {
             return Err(stale("row", None, &measured));
         };
+        if cells(documented).len() != cells(&measured).len() {
+            return Err(stale("row", Some(documented), &measured));
+        }
         // Numbers of a cell within 3 %, or within `slack`.
         let close = |a: &str, b: &str, slack: u64| {
             let n = |s: &str| -> Vec<u64> {
@@ -575,9 +597,14 @@ impl SelfTest {
     }
 }
 
+/// The run vocabulary's values a row names: unit enums, serialized as their names.
+pub trait Named: Serialize {}
+impl Named for Board {}
+impl Named for settings::FloatType {}
+
 /// `v`'s name as the summary and the command line spell it (a board's, a float's, which the
 /// firmware prints).
-pub fn name<T: Serialize>(v: T) -> String {
+pub fn name<T: Named>(v: T) -> String {
     match serde_json::to_value(v) {
         Ok(serde_json::Value::String(s)) => s,
         _ => unreachable!("a name of the run's vocabulary serializes as a string"),
@@ -688,6 +715,7 @@ PASS
         for other in [
             doc.replace("| mps2-an500 |", "| mps2-an385 |"),
             doc.replace("| f64 |", "| f32 |"),
+            doc.replace(" PASS |", ""),
         ] {
             assert!(matches!(
                 port.check_documented(&other),

@@ -174,7 +174,7 @@ fn assert_self_test_on<F: onboard::Num>(board: Board, float: FloatType) {
     assert!(worst_at_3 >= paper_max, "{worst_out}\n{out}");
     // No guard's refusal costs more than the step it refuses (to a count of the counter).
     assert!(
-        port.worst.refused_max() <= port.worst.at_capacity(),
+        port.worst.refused_max() <= port.worst.at_capacity() + port.test.resolution,
         "{worst_out}"
     );
     let doc =

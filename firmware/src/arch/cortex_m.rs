@@ -7,6 +7,9 @@ use core::sync::atomic::{compiler_fence, Ordering};
 use cortex_m::peripheral::{syst::SystClkSource, SYST};
 pub use cortex_m_rt::entry;
 
+/// The counter a step is measured with, as the self-test names it.
+pub const COUNTER: &str = "SysTick";
+
 /// The control timer, as the self-test names it.
 pub const TIMER: &str = "SysTick";
 
@@ -74,10 +77,12 @@ pub fn stack_pointer() -> usize {
 /// Writes `pattern` to every word of `[bottom, top)` with registers only (no stack).
 ///
 /// # Safety
-/// `[bottom, top)` is word-aligned memory nothing lives in.
+/// `[bottom, top)` is word-aligned memory nothing lives in, and `bottom < top` (the loop
+/// stores before it compares).
 #[inline(always)]
 pub unsafe fn paint(bottom: usize, top: usize, pattern: u32) {
-    // SAFETY: the caller's; Thumb-1 instructions, so every Cortex-M runs it.
+    // SAFETY: the caller's. Instructions every Cortex-M has (Armv6-M's Thumb; on Thumb-2 the
+    // assembler may pick wider encodings for high registers).
     unsafe {
         core::arch::asm!(
             "1:",

@@ -6,9 +6,11 @@
 #[cfg(target_arch = "arm")]
 mod cortex_m;
 #[cfg(target_arch = "arm")]
-pub use cortex_m::{counts, entry, paint, sleep_unless, stack_pointer, start_timer, TIMER};
+pub use cortex_m::{
+    counts, entry, paint, sleep_unless, stack_pointer, start_timer, COUNTER, TIMER,
+};
 
 #[cfg(target_arch = "riscv32")]
 mod riscv;
 #[cfg(target_arch = "riscv32")]
-pub use riscv::{counts, entry, paint, sleep_unless, stack_pointer, start_timer, TIMER};
+pub use riscv::{counts, entry, paint, sleep_unless, stack_pointer, start_timer, COUNTER, TIMER};

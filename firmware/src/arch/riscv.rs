@@ -5,9 +5,12 @@
 use crate::board::{CLOCK_HZ, MTIME, MTIMECMP};
 use crate::clock::RATE_HZ;
 use core::ptr::{read_volatile, write_volatile};
-use core::sync::atomic::{compiler_fence, Ordering};
+use core::sync::atomic::{compiler_fence, AtomicBool, Ordering};
 use riscv::interrupt::Interrupt;
 pub use riscv_rt::entry;
+
+/// The counter a step is measured with, as the self-test names it.
+pub const COUNTER: &str = "minstret";
 
 /// The control timer, as the self-test names it.
 pub const TIMER: &str = "mtime";
@@ -48,8 +51,16 @@ static mut NEXT: u64 = 0;
 /// Starts the timer: an interrupt every tick, at fixed deadlines (a late interrupt does not
 /// move the next one). Enables the machine's interrupts.
 pub fn start_timer() {
+    // Once: a second start would race the handler for `NEXT` (as the Cortex-M's SysTick can
+    // be taken once).
+    static STARTED: AtomicBool = AtomicBool::new(false);
+    assert!(
+        !STARTED.swap(true, Ordering::Relaxed),
+        "the control timer is started once"
+    );
     let next = mtime() + PERIOD;
-    // SAFETY: the timer's interrupt is not enabled yet; from here on only it touches `NEXT`.
+    // SAFETY: the timer's interrupt is not enabled yet and this runs once (above); from here
+    // on only the handler touches `NEXT`.
     unsafe { NEXT = next };
     set_mtimecmp(next);
     // SAFETY: the handlers below are ready; nothing of the caller's runs in a critical section.
@@ -116,7 +127,8 @@ pub fn stack_pointer() -> usize {
 /// Writes `pattern` to every word of `[bottom, top)` with registers only (no stack).
 ///
 /// # Safety
-/// `[bottom, top)` is word-aligned memory nothing lives in.
+/// `[bottom, top)` is word-aligned memory nothing lives in, and `bottom < top` (the loop
+/// stores before it compares).
 #[inline(always)]
 pub unsafe fn paint(bottom: usize, top: usize, pattern: u32) {
     // SAFETY: the caller's.

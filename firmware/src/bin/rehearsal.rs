@@ -19,8 +19,8 @@ const TICKS: u64 = 3000;
 /// What one run showed.
 struct Figures {
     report: Report<Float>,
-    /// Median and largest instructions of one step.
-    p50: u32,
+    /// Median (`None`: not known, see [`Median`]) and largest instructions of one step.
+    p50: Option<u32>,
     max: u32,
     /// Stack of the first step, bytes.
     stack: usize,
@@ -30,14 +30,15 @@ struct Figures {
     interrupted: u32,
 }
 
-/// Instructions counted per bucket around the first step counted.
-const BUCKETS: usize = 512;
+/// The histogram's buckets, each one count of the board's counter wide.
+const BUCKETS: usize = 1024;
 
-/// The median of the steps' instructions, from a histogram of one instruction per bucket
-/// centred on the first value: exact while the median lies within ±256 of it (the steps of a
-/// run differ by far less; a value beyond counts in the edge bucket, and the maximum is kept
-/// apart). 1 KiB, where the 2,999 values themselves would not fit a micro:bit.
+/// The median of the steps' instructions, from a histogram of one count of the board's counter
+/// per bucket (`board::instructions(1)`, 1 on RISC-V), centred on the first value: 2 KiB, where
+/// the 2,999 values themselves would not fit a micro:bit. A value beyond the window counts in
+/// its edge bucket; a median there is not known, and `get` says so.
 struct Median {
+    width: u32,
     base: Option<u32>,
     counts: [u16; BUCKETS],
     n: u32,
@@ -46,6 +47,7 @@ struct Median {
 impl Default for Median {
     fn default() -> Self {
         Self {
+            width: board::instructions(1).max(1),
             base: None,
             counts: [0; BUCKETS],
             n: 0,
@@ -55,24 +57,25 @@ impl Default for Median {
 
 impl Median {
     fn add(&mut self, v: u32) {
-        let base = *self
-            .base
-            .get_or_insert(v.saturating_sub(BUCKETS as u32 / 2));
-        let i = (v.saturating_sub(base) as usize).min(BUCKETS - 1);
+        let half = self.width * BUCKETS as u32 / 2;
+        let base = *self.base.get_or_insert(v.saturating_sub(half));
+        let i = ((v.saturating_sub(base) / self.width) as usize).min(BUCKETS - 1);
         self.counts[i] = self.counts[i].saturating_add(1);
         self.n += 1;
     }
 
-    /// The smallest value with at least half of the values at or below it.
-    fn get(&self) -> u32 {
+    /// The smallest bucket's value with at least half of the values at or below it; `None`
+    /// when that is an edge bucket (the values spread wider than the window).
+    fn get(&self) -> Option<u32> {
         let mut seen = 0;
         for (i, &c) in self.counts.iter().enumerate() {
             seen += u32::from(c);
             if 2 * seen >= self.n {
-                return self.base.unwrap_or(0) + i as u32;
+                let inside = i > 0 && i < BUCKETS - 1;
+                return inside.then(|| self.base.unwrap_or(0) + i as u32 * self.width);
             }
         }
-        0
+        None
     }
 }
 
@@ -126,7 +129,7 @@ fn main() -> ! {
     // The counter's resolution: a step's figure is good to one count.
     say!(
         "counter: {}, {} instructions per 1000 counts",
-        firmware::TIMER,
+        firmware::COUNTER,
         board::instructions(1000)
     );
     let literal = run(Form::Literal);
@@ -144,11 +147,12 @@ fn main() -> ! {
         );
         say!(
             "{name}: instructions per step p50 {} (max {}), stack of one step {} bytes",
-            f.p50,
+            f.p50.unwrap_or(0),
             f.max,
             f.stack
         );
-        passed &= r.passed() && u64::from(f.overruns + f.interrupted) <= TICKS / 100;
+        passed &=
+            r.passed() && f.p50.is_some() && u64::from(f.overruns + f.interrupted) <= TICKS / 100;
     }
     say!(
         "controller state: {} bytes (Agent<{FLOAT}, Masses, Ticked, P = 2, N = 3>)",
