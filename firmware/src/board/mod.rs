@@ -6,6 +6,9 @@
 
 use heapless::spsc::{Consumer, Producer, Queue};
 
+#[cfg(any(feature = "mps2", feature = "microbit"))]
+mod qemu_arm;
+
 #[cfg(feature = "mps2")]
 mod mps2;
 #[cfg(feature = "mps2")]

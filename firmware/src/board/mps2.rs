@@ -6,7 +6,10 @@
 //! The AN505 and AN547 boot in the Secure state and stay in it: with the SAU off every address is
 //! Secure, and the peripheral protection controllers admit Secure accesses by default.
 
+use super::qemu_arm::unused;
 use core::ptr::{read_volatile, write_volatile};
+
+pub use super::qemu_arm::exit;
 
 /// One board's differences.
 struct Board {
@@ -100,8 +103,9 @@ pub fn init() {
     // 25 MHz / 217 = 115,200 baud on a real board; QEMU only needs a divider of 16 or more.
     write(BAUDDIV, 217);
     write(CTRL, CTRL_TX_RX_RX_INTERRUPT);
-    // SAFETY: the handler below touches only the UART and the receive queue's producer end.
-    unsafe { cortex_m::peripheral::NVIC::unmask(Irq(UART0_RX_IRQ)) };
+    // SAFETY: the interrupt exists on this board; the handler below touches only the UART and the
+    // receive queue's producer end.
+    unsafe { super::qemu_arm::unmask(UART0_RX_IRQ) };
 }
 
 /// Sends `bytes`, waiting while the transmit buffer is full.
@@ -112,29 +116,6 @@ pub fn send(bytes: &[u8]) {
     }
 }
 
-/// Ends the program (QEMU exits with the status); on a board with no debugger, sleeps.
-pub fn exit(success: bool) -> ! {
-    use cortex_m_semihosting::debug;
-    debug::exit(if success {
-        debug::EXIT_SUCCESS
-    } else {
-        debug::EXIT_FAILURE
-    });
-    loop {
-        cortex_m::asm::wfi();
-    }
-}
-
-#[derive(Clone, Copy)]
-struct Irq(u16);
-
-// SAFETY: only UART0_RX_IRQ is made, which exists on this board.
-unsafe impl cortex_m::interrupt::InterruptNumber for Irq {
-    fn number(self) -> u16 {
-        self.0
-    }
-}
-
 /// UART0 received: moves every waiting byte into the queue (QEMU's UART holds one).
 extern "C" fn uart0_rx() {
     write(INTCLEAR, INT_RX);
@@ -142,9 +123,6 @@ extern "C" fn uart0_rx() {
         super::received(read(DATA) as u8);
     }
 }
-
-/// An interrupt the firmware never enables.
-extern "C" fn unused() {}
 
 /// The device interrupts cortex-m-rt places after the core exceptions, up to UART0's receive.
 #[link_section = ".vector_table.interrupts"]

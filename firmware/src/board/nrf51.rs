@@ -3,7 +3,10 @@
 //! interrupt feeding the queue, SysTick from the 16 MHz core clock, and semihosting, used only
 //! to end the program.
 
+use super::qemu_arm::unused;
 use core::ptr::{read_volatile, write_volatile};
+
+pub use super::qemu_arm::exit;
 
 /// The core, as the self-test names it.
 pub const CORE: &str = "Cortex-M0 (micro:bit, nRF51822)";
@@ -52,8 +55,9 @@ pub fn init() {
     write(TASKS_STARTRX, 1);
     write(TASKS_STARTTX, 1);
     write(INTENSET, INT_RXDRDY);
-    // SAFETY: the handler below touches only the UART and the receive queue's producer end.
-    unsafe { cortex_m::peripheral::NVIC::unmask(Irq(UART0_IRQ)) };
+    // SAFETY: the interrupt exists on this chip; the handler below touches only the UART and the
+    // receive queue's producer end.
+    unsafe { super::qemu_arm::unmask(UART0_IRQ) };
 }
 
 /// Sends `bytes`, each after the previous one left (its TXDRDY event).
@@ -65,29 +69,6 @@ pub fn send(bytes: &[u8]) {
     }
 }
 
-/// Ends the program (QEMU exits with the status); on a board with no debugger, sleeps.
-pub fn exit(success: bool) -> ! {
-    use cortex_m_semihosting::debug;
-    debug::exit(if success {
-        debug::EXIT_SUCCESS
-    } else {
-        debug::EXIT_FAILURE
-    });
-    loop {
-        cortex_m::asm::wfi();
-    }
-}
-
-#[derive(Clone, Copy)]
-struct Irq(u16);
-
-// SAFETY: only UART0_IRQ is made, which exists on this chip.
-unsafe impl cortex_m::interrupt::InterruptNumber for Irq {
-    fn number(self) -> u16 {
-        self.0
-    }
-}
-
 /// UART0 received: moves every waiting byte into the queue. The event is cleared before RXD is
 /// read: reading it raises the event again while bytes remain in the UART's FIFO.
 extern "C" fn uart0() {
@@ -96,9 +77,6 @@ extern "C" fn uart0() {
         super::received(read(RXD) as u8);
     }
 }
-
-/// An interrupt the firmware never enables.
-extern "C" fn unused() {}
 
 /// The device interrupts cortex-m-rt places after the core exceptions, up to UART0's.
 #[link_section = ".vector_table.interrupts"]
