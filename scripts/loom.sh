@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The loom models of the lock-free code (docs/DESIGN.md, "Verification"): `sim::team`'s
-# hand-over and `shm::wake`'s doorbells, the real code built on loom's primitives
-# (sync-shim, feature `loom`).
+# hand-over, `shm::wake`'s doorbells and the recording's queue (`spsc`), the real code built on
+# loom's primitives (sync-shim, feature `loom`).
 #
 #   bash scripts/loom.sh             run the models; exits non-zero if one fails
 #   bash scripts/loom.sh --mutants   plant each bug of MUTANTS below, one at a time, in a copy of
@@ -14,7 +14,7 @@ ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 # Absolute before any cd: a relative CARGO_TARGET_DIR is relative to where we were called.
 TARGET_DIR="$(mkdir -p "${CARGO_TARGET_DIR:-$ROOT/target}" && cd "${CARGO_TARGET_DIR:-$ROOT/target}" && pwd)"
 export CARGO_TARGET_DIR="$TARGET_DIR"
-MODELS=(cargo test --release -p sim -p shm --features sim/loom,shm/loom --lib model)
+MODELS=(cargo test --release -p sim -p shm -p spsc --features sim/loom,shm/loom,spsc/loom --lib model)
 
 # Each mutant: FILE, the exact text it replaces (once), what replaces it, and what it breaks.
 # The text must be found exactly once: a mutant that no longer applies fails the check.
@@ -28,6 +28,13 @@ MUTANTS=(
     "shm/src/wake.rs|// Pairs with the ringer's fence (above).
             fence(Ordering::SeqCst);||the waiter's fence dropped: a ring is lost to a waiter going to sleep"
     "shm/src/wake.rs|let c = self.count.load(Ordering::Acquire);|let c = self.count.load(Ordering::Relaxed);|the waiter's look at the count relaxed: what the ringer wrote is read unordered"
+    "spsc/src/lib.rs|let head = r.head.load(Ordering::Acquire);|let head = r.head.load(Ordering::Relaxed);|the producer's look at head relaxed: a slot is written while it is still being read"
+    "spsc/src/lib.rs|r.tail.store(tail + 1, Ordering::Release);|r.tail.store(tail + 1, Ordering::Relaxed);|the producer's publish relaxed: a slot is read before its write"
+    "spsc/src/lib.rs|let tail = r.tail.load(Ordering::Acquire);|let tail = r.tail.load(Ordering::Relaxed);|the consumer's look at tail relaxed: a slot is read unordered with its write"
+    "spsc/src/lib.rs|r.head.store(head + 1, Ordering::Release);|r.head.store(head + 1, Ordering::Relaxed);|the consumer's release of a slot relaxed: the producer overwrites it unordered with the read"
+    "spsc/src/lib.rs|if tail - head == r.slots.len() {|if tail - head > r.slots.len() {|the full check off by one: an unread slot is overwritten"
+    "spsc/src/lib.rs|let closed = r.closed.load(Ordering::Acquire);|let closed = r.closed.load(Ordering::Relaxed);|the consumer's look at the close relaxed: the last records are missed"
+    "spsc/src/lib.rs|self.ring.closed.store(true, Ordering::Release);|self.ring.closed.store(true, Ordering::Relaxed);|the producer's close relaxed: the last records are missed"
 )
 
 if [ "${1:-}" != "--mutants" ]; then
@@ -68,8 +75,8 @@ for i in "${!MUTANTS[@]}"; do
     if cargo test --release -p "$crate" --features "$crate/loom" --lib model >"$log" 2>&1; then
         echo "loom: MISSED mutant $i ($file): $what" >&2
         missed=$((missed + 1))
-    elif grep -q -e "Causality violation" -e "deadlock; threads" "$log"; then
-        echo "loom: caught mutant $i ($file): $what: $(grep -m1 -o -e 'Causality violation[^.]*' -e 'deadlock' "$log")"
+    elif grep -q -e "Causality violation" -e "deadlock; threads" -e "model invariant broken" "$log"; then
+        echo "loom: caught mutant $i ($file): $what: $(grep -m1 -o -e 'Causality violation[^.]*' -e 'deadlock' -e 'model invariant broken[^"]*' "$log")"
     else
         echo "loom: mutant $i ($file) failed otherwise than by a model's finding ($log):" >&2
         tail -n 30 "$log" >&2

@@ -3,7 +3,7 @@
 # "Numbers" list (also written to results/numbers.md). Copy them into README.md (and the docs
 # that repeat them) after any change that can move them; never edit a figure by hand.
 #
-#   bash scripts/measure.sh            everything (about 7 minutes; the realtime run alone is 21 s,
+#   bash scripts/measure.sh            everything (about 8 minutes; the realtime runs are 21 s each,
 #                                      latency ipc 40 s, the processor-in-the-loop runs about
 #                                      2.5 minutes, the runs across namespaces about a minute);
 #                                      it also rewrites docs/HIL.md's wait table
@@ -17,7 +17,8 @@ cd "$(dirname "$0")/.."
 target=${CARGO_TARGET_DIR:-target}
 out=results/measure
 mkdir -p "$out"
-cargo build --release -q -p sim-host -p latency -p multihost -p pil-host
+# With the recording (feature `recording`): its runs below need it; the others do not use it.
+cargo build --release -q -p sim-host -p latency -p multihost -p pil-host --features sim-host/recording
 bin="$target/release"
 # What this script times or counts itself, for `latency numbers` (key=value); every other figure
 # it reads, typed, from the runs' own JSON.
@@ -39,6 +40,28 @@ elapsed figures_s "$bin/sim-host" run --mode in-process --out "$out/in-process-f
 elapsed lockstep_s "$bin/sim-host" run --no-figures --out "$out/lockstep"
 elapsed realtime_s "$bin/sim-host" run --mode realtime --no-figures --out "$out/realtime"
 "$bin/sim-host" run --mode in-process --no-figures --duration 60 --out "$out/long" >/dev/null 2>&1
+# The recording: the paper run into an MCAP file; a realtime run watched by a Foxglove client on
+# every channel, and one whose viewer never reads (both with the file too), beside the plain
+# realtime run above. The clients are the tests' (bash scripts/setup.sh --tests makes .venv).
+rm -f "$out/paper.mcap" "$out/realtime-viewer.mcap" "$out/realtime-stalled.mcap"
+elapsed mcap_s "$bin/sim-host" run --mode in-process --no-figures --mcap "$out/paper.mcap" --out "$out/in-process-mcap"
+watched() { # a realtime run into $out/$1 with the client "${@:2}" connected for all of it
+    local name=$1 log url; shift; log="$out/$name.log"
+    rm -f "$out/$name.mcap"
+    "$bin/sim-host" run --mode realtime --no-figures --foxglove 127.0.0.1:0 --mcap "$out/$name.mcap" \
+        --out "$out/$name" >"$log" 2>&1 &
+    local pid=$!
+    for _ in $(seq 200); do url=$(grep -o 'ws://[0-9.:]*' "$log" || true); [ -n "$url" ] && break; sleep 0.1; done
+    [ -n "$url" ] || { echo "measure: $name: the run never served:" >&2; cat "$log" >&2; exit 1; }
+    .venv/bin/python sim-host/tests/clients/foxglove_client.py "$@" "$url" 25 >/dev/null
+    wait "$pid" || { echo "measure: $name failed:" >&2; cat "$log" >&2; exit 1; }
+}
+if [ -x .venv/bin/python ]; then
+    watched realtime-viewer
+    watched realtime-stalled --stall
+else
+    fact viewer_missing "(not measured: .venv missing, run bash scripts/setup.sh --tests)"
+fi
 "$bin/latency" step --json "$out/step.json" >/dev/null
 
 if command -v valgrind >/dev/null; then

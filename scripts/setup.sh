@@ -5,7 +5,10 @@
 #   bash scripts/setup.sh           what building and running need: libclang (iceoryx2's bindgen)
 #   bash scripts/setup.sh --tests   and what the tests need besides: QEMU and the ARM binutils
 #                                   (the Cortex-M4F firmware runs under QEMU in the tests),
-#                                   iproute2 and util-linux (the test hosts in network namespaces)
+#                                   iproute2 and util-linux (the test hosts in network namespaces),
+#                                   and .venv/ with the recording tests' Python clients (an MCAP
+#                                   reader and a Foxglove WebSocket client, from PyPI:
+#                                   scripts/requirements-tests.txt)
 #
 # Idempotent: installs only what is missing, with apt-get (as root, or through sudo).
 set -euo pipefail
@@ -23,6 +26,12 @@ for arg in "$@"; do
         *) echo "setup: unknown argument \`$arg\` (expected --tests)" >&2; exit 2 ;;
     esac
 done
+
+# Debian's Python makes virtual environments only with its venv package (its `venv` module is
+# there without it; `ensurepip`, which a new environment needs, is not).
+if $tests && ! python3 -c 'import ensurepip' >/dev/null 2>&1; then
+    wanted+=(python3-venv)
+fi
 
 if $tests; then
     # An already installed toolchain does not pick up a target added to rust-toolchain.toml.
@@ -44,4 +53,15 @@ if [ ${#missing[@]} -gt 0 ]; then
     fi
     $sudo apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+if $tests; then
+    # Made again when the pinned requirements change (the stamp is a copy of the file it was
+    # made from).
+    if ! cmp -s scripts/requirements-tests.txt .venv/requirements-tests.txt 2>/dev/null; then
+        rm -rf .venv
+        python3 -m venv .venv
+        .venv/bin/pip install -q --disable-pip-version-check -r scripts/requirements-tests.txt
+        cp scripts/requirements-tests.txt .venv/requirements-tests.txt
+    fi
 fi

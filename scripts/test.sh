@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --tests
-cargo test --workspace --release --no-fail-fast
+# With the recording (sim-host's feature `recording`), whose tests need it.
+cargo test --workspace --release --no-fail-fast --features sim-host/recording
 # The loom models of the lock-free code (docs/DESIGN.md, "Verification").
 bash scripts/loom.sh
 # The benchmarks must keep building (criterion targets are not built by `cargo test`).

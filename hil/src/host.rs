@@ -21,7 +21,7 @@ use settings::{HilMode, Neighbours};
 use shared::{AgentId, Faults, Measurement, NeighbourSample, StepOutput};
 use shm::private;
 use shm::{self, Input, Ipc, LinkError};
-use sim::{BankError, ControllerBank, TickError};
+use sim::{BankError, BankTick, ControllerBank, TickError};
 use std::process::ExitStatus;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -261,6 +261,8 @@ pub struct Hil {
     /// Whether the agents wait for a wake-up (lockstep, event-triggered realtime).
     ring_agents: bool,
     timings: Timings,
+    /// What the last tick measured ([`ControllerBank::tick_report`]).
+    last_tick: BankTick,
     /// Per agent: `Some` for the firmware agents.
     firmware: Vec<Option<FirmwareFigures>>,
     /// `Some` when the agents carry their neighbour data themselves.
@@ -392,6 +394,7 @@ impl Hil {
             interrupted,
             ring_agents,
             timings: Timings::default(),
+            last_tick: BankTick::default(),
             firmware,
             #[cfg(feature = "fault-injection")]
             injections,
@@ -699,9 +702,10 @@ impl Hil {
                         self.summary.believed_outputs[i] += 1;
                         let stale = &mut self.summary.stale_inputs[i];
                         *stale = (*stale).max(st.stale_inputs);
-                        self.timings
-                            .input_to_output
-                            .record(st.sent_ns.saturating_sub(st.input_sent_ns));
+                        let latency = st.sent_ns.saturating_sub(st.input_sent_ns);
+                        self.timings.input_to_output.record(latency);
+                        let tick = &mut self.last_tick;
+                        tick.input_to_output_ns = tick.input_to_output_ns.max(latency);
                         self.timings.step.record(st.step_ns);
                         if self.opts.agents.line.mode == HilMode::Realtime {
                             self.timings.agent_lateness.record(st.lateness_ns);
@@ -739,6 +743,7 @@ impl Hil {
             let now = now_ns();
             if !waiting {
                 self.timings.tick_round_trip.record(now - sent);
+                self.last_tick.round_trip_ns = Some(now - sent);
                 break;
             }
             if now >= until || self.interrupted.load(Ordering::Relaxed) {
@@ -797,6 +802,7 @@ impl Hil {
                 None if wake.stalled => slot.held(m),
                 None => {
                     self.summary.overruns += 1;
+                    self.last_tick.late += 1;
                     let (o, f, late) = slot.late(m);
                     if late >= self.opts.lost_after || self.supervisor.exited(m.agent) {
                         self.lose(m.agent, k, LostReason::Late { ticks: late }, None)
@@ -884,6 +890,7 @@ impl ControllerBank for Hil {
         faults: &mut [Faults],
     ) -> Result<(), TickError> {
         let before = (self.opts.allocations)();
+        self.last_tick = BankTick::default();
         let r = match self.opts.agents.line.mode {
             HilMode::Lockstep => self.lockstep(k, measurements, delivered, outputs, faults),
             HilMode::Realtime => self.realtime(k, measurements, delivered, outputs, faults),
@@ -892,7 +899,14 @@ impl ControllerBank for Hil {
         if k > 0 {
             self.summary.host_allocations += (self.opts.allocations)() - before;
         }
+        let lost = &self.summary.lost;
+        self.last_tick.lost = lost.len() as u32;
+        self.last_tick.restarted = lost.iter().filter(|l| l.restarted).count() as u32;
         r
+    }
+
+    fn tick_report(&self) -> BankTick {
+        self.last_tick
     }
 }
 

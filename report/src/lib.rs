@@ -130,6 +130,9 @@ pub struct Summary {
     pub projected_ticks: Vec<u64>,
     /// Timing and faults of a hardware-in-the-loop run.
     pub hil: Option<HilSummary>,
+    /// The MCAP recording and the live view, if asked for (`--mcap`, `--foxglove`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<RecordingSummary>,
     /// Wall time of the simulation loop (no figures), s.
     pub wall_time_s: f64,
     /// Simulated seconds per wall second.
@@ -203,10 +206,43 @@ impl Summary {
             saturated_ticks: outcome.saturated_ticks.clone(),
             projected_ticks: outcome.projected_ticks.clone(),
             hil,
+            recording: None,
             wall_time_s: wall,
             real_time_factor: outcome.simulated_s / wall.max(1e-12),
         }
     }
+}
+
+/// What a run's recording did (`--mcap`, `--foxglove`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct RecordingSummary {
+    /// The MCAP file, as given.
+    pub mcap: Option<String>,
+    /// Its size, bytes.
+    pub mcap_bytes: Option<u64>,
+    /// Messages it holds.
+    pub mcap_messages: u64,
+    /// The live Foxglove WebSocket server's address.
+    pub foxglove: Option<String>,
+    /// Records the tick loop queued.
+    pub queued: u64,
+    /// Records dropped because the queue was full (real time; elsewhere the loop waits), or
+    /// because the encoder had failed.
+    pub dropped: u64,
+    /// Times the loop slept 50 µs for room in the queue (in process and lockstep).
+    pub waited: u64,
+    /// Allocations the loop's tap made after start-up.
+    pub tap_allocations: u64,
+    /// Viewers that connected.
+    pub viewers: u64,
+    /// Messages written to viewers' sockets.
+    pub viewer_messages: u64,
+    /// Messages dropped because a viewer was slow (its queue full).
+    pub viewer_dropped: u64,
+    /// The encoder thread's busy time, s (encoding and writing; not the loop's).
+    pub encode_s: f64,
+    /// From the encoder's start until it and the live server had stopped, s.
+    pub wall_s: f64,
 }
 
 /// One agent's final estimates.

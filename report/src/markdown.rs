@@ -1,7 +1,7 @@
 //! `report.md`: the run, its metrics table, convergence, estimates, graph findings, faults,
 //! HIL timing and figures, one section function each.
 
-use crate::{HilSummary, Summary};
+use crate::{HilSummary, RecordingSummary, Summary};
 use std::fmt::Write as _;
 use timing::Tail;
 
@@ -298,6 +298,43 @@ pub fn markdown(s: &Summary, figure_files: &[String]) -> String {
     if let Some(h) = &s.hil {
         hil(&mut m, s, h);
     }
+    if let Some(r) = &s.recording {
+        recording(&mut m, r);
+    }
     figures(&mut m, figure_files);
     m
+}
+
+/// The MCAP file and the live view: where they are, how to open them, what was dropped.
+fn recording(m: &mut String, r: &RecordingSummary) {
+    let _ = writeln!(m, "\n## Recording\n");
+    if let Some(path) = &r.mcap {
+        let size = r
+            .mcap_bytes
+            .map_or_else(|| "not closed".into(), |b| format!("{b} bytes"));
+        let _ = writeln!(
+            m,
+            "MCAP file `{path}` ({size}, {} messages, zstd chunks). Open it in Foxglove \
+             (File → Open local file, or drag it in), or read it with any MCAP reader \
+             (`mcap info {path}`, Python's `mcap` package). Channels: `/run`, `/agent/I`, \
+             `/edge/J_to_I`, `/log`, `/arms/transforms` and `/arms/scene` (the 3D panel), `/hil` \
+             in the HIL modes; the run's settings are its `run` metadata, the scenario and this \
+             summary its attachments.\n",
+            r.mcap_messages
+        );
+    }
+    if let Some(addr) = &r.foxglove {
+        let _ = writeln!(
+            m,
+            "Live view served at `ws://{addr}` (Foxglove: Open connection → Foxglove WebSocket): \
+             {} viewer(s), {} messages sent, {} dropped for slow viewers.\n",
+            r.viewers, r.viewer_messages, r.viewer_dropped
+        );
+    }
+    let _ = writeln!(
+        m,
+        "The tick loop queued {} records ({} dropped on a full queue, {} waits for room; {} \
+         allocations in the loop's tap); the encoder was busy {:.3} s.",
+        r.queued, r.dropped, r.waited, r.tap_allocations, r.encode_s
+    );
 }

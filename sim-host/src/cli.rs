@@ -42,6 +42,9 @@ pub enum Command {
     },
 }
 
+/// Where `--foxglove` serves when given without an address (Foxglove's own default port).
+pub const DEFAULT_FOXGLOVE: &str = "127.0.0.1:8765";
+
 /// `sim-host run`.
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
@@ -122,6 +125,15 @@ pub struct RunArgs {
     /// 8N1), as AGENT=PORT (e.g. `1=/dev/ttyUSB0`); once per such agent.
     #[arg(long, value_name = "AGENT=PORT")]
     pub firmware_serial: Vec<String>,
+    /// Also record the run into an MCAP file for Foxglove: the arms in 3D, per-agent and
+    /// per-edge plots, HIL figures and events (README, "Watching a run"); its folder must exist.
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
+    /// Lockstep and realtime: serve the same channels live over the Foxglove WebSocket protocol
+    /// at ADDR (default 127.0.0.1:8765; port 0 picks a free one); a slow viewer's messages are
+    /// dropped and counted, never waited for.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_FOXGLOVE)]
+    pub foxglove: Option<std::net::SocketAddr>,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,

@@ -61,6 +61,20 @@ pub enum InputError {
     /// A file a sweep's folder keeps that is not as the sweep wrote it.
     #[error(transparent)]
     Kept(#[from] sweep::folder::KeptError),
+    /// An output file a flag names that cannot be written there (`--mcap`).
+    #[cfg(feature = "recording")]
+    #[error("{flag}")]
+    OutputFile {
+        /// The flag.
+        flag: &'static str,
+        /// Why.
+        #[source]
+        cause: crate::outputs::OutputError,
+    },
+    /// A recording that cannot start (`--foxglove`'s port).
+    #[cfg(feature = "recording")]
+    #[error(transparent)]
+    Recording(#[from] telemetry::OpenError),
 }
 
 impl InputError {

@@ -8,6 +8,7 @@ mod cli;
 mod generate;
 mod input;
 mod outputs;
+mod recording;
 mod run;
 mod sweep;
 
@@ -28,11 +29,12 @@ fn main() -> ExitCode {
     use iceoryx2::prelude::{set_log_level_from_env_or, LogLevel};
     set_log_level_from_env_or(LogLevel::Error);
     report::logger::install();
-    run(CountingAllocator::count)
+    // The loops' own threads: a recording's encoder thread allocates as it likes.
+    run(CountingAllocator::this_thread)
 }
 
-/// Parses the arguments and runs; the process's exit code. `allocations` reads the process's
-/// allocation counter.
+/// Parses the arguments and runs; the process's exit code. `allocations` reads the calling
+/// thread's allocation counter.
 fn run(allocations: fn() -> u64) -> ExitCode {
     let cli = cli::Cli::parse();
     let done = match cli.command {

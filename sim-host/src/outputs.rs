@@ -296,6 +296,17 @@ pub fn check_file(path: &Path, force: bool) -> Result<(), OutputError> {
     }
 }
 
+/// A temporary file `tmp` of this process, created exclusively (a leftover of a killed run of
+/// the same process id goes first): it cannot be a link someone left.
+fn create_new(tmp: &Path) -> Result<File, OutputError> {
+    let _ = std::fs::remove_file(tmp);
+    OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(tmp)
+        .map_err(io(tmp))
+}
+
 /// Writes a single output file (checked by [`check_file`]): under a fresh temporary name beside
 /// it, created exclusively, then renamed into place, so a link there is replaced, never written
 /// through, and a reader never sees half a file.
@@ -304,12 +315,7 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
         return Err(OutputError::FolderNotFile(path.to_path_buf()));
     }
     let tmp = temporary(path);
-    let _ = std::fs::remove_file(&tmp);
-    let mut f = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&tmp)
-        .map_err(io(&tmp))?;
+    let mut f = create_new(&tmp)?;
     let written = f.write_all(bytes).and_then(|()| f.sync_all());
     drop(f);
     if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, path)) {
@@ -317,6 +323,48 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
         return Err(io(path)(e));
     }
     Ok(())
+}
+
+/// A single output file written while the run goes (the MCAP recording): created exclusively
+/// under its temporary name beside `path` (checked by [`check_file`] first), renamed into place
+/// by [`StagedFile::commit`], removed if never committed.
+#[cfg(feature = "recording")]
+pub struct StagedFile {
+    tmp: PathBuf,
+    path: PathBuf,
+}
+
+/// Creates `path`'s staged file; the file to write and its stage.
+#[cfg(feature = "recording")]
+pub fn stage_file(path: &Path) -> Result<(File, StagedFile), OutputError> {
+    if path.file_name().is_none() {
+        return Err(OutputError::FolderNotFile(path.to_path_buf()));
+    }
+    let tmp = temporary(path);
+    let file = create_new(&tmp)?;
+    Ok((
+        file,
+        StagedFile {
+            tmp,
+            path: path.to_path_buf(),
+        },
+    ))
+}
+
+#[cfg(feature = "recording")]
+impl StagedFile {
+    /// Renames the written file into place (replacing a link there, never writing through it).
+    pub fn commit(self) -> Result<(), OutputError> {
+        std::fs::rename(&self.tmp, &self.path).map_err(io(&self.path))
+    }
+}
+
+#[cfg(feature = "recording")]
+impl Drop for StagedFile {
+    fn drop(&mut self) {
+        // After a commit the temporary name is gone and this does nothing.
+        let _ = std::fs::remove_file(&self.tmp);
+    }
 }
 
 /// Makes sure `dir`, a folder inside the output folder, is one: created if missing, refused if
@@ -385,12 +433,7 @@ impl Outputs {
         if let Some(parent) = tmp.parent() {
             folder(parent)?;
         }
-        let _ = std::fs::remove_file(&tmp);
-        let file = OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)
-            .map_err(io(&tmp))?;
+        let file = create_new(&tmp)?;
         Ok((file, Staged { tmp, name }))
     }
 

@@ -5,6 +5,7 @@
 use crate::cli::RunArgs;
 use crate::input::{fail, rate_period_ns, scenario, FromSweep, InputError};
 use crate::outputs::{OutputError, Outputs};
+use crate::recording;
 use hil::supervisor::AgentCommand;
 use hil::{Hil, HilError, HilOptions, RunFiles};
 use report::{RunSetup, Summary};
@@ -40,6 +41,8 @@ enum RunError {
     },
     #[error(transparent)]
     Figures(#[from] report::figures::FigureError),
+    #[error("the recording (--mcap, --foxglove)")]
+    Recording(#[from] crate::recording::RecordingError),
 }
 
 fn output_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -50,8 +53,9 @@ fn output_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
 }
 
 /// The flags that only a HIL mode uses, and whether each was given.
-fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 17] {
+fn hil_flags(args: &RunArgs) -> [(&'static str, bool); 18] {
     [
+        ("--foxglove", args.foxglove.is_some()),
         ("--remote", args.remote.is_some()),
         ("--agent-commands", args.agent_commands.is_some()),
         ("--neighbours", args.neighbours.is_some()),
@@ -377,12 +381,24 @@ fn progress(scenario: &Scenario, args: &RunArgs) -> indicatif::ProgressBar {
     bar
 }
 
-/// Runs `scenario` as `args` say; the outcome and, for a HIL run, its summary.
+/// What a run leaves before its summary is written.
+struct Simulated {
+    outcome: Outcome,
+    hil: Option<report::HilSummary>,
+    outputs: Outputs,
+    /// The recording, or why it failed: the other outputs are written either way.
+    recording: Option<Result<recording::Stopped, recording::RecordingError>>,
+}
+
+/// Runs `scenario` as `args` say, recording into `recording` if opened; the outcome and, for a
+/// HIL run, its summary.
 fn simulate(
     scenario: &Scenario,
     args: &RunArgs,
     hil: Option<HilOptions>,
-) -> Result<(Outcome, Option<report::HilSummary>, Outputs), RunError> {
+    recording: Option<recording::Opened>,
+    allocations: fn() -> u64,
+) -> Result<Simulated, RunError> {
     // A second handler cannot be installed (tests run several runs in one process): keep the first.
     let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
     // Declared before the bank, so dropped after it: removes the run's files once all is gone.
@@ -404,15 +420,22 @@ fn simulate(
     let outputs = Outputs::prepare(&args.out)?;
     let (csv, staged) = outputs.create("timeseries.csv")?;
     let csv_path = staged.path().to_path_buf();
+    let mut recording = recording
+        .map(|r| r.start(scenario, args, allocations))
+        .transpose()?;
     let bar = progress(scenario, args);
-    let outcome = sim::simulate(scenario, bank.as_bank(), csv, |k| {
-        if k % PROGRESS_EVERY == 0 {
-            bar.set_position(k + 1);
+    let outcome = sim::simulate(scenario, bank.as_bank(), csv, |v| {
+        if let Some(r) = &mut recording {
+            r.tick(v);
+        }
+        if v.k % PROGRESS_EVERY == 0 {
+            bar.set_position(v.k + 1);
         }
         !INTERRUPTED.load(Ordering::SeqCst)
     })
     .map_err(output_error(&csv_path))?;
     bar.finish_and_clear();
+    let recording = recording.map(recording::Running::finish);
     let hil = match &bank {
         Bank::Hil(h) => Some(h.summary()),
         Bank::InProcess(_) => None,
@@ -422,7 +445,12 @@ fn simulate(
     drop(run_files);
     let mut outputs = outputs;
     outputs.commit(staged)?;
-    Ok((outcome, hil, outputs))
+    Ok(Simulated {
+        outcome,
+        hil,
+        outputs,
+        recording,
+    })
 }
 
 /// Draws the figures (unless `--no-figures`); the file names written.
@@ -449,6 +477,72 @@ fn figures(
         .collect())
 }
 
+/// The run's settings, as the MCAP file's `run` metadata.
+fn run_metadata(scenario: &Scenario, args: &RunArgs) -> std::collections::BTreeMap<String, String> {
+    // An enum's name as summary.json spells it.
+    fn name<T: serde::Serialize + std::fmt::Debug>(v: &T) -> String {
+        match serde_json::to_value(v) {
+            Ok(serde_json::Value::String(s)) => s,
+            _ => format!("{v:?}"),
+        }
+    }
+    [
+        ("scenario", scenario.name.clone()),
+        ("scenario_digest", format!("{:016x}", scenario.digest())),
+        ("agents", scenario.agents.len().to_string()),
+        ("period_s", scenario.period.to_string()),
+        ("duration_s", scenario.duration.to_string()),
+        ("record_every", scenario.record_every.to_string()),
+        ("controller", name(&args.controller)),
+        ("float", name(&args.float)),
+        ("mode", name(&args.mode)),
+        // As the user typed it, a path that is not UTF-8 shown lossily.
+        (
+            "command",
+            std::env::args_os()
+                .map(|a| a.to_string_lossy().into_owned())
+                .collect::<Vec<_>>()
+                .join(" "),
+        ),
+        ("version", env!("CARGO_PKG_VERSION").to_string()),
+    ]
+    .into_iter()
+    .chain(args.source.sample.map(|k| ("sample", k.to_string())))
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
+}
+
+/// What the run's scenario came from, as the recording's attachments (name, media type, bytes):
+/// its file, or the sweep's file and base (with `--from-sweep`), or the built-in paper scenario.
+/// Read again through the gate for files; one that cannot be read is left out, said.
+fn scenario_files(args: &RunArgs) -> Vec<crate::recording::Attachment> {
+    let src = &args.source;
+    let files: Vec<(&str, std::path::PathBuf)> = match (&src.scenario, &src.from_sweep) {
+        (Some(path), _) => vec![("scenario.toml", path.clone())],
+        (None, Some(dir)) => vec![
+            (sweep::folder::SPEC_FILE, dir.join(sweep::folder::SPEC_FILE)),
+            (sweep::folder::BASE_FILE, dir.join(sweep::folder::BASE_FILE)),
+        ],
+        (None, None) => {
+            let text = scenario::PAPER_TOML.as_bytes().to_vec();
+            return vec![("scenario.toml".into(), "application/toml".into(), text)];
+        }
+    };
+    files
+        .into_iter()
+        .filter_map(|(name, path)| match gate::bytes(&path, gate::MAX_TEXT) {
+            Ok(bytes) => Some((name.to_string(), "application/toml".into(), bytes)),
+            Err(e) => {
+                report::say!(
+                    "warning: {}: not attached to the recording: {e}",
+                    path.display()
+                );
+                None
+            }
+        })
+        .collect()
+}
+
 /// Runs and writes every output; a failed tick still writes the outputs (marked partial) and is
 /// reported in the summary.
 fn execute(
@@ -456,8 +550,15 @@ fn execute(
     args: &RunArgs,
     hil: Option<HilOptions>,
     sample: Option<FromSweep>,
+    recording: Option<recording::Opened>,
+    allocations: fn() -> u64,
 ) -> Result<Summary, RunError> {
-    let (outcome, hil, mut outputs) = simulate(scenario, args, hil)?;
+    let Simulated {
+        outcome,
+        hil,
+        mut outputs,
+        recording,
+    } = simulate(scenario, args, hil, recording, allocations)?;
     if let Some(f) = sample {
         // The sweep's row for this run, computed from this run's outcome.
         let row = sweep::outcome::row(&f.sweep, f.job, f.values, scenario, &outcome);
@@ -471,12 +572,30 @@ fn execute(
         float: args.float,
         mode: args.mode,
     };
-    let summary = Summary::new(scenario, setup, &outcome, hil);
+    let mut summary = Summary::new(scenario, setup, &outcome, hil);
+    // The file's attachments are this summary (without the file's own size) and the scenario;
+    // a recording that cannot be closed still leaves every other output written.
+    let mut closing = Ok(());
+    match recording {
+        None => {}
+        Some(Err(e)) => closing = Err(e),
+        Some(Ok(stopped)) => {
+            summary.recording = Some(stopped.summary());
+            let json = serde_json::to_vec_pretty(&summary).expect("the summary serializes");
+            let mut attachments = vec![("summary.json".into(), "application/json".into(), json)];
+            attachments.extend(scenario_files(args));
+            match stopped.close(run_metadata(scenario, args), &attachments) {
+                Ok(r) => summary.recording = Some(r),
+                Err(e) => closing = Err(e),
+            }
+        }
+    }
     let figures = figures(scenario, args, &outcome, &mut outputs)?;
     let json = serde_json::to_string_pretty(&summary).expect("the summary serializes");
     outputs.write("summary.json", json.as_bytes())?;
     outputs.write("report.md", report::markdown(&summary, &figures).as_bytes())?;
     outputs.finish()?;
+    closing?;
     Ok(summary)
 }
 
@@ -552,7 +671,12 @@ pub fn main(args: RunArgs, allocations: fn() -> u64) -> ExitCode {
         Ok(c) => c,
         Err(e) => return fail(&e, 2),
     };
-    match execute(&scenario, &args, hil, sample) {
+    // Last of the checks, as it creates the file and takes the port.
+    let recording = match recording::open(&args) {
+        Ok(r) => r,
+        Err(e) => return fail(&e, 2),
+    };
+    match execute(&scenario, &args, hil, sample, recording, allocations) {
         Ok(summary) => conclude(&summary, &args.out),
         Err(RunError::Hil(e)) if e.is_bad_input() => fail(&e, 2),
         Err(e) => fail(&e, 1),

@@ -106,8 +106,34 @@ fn firmware_summary(out: &Path, i: usize) -> serde_json::Value {
 fn the_paper_run_with_agent_1_as_firmware_equals_the_in_process_f32_run_byte_for_byte() {
     // 2 s: the equality holds tick by tick, so 2,001 ticks show it as well as 20,001 (the
     // 20 s run is scripts/measure.sh's, for the figures).
-    let out = firmware_run("pil1", "1", "2", "", &[]);
+    // Recorded as well where the build can (feature `recording`): the recording's tap is the
+    // tick loop's, whoever computes the torques.
+    let mcap = temp_dir("pil1-mcap").join("run.mcap");
+    let record = ["--mcap", mcap.to_str().unwrap()];
+    let extra: &[&str] = if cfg!(feature = "recording") {
+        &record
+    } else {
+        &[]
+    };
+    let out = firmware_run("pil1", "1", "2", "", extra);
     assert_equals_in_process_f32(&out, "2", "agent 1 on firmware");
+    if cfg!(feature = "recording") {
+        let r = &summary(&out)["recording"];
+        assert!(
+            r["mcap_messages"].as_u64() > Some(201 * 6),
+            "a message per agent per row: {r}"
+        );
+        assert_eq!(
+            r["mcap_bytes"],
+            std::fs::metadata(&mcap).unwrap().len(),
+            "{r}"
+        );
+        assert_eq!(
+            (&r["dropped"], &r["tap_allocations"]),
+            (&0.into(), &0.into()),
+            "{r}"
+        );
+    }
     let f = firmware_summary(&out, 0);
     assert_eq!(f["agent"], 1);
     assert_eq!(f["step_instructions"]["count"], 2_001);
@@ -447,7 +473,8 @@ fn a_killed_host_leaves_the_firmware_to_go_safe_and_stops_its_agent() {
 fn bad_firmware_flags_are_refused_naming_the_flag() {
     let out = temp_dir("pilflags").join("out");
     let out = out.to_str().unwrap();
-    let host_elf = common::exe();
+    // A host executable, well under the image size limit (the test binaries are not).
+    let host_elf = "/bin/true";
     for (args, says) in [
         (vec!["--firmware", "7"], "--firmware"),
         (vec!["--firmware", "1,1"], "listed twice"),

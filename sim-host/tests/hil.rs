@@ -1515,12 +1515,7 @@ fn rt_refuses_busy_waits_it_cannot_serve_and_loses_no_agent_otherwise() {
 /// without, saying so, except under `CI=true`.
 #[test]
 fn a_dev_shm_without_room_is_refused_naming_it_before_anything_is_made() {
-    if !nix::unistd::getuid().is_root() {
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "CI=true but this test needs root (CI runs as root)"
-        );
-        eprintln!("skipped: needs root for a mount namespace");
+    if !common::root_or_skip() {
         return;
     }
     let d = temp_dir("shmfull");

@@ -58,6 +58,26 @@ pub trait ControllerBank {
     fn shares_ticks(&self) -> bool {
         false
     }
+
+    /// What the bank saw of its last tick (nothing in process).
+    fn tick_report(&self) -> BankTick {
+        BankTick::default()
+    }
+}
+
+/// A bank's figures of one tick: what a hardware-in-the-loop transport measured of it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BankTick {
+    /// From the inputs sent to the last answer taken, ns (lockstep; `None` when not all came).
+    pub round_trip_ns: Option<u64>,
+    /// The longest of the tick's agents' input → output latencies, ns (0 when none answered).
+    pub input_to_output_ns: u64,
+    /// Agents whose answer was late this tick (real time).
+    pub late: u32,
+    /// Agents declared lost so far in the run.
+    pub lost: u32,
+    /// Of those, restarted.
+    pub restarted: u32,
 }
 
 /// The controllers in this process.

@@ -14,8 +14,10 @@ pub mod team;
 pub mod tick;
 
 pub use agents::{ControllerKind, FloatType};
-pub use bank::{BankError, ControllerBank, InProcess, TickError};
-pub use tick::{simulate, simulate_in_process, Ending, FaultLog, Outcome, SimError, Simulation};
+pub use bank::{BankError, BankTick, ControllerBank, InProcess, TickError};
+pub use tick::{
+    simulate, simulate_in_process, Ending, FaultLog, Outcome, SimError, Simulation, TickView,
+};
 
 /// The host's arm: the `plant` crate's arm in f64 (RK4 with a zero-order-hold torque). Only the
 /// host simulates it; agents never see its parameters.

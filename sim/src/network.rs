@@ -185,6 +185,31 @@ pub struct EdgeStats {
     pub duplicated: u64,
 }
 
+/// One edge at the last delivery ([`Network::edges_now`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgeNow {
+    /// Receiver i.
+    pub to: AgentId,
+    /// Sender j.
+    pub from: AgentId,
+    /// The delay in force, s (the rule's, clamped at zero).
+    pub delay: f64,
+    /// Ticks whose delay was clamped at zero so far.
+    pub clamped: u64,
+    /// Largest age of a delivered sample so far, s.
+    pub max_age: f64,
+    /// The tick of the sample the receiver holds (`None` before the first).
+    pub held_tick: Option<i64>,
+    /// Samples the sender sent.
+    pub sent: u64,
+    /// Distinct samples the receiver got.
+    pub delivered: u64,
+    /// Samples the network lost on this edge.
+    pub lost: u64,
+    /// Samples it delivered twice.
+    pub duplicated: u64,
+}
+
 /// The delayed exchange of [`NeighbourSample`]s between agents.
 ///
 /// Invariant: each sender's history keeps at least the last `capacity` ticks, and `capacity`
@@ -553,27 +578,42 @@ impl Network {
         )
     }
 
+    /// Every edge as its last delivery left it, receivers in agent order, each one's links in
+    /// link order (no allocation: for a tap in the tick loop).
+    pub fn edges_now(&self) -> impl Iterator<Item = EdgeNow> + '_ {
+        self.routes.iter().enumerate().flat_map(move |(i, rs)| {
+            rs.iter().map(move |r| {
+                let outbox = &self.outboxes[r.from.index()];
+                let imp = r.impaired.map(|link| &outbox.impaired[link]);
+                EdgeNow {
+                    to: AgentId::from_index(i),
+                    from: r.from,
+                    delay: r.raw.max(0.0),
+                    clamped: r.clamped,
+                    max_age: r.max_age,
+                    held_tick: r.held.map(|h| h.sent_tick),
+                    sent: outbox.published.0,
+                    delivered: r.delivered,
+                    lost: imp.map_or(0, |m| m.lost),
+                    duplicated: imp.map_or(0, |m| m.duplicated),
+                }
+            })
+        })
+    }
+
     /// Per-edge statistics after `ticks` delivered ticks.
     pub fn stats(&self, ticks: u64) -> Vec<EdgeStats> {
         let ticks = ticks.max(1) as f64;
-        self.routes
-            .iter()
-            .enumerate()
-            .flat_map(|(i, rs)| {
-                rs.iter().map(move |r| {
-                    let outbox = &self.outboxes[r.from.index()];
-                    let imp = r.impaired.map(|link| &outbox.impaired[link]);
-                    EdgeStats {
-                        to: AgentId::from_index(i),
-                        from: r.from,
-                        clamped_fraction: r.clamped as f64 / ticks,
-                        max_age: r.max_age,
-                        sent: outbox.published.0,
-                        delivered: r.delivered,
-                        lost: imp.map_or(0, |m| m.lost),
-                        duplicated: imp.map_or(0, |m| m.duplicated),
-                    }
-                })
+        self.edges_now()
+            .map(|e| EdgeStats {
+                to: e.to,
+                from: e.from,
+                clamped_fraction: e.clamped as f64 / ticks,
+                max_age: e.max_age,
+                sent: e.sent,
+                delivered: e.delivered,
+                lost: e.lost,
+                duplicated: e.duplicated,
             })
             .collect()
     }

@@ -210,6 +210,11 @@ impl<W: Write> Recorder<W> {
         self
     }
 
+    /// Whether tick `k` is a row of the CSV.
+    pub fn is_row(&self, k: u64) -> bool {
+        k % self.every == 0
+    }
+
     /// Records tick `k` (time `t`) if it is a row tick. Values are the tick's, before its
     /// state update; `tau` is applied over the tick starting at `t`.
     pub fn tick(
@@ -221,7 +226,7 @@ impl<W: Write> Recorder<W> {
         agents: &[AgentTick<'_>],
         faults: &[shared::Faults],
     ) -> std::io::Result<()> {
-        if k % self.every != 0 {
+        if !self.is_row(k) {
             return Ok(());
         }
         let l = &mut self.line;

@@ -2,7 +2,7 @@
 //! measure → step (through a [`ControllerBank`]) → publish → record → integrate.
 
 use crate::agents::{BuildError, ControllerKind, FloatType};
-use crate::bank::{idle_output, initial_tips, ControllerBank, InProcess, TickError};
+use crate::bank::{idle_output, initial_tips, BankTick, ControllerBank, InProcess, TickError};
 use crate::metrics::{AgentTick, Metrics};
 use crate::network::{EdgeStats, Network, Outbox};
 use crate::record::{Recorder, Series};
@@ -345,15 +345,42 @@ pub enum Ending {
     Interrupted,
 }
 
+/// What the loop shows of a finished tick, before the plants move: for progress and for a
+/// recording tap (borrowed, so looking costs nothing).
+pub struct TickView<'a> {
+    /// The tick.
+    pub k: u64,
+    /// Its time, s.
+    pub t: f64,
+    /// x_d and ẋ_d.
+    pub xd: [f64; 2],
+    /// ẋ_d.
+    pub xd_dot: [f64; 2],
+    /// Whether the tick is a row of the CSV (every `record_every`-th).
+    pub row: bool,
+    /// Per agent, what the CSV records of it.
+    pub agents: &'a [AgentTick<'a>],
+    /// Per agent, the tick's faults.
+    pub faults: &'a [Faults],
+    /// The true plants (their joint angles, for drawing).
+    pub plants: &'a [Plant],
+    /// The network after the tick's deliveries ([`Network::edges_now`]).
+    pub network: &'a Network,
+    /// The run's errors over agents at this tick.
+    pub errors: crate::metrics::Errors,
+    /// What the bank says of the tick ([`ControllerBank::tick_report`]).
+    pub bank: BankTick,
+}
+
 /// Drives a simulation to the end (or the first failure), recording every tick.
 ///
-/// `on_tick(k)` is called after each tick (progress); returning `false` stops the run.
+/// `on_tick` is called after each tick (progress, a tap); returning `false` stops the run.
 pub fn run<W: Write>(
     sim: &mut Simulation,
     bank: &mut dyn ControllerBank,
     recorder: &mut Recorder<W>,
     metrics: &mut Metrics,
-    mut on_tick: impl FnMut(u64) -> bool,
+    mut on_tick: impl FnMut(&TickView<'_>) -> bool,
 ) -> std::io::Result<Ending> {
     let last = sim.scenario.ticks();
     let (h, traj) = (sim.scenario.period, sim.scenario.trajectory);
@@ -369,13 +396,26 @@ pub fn run<W: Write>(
         let ticks = sim.agent_ticks();
         metrics.tick(k, xd, &ticks);
         recorder.tick(k, t, xd, xd_dot, &ticks, sim.faults())?;
+        let go_on = on_tick(&TickView {
+            k,
+            t,
+            xd,
+            xd_dot,
+            row: recorder.is_row(k),
+            agents: &ticks,
+            faults: sim.faults(),
+            plants: sim.plants(),
+            network: sim.network(),
+            errors: metrics.latest(),
+            bank: bank.tick_report(),
+        });
         drop(ticks);
-        if k < last {
-            sim.integrate();
-        }
-        if !on_tick(k) {
+        if !go_on {
             ending = Ending::Interrupted;
             break;
+        }
+        if k < last {
+            sim.integrate();
         }
     }
     recorder.flush()?;
@@ -414,7 +454,7 @@ pub fn simulate<W: Write>(
     scenario: &Scenario,
     bank: &mut dyn ControllerBank,
     csv: W,
-    on_tick: impl FnMut(u64) -> bool,
+    on_tick: impl FnMut(&TickView<'_>) -> bool,
 ) -> std::io::Result<Outcome> {
     let mut sim = Simulation::new(scenario.clone());
     let mut recorder = Recorder::new(

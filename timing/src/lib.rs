@@ -285,17 +285,35 @@ pub struct CountingAllocator;
 
 static ALLOCATIONS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
+std::thread_local! {
+    /// This thread's allocations: a loop's own count, apart from the threads it hands work to
+    /// (a recording's encoder). Const-initialised and without a destructor, so reading it never
+    /// allocates or registers anything.
+    static THIS_THREAD: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
 impl CountingAllocator {
-    /// Allocations so far (reallocations included), if this is the process's allocator.
+    /// Allocations so far in the process (reallocations included), if this is its allocator.
     pub fn count() -> u64 {
         ALLOCATIONS.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Allocations so far on the calling thread, if this is the process's allocator.
+    pub fn this_thread() -> u64 {
+        THIS_THREAD.try_with(std::cell::Cell::get).unwrap_or(0)
+    }
+
+    fn counted() {
+        ALLOCATIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        // A thread being torn down has no counter left: its last allocations count only above.
+        let _ = THIS_THREAD.try_with(|c| c.set(c.get() + 1));
     }
 }
 
 // SAFETY: every call forwards to the system allocator with the caller's contract unchanged.
 unsafe impl std::alloc::GlobalAlloc for CountingAllocator {
     unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Self::counted();
         // SAFETY: forwards the caller's layout contract to the system allocator.
         unsafe { std::alloc::System.alloc(layout) }
     }
@@ -306,7 +324,7 @@ unsafe impl std::alloc::GlobalAlloc for CountingAllocator {
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Self::counted();
         // SAFETY: as for `alloc` and `dealloc`.
         unsafe { std::alloc::System.realloc(ptr, layout, new_size) }
     }

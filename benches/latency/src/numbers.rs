@@ -58,11 +58,13 @@ pub enum NumbersError {
         /// Its summary.
         path: PathBuf,
     },
-    /// docs/HIL.md without the table's marker.
-    #[error("{}: no `<!-- ipc-table` line", path.display())]
+    /// docs/HIL.md without a table's marker.
+    #[error("{}: no `{marker}` line", path.display())]
     NoTable {
         /// The file.
         path: PathBuf,
+        /// The marker looked for.
+        marker: &'static str,
     },
 }
 
@@ -76,6 +78,20 @@ pub struct Summary {
     #[serde(default)]
     convergence: Vec<Convergence>,
     hil: Option<HilSummary>,
+    recording: Option<Recording>,
+}
+
+/// `summary.json`'s `recording` (`report::RecordingSummary`).
+#[derive(Deserialize)]
+struct Recording {
+    mcap_bytes: Option<u64>,
+    mcap_messages: u64,
+    dropped: u64,
+    tap_allocations: u64,
+    viewers: u64,
+    viewer_messages: u64,
+    viewer_dropped: u64,
+    encode_s: f64,
 }
 
 #[derive(Deserialize)]
@@ -106,6 +122,8 @@ struct HilSummary {
     input_to_output: Tail,
     host_lateness: Tail,
     host_stalls: u64,
+    overruns: u64,
+    host_allocations: u64,
     #[serde(default)]
     firmware: Vec<FirmwareSummary>,
 }
@@ -136,6 +154,19 @@ struct Runs {
 }
 
 impl Runs {
+    /// The runs in `dir`, with its `facts.txt`.
+    fn of(dir: &Path) -> Result<Self, NumbersError> {
+        let facts_path = dir.join("facts.txt");
+        let text = std::fs::read_to_string(&facts_path).map_err(|cause| NumbersError::Read {
+            path: facts_path,
+            cause,
+        })?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            facts: facts(&text),
+        })
+    }
+
     /// The summary of run `name`, which must be complete.
     fn summary(&self, name: &str) -> Result<Summary, NumbersError> {
         let path = self.dir.join(name).join("summary.json");
@@ -144,6 +175,13 @@ impl Runs {
             return Err(NumbersError::Incomplete { path });
         }
         Ok(s)
+    }
+
+    /// The recording part of run `name`'s summary.
+    fn recording(&self, name: &str) -> Result<Recording, NumbersError> {
+        self.summary(name)?
+            .recording
+            .ok_or_else(|| self.missing(&format!("{name}/summary.json"), "recording"))
     }
 
     /// The HIL part of run `name`'s summary.
@@ -241,15 +279,7 @@ fn row<'a>(
 
 /// The numbers list (markdown) of the runs in `dir`.
 pub fn numbers(dir: &Path) -> Result<String, NumbersError> {
-    let facts_path = dir.join("facts.txt");
-    let text = std::fs::read_to_string(&facts_path).map_err(|cause| NumbersError::Read {
-        path: facts_path,
-        cause,
-    })?;
-    let runs = Runs {
-        dir: dir.to_path_buf(),
-        facts: facts(&text),
-    };
+    let runs = Runs::of(dir)?;
     let f = |k| runs.fact(k);
     let inproc = runs.summary("in-process")?;
     runs.summary("in-process-figures")?;
@@ -348,9 +378,85 @@ pub fn numbers(dir: &Path) -> Result<String, NumbersError> {
         "  recording; 10,000 agents: {:.2}× and {:.2}×.",
         big.real_time_factor, big.recorded_real_time_factor
     );
+    let _ = writeln!(w, "- Recording: {}", recording(&runs, &rt)?);
     let _ = writeln!(w, "- Cortex-M4F under QEMU: {}", firmware(&runs)?);
     let _ = writeln!(w, "- Across two hosts (network namespaces through sim-link, `bash scripts/multihost-demo.sh`, `multihost-demo`): {}", across_hosts(&runs)?);
     Ok(s)
+}
+
+/// The recording's figures: the paper run's file and its cost, the realtime run with a viewer
+/// and with one that never reads, against `rt` (the realtime run without).
+fn recording(runs: &Runs, rt: &HilSummary) -> Result<String, NumbersError> {
+    let file = runs.recording("in-process-mcap")?;
+    let bytes = file
+        .mcap_bytes
+        .ok_or_else(|| runs.missing("in-process-mcap/summary.json", "recording.mcap_bytes"))?;
+    let mut s = format!(
+        "the 20 s paper run's MCAP file (`--mcap`) {:.1} MB, {} messages ({:.0} kB and {:.1} ms of the\n  encoder thread's time per simulated second); the whole in-process command {} s ({} s without);\n  the tick loop's tap allocated {}.",
+        bytes as f64 / 1e6,
+        file.mcap_messages,
+        bytes as f64 / 20.0 / 1e3,
+        file.encode_s / 20.0 * 1e3,
+        runs.fact("mcap_s")?,
+        runs.fact("inproc_s")?,
+        file.tap_allocations,
+    );
+    if let Ok(why) = runs.fact("viewer_missing") {
+        s.push_str(&format!(" Live view: {why}"));
+        return Ok(s);
+    }
+    let viewed = runs.hil("realtime-viewer")?;
+    let live = runs.recording("realtime-viewer")?;
+    let stalled = runs.recording("realtime-stalled")?;
+    let stalled_hil = runs.hil("realtime-stalled")?;
+    s.push_str(&format!(
+        "\n  Realtime 20 s run with a Foxglove viewer on every channel (`--foxglove`, and `--mcap`): host wake-up\n  lateness p99 {:.0} µs ({:.0} µs without), input → output p50 {:.0} µs ({:.0} µs), {} late answers ({}),\n  host allocations {}; {} messages to {} viewer, {} dropped. A viewer that never reads: {} of its\n  messages dropped, {} records dropped from the file, {} late answers, host allocations {}.",
+        viewed.host_lateness.p99_us,
+        rt.host_lateness.p99_us,
+        viewed.input_to_output.p50_us,
+        rt.input_to_output.p50_us,
+        viewed.overruns,
+        rt.overruns,
+        viewed.host_allocations,
+        live.viewer_messages,
+        live.viewers,
+        live.viewer_dropped,
+        stalled.viewer_dropped,
+        stalled.dropped,
+        stalled_hil.overruns,
+        stalled_hil.host_allocations,
+    ));
+    Ok(s)
+}
+
+/// docs/HIL.md's table of the realtime run without and with a viewer, after its
+/// `<!-- viewer-table` line.
+fn viewer_table(runs: &Runs) -> Result<Vec<String>, NumbersError> {
+    let tail = |t: &Tail| format!("{:.0} | {:.0} | {:.0}", t.p50_us, t.p99_us, t.p999_us);
+    let mut rows = vec![
+        "| realtime 20 s run | host wake-up lateness p50 / p99 / p99.9 µs | input → output p50 / p99 / p99.9 µs | late answers | VM stalls | host allocations | viewer messages sent / dropped |".to_owned(),
+        "|---|---|---|---|---|---|---|".to_owned(),
+    ];
+    for (name, what) in [
+        ("realtime", "no recording"),
+        ("realtime-viewer", "`--mcap` and a viewer on every channel"),
+        ("realtime-stalled", "`--mcap` and a viewer that never reads"),
+    ] {
+        let h = runs.hil(name)?;
+        let sent = match runs.summary(name)?.recording {
+            Some(r) => format!("{} / {}", r.viewer_messages, r.viewer_dropped),
+            None => "—".into(),
+        };
+        rows.push(format!(
+            "| {what} | {} | {} | {} | {} | {} | {sent} |",
+            tail(&h.host_lateness).replace(" | ", " / "),
+            tail(&h.input_to_output).replace(" | ", " / "),
+            h.overruns,
+            h.host_stalls,
+            h.host_allocations,
+        ));
+    }
+    Ok(rows)
 }
 
 /// The firmware's figures, or why there are none.
@@ -484,21 +590,42 @@ pub fn rewrite_table(dir: &Path, doc: &Path) -> Result<(), NumbersError> {
         path: doc.to_path_buf(),
         cause,
     })?;
+    let text = splice(&text, "<!-- ipc-table", &rows, doc)?;
+    let text = match Runs::of(dir).and_then(|runs| viewer_table(&runs)) {
+        Ok(viewer) => splice(&text, "<!-- viewer-table", &viewer, doc)?,
+        // Without the tests' clients there is no viewer run to show: the table stays.
+        Err(e) => {
+            eprintln!("docs/HIL.md's viewer table not rewritten: {e}");
+            text
+        }
+    };
+    std::fs::write(doc, text).map_err(|cause| NumbersError::Write {
+        path: doc.to_path_buf(),
+        cause,
+    })
+}
+
+/// `text` with the lines after the line starting with `marker`, up to the next empty line,
+/// replaced by `rows`.
+fn splice(
+    text: &str,
+    marker: &'static str,
+    rows: &[String],
+    doc: &Path,
+) -> Result<String, NumbersError> {
     let mut lines: Vec<&str> = text.split('\n').collect();
     let start = lines
         .iter()
-        .position(|l| l.starts_with("<!-- ipc-table"))
+        .position(|l| l.starts_with(marker))
         .ok_or_else(|| NumbersError::NoTable {
             path: doc.to_path_buf(),
+            marker,
         })?;
     let end = (start + 1..lines.len())
         .find(|&i| lines[i].is_empty())
         .unwrap_or(lines.len());
     lines.splice(start + 1..end, rows.iter().map(String::as_str));
-    std::fs::write(doc, lines.join("\n")).map_err(|cause| NumbersError::Write {
-        path: doc.to_path_buf(),
-        cause,
-    })
+    Ok(lines.join("\n"))
 }
 
 #[cfg(test)]

@@ -62,6 +62,20 @@ pub fn output_within(
     child.wait_with_output().expect("ended")
 }
 
+/// Whether this test may use what needs root (mount namespaces); when not, says so and asserts
+/// that this is not CI (CI runs as root: a skip there would hide the test).
+pub fn root_or_skip() -> bool {
+    if nix::unistd::getuid().is_root() {
+        return true;
+    }
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "CI=true but this test needs root (CI runs as root)"
+    );
+    eprintln!("skipped: needs root for a mount namespace");
+    false
+}
+
 /// Runs `sh -c script` in a mount namespace of its own (root only): a test mounts a small or
 /// read-only tmpfs there for the `sim-host` it then execs, and nothing of it is seen outside.
 pub fn unshared(script: &str) -> Output {
