@@ -6,7 +6,7 @@
 # to the other: only the link can. No orchestration here: the demo starts, kills and times.
 #
 #   netns.sh up TAG            make both hosts (exit 77, and why, where namespaces cannot be made)
-#   netns.sh exec TAG A|B CMD  run CMD on that host (exec: CMD keeps this process's pid)
+#   netns.sh exec TAG A|B CMD  run CMD on that host, in this working folder (exec: CMD keeps this process's pid)
 #   netns.sh cut TAG           the network between the hosts goes down
 #   netns.sh down TAG          kill what runs on both hosts and remove them (whatever is left)
 #
@@ -58,7 +58,9 @@ case "$cmd" in
     [ $# -ge 2 ] || { echo "usage: netns.sh exec TAG A|B CMD..." >&2; exit 2; }
     side="$1" ns=$(netns_of "$1")
     shift
-    exec nsenter --net="/run/netns/$ns" --mount="$mounts/$side" -- "$@"
+    # In the caller's working folder (the same path in the host's mount namespace), so relative
+    # paths given to the command mean what they meant to the caller.
+    exec nsenter --net="/run/netns/$ns" --mount="$mounts/$side" --wdns="$PWD" -- "$@"
     ;;
   cut)
     ip -n "$ns_b" link set "$veth_b" down

@@ -261,7 +261,7 @@ pub struct Hil {
     /// Whether the agents wait for a wake-up (lockstep, event-triggered realtime).
     ring_agents: bool,
     timings: Timings,
-    /// What the last tick measured ([`ControllerBank::tick_report`]).
+    /// What the last tick measured ([`ControllerBank::tick_report`] adds the run's totals).
     last_tick: BankTick,
     /// Per agent: `Some` for the firmware agents.
     firmware: Vec<Option<FirmwareFigures>>,
@@ -899,14 +899,17 @@ impl ControllerBank for Hil {
         if k > 0 {
             self.summary.host_allocations += (self.opts.allocations)() - before;
         }
-        let lost = &self.summary.lost;
-        self.last_tick.lost = lost.len() as u32;
-        self.last_tick.restarted = lost.iter().filter(|l| l.restarted).count() as u32;
         r
     }
 
     fn tick_report(&self) -> BankTick {
-        self.last_tick
+        // The run's totals, counted here when asked rather than kept beside the events.
+        let lost = &self.summary.lost;
+        BankTick {
+            lost: lost.len() as u32,
+            restarted: lost.iter().filter(|l| l.restarted).count() as u32,
+            ..self.last_tick
+        }
     }
 }
 

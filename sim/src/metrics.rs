@@ -198,6 +198,18 @@ pub struct AgentTick<'a> {
     pub tau: [f64; 2],
 }
 
+impl AgentTick<'_> {
+    /// The tracking error Δx_i = x_i − x_d (the CSV's `dx` columns).
+    pub fn dx(&self, xd: [f64; 2]) -> [f64; 2] {
+        [self.x[0] - xd[0], self.x[1] - xd[1]]
+    }
+
+    /// The observer error Δ̃x_i = x̂_i − x_i (the CSV's `obs` columns).
+    pub fn obs(&self) -> [f64; 2] {
+        [self.xh[0] - self.x[0], self.xh[1] - self.x[1]]
+    }
+}
+
 /// Metrics at one checkpoint.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Checkpoint {

@@ -267,8 +267,7 @@ impl<W: Write> Recorder<W> {
                 }
                 let agents = part(agents, &r);
                 for (a, s) in agents.iter().zip(series) {
-                    let dx = sub(a.x, xd);
-                    let obs = sub(a.xh, a.x);
+                    let (dx, obs) = (a.dx(xd), a.obs());
                     for v in [a.x, dx, obs, a.theta_k] {
                         cells(c, &mut b, v);
                     }

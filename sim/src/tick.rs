@@ -352,7 +352,7 @@ pub struct TickView<'a> {
     pub k: u64,
     /// Its time, s.
     pub t: f64,
-    /// x_d and ẋ_d.
+    /// x_d.
     pub xd: [f64; 2],
     /// ẋ_d.
     pub xd_dot: [f64; 2],

@@ -2,7 +2,7 @@
 //! schemas (Foxglove's well-known ones where they fit, JSON Schema for the rest) and the JSON
 //! each record becomes. Every message is JSON; times are simulated time.
 
-use crate::tap::{AgentRow, EdgeRow, Record};
+use crate::tap::{AgentRow, EdgeRow};
 use scenario::Scenario;
 use serde_json::{json, Value};
 use shared::{AgentId, Faults};
@@ -47,10 +47,7 @@ fn pair() -> Value {
 }
 
 fn spread() -> Value {
-    object(&[
-        ("rms", json!({"type": NUMBER})),
-        ("max", json!({"type": NUMBER})),
-    ])
+    numbers(&["rms", "max"])
 }
 
 fn object(fields: &[(&str, Value)]) -> Value {
@@ -66,6 +63,15 @@ fn titled(title: &str, mut schema: Value) -> Value {
     schema
 }
 
+/// An object of the number fields `names`.
+fn numbers(names: &[&str]) -> Value {
+    let fields: Vec<(&str, Value)> = names
+        .iter()
+        .map(|n| (*n, json!({"type": NUMBER})))
+        .collect();
+    object(&fields)
+}
+
 fn time() -> Value {
     object(&[
         ("sec", json!({"type": INTEGER})),
@@ -74,29 +80,15 @@ fn time() -> Value {
 }
 
 fn vector3() -> Value {
-    object(&[
-        ("x", json!({"type": NUMBER})),
-        ("y", json!({"type": NUMBER})),
-        ("z", json!({"type": NUMBER})),
-    ])
+    numbers(&["x", "y", "z"])
 }
 
 fn quaternion() -> Value {
-    object(&[
-        ("x", json!({"type": NUMBER})),
-        ("y", json!({"type": NUMBER})),
-        ("z", json!({"type": NUMBER})),
-        ("w", json!({"type": NUMBER})),
-    ])
+    numbers(&["x", "y", "z", "w"])
 }
 
 fn color() -> Value {
-    object(&[
-        ("r", json!({"type": NUMBER})),
-        ("g", json!({"type": NUMBER})),
-        ("b", json!({"type": NUMBER})),
-        ("a", json!({"type": NUMBER})),
-    ])
+    numbers(&["r", "g", "b", "a"])
 }
 
 fn array_of(item: Value) -> Value {
@@ -364,32 +356,8 @@ pub fn edge(e: &EdgeRow, period: f64) -> Value {
 }
 
 /// The run's message at a row.
-pub fn run(r: &Record) -> Option<Value> {
-    let Record::Row {
-        k,
-        t,
-        xd,
-        xd_dot,
-        errors: e,
-        ..
-    } = r
-    else {
-        return None;
-    };
-    let s = |s: sim::metrics::Spread| json!({"rms": s.rms, "max": s.max});
-    Some(json!({
-        "t": t,
-        "k": k,
-        "xd": xd,
-        "xd_dot": xd_dot,
-        "errors": {
-            "tracking": s(e.tracking),
-            "observer": s(e.observer),
-            "synchronization": s(e.synchronization),
-            "theta_k": s(e.theta_k),
-            "theta_d": s(e.theta_d),
-        },
-    }))
+pub fn run(t: f64, k: u64, xd: [f64; 2], xd_dot: [f64; 2], errors: &sim::metrics::Errors) -> Value {
+    json!({"t": t, "k": k, "xd": xd, "xd_dot": xd_dot, "errors": errors})
 }
 
 /// The bank's figures at a row.

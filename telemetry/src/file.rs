@@ -18,6 +18,14 @@ pub struct FileError {
     pub cause: mcap::McapError,
 }
 
+/// The error of writing `path`, from the writer's error or an I/O error.
+fn at<E: Into<mcap::McapError>>(path: &Path) -> impl Fn(E) -> FileError + '_ {
+    move |e| FileError {
+        path: path.to_path_buf(),
+        cause: e.into(),
+    }
+}
+
 /// An MCAP file being written.
 pub struct McapFile {
     path: PathBuf,
@@ -32,16 +40,13 @@ impl McapFile {
     /// Starts the file at `file` (created, opened and checked writable before the run) with the
     /// channels of `layout`.
     pub(crate) fn start(path: &Path, file: File, layout: &Layout) -> Result<Self, FileError> {
-        let fail = |cause| FileError {
-            path: path.to_path_buf(),
-            cause,
-        };
+        let fail = at::<mcap::McapError>(path);
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
             .library(concat!("sim-host ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::with_capacity(1 << 16, file))
-            .map_err(fail)?;
+            .map_err(&fail)?;
         let mut schemas: BTreeMap<&str, u16> = BTreeMap::new();
         let mut ids = Vec::with_capacity(layout.channels.len());
         for c in &layout.channels {
@@ -51,7 +56,7 @@ impl McapFile {
                     let data = serde_json::to_vec(&c.schema).expect("a schema serializes");
                     let id = writer
                         .add_schema(c.schema_name, "jsonschema", &data)
-                        .map_err(fail)?;
+                        .map_err(&fail)?;
                     schemas.insert(c.schema_name, id);
                     id
                 }
@@ -59,7 +64,7 @@ impl McapFile {
             ids.push(
                 writer
                     .add_channel(schema, &c.topic, "json", &BTreeMap::new())
-                    .map_err(fail)?,
+                    .map_err(&fail)?,
             );
         }
         Ok(Self {
@@ -69,13 +74,6 @@ impl McapFile {
             sequence: 0,
             messages: 0,
         })
-    }
-
-    fn fail(&self) -> impl FnOnce(mcap::McapError) -> FileError + '_ {
-        move |cause| FileError {
-            path: self.path.clone(),
-            cause,
-        }
     }
 
     /// Writes `data` on the layout's channel `channel` at simulated time `time_ns`.
@@ -94,10 +92,7 @@ impl McapFile {
         };
         self.writer
             .write_to_known_channel(&header, data)
-            .map_err(|cause| FileError {
-                path: self.path.clone(),
-                cause,
-            })?;
+            .map_err(at::<mcap::McapError>(&self.path))?;
         self.messages += 1;
         Ok(())
     }
@@ -114,12 +109,13 @@ impl McapFile {
         metadata: BTreeMap<String, String>,
         attachments: &[(String, String, Vec<u8>)],
     ) -> Result<u64, FileError> {
+        let fail = at::<mcap::McapError>(&self.path);
         self.writer
             .write_metadata(&mcap::records::Metadata {
                 name: "run".into(),
                 metadata,
             })
-            .map_err(self.fail())?;
+            .map_err(&fail)?;
         for (name, media_type, data) in attachments {
             self.writer
                 .attach(&mcap::Attachment {
@@ -129,25 +125,16 @@ impl McapFile {
                     media_type: media_type.clone(),
                     data: std::borrow::Cow::Borrowed(data),
                 })
-                .map_err(self.fail())?;
+                .map_err(&fail)?;
         }
-        self.writer.finish().map_err(self.fail())?;
-        let path = self.path.clone();
+        self.writer.finish().map_err(&fail)?;
+        let io = at::<std::io::Error>(&self.path);
         let file = self
             .writer
             .into_inner()
             .into_inner()
-            .map_err(|e| FileError {
-                path: path.clone(),
-                cause: mcap::McapError::Io(e.into_error()),
-            })?;
-        file.sync_all().map_err(|e| FileError {
-            path: path.clone(),
-            cause: mcap::McapError::Io(e),
-        })?;
-        file.metadata().map(|m| m.len()).map_err(|e| FileError {
-            path,
-            cause: mcap::McapError::Io(e),
-        })
+            .map_err(|e| io(e.into_error()))?;
+        file.sync_all().map_err(&io)?;
+        Ok(file.metadata().map_err(io)?.len())
     }
 }

@@ -273,9 +273,16 @@ impl Encoder<'_> {
                 channels::fault(*t, *k, *agent, *before, *now)
             })?,
             Record::Row {
-                k, t, xd, scene, ..
+                k,
+                t,
+                xd,
+                xd_dot,
+                errors,
+                scene,
             } => {
-                self.emit(layout.run, *t, false, || channels::run(r).expect("a row"))?;
+                self.emit(layout.run, *t, false, || {
+                    channels::run(*t, *k, *xd, *xd_dot, errors)
+                })?;
                 // A row whose agents were dropped (real time, a full queue) draws none of them.
                 let mut agents = std::mem::take(&mut self.agents);
                 agents.retain(|a| a.k == *k);

@@ -130,7 +130,6 @@ pub struct Tap {
     /// Per agent, its faults at the last tick.
     faults: Vec<Faults>,
     hil: bool,
-    p: usize,
     allocations: fn() -> u64,
     counts: TapCounts,
 }
@@ -156,7 +155,6 @@ impl Tap {
                 .collect(),
             faults: vec![Faults::empty(); scenario.agents.len()],
             hil,
-            p: scenario.n_theta_d().min(MAX_DYN_PARAMS),
             allocations,
             counts: TapCounts::default(),
         }
@@ -185,7 +183,6 @@ impl Tap {
     }
 
     fn row(&mut self, v: &TickView<'_>) {
-        let sub = |a: [f64; 2], b: [f64; 2]| [a[0] - b[0], a[1] - b[1]];
         for (i, a) in v.agents.iter().enumerate() {
             let ns = &self.neighbours[i];
             let sync = if ns.is_empty() {
@@ -196,10 +193,12 @@ impl Tap {
                     let x = v.agents[j].x;
                     [s[0] + x[0], s[1] + x[1]]
                 });
-                sub(a.x, [sum[0] / n, sum[1] / n])
+                [a.x[0] - sum[0] / n, a.x[1] - sum[1] / n]
             };
+            // The scenario's parameters, at most MAX_DYN_PARAMS by construction (a slice of the
+            // telemetry's array).
             let mut theta_d = [0.0; MAX_DYN_PARAMS];
-            let p = a.theta_d.len().min(self.p);
+            let p = a.theta_d.len().min(MAX_DYN_PARAMS);
             theta_d[..p].copy_from_slice(&a.theta_d[..p]);
             let record = Record::Agent(AgentRow {
                 k: v.k,
@@ -207,8 +206,8 @@ impl Tap {
                 agent: AgentId::from_index(i),
                 q: v.plants[i].state().q,
                 x: a.x,
-                dx: sub(a.x, v.xd),
-                obs: sub(a.xh, a.x),
+                dx: a.dx(v.xd),
+                obs: a.obs(),
                 sync,
                 theta_k: a.theta_k,
                 theta_d,

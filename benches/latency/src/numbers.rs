@@ -442,8 +442,11 @@ fn viewer_table(runs: &Runs) -> Result<Vec<String>, NumbersError> {
         ("realtime-viewer", "`--mcap` and a viewer on every channel"),
         ("realtime-stalled", "`--mcap` and a viewer that never reads"),
     ] {
-        let h = runs.hil(name)?;
-        let sent = match runs.summary(name)?.recording {
+        let summary = runs.summary(name)?;
+        let h = summary
+            .hil
+            .ok_or_else(|| runs.missing(&format!("{name}/summary.json"), "hil"))?;
+        let sent = match summary.recording {
             Some(r) => format!("{} / {}", r.viewer_messages, r.viewer_dropped),
             None => "—".into(),
         };

@@ -106,15 +106,6 @@ pub struct Outcome {
 
 /// Runs the demo; `stop` (set by a signal) ends it early, cleaned up. Progress goes to the log.
 pub fn run(args: &DemoArgs, stop: &AtomicBool) -> Result<Outcome, DemoError> {
-    // The hosts' processes run in namespaces whose working folder is `/`: a relative `--out`
-    // (the default, and scripts/measure.sh's) is made absolute here, once, for all of them.
-    let args = &DemoArgs {
-        out: std::path::absolute(&args.out).map_err(|cause| DemoError::Io {
-            path: args.out.clone(),
-            cause,
-        })?,
-        ..args.clone()
-    };
     let plan = args.plan()?;
     let logs = args.out.join(LOGS);
     std::fs::create_dir_all(&logs).map_err(|cause| DemoError::Io {
