@@ -6,6 +6,8 @@
 #   bash scripts/setup.sh --tests   and what the tests need besides: QEMU and the ARM binutils
 #                                   (the Cortex-M4F firmware runs under QEMU in the tests),
 #                                   iproute2 and util-linux (the test hosts in network namespaces),
+#                                   Slurm and munge (slurm-wlm, munge: scripts/slurm-demo.sh's
+#                                   cluster on those hosts),
 #                                   and .venv/ with the recording tests' Python clients (an MCAP
 #                                   reader and a Foxglove WebSocket client, from PyPI:
 #                                   scripts/requirements-tests.txt)
@@ -14,7 +16,7 @@
 set -euo pipefail
 
 BUILD_PACKAGES=(libclang-dev)
-TEST_PACKAGES=(qemu-system-arm qemu-system-misc binutils-arm-none-eabi iproute2 util-linux)
+TEST_PACKAGES=(qemu-system-arm qemu-system-misc binutils-arm-none-eabi iproute2 util-linux slurm-wlm munge)
 
 cd "$(dirname "$0")/.."
 

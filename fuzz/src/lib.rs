@@ -232,6 +232,32 @@ pub fn read_scenario(path: &Path) -> Result<String, gate::ReadError> {
         .ok_or_else(|| gate::ReadError::Io(std::io::ErrorKind::NotFound.into()))
 }
 
+/// The sweep `sweep_shard`'s inputs are shards of: two grid points of three draws, both
+/// controllers (12 runs, 6 samples), over the built-in paper scenario, 0.1 s each.
+pub const SHARD_SWEEP: &str = r#"
+name = "fuzz-shards"
+samples = 3
+seed = 7
+duration = 0.1
+controllers = ["paper", "baseline"]
+
+[[vary]]
+field = "agents.*.theta_k0"
+uniform = [1.0, 3.0]
+
+[[grid]]
+field = "gains.k3"
+factors = [1.0, 2.0]
+"#;
+
+/// An input of `sweep_shard`: a shard's manifest (text), a 0 byte, its rows file.
+pub fn split_shard_input(data: &[u8]) -> (&[u8], &[u8]) {
+    match data.iter().position(|&b| b == 0) {
+        Some(at) => (&data[..at], &data[at + 1..]),
+        None => (data, &[]),
+    }
+}
+
 #[cfg(test)]
 mod seeds;
 

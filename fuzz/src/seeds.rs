@@ -345,8 +345,48 @@ fn seeds() -> Vec<(String, Vec<u8>)> {
         let name = f.file_name().unwrap().to_str().unwrap().to_string();
         add("sweep_spec", &name, std::fs::read(&f).unwrap());
     }
+    for (k, n) in [(2, 3), (1, 1)] {
+        add(
+            "sweep_shard",
+            &format!("shard-{k}-of-{n}"),
+            shard_seed(k, n),
+        );
+    }
     out.extend(wire::seeds());
     out
+}
+
+/// Shard `k` of `n` of [`crate::SHARD_SWEEP`] as `sweep --shard k/n` writes it: its manifest, a
+/// 0 byte, its rows (run here: the sweep is deterministic).
+fn shard_seed(k: u64, n: u64) -> Vec<u8> {
+    use sweep::shard::{encode_rows, hex, Manifest, Shard, FORMAT};
+    let s = sweep::Sweep::parse(crate::SHARD_SWEEP, "fuzz.toml", None).unwrap();
+    let shard = Shard::new(k, n, s.total_samples()).unwrap();
+    let rows = sweep::run_all(&s, shard.jobs(&s), 1, &|| {}, &|| true).unwrap();
+    let bytes = encode_rows(&rows);
+    let r = shard.samples();
+    let manifest = Manifest {
+        format: FORMAT,
+        sweep: s.name.clone(),
+        spec_digest: hex(1),
+        base: s.base_name.clone(),
+        shard: k,
+        shards: n,
+        samples: [r.start, r.end],
+        runs: rows.len() as u64,
+        made: rows.len() as u64,
+        complete: true,
+        binary: "sim-host 0.1.0".into(),
+        binary_digest: hex(2),
+        rows_digest: hex(gate::digest(&bytes)),
+        threads: 1,
+        wall_s: 0.5,
+        host: "fuzz".into(),
+    };
+    let mut seed = toml::to_string(&manifest).unwrap().into_bytes();
+    seed.push(0);
+    seed.extend(bytes);
+    seed
 }
 
 #[test]

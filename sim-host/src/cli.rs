@@ -31,6 +31,10 @@ pub enum Command {
     /// Runs a sweep file's samples in parallel (Monte Carlo over initial estimates, delays, gains,
     /// controllers, …) and writes sweep.csv, summary.json, report.md and figures.
     Sweep(SweepArgs),
+    /// Merges the shard folders of one sweep (`sweep --shard K/N`, run anywhere) into the
+    /// sweep's folder: sweep.csv byte for byte the one-machine sweep's, summary.json, report.md,
+    /// figures.
+    SweepMerge(SweepMergeArgs),
     /// Validates a scenario and prints its graph, delay and gain findings.
     Check {
         /// Scenario file (TOML); the built-in paper scenario when omitted.
@@ -152,12 +156,35 @@ pub struct SweepArgs {
     /// The sweep file (TOML; scenarios/sweeps/ has examples).
     #[arg(long)]
     pub spec: PathBuf,
-    /// Output directory.
-    #[arg(long)]
-    pub out: PathBuf,
+    #[command(flatten)]
+    pub output: SweepOutput,
     /// Threads (0: one per CPU).
     #[arg(long, default_value_t = 0)]
     pub jobs: usize,
+    /// Run only shard K of N (1-based) into a shard folder, for `sweep-merge`: `K/N`, `auto`
+    /// (K and N from SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT) or `auto/N` (K from
+    /// Slurm's variables or Kubernetes' JOB_COMPLETION_INDEX).
+    #[arg(long, value_name = "K/N|auto|auto/N")]
+    pub shard: Option<sweep::shard::ShardArg>,
+}
+
+/// `sim-host sweep-merge`.
+#[derive(clap::Args, Debug)]
+pub struct SweepMergeArgs {
+    /// The shard folders (`sweep --shard K/N --out DIR`), every shard of the sweep once, in any
+    /// order.
+    #[arg(required = true, value_name = "SHARD_DIR")]
+    pub shards: Vec<PathBuf>,
+    #[command(flatten)]
+    pub output: SweepOutput,
+}
+
+/// Where `sweep` and `sweep-merge` write (a sweep's folder, or with `--shard` a shard's).
+#[derive(clap::Args, Debug)]
+pub struct SweepOutput {
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
     /// Skip the PNG figures.
     #[arg(long)]
     pub no_figures: bool,

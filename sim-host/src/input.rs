@@ -58,6 +58,15 @@ pub enum InputError {
     /// HIL settings that cannot act together.
     #[error(transparent)]
     Rule(#[from] hil::RuleError),
+    /// A `--shard K/N` that does not cut the sweep.
+    #[error("--shard")]
+    Shard(#[source] sweep::shard::ShardError),
+    /// A `--shard auto` the scheduler's environment cannot answer.
+    #[error("--shard auto")]
+    ShardEnv(#[source] sweep::shard::EnvError),
+    /// Shard folders that do not merge into one sweep.
+    #[error("sweep-merge")]
+    Merge(#[from] sweep::shard::MergeError),
     /// A file a sweep's folder keeps that is not as the sweep wrote it.
     #[error(transparent)]
     Kept(#[from] sweep::folder::KeptError),

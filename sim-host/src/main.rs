@@ -41,6 +41,7 @@ fn run(allocations: fn() -> u64) -> ExitCode {
         cli::Command::Agent(a) => return agent::main(a, allocations),
         cli::Command::Run(args) => return run::main(args, allocations),
         cli::Command::Sweep(a) => return sweep::main(a),
+        cli::Command::SweepMerge(a) => return sweep::merge(a),
         cli::Command::Generate(g) => generate::generate(g),
         cli::Command::Check { scenario, json } => check::check(scenario.as_deref(), json),
     };

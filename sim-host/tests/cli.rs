@@ -210,7 +210,7 @@ fn the_readme_names_every_flag_of_every_subcommand() {
             .map(str::to_owned)
             .collect()
     };
-    for command in ["run", "agent", "check", "generate", "sweep"] {
+    for command in ["run", "agent", "check", "generate", "sweep", "sweep-merge"] {
         // The synopsis: the indented `sim-host <command>` line and its continuation lines.
         let start = format!("    sim-host {command} ");
         let synopsis: String = readme

@@ -140,3 +140,262 @@ fn bad_sweep_input_is_refused_naming_the_place() {
         assert!(err.contains(flag), "{a:?}: {err}");
     }
 }
+
+/// `sim-host sweep --shard` of `spec` into `out` with the environment `env`; the process's
+/// output.
+fn shard(spec: &str, out: &Path, shard: &str, env: &[(&str, &str)]) -> std::process::Output {
+    let mut c = std::process::Command::new(common::exe());
+    c.args(["sweep", "--spec", spec, "--no-figures", "--jobs", "1"])
+        .args(["--shard", shard, "--out", out.to_str().unwrap()]);
+    for v in sweep::shard::vars::ALL {
+        c.env_remove(v);
+    }
+    c.envs(env.iter().copied());
+    c.output().expect("sim-host runs")
+}
+
+fn shard_ok(spec: &str, out: &Path, which: &str, env: &[(&str, &str)]) {
+    let o = shard(spec, out, which, env);
+    assert!(
+        o.status.success(),
+        "--shard {which}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// `sim-host sweep-merge` of `shards` into `out`.
+fn merge(shards: &[&Path], out: &Path) -> std::process::Output {
+    let mut args = vec!["sweep-merge"];
+    args.extend(shards.iter().map(|p| p.to_str().unwrap()));
+    args.extend(["--out", out.to_str().unwrap()]);
+    run(&args)
+}
+
+/// A merge that fails with exit 2 and says `what`.
+fn merge_refused(shards: &[&Path], out: &Path, what: &[&str]) {
+    let o = merge(shards, out);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for w in what {
+        assert!(err.contains(w), "expected `{w}` in: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        !out.join("sweep.csv").exists(),
+        "a refused merge wrote {}",
+        out.display()
+    );
+}
+
+/// A summary without what says how the runs were spread (threads, wall time, shards).
+fn summary_of_runs(dir: &Path) -> serde_json::Value {
+    let mut s = common::summary(dir);
+    for k in ["threads", "wall_s", "shards"] {
+        s.as_object_mut().unwrap().remove(k).expect(k);
+    }
+    s
+}
+
+#[test]
+fn shards_run_apart_and_merged_are_the_one_machine_sweep_byte_for_byte() {
+    let d = temp_dir("shards");
+    let spec = spec_in(&d);
+    let one = d.join("one");
+    run_ok(&["sweep", "--spec", &spec, "--out", one.to_str().unwrap()]);
+    // 6 samples in 4 shards of 1, 2, 1 and 2 samples; shard 2 as Slurm's array task 2 of
+    // --array=1-4, shard 4 as Kubernetes' index 3 of 4.
+    let dirs: Vec<_> = (1..=4).map(|k| d.join(format!("s{k}"))).collect();
+    shard_ok(&spec, &dirs[0], "1/4", &[]);
+    let slurm = [
+        ("SLURM_ARRAY_TASK_ID", "2"),
+        ("SLURM_ARRAY_TASK_MIN", "1"),
+        ("SLURM_ARRAY_TASK_MAX", "4"),
+        ("SLURM_ARRAY_TASK_COUNT", "4"),
+    ];
+    shard_ok(&spec, &dirs[1], "auto", &slurm);
+    shard_ok(&spec, &dirs[2], "3/4", &[]);
+    shard_ok(&spec, &dirs[3], "auto/4", &[("JOB_COMPLETION_INDEX", "3")]);
+    let manifest = |k: usize| -> toml::Table {
+        toml::from_str(&std::fs::read_to_string(dirs[k].join("shard.toml")).unwrap()).unwrap()
+    };
+    assert_eq!(manifest(1)["shard"].as_integer(), Some(2));
+    assert_eq!(manifest(1)["samples"].as_array().unwrap().len(), 2);
+    assert_eq!(manifest(3)["samples"].to_string(), "[4, 6]");
+    assert_eq!(manifest(3)["complete"].as_bool(), Some(true));
+    let merged = d.join("merged");
+    let given = [&dirs[2], &dirs[0], &dirs[3], &dirs[1]].map(|p| p.as_path());
+    let o = merge(&given, &merged);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = |dir: &Path, f: &str| std::fs::read(dir.join(f)).unwrap();
+    assert_eq!(bytes(&merged, "sweep.csv"), bytes(&one, "sweep.csv"));
+    for f in ["sweep.toml", "base.toml", "sweep.digests"] {
+        assert_eq!(bytes(&merged, f), bytes(&one, f), "{f}");
+    }
+    for f in std::fs::read_dir(one.join("figures")).unwrap() {
+        let name = f.unwrap().file_name();
+        let name = Path::new("figures").join(name);
+        let name = name.to_str().unwrap();
+        assert_eq!(bytes(&merged, name), bytes(&one, name), "{name}");
+    }
+    assert_eq!(summary_of_runs(&merged), summary_of_runs(&one));
+    assert_eq!(common::summary(&merged)["shards"], 4);
+    assert_eq!(common::summary(&one)["shards"], 1);
+    // One shard per sample is the most; one more is refused, naming the flag.
+    let o = shard(&spec, &d.join("s7"), "7/7", &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--shard") && err.contains("7 shards of a sweep of 6 samples"),
+        "{err}"
+    );
+    assert!(!d.join("s7").exists());
+    let o = shard(&spec, &d.join("s0"), "auto", &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("SLURM_ARRAY_TASK_ID"), "{err}");
+}
+
+#[test]
+fn a_merge_names_the_missing_repeated_foreign_changed_or_partial_shard() {
+    let d = temp_dir("badmerge");
+    let spec = spec_in(&d);
+    let dirs: Vec<_> = (1..=3).map(|k| d.join(format!("s{k}"))).collect();
+    for (k, dir) in dirs.iter().enumerate() {
+        shard_ok(&spec, dir, &format!("{}/3", k + 1), &[]);
+    }
+    let out = d.join("merged");
+    let [s1, s2, s3] = [&dirs[0], &dirs[1], &dirs[2]].map(|p| p.as_path());
+    merge_refused(
+        &[s1, s3],
+        &out,
+        &["1 of 3 shards missing: 2/3 (samples 2..4)"],
+    );
+    merge_refused(&[s1, s2, s2, s3], &out, &["shard 2/3 is given twice"]);
+    merge_refused(&[s1, &d], &out, &["no shard.toml"]);
+    // A shard of another sweep (another seed).
+    let other = d.join("other.toml");
+    std::fs::write(&other, SPEC.replace("seed = 9", "seed = 10")).unwrap();
+    let foreign = d.join("foreign");
+    shard_ok(other.to_str().unwrap(), &foreign, "2/3", &[]);
+    merge_refused(&[s1, &foreign, s3], &out, &["foreign", "digest", "s1"]);
+    // A shard folder whose kept files (and their list) were replaced by another sweep's.
+    let keep: Vec<(std::path::PathBuf, Vec<u8>)> = ["sweep.toml", "sweep.digests"]
+        .iter()
+        .map(|f| (s2.join(f), std::fs::read(s2.join(f)).unwrap()))
+        .collect();
+    for f in ["sweep.toml", "sweep.digests"] {
+        std::fs::copy(foreign.join(f), s2.join(f)).unwrap();
+    }
+    merge_refused(
+        &[s1, s2, s3],
+        &out,
+        &["s2", "were replaced after the shard ran"],
+    );
+    for (path, bytes) in keep {
+        std::fs::write(path, bytes).unwrap();
+    }
+    // Another cut of the same sweep.
+    let half = d.join("half");
+    shard_ok(&spec, &half, "2/2", &[]);
+    merge_refused(&[s1, &half], &out, &["the number of shards is 2", "3"]);
+    // A rows file changed after its shard wrote it.
+    let rows = s2.join("shard.rows");
+    let good = std::fs::read(&rows).unwrap();
+    let mut bad = good.clone();
+    let last = bad.len() - 1;
+    bad[last] ^= 1;
+    std::fs::write(&rows, &bad).unwrap();
+    merge_refused(
+        &[s1, s2, s3],
+        &out,
+        &["shard.rows", "changed since its shard wrote it"],
+    );
+    std::fs::write(&rows, &good).unwrap();
+    // A shard run by another build than the merge's.
+    let manifest = s3.join("shard.toml");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let other_build = |t: &str| -> String {
+        t.lines()
+            .map(|l| match l.starts_with("binary_digest") {
+                true => "binary_digest = \"0123456789abcdef\"".to_string(),
+                false => l.to_string(),
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    std::fs::write(&manifest, other_build(&text)).unwrap();
+    merge_refused(
+        &[s3, s1, s2],
+        &out,
+        &[
+            "s3",
+            "0123456789abcdef",
+            "merge with the program that ran the shards",
+        ],
+    );
+    merge_refused(
+        &[s1, s2, s3],
+        &out,
+        &["s3", "the program's digest is 0123456789abcdef"],
+    );
+    std::fs::write(&manifest, &text).unwrap();
+    // A manifest that is not one names its line.
+    std::fs::write(&manifest, text.replace("made = ", "made = \"")).unwrap();
+    merge_refused(&[s1, s2, s3], &out, &["s3/shard.toml:"]);
+    std::fs::write(&manifest, &text).unwrap();
+    assert!(merge(&[s1, s2, s3], &out).status.success());
+}
+
+#[test]
+fn an_interrupted_shard_writes_what_it_made_and_the_merge_says_how_far_it_got() {
+    let d = temp_dir("partialshard");
+    let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/paper.toml");
+    std::fs::copy(paper, d.join("paper.toml")).unwrap();
+    // 400 runs of the paper's 20 s on one thread: seconds, where SIGTERM comes after 0.5 s.
+    let spec = d.join("long.toml");
+    std::fs::write(
+        &spec,
+        "name = \"long\"\nbase = \"paper.toml\"\nsamples = 400\nseed = 1\n\n[[vary]]\nfield = \"delays.*.phase\"\nuniform = [0.0, 6.283185307179586]\n",
+    )
+    .unwrap();
+    let s1 = d.join("s1");
+    let child = std::process::Command::new(common::exe())
+        .args([
+            "sweep",
+            "--spec",
+            spec.to_str().unwrap(),
+            "--no-figures",
+            "--jobs",
+            "1",
+        ])
+        .args(["--shard", "1/2", "--out", s1.to_str().unwrap()])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("sim-host runs");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("the shard marked partial"), "{err}");
+    let m: toml::Table =
+        toml::from_str(&std::fs::read_to_string(s1.join("shard.toml")).unwrap()).unwrap();
+    let made = m["made"].as_integer().unwrap();
+    assert_eq!(m["complete"].as_bool(), Some(false));
+    assert!((1..200).contains(&made), "made {made} of 200");
+    let s2 = d.join("s2");
+    shard_ok(spec.to_str().unwrap(), &s2, "2/2", &[]);
+    merge_refused(
+        &[&s1, &s2],
+        &d.join("merged"),
+        &[
+            "shard 1/2 is partial",
+            &format!("it made {made} of its 200 runs (samples 0..200)"),
+            "run it again",
+        ],
+    );
+}

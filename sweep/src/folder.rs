@@ -102,8 +102,9 @@ pub enum KeptError {
 }
 
 /// Every file the sweep folder `dir` keeps is as the sweep wrote it (its digest in
-/// [`DIGESTS_FILE`]): an edited one would make another run than the sweep's row.
-pub fn check_kept(dir: &Path) -> Result<(), KeptError> {
+/// [`DIGESTS_FILE`]): an edited one would make another run than the sweep's row. The kept
+/// files, by name and with their bytes, [`DIGESTS_FILE`] last (what a merge of shards keeps).
+pub fn check_kept(dir: &Path) -> Result<Vec<(String, Vec<u8>)>, KeptError> {
     let list = dir.join(DIGESTS_FILE);
     let read = |path: &Path| {
         gate::bytes(path, gate::MAX_TEXT).map_err(|cause| KeptError::Read {
@@ -115,24 +116,28 @@ pub fn check_kept(dir: &Path) -> Result<(), KeptError> {
         path: list.clone(),
         cause,
     })?;
+    let mut kept = Vec::new();
     for (n, entry) in text.lines().enumerate() {
         let (list, line) = (list.clone(), n + 1);
         let Some((digest, name)) = entry.split_once(' ') else {
             return Err(KeptError::Malformed { list, line });
         };
-        let kept = Path::new(name);
-        if kept.is_absolute()
-            || kept
+        let path = Path::new(name);
+        if path.is_absolute()
+            || path
                 .components()
                 .any(|c| c == std::path::Component::ParentDir)
         {
             let name = name.to_string();
             return Err(KeptError::Outside { list, line, name });
         }
-        let file = dir.join(kept);
-        if format!("{:016x}", gate::digest(&read(&file)?)) != digest {
+        let file = dir.join(path);
+        let bytes = read(&file)?;
+        if format!("{:016x}", gate::digest(&bytes)) != digest {
             return Err(KeptError::Changed { list, line, file });
         }
+        kept.push((name.to_string(), bytes));
     }
-    Ok(())
+    kept.push((DIGESTS_FILE.to_string(), text.into_bytes()));
+    Ok(kept)
 }

@@ -10,12 +10,14 @@
 //! - [`stats`]: distributions per group, paired signed-rank comparisons.
 //! - [`output`]: `sweep.csv`, `summary.json`, `report.md` and the figures.
 //! - [`folder`]: what a sweep's folder keeps to reproduce a sample alone, and its check.
+//! - [`shard`]: a sweep cut into shards that run anywhere, and their merge.
 #![forbid(unsafe_code)]
 
 pub mod folder;
 pub mod outcome;
 pub mod output;
 pub mod paths;
+pub mod shard;
 pub mod spec;
 pub mod stats;
 
@@ -23,18 +25,18 @@ pub use outcome::{Row, Status};
 pub use scenario::rng;
 pub use spec::{Job, SpecError, Sweep};
 
-/// Runs every job of `sweep` on `threads` threads (0: one per CPU); `done` is called after each
+/// Runs `jobs` of `sweep` (all of them, [`Sweep::jobs`], or a shard's) on `threads` threads (0: one per CPU); `done` is called after each
 /// run (from any thread). A job that starts once `go_on` says no is not run ([`Status::NotRun`]):
 /// an interrupted sweep keeps every run it finished. The rows come back in job order, whatever
 /// order they ran in.
 pub fn run_all(
     sweep: &Sweep,
+    jobs: Vec<Job>,
     threads: usize,
     done: &(dyn Fn() + Sync),
     go_on: &(dyn Fn() -> bool + Sync),
 ) -> Result<Vec<Row>, rayon::ThreadPoolBuildError> {
     use rayon::prelude::*;
-    let jobs = sweep.jobs();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;

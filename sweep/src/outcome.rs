@@ -12,7 +12,7 @@ pub const DIVERGED_AT: f64 = 0.5;
 pub const ENVELOPE_POINTS: usize = 101;
 
 /// What happened to a sample.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Status {
     /// Ran to the end and converged or not, but stayed bounded.
@@ -28,7 +28,7 @@ pub enum Status {
 }
 
 /// The errors of a run at one checkpoint, m.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AtCheckpoint {
     /// Time, s.
     pub t: f64,
@@ -41,7 +41,7 @@ pub struct AtCheckpoint {
 }
 
 /// What a sweep keeps of a run.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Metrics {
     /// At each checkpoint, the end included.
     pub checkpoints: Vec<AtCheckpoint>,

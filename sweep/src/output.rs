@@ -232,10 +232,12 @@ pub struct Summary {
     pub points: usize,
     /// Runs.
     pub runs: usize,
-    /// Threads the runs used.
+    /// Threads the runs used (merged shards: the sum of theirs).
     pub threads: usize,
-    /// Wall time, s.
+    /// Wall time, s (merged shards: the sum of theirs).
     pub wall_s: f64,
+    /// The shards the runs were made in (1: on one machine; `sweep --shard`, `sweep-merge`).
+    pub shards: u64,
     /// Per grid point and controller.
     pub groups: Vec<Group>,
     /// Paired comparisons (two or more controllers).
@@ -259,7 +261,7 @@ fn of(rows: &[Row], point: usize, c: ControllerKind) -> impl Iterator<Item = &Ro
 
 /// The summary of `rows`: one per job of `sweep`, in job order (as [`crate::run_all`] returns
 /// them).
-pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summary {
+pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64, shards: u64) -> Summary {
     assert_eq!(
         rows.len(),
         sweep.jobs().len(),
@@ -328,6 +330,7 @@ pub fn summary(sweep: &Sweep, rows: &[Row], threads: usize, wall_s: f64) -> Summ
         runs: rows.len() - not_run,
         threads,
         wall_s,
+        shards,
         groups,
         comparisons,
         complete: not_run == 0,
@@ -354,10 +357,18 @@ pub fn markdown(sum: &Summary, figures: &[String]) -> String {
             sum.not_run, sum.runs
         );
     }
+    let ran = if sum.shards > 1 {
+        format!(
+            "in {} shards, on {} threads and in {:.1} s summed over them",
+            sum.shards, sum.threads, sum.wall_s
+        )
+    } else {
+        format!("on {} threads in {:.1} s", sum.threads, sum.wall_s)
+    };
     let _ = writeln!(
         m,
-        "Base scenario `{}`; {} draws per grid point, seed {}; {} grid point(s); {} runs on {} threads in {:.1} s.\n",
-        sum.base, sum.samples, sum.seed, sum.points, sum.runs, sum.threads, sum.wall_s
+        "Base scenario `{}`; {} draws per grid point, seed {}; {} grid point(s); {} runs {ran}.\n",
+        sum.base, sum.samples, sum.seed, sum.points, sum.runs
     );
     let _ = writeln!(m, "Errors at the end (m) over the runs that stayed bounded: median [q1, q3], worst. Convergence: the time after which the largest error stays below the threshold (never: not by the end). Torque chatter: the RMS change of an agent's torque from one tick to the next over the second half of the run.\n");
     let _ = writeln!(m, "| grid point | controller | runs | ok | diverged | invalid | failed | tracking at end | sync at end | tracking < 1e-2 m from (s) | tracking < 1e-3 m from (s) | sync < 1e-3 m from (s) | torque chatter (N m) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|");

@@ -439,7 +439,12 @@ impl Sweep {
 
     /// Every run, in order: grid point, then draw, then controller.
     pub fn jobs(&self) -> Vec<Job> {
-        (0..self.total_samples())
+        self.jobs_of(0..self.total_samples())
+    }
+
+    /// The runs of samples `samples`, in order (a shard's).
+    pub fn jobs_of(&self, samples: std::ops::Range<u64>) -> Vec<Job> {
+        samples
             .flat_map(|k| self.controllers.iter().map(move |&c| self.job(k, c)))
             .collect()
     }

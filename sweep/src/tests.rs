@@ -61,8 +61,8 @@ fn a_sample_draws_the_same_values_every_time_and_the_same_at_every_grid_point() 
 #[test]
 fn rows_do_not_depend_on_the_number_of_threads() {
     let s = small();
-    let one = run_all(&s, 1, &|| {}, &|| true).unwrap();
-    let two = run_all(&s, 2, &|| {}, &|| true).unwrap();
+    let one = run_all(&s, s.jobs(), 1, &|| {}, &|| true).unwrap();
+    let two = run_all(&s, s.jobs(), 2, &|| {}, &|| true).unwrap();
     assert_eq!(one, two);
     assert!(
         one.iter().all(|r| r.status == Status::Ok),
@@ -77,7 +77,7 @@ fn a_draw_that_makes_an_invalid_scenario_is_a_row_not_an_abort() {
     // θ̂k = 0 makes Ĵ singular at the start: refused as a scenario, recorded as invalid.
     let text = SMALL.replace("uniform = [1.0, 3.0]", "uniform = [0.0, 0.0]");
     let s = Sweep::parse(&text, "singular.toml", None).unwrap();
-    let rows = run_all(&s, 2, &|| {}, &|| true).unwrap();
+    let rows = run_all(&s, s.jobs(), 2, &|| {}, &|| true).unwrap();
     assert_eq!(rows.len(), 12);
     assert!(rows
         .iter()
@@ -181,7 +181,10 @@ fn an_interrupted_sweep_keeps_the_runs_it_made_and_says_it_is_partial() {
     use std::sync::atomic::{AtomicUsize, Ordering};
     let s = small();
     let asked = AtomicUsize::new(0);
-    let rows = run_all(&s, 1, &|| {}, &|| asked.fetch_add(1, Ordering::Relaxed) < 5).unwrap();
+    let rows = run_all(&s, s.jobs(), 1, &|| {}, &|| {
+        asked.fetch_add(1, Ordering::Relaxed) < 5
+    })
+    .unwrap();
     assert_eq!(rows.len(), 12, "a row for every job");
     let made = rows.iter().filter(|r| r.status == Status::Ok).count();
     assert_eq!(made, 5);
@@ -189,7 +192,7 @@ fn an_interrupted_sweep_keeps_the_runs_it_made_and_says_it_is_partial() {
         .iter()
         .filter(|r| r.status == Status::NotRun)
         .all(|r| r.metrics.is_none()));
-    let sum = crate::output::summary(&s, &rows, 1, 0.0);
+    let sum = crate::output::summary(&s, &rows, 1, 0.0, 1);
     assert!(!sum.complete);
     assert_eq!((sum.runs, sum.not_run), (5, 7));
     assert_eq!(sum.groups.iter().map(|g| g.runs).sum::<usize>(), 5);
@@ -198,8 +201,8 @@ fn an_interrupted_sweep_keeps_the_runs_it_made_and_says_it_is_partial() {
         crate::output::csv(&s, &rows).matches(",not-run,").count(),
         7
     );
-    let all = run_all(&s, 1, &|| {}, &|| true).unwrap();
-    assert!(crate::output::summary(&s, &all, 1, 0.0).complete);
+    let all = run_all(&s, s.jobs(), 1, &|| {}, &|| true).unwrap();
+    assert!(crate::output::summary(&s, &all, 1, 0.0, 1).complete);
 }
 
 #[test]
@@ -226,4 +229,258 @@ fn parse_with_reads_every_file_through_its_reader() {
     )
     .unwrap_err();
     assert_eq!(e.field, "base", "{e}");
+}
+
+mod shards {
+    use super::small;
+    use crate::outcome::{AtCheckpoint, Metrics};
+    use crate::shard::{
+        decode_rows, encode_rows, EnvError, RowsError, Shard, ShardArg, ShardError,
+    };
+    use crate::{run_all, Status};
+    use std::collections::HashMap;
+    use std::ffi::OsString;
+
+    /// Every sample in exactly one shard, shards in order and contiguous, sizes within one of
+    /// each other, none empty: for every N up to the samples, and at the largest sweeps.
+    #[test]
+    fn every_sample_is_in_exactly_one_shard_for_any_count() {
+        let mut cases: Vec<(u64, u64)> = (1..=64)
+            .flat_map(|total| (1..=total).map(move |n| (total, n)))
+            .collect();
+        let big = crate::spec::MAX_RUNS;
+        cases.extend([(big, 1), (big, 7), (big, 4096), (big, big - 1), (big, big)]);
+        for (total, n) in cases {
+            let mut next = 0;
+            let (mut smallest, mut largest) = (u64::MAX, 0);
+            for k in 1..=n {
+                let r = Shard::new(k, n, total).unwrap().samples();
+                assert_eq!(
+                    r.start,
+                    next,
+                    "{k}/{n} of {total} starts where {} ended",
+                    k - 1
+                );
+                assert!(r.end > r.start, "{k}/{n} of {total} is empty");
+                smallest = smallest.min(r.end - r.start);
+                largest = largest.max(r.end - r.start);
+                next = r.end;
+            }
+            assert_eq!(next, total, "{n} shards of {total} end at the last sample");
+            assert!(
+                largest - smallest <= 1,
+                "{n} of {total}: {smallest}..{largest}"
+            );
+        }
+    }
+
+    #[test]
+    fn shards_outside_one_to_n_or_more_than_the_samples_are_refused() {
+        assert_eq!(
+            Shard::new(7, 6, 6),
+            Err(ShardError::OutOfRange { index: 7, count: 6 })
+        );
+        assert_eq!(
+            Shard::new(0, 6, 6),
+            Err(ShardError::OutOfRange { index: 0, count: 6 })
+        );
+        assert_eq!(
+            Shard::new(1, 0, 6),
+            Err(ShardError::OutOfRange { index: 1, count: 0 })
+        );
+        assert_eq!(
+            Shard::new(1, 7, 6),
+            Err(ShardError::TooMany { count: 7, total: 6 })
+        );
+    }
+
+    #[test]
+    fn a_shard_runs_every_controller_of_its_samples() {
+        let s = small();
+        let jobs = Shard::new(2, 4, s.total_samples()).unwrap().jobs(&s);
+        // 6 samples in 4 shards: 0..1, 1..3, 3..4, 4..6; two controllers each.
+        let got: Vec<(u64, sim::ControllerKind)> =
+            jobs.iter().map(|j| (j.sample, j.controller)).collect();
+        use sim::ControllerKind::{Baseline, Paper};
+        assert_eq!(got, [(1, Paper), (1, Baseline), (2, Paper), (2, Baseline)]);
+        assert_eq!(jobs, s.jobs()[2..6]);
+    }
+
+    #[test]
+    fn the_shard_flag_reads_k_of_n_auto_and_auto_of_n() {
+        let parse = |t: &str| t.parse::<ShardArg>();
+        assert_eq!(parse("3/4"), Ok(ShardArg::Fixed(3, 4)));
+        assert_eq!(parse("auto"), Ok(ShardArg::Auto(None)));
+        assert_eq!(parse("auto/8"), Ok(ShardArg::Auto(Some(8))));
+        for bad in [
+            "3", "a/4", "3/", "/4", "auto/", "auto/x", "3/4/5", "-1/4", "",
+        ] {
+            let e = parse(bad).expect_err(bad);
+            assert!(!e.is_empty(), "{bad}");
+        }
+    }
+
+    /// `--shard auto` against the environment `vars`.
+    fn auto(n: Option<u64>, vars: &[(&str, &str)]) -> Result<(u64, u64), EnvError> {
+        let env: HashMap<String, OsString> = vars
+            .iter()
+            .map(|(k, v)| (k.to_string(), OsString::from(v)))
+            .collect();
+        ShardArg::Auto(n).resolve(&|name| env.get(name).cloned())
+    }
+
+    #[test]
+    fn auto_takes_the_shard_from_slurm_or_kubernetes_and_refuses_what_they_cannot_say() {
+        let slurm =
+            |id: &'static str, min: &'static str, max: &'static str, count: &'static str| {
+                vec![
+                    ("SLURM_ARRAY_TASK_ID", id),
+                    ("SLURM_ARRAY_TASK_MIN", min),
+                    ("SLURM_ARRAY_TASK_MAX", max),
+                    ("SLURM_ARRAY_TASK_COUNT", count),
+                ]
+            };
+        assert_eq!(auto(None, &slurm("3", "1", "4", "4")), Ok((3, 4)));
+        // --array=0-3: ids from 0.
+        assert_eq!(auto(None, &slurm("0", "0", "3", "4")), Ok((1, 4)));
+        assert_eq!(auto(Some(4), &slurm("4", "1", "4", "4")), Ok((4, 4)));
+        assert_eq!(
+            auto(Some(5), &slurm("4", "1", "4", "4")),
+            Err(EnvError::CountDiffers { given: 5, array: 4 })
+        );
+        // --array=1-7:2 has four tasks 1, 3, 5, 7: not shards 1..4.
+        assert_eq!(
+            auto(None, &slurm("3", "1", "7", "4")),
+            Err(EnvError::NotContiguous {
+                min: 1,
+                max: 7,
+                count: 4
+            })
+        );
+        assert_eq!(
+            auto(None, &slurm("x", "1", "4", "4")),
+            Err(EnvError::Bad {
+                name: "SLURM_ARRAY_TASK_ID",
+                value: "x".into()
+            })
+        );
+        assert_eq!(
+            auto(None, &[("SLURM_ARRAY_TASK_ID", "1")]),
+            Err(EnvError::Missing("SLURM_ARRAY_TASK_COUNT"))
+        );
+        let k8s = [("JOB_COMPLETION_INDEX", "0")];
+        assert_eq!(auto(Some(3), &k8s), Ok((1, 3)));
+        assert_eq!(auto(None, &k8s), Err(EnvError::NoCount));
+        let mut both = slurm("1", "1", "4", "4");
+        both.push(("JOB_COMPLETION_INDEX", "0"));
+        assert_eq!(auto(None, &both), Err(EnvError::Both));
+        assert_eq!(auto(None, &[]), Err(EnvError::Unset));
+        assert_eq!(
+            ShardArg::Fixed(2, 5).resolve(&|_| panic!("K/N reads no variable")),
+            Ok((2, 5))
+        );
+    }
+
+    /// The rows of shards, each run alone and decoded back, are the one-machine sweep's rows.
+    #[test]
+    fn rows_of_every_shard_decoded_are_the_sweeps_rows() {
+        let s = small();
+        let all = run_all(&s, s.jobs(), 2, &|| {}, &|| true).unwrap();
+        let mut merged = Vec::new();
+        for k in 1..=4 {
+            let shard = Shard::new(k, 4, s.total_samples()).unwrap();
+            let rows = run_all(&s, shard.jobs(&s), 1, &|| {}, &|| true).unwrap();
+            merged.extend(decode_rows(&encode_rows(&rows), &s, &shard).unwrap());
+        }
+        assert_eq!(merged, all);
+        assert_eq!(
+            crate::output::csv(&s, &merged),
+            crate::output::csv(&s, &all)
+        );
+    }
+
+    #[test]
+    fn rows_keep_every_float_bit_for_bit() {
+        let s = small();
+        let shard = Shard::new(1, 6, s.total_samples()).unwrap();
+        let mut rows = run_all(&s, shard.jobs(&s), 1, &|| {}, &|| true).unwrap();
+        let odd = [
+            f64::NAN,
+            f64::INFINITY,
+            -0.0,
+            f64::MIN_POSITIVE / 2.0,
+            -f64::MAX,
+        ];
+        let m = rows[0].metrics.as_mut().unwrap();
+        m.envelope = odd.to_vec();
+        m.checkpoints.push(AtCheckpoint {
+            t: 1.0,
+            tracking: f64::NAN,
+            synchronization: f64::NEG_INFINITY,
+            observer: -0.0,
+        });
+        rows[0].status = Status::Diverged;
+        let back = decode_rows(&encode_rows(&rows), &s, &shard).unwrap();
+        let bits = |m: &Metrics| -> Vec<u64> {
+            let at = m
+                .checkpoints
+                .iter()
+                .flat_map(|c| [c.t, c.tracking, c.synchronization, c.observer]);
+            m.envelope
+                .iter()
+                .copied()
+                .chain(at)
+                .map(f64::to_bits)
+                .collect()
+        };
+        let (a, b) = (
+            rows[0].metrics.as_ref().unwrap(),
+            back[0].metrics.as_ref().unwrap(),
+        );
+        assert_eq!(bits(a), bits(b));
+        assert_eq!(back[0].status, Status::Diverged);
+    }
+
+    #[test]
+    fn rows_of_another_shard_or_cut_short_or_inconsistent_are_refused() {
+        let s = small();
+        let total = s.total_samples();
+        let (one, two) = (
+            Shard::new(1, 3, total).unwrap(),
+            Shard::new(2, 3, total).unwrap(),
+        );
+        let rows = run_all(&s, one.jobs(&s), 1, &|| {}, &|| true).unwrap();
+        let bytes = encode_rows(&rows);
+        assert!(matches!(
+            decode_rows(&bytes, &s, &two),
+            Err(RowsError::Misplaced {
+                at: 0,
+                sample: 0,
+                expected: 2,
+                ..
+            })
+        ));
+        assert!(matches!(
+            decode_rows(&bytes[..bytes.len() - 3], &s, &one),
+            Err(RowsError::Decode(_))
+        ));
+        assert!(matches!(
+            decode_rows(&encode_rows(&rows[..3]), &s, &one),
+            Err(RowsError::Count {
+                found: 3,
+                expected: 4
+            })
+        ));
+        let mut invalid = rows.clone();
+        invalid[1].status = Status::Invalid;
+        assert!(matches!(
+            decode_rows(&encode_rows(&invalid), &s, &one),
+            Err(RowsError::Inconsistent {
+                at: 1,
+                status: Status::Invalid,
+                has_metrics: true,
+                ..
+            })
+        ));
+    }
 }
