@@ -10,8 +10,8 @@
 #   bash scripts/shard-cost.sh [--spec FILE] [--shards N] [--rounds R] [--jobs J] [--sim-host FILE]
 #                              [--against FILE]
 set -euo pipefail
-cd "$(dirname "$0")/.."
-spec=scenarios/sweeps/fig5-paper-vs-baseline.toml shards=4 rounds=5 jobs=2 sim="" against=""
+repo=$(cd "$(dirname "$0")/.." && pwd)
+spec=$repo/scenarios/sweeps/fig5-paper-vs-baseline.toml shards=4 rounds=5 jobs=2 sim="" against=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --spec) spec=$2; shift 2 ;;
@@ -23,6 +23,11 @@ while [ $# -gt 0 ]; do
     *) echo "shard-cost: unknown argument '$1' (--spec, --shards, --rounds, --jobs, --sim-host, --against)" >&2; exit 2 ;;
   esac
 done
+# Paths given are the caller's; from here on the script works from the repository.
+spec=$(readlink -m "$spec")
+[ -z "$sim" ] || sim=$(readlink -m "$sim")
+[ -z "$against" ] || against=$(readlink -m "$against")
+cd "$repo"
 if [ -z "$sim" ]; then
   cargo build --release -q -p sim-host
   sim=${CARGO_TARGET_DIR:-target}/release/sim-host
@@ -39,19 +44,20 @@ timed() {
   echo "$wall" >> "$work/$name.wall"
   awk -v u="$user" -v s="$sys" 'BEGIN { print u + s }' >> "$work/$name.cpu"
 }
-one() { "$sim" sweep --spec "$spec" --out "$work/one" --jobs "$jobs" --no-figures --force; }
-other() { "$against" sweep --spec "$spec" --out "$work/other" --jobs "$jobs" --no-figures --force; }
+one() { "$sim" sweep --spec "$spec" --out "$work/one" --jobs "$jobs" --no-figures; }
+other() { "$against" sweep --spec "$spec" --out "$work/other" --jobs "$jobs" --no-figures; }
+# Each step's failure is returned: errexit does not reach into `timed`'s command substitution.
 single() {
-  "$sim" sweep --spec "$spec" --out "$work/s1-1" --jobs "$jobs" --no-figures --shard 1/1 --force
-  "$sim" sweep-merge "$work/s1-1" --out "$work/m1" --no-figures --force
+  "$sim" sweep --spec "$spec" --out "$work/s1-1" --jobs "$jobs" --no-figures --shard 1/1 || return
+  "$sim" sweep-merge "$work/s1-1" --out "$work/m1" --no-figures
 }
 many() {
   local k dirs=()
   for k in $(seq "$shards"); do
-    "$sim" sweep --spec "$spec" --out "$work/s$k-$shards" --jobs "$jobs" --no-figures --shard "$k/$shards" --force
+    "$sim" sweep --spec "$spec" --out "$work/s$k-$shards" --jobs "$jobs" --no-figures --shard "$k/$shards" || return
     dirs+=("$work/s$k-$shards")
   done
-  "$sim" sweep-merge "${dirs[@]}" --out "$work/mn" --no-figures --force
+  "$sim" sweep-merge "${dirs[@]}" --out "$work/mn" --no-figures
 }
 merge_only() {
   local k dirs=()
@@ -59,6 +65,8 @@ merge_only() {
   "$sim" sweep-merge "${dirs[@]}" --out "$work/mn" --no-figures --force
 }
 for _ in $(seq "$rounds"); do
+  # Nothing of the last round left for a failed step to hide behind.
+  rm -rf "$work"/one "$work"/other "$work"/s*-* "$work"/m1 "$work"/mn
   timed one one
   if [ -n "$against" ]; then
     timed other other

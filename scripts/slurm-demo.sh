@@ -5,7 +5,8 @@
 # host cannot be told apart). It submits a shipped sweep as an array job with its dependent merge
 # (scripts/slurm/sweep.sbatch), waits, and exits 0 only when the merged sweep.csv (and the
 # figures) equal the one-machine sweep's byte for byte and the shards ran on both hosts. It
-# removes everything it started whatever happens.
+# removes everything it started whatever happens: daemons, hosts, its folder (packages it
+# installed stay installed).
 #
 #   bash scripts/slurm-demo.sh [--spec FILE] [--shards N] [--sim-host FILE] [--keep DIR]
 #
@@ -13,10 +14,9 @@
 # clean-up. Exit 77, with the reason, where Slurm cannot run (not root, no namespaces, no
 # packages); 1 when it ran and something was not as it should be.
 set -euo pipefail
-cd "$(dirname "$0")/.."
-repo=$PWD
+repo=$(cd "$(dirname "$0")/.." && pwd)
 
-spec=scenarios/sweeps/fig5-paper-vs-baseline.toml shards=4 sim="" keep=""
+spec=$repo/scenarios/sweeps/fig5-paper-vs-baseline.toml shards=4 sim="" keep=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --spec) spec=$2; shift 2 ;;
@@ -26,6 +26,11 @@ while [ $# -gt 0 ]; do
     *) echo "slurm-demo: unknown argument '$1' (--spec, --shards, --sim-host, --keep)" >&2; exit 2 ;;
   esac
 done
+# Paths given are the caller's; from here on the script works from the repository.
+spec=$(readlink -m "$spec")
+[ -z "$sim" ] || sim=$(readlink -m "$sim")
+[ -z "$keep" ] || keep=$(readlink -m "$keep")
+cd "$repo"
 say() { echo "slurm-demo: $*" >&2; }
 cannot() { say "cannot run Slurm here: $*"; exit 77; }
 
@@ -40,7 +45,8 @@ if [ -z "$sim" ]; then
   cargo build --release -q -p sim-host
   sim=${CARGO_TARGET_DIR:-target}/release/sim-host
 fi
-sim=$(readlink -f "$sim") spec=$(readlink -f "$spec")
+[ -x "$sim" ] || { say "$sim is not a program"; exit 2; }
+[ -f "$spec" ] || { say "$spec is not a sweep file"; exit 2; }
 
 work=$(mktemp -d /tmp/tsc-slurm.XXXXXX)
 chmod 755 "$work"
@@ -49,6 +55,7 @@ netns=false
 cleanup() {
   local rc=$?
   set +e
+  trap '' INT TERM
   if [ -n "$keep" ]; then
     mkdir -p "$keep" && cp -r "$work/run" "$work"/*.log "$work/slurm.conf" "$keep/" 2>/dev/null
   fi
@@ -56,7 +63,11 @@ cleanup() {
   # them; munged runs here.
   $netns && bash scripts/netns.sh down "$tag"
   [ -f "$work/munged.pid" ] && kill "$(cat "$work/munged.pid")" 2>/dev/null
-  sleep 0.2
+  # Gone before their folder goes (a killed job may still be writing into it).
+  for _ in $(seq 50); do
+    pgrep -f "$work" > /dev/null || break
+    sleep 0.1
+  done
   rm -rf "$work"
   exit "$rc"
 }
@@ -71,9 +82,10 @@ munged --key-file="$work/munge.key" --socket="$work/munge.sock" --pid-file="$wor
   || cannot "munged would not start: $(tail -n 3 "$work/munged.log" 2>/dev/null)"
 
 rc=0
+# Taken down whatever `up` got to.
+netns=true
 bash scripts/netns.sh up "$tag" || rc=$?
 [ "$rc" = 0 ] || { [ "$rc" = 77 ] && cannot "no network namespaces for the compute hosts"; exit "$rc"; }
-netns=true
 on() { local host=$1; shift; SLURM_CONF="$work/slurm.conf" bash scripts/netns.sh exec "$tag" "$host" "$@"; }
 
 host=$(hostname)
@@ -114,7 +126,7 @@ on A slurmctld -c -f "$work/slurm.conf" || cannot "slurmctld would not start: $(
 on A slurmd -N tsca -f "$work/slurm.conf" || cannot "slurmd (tsca) would not start: $(tail -n 5 "$work/slurmd-tsca.log" 2>/dev/null)"
 on B slurmd -N tscb -f "$work/slurm.conf" || cannot "slurmd (tscb) would not start: $(tail -n 5 "$work/slurmd-tscb.log" 2>/dev/null)"
 for _ in $(seq 60); do
-  idle=$(on A sinfo -h -N -t idle -o %N 2>/dev/null | sort -u | tr '\n' ' ')
+  idle=$(on A sinfo -h -N -t idle -o %N 2>/dev/null | sort -u | tr '\n' ' ') || true
   [ "$idle" = "tsca tscb " ] && break
   sleep 1
 done
@@ -129,14 +141,15 @@ read -r array merge <<< "$ids"
 say "submitted array job $array (shards 1-$shards) and merge job $merge (afterok:$array)"
 state=""
 for _ in $(seq 600); do
-  state=$(on A scontrol show job "$merge" -o | sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p')
-  reason=$(on A scontrol show job "$merge" -o | sed -n 's/.* Reason=\([^ ]*\).*/\1/p')
+  job=$(on A scontrol show job "$merge" -o 2>/dev/null) || true
+  state=$(sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p' <<< "$job")
+  reason=$(sed -n 's/.* Reason=\([^ ]*\).*/\1/p' <<< "$job")
   case "$state" in COMPLETED | FAILED | CANCELLED | TIMEOUT | NODE_FAIL | OUT_OF_MEMORY) break ;; esac
   [ "$reason" = DependencyNeverSatisfied ] && break
   sleep 1
 done
 echo "shard  task  node  state"
-on A scontrol show job "$array" -o | grep ArrayTaskId \
+{ on A scontrol show job "$array" -o || true; } | { grep ArrayTaskId || true; } \
   | sed -n 's/.*ArrayTaskId=\([0-9]*\).*JobState=\([A-Z_]*\).* BatchHost=\([^ ]*\).*/\1 \3 \2/p' \
   | sort -n | while read -r k node st; do echo "$k/$shards  ${array}_$k  $node  $st"; done | tee "$work/hosts.txt"
 if [ "$state" != COMPLETED ]; then

@@ -161,9 +161,10 @@ pub struct SweepArgs {
     /// Threads (0: one per CPU).
     #[arg(long, default_value_t = 0)]
     pub jobs: usize,
-    /// Run only shard K of N (1-based) into a shard folder, for `sweep-merge`: `K/N`, `auto`
-    /// (K and N from SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT) or `auto/N` (K from
-    /// Slurm's variables or Kubernetes' JOB_COMPLETION_INDEX).
+    /// Run only shard K of N (1-based) into a shard folder, for `sweep-merge`: `K/N`; `auto`
+    /// (a Slurm array's tasks are the shards: K from SLURM_ARRAY_TASK_ID counted from
+    /// SLURM_ARRAY_TASK_MIN, N = SLURM_ARRAY_TASK_COUNT); or `auto/N` (K = SLURM_ARRAY_TASK_ID,
+    /// or Kubernetes' JOB_COMPLETION_INDEX + 1).
     #[arg(long, value_name = "K/N|auto|auto/N")]
     pub shard: Option<sweep::shard::ShardArg>,
 }

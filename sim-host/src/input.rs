@@ -129,8 +129,7 @@ fn from_sweep(
     controller: ControllerKind,
     float: FloatType,
 ) -> Result<(Scenario, FromSweep), InputError> {
-    sweep::folder::check_kept(dir)?;
-    let sweep = sweep::Sweep::load(&dir.join(sweep::folder::SPEC_FILE))?;
+    let (sweep, _) = sweep::folder::load(dir)?;
     for (flag, given) in [
         ("--scenario", src.scenario.is_some()),
         ("--duration", src.duration.is_some()),

@@ -74,8 +74,17 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
     }
 }
 
-/// The top-level names this program writes (the manifest itself aside).
-const WRITTEN: [&str; 4] = ["timeseries.csv", "summary.json", "report.md", FIGURES];
+/// The top-level names this program writes (the manifest itself aside) and removes when a run
+/// into the folder starts: a shard's manifest and rows among them, so that a rerun killed
+/// outright leaves no manifest beside rows it did not make.
+const WRITTEN: [&str; 6] = [
+    "timeseries.csv",
+    "summary.json",
+    "report.md",
+    FIGURES,
+    sweep::shard::MANIFEST_FILE,
+    sweep::shard::ROWS_FILE,
+];
 
 /// The folders a run or a sweep writes inside its output folder (the figures, a sweep's grid
 /// scenarios): each must be a real folder, not a link.

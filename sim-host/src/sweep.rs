@@ -67,6 +67,22 @@ pub fn main(args: SweepArgs) -> ExitCode {
         Ok(c) => c,
         Err(e) => return fail(&e, 2),
     };
+    // A shard's program is digested, and its folder cleared of a previous manifest, before it
+    // runs: a binary replaced meanwhile, or a manifest a killed rerun left, is never taken for
+    // the one that made its rows.
+    let folder = shard.map(|s| {
+        let program = program()?;
+        let outputs = Outputs::prepare(&args.output.out)?;
+        Ok::<_, SweepError>(ShardFolder {
+            shard: s,
+            program,
+            outputs,
+        })
+    });
+    let folder = match folder.transpose() {
+        Ok(f) => f,
+        Err(e) => return fail(&e, 1),
+    };
     let jobs = shard.map_or_else(|| sweep.jobs(), |s| s.jobs(&sweep));
     let ran = match run(&sweep, jobs, threads) {
         Ok(r) => r,
@@ -77,8 +93,8 @@ pub fn main(args: SweepArgs) -> ExitCode {
         .iter()
         .filter(|r| r.status == sweep::Status::NotRun);
     let (made, not_made) = (ran.rows.len() - not_run.clone().count(), not_run.count());
-    let written = match shard {
-        Some(s) => write_shard(&sweep, &s, &ran, &args.output.out).map(|()| None),
+    let written = match folder {
+        Some(f) => write_shard(&sweep, f, &ran).map(|()| None),
         None => {
             let kept = kept_files(&sweep)
                 .into_iter()
@@ -231,11 +247,22 @@ fn write(
     Ok(summary)
 }
 
-/// Writes shard `shard`'s folder: the sweep's kept files, its rows, and last its manifest (a
-/// folder without one is a shard that never finished).
-fn write_shard(sweep: &Sweep, shard: &Shard, ran: &Ran, out: &Path) -> Result<(), SweepError> {
-    let (binary, binary_digest) = program()?;
-    let mut outputs = Outputs::prepare(out)?;
+/// A shard's folder, prepared before its runs: which shard, the program that runs it (name and
+/// digest), the folder.
+struct ShardFolder {
+    shard: Shard,
+    program: (String, String),
+    outputs: Outputs,
+}
+
+/// Writes a shard's folder: the sweep's kept files, its rows, and last its manifest (a folder
+/// without one is a shard that never finished).
+fn write_shard(sweep: &Sweep, folder: ShardFolder, ran: &Ran) -> Result<(), SweepError> {
+    let ShardFolder {
+        shard,
+        program: (binary, binary_digest),
+        mut outputs,
+    } = folder;
     let kept = kept_files(sweep);
     let (_, list) = kept.last().expect("the list of digests comes last");
     debug_assert_eq!(kept.last().map(|(n, _)| n.as_str()), Some(DIGESTS_FILE));
@@ -280,9 +307,9 @@ fn write_shard(sweep: &Sweep, shard: &Shard, ran: &Ran, out: &Path) -> Result<()
 /// records, and what a merge compares with its own.
 fn program() -> Result<(String, String), SweepError> {
     use std::io::Read;
-    let mut file = std::env::current_exe()
-        .and_then(std::fs::File::open)
-        .map_err(SweepError::Program)?;
+    // The running program's own file, even if its path was replaced or removed since it
+    // started.
+    let mut file = std::fs::File::open("/proc/self/exe").map_err(SweepError::Program)?;
     let mut digest = gate::Digest::default();
     let mut buf = vec![0u8; 1 << 20];
     loop {

@@ -187,6 +187,13 @@ fn merge_refused(shards: &[&Path], out: &Path, what: &[&str]) {
     );
 }
 
+/// FNV-1a, 64 bits: the digest the kept files' list and the manifests write.
+fn fnv(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
 /// A summary without what says how the runs were spread (threads, wall time, shards).
 fn summary_of_runs(dir: &Path) -> serde_json::Value {
     let mut s = common::summary(dir);
@@ -294,6 +301,44 @@ fn a_merge_names_the_missing_repeated_foreign_changed_or_partial_shard() {
     for (path, bytes) in keep {
         std::fs::write(path, bytes).unwrap();
     }
+    // A file listed among the kept ones that a sweep does not keep (here the one-machine
+    // sweep.csv, which the merged folder would then take from the shard): the list and the
+    // manifest's digest of it made to agree, as one who means it would.
+    let one = d.join("one");
+    run_ok(&[
+        "sweep",
+        "--spec",
+        &spec,
+        "--no-figures",
+        "--out",
+        one.to_str().unwrap(),
+    ]);
+    std::fs::copy(one.join("sweep.csv"), s1.join("sweep.csv")).unwrap();
+    let list = s1.join("sweep.digests");
+    let good_list = std::fs::read_to_string(&list).unwrap();
+    let csv = std::fs::read(s1.join("sweep.csv")).unwrap();
+    let planted = format!("{good_list}{:016x} sweep.csv\n", fnv(&csv));
+    std::fs::write(&list, &planted).unwrap();
+    let manifest1 = s1.join("shard.toml");
+    let good_manifest = std::fs::read_to_string(&manifest1).unwrap();
+    let digest_line = |t: &str| format!("spec_digest = \"{:016x}\"", fnv(t.as_bytes()));
+    let forged = good_manifest
+        .lines()
+        .map(|l| match l.starts_with("spec_digest") {
+            true => digest_line(&planted),
+            false => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&manifest1, forged).unwrap();
+    merge_refused(
+        &[s1, s2, s3],
+        &out,
+        &["s1", "not the ones a sweep of its sweep.toml keeps"],
+    );
+    std::fs::write(&list, good_list).unwrap();
+    std::fs::write(&manifest1, good_manifest).unwrap();
+    std::fs::remove_file(s1.join("sweep.csv")).unwrap();
     // Another cut of the same sweep.
     let half = d.join("half");
     shard_ok(&spec, &half, "2/2", &[]);
@@ -346,6 +391,25 @@ fn a_merge_names_the_missing_repeated_foreign_changed_or_partial_shard() {
     assert!(merge(&[s1, s2, s3], &out).status.success());
 }
 
+/// Shard 1/2 of `spec` into `out` on one thread, half a second into its runs.
+fn shard_started(spec: &Path, out: &Path) -> std::process::Child {
+    let child = std::process::Command::new(common::exe())
+        .args(["sweep", "--spec", spec.to_str().unwrap(), "--no-figures"])
+        .args([
+            "--jobs",
+            "1",
+            "--shard",
+            "1/2",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("sim-host runs");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    child
+}
+
 #[test]
 fn an_interrupted_shard_writes_what_it_made_and_the_merge_says_how_far_it_got() {
     let d = temp_dir("partialshard");
@@ -359,20 +423,7 @@ fn an_interrupted_shard_writes_what_it_made_and_the_merge_says_how_far_it_got() 
     )
     .unwrap();
     let s1 = d.join("s1");
-    let child = std::process::Command::new(common::exe())
-        .args([
-            "sweep",
-            "--spec",
-            spec.to_str().unwrap(),
-            "--no-figures",
-            "--jobs",
-            "1",
-        ])
-        .args(["--shard", "1/2", "--out", s1.to_str().unwrap()])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("sim-host runs");
-    std::thread::sleep(std::time::Duration::from_millis(500));
+    let child = shard_started(&spec, &s1);
     nix::sys::signal::kill(
         nix::unistd::Pid::from_raw(child.id() as i32),
         nix::sys::signal::Signal::SIGTERM,
@@ -398,4 +449,10 @@ fn an_interrupted_shard_writes_what_it_made_and_the_merge_says_how_far_it_got() 
             "run it again",
         ],
     );
+    // Run again into its folder and killed outright: the last manifest went when the rerun
+    // started, so no manifest speaks for rows it did not make.
+    let mut rerun = shard_started(&spec, &s1);
+    rerun.kill().unwrap();
+    rerun.wait().unwrap();
+    merge_refused(&[&s1, &s2], &d.join("merged"), &["s1", "no shard.toml"]);
 }

@@ -59,6 +59,9 @@ pub fn kept_files(sweep: &Sweep) -> Vec<(String, String)> {
     files
 }
 
+/// The files a sweep's folder keeps, by name, with their bytes ([`DIGESTS_FILE`] last).
+pub type Kept = Vec<(String, Vec<u8>)>;
+
 /// A sweep folder's kept file that is not as the sweep wrote it.
 #[derive(Debug, thiserror::Error)]
 pub enum KeptError {
@@ -89,6 +92,9 @@ pub enum KeptError {
         /// The name.
         name: String,
     },
+    /// The kept sweep file, refused.
+    #[error(transparent)]
+    Spec(Box<crate::SpecError>),
     /// A kept file edited since the sweep wrote it.
     #[error("{}:{line}: {} was changed since the sweep wrote it: run the sweep again (or restore the file)", list.display(), file.display())]
     Changed {
@@ -104,7 +110,7 @@ pub enum KeptError {
 /// Every file the sweep folder `dir` keeps is as the sweep wrote it (its digest in
 /// [`DIGESTS_FILE`]): an edited one would make another run than the sweep's row. The kept
 /// files, by name and with their bytes, [`DIGESTS_FILE`] last (what a merge of shards keeps).
-pub fn check_kept(dir: &Path) -> Result<Vec<(String, Vec<u8>)>, KeptError> {
+pub fn check_kept(dir: &Path) -> Result<Kept, KeptError> {
     let list = dir.join(DIGESTS_FILE);
     let read = |path: &Path| {
         gate::bytes(path, gate::MAX_TEXT).map_err(|cause| KeptError::Read {
@@ -140,4 +146,34 @@ pub fn check_kept(dir: &Path) -> Result<Vec<(String, Vec<u8>)>, KeptError> {
     }
     kept.push((DIGESTS_FILE.to_string(), text.into_bytes()));
     Ok(kept)
+}
+
+/// The sweep of the sweep folder `dir`, parsed from the very bytes [`check_kept`] checked (its
+/// base and grid scenarios served from them too, no file read twice), and those files.
+pub fn load(dir: &Path) -> Result<(Sweep, Kept), KeptError> {
+    let kept = check_kept(dir)?;
+    let text_of = |name: &str| -> Result<String, gate::ReadError> {
+        let bytes = kept
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, b)| b.clone())
+            .ok_or_else(|| gate::ReadError::Io(std::io::ErrorKind::NotFound.into()))?;
+        String::from_utf8(bytes).map_err(|e| gate::ReadError::NotText {
+            at: e.utf8_error().valid_up_to(),
+        })
+    };
+    let spec = dir.join(SPEC_FILE);
+    let read_err = |path: &Path| {
+        let path = path.to_path_buf();
+        move |cause| KeptError::Read { path, cause }
+    };
+    let text = text_of(SPEC_FILE).map_err(read_err(&spec))?;
+    // A file the sweep names is served from the kept files, by its name in the folder.
+    let read = |p: &Path| -> Result<String, gate::ReadError> {
+        let name = p.strip_prefix(dir).unwrap_or(p);
+        text_of(&name.to_string_lossy())
+    };
+    let sweep = Sweep::parse_with(&text, &spec.display().to_string(), Some(dir), &read)
+        .map_err(|e| KeptError::Spec(Box::new(e)))?;
+    Ok((sweep, kept))
 }

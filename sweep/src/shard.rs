@@ -99,8 +99,10 @@ impl Shard {
     }
 }
 
-/// What `--shard` says: `K/N`, or `auto` (K and N from the scheduler's environment), or
-/// `auto/N` (K from it, N given: a Kubernetes indexed job tells only its index).
+/// What `--shard` says: `K/N`; `auto` (K and N from a Slurm array: its tasks are the shards);
+/// or `auto/N` (N given, K from this task: a Slurm array task's id, which is the shard's number
+/// whether the array is all N shards or the few run again, or a Kubernetes indexed job's index
+/// plus one, which tells a pod its index but not the count).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ShardArg {
     /// `K/N`.
@@ -187,14 +189,6 @@ pub enum EnvError {
         /// The count.
         count: u64,
     },
-    /// `auto/N` whose N is not the array's.
-    #[error("--shard auto/{given}: the Slurm array has {array} tasks")]
-    CountDiffers {
-        /// N given.
-        given: u64,
-        /// The array's.
-        array: u64,
-    },
     /// A Kubernetes index without N.
     #[error(
         "{} gives the index only: give --shard auto/N with the job's completions",
@@ -225,30 +219,25 @@ impl ShardArg {
                 .ok_or_else(bad)
         };
         let needed = |name: &'static str| number(name)?.ok_or(EnvError::Missing(name));
-        match (number(vars::SLURM_ID)?, number(vars::K8S_INDEX)?) {
-            (None, None) => Err(EnvError::Unset),
-            (Some(_), Some(_)) => Err(EnvError::Both),
-            (Some(id), None) => {
+        match (number(vars::SLURM_ID)?, number(vars::K8S_INDEX)?, given) {
+            (None, None, _) => Err(EnvError::Unset),
+            (Some(_), Some(_), _) => Err(EnvError::Both),
+            // N given: the task's id is its shard's number.
+            (Some(id), None, Some(n)) => Ok((id, n)),
+            (Some(id), None, None) => {
                 let (count, min, max) = (
                     needed(vars::SLURM_COUNT)?,
                     needed(vars::SLURM_MIN)?,
                     needed(vars::SLURM_MAX)?,
                 );
-                if max < min || max - min + 1 != count || id < min || id > max {
+                let span = max.checked_sub(min).and_then(|d| d.checked_add(1));
+                if span != Some(count) || !(min..=max).contains(&id) {
                     return Err(EnvError::NotContiguous { min, max, count });
                 }
-                match given {
-                    Some(g) if g != count => Err(EnvError::CountDiffers {
-                        given: g,
-                        array: count,
-                    }),
-                    _ => Ok((id - min + 1, count)),
-                }
+                Ok((id - min + 1, count))
             }
-            (None, Some(index)) => {
-                let n = given.ok_or(EnvError::NoCount)?;
-                Ok((index.saturating_add(1), n))
-            }
+            (None, Some(index), Some(n)) => Ok((index.saturating_add(1), n)),
+            (None, Some(_), None) => Err(EnvError::NoCount),
         }
     }
 }
@@ -330,6 +319,9 @@ pub enum RowsError {
     /// Not a rows file.
     #[error("not a rows file ({0})")]
     Decode(#[from] postcard::Error),
+    /// Bytes after the rows.
+    #[error("{0} bytes after the rows")]
+    Trailing(usize),
     /// Another number of rows than the shard's runs.
     #[error("{found} rows where the shard has {expected} runs")]
     Count {
@@ -370,7 +362,10 @@ pub enum RowsError {
 /// The rows of shard `shard` of `sweep` from its rows file `bytes`, each checked to be the run
 /// at its place, with the values its sample draws.
 pub fn decode_rows(bytes: &[u8], sweep: &Sweep, shard: &Shard) -> Result<Vec<Row>, RowsError> {
-    let kept: Vec<Kept> = postcard::from_bytes(bytes)?;
+    let (kept, rest): (Vec<Kept>, _) = postcard::take_from_bytes(bytes)?;
+    if !rest.is_empty() {
+        return Err(RowsError::Trailing(rest.len()));
+    }
     let jobs = shard.jobs(sweep);
     if kept.len() != jobs.len() {
         return Err(RowsError::Count {
@@ -544,13 +539,18 @@ pub enum MergeError {
         second: PathBuf,
     },
     /// Shards not given.
-    #[error("{} of {count} shards missing: {}", .missing.len(), .missing.iter().map(|(k, s)| format!("{k}/{count} (samples {}..{})", s.start, s.end)).collect::<Vec<_>>().join(", "))]
+    #[error("{} of {count} shards missing: {}{}", .missing.len() as u64 + .more, .missing.iter().map(|(k, s)| format!("{k}/{count} (samples {}..{})", s.start, s.end)).collect::<Vec<_>>().join(", "), if *.more > 0 { format!(" and {} more", .more) } else { String::new() })]
     Missing {
         /// N.
         count: u64,
-        /// Each missing shard and its samples.
+        /// The first missing shards and their samples.
         missing: Vec<(u64, Range<u64>)>,
+        /// Missing shards beyond those listed.
+        more: u64,
     },
+    /// A shard folder keeping other files than a sweep of its sweep file keeps.
+    #[error("{}: its kept files are not the ones a sweep of its sweep.toml keeps (another file listed, or one written otherwise)", .0.display())]
+    NotTheSweeps(PathBuf),
     /// A shard interrupted before it made all its runs.
     #[error("{}: shard {index}/{count} is partial: it made {made} of its {runs} runs (samples {}..{}) before it was interrupted{}; run it again", .dir.display(), .samples[0], .samples[1], .first_not_made.map_or(String::new(), |s| format!(", sample {s} the first it did not make")))]
     Partial {
@@ -598,7 +598,7 @@ pub struct Merged {
     pub wall_s: f64,
     /// The sweep's kept files (the same in every shard), by name with their bytes: what the
     /// merged folder keeps.
-    pub kept: Vec<(String, Vec<u8>)>,
+    pub kept: crate::folder::Kept,
 }
 
 /// The manifest of shard folder `dir`.
@@ -629,6 +629,13 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, MergeError> {
             e.message().trim().to_string(),
         )
     })?;
+    if m.threads == 0 || !m.wall_s.is_finite() || m.wall_s < 0.0 {
+        let field = if m.threads == 0 { "threads" } else { "wall_s" };
+        return Err(bad(
+            scenario::field_line(text, field),
+            format!("`{field}`: threads from 1, a wall time finite and not negative"),
+        ));
+    }
     if m.format != FORMAT {
         let line = scenario::field_line(text, "format");
         return Err(bad(
@@ -642,23 +649,51 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, MergeError> {
     Ok(m)
 }
 
+/// Most missing shards an error lists by name.
+const LISTED: usize = 12;
+
 /// Reads the shard folders `dirs` and merges their rows into the sweep's, checking that they
 /// are every shard of one sweep, once each, complete, run by the program whose digest is
 /// `binary_digest` (the merge's own).
 pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError> {
     let first_dir = dirs.first().ok_or(MergeError::None)?.clone();
-    let mut shards: Vec<(PathBuf, Manifest)> = Vec::with_capacity(dirs.len());
-    let mut kept = Vec::new();
+    // The sweep, from the first shard's kept files as they were checked; they must be exactly
+    // what a sweep of it keeps (no other file rides along into the merged folder).
+    let first = manifest(&first_dir)?;
+    let kept_error = |dir: &Path| {
+        let dir = dir.to_path_buf();
+        move |cause| MergeError::Kept { dir, cause }
+    };
+    let (mut sweep, kept) = crate::folder::load(&first_dir).map_err(kept_error(&first_dir))?;
+    let expected: crate::folder::Kept = crate::folder::kept_files(&sweep)
+        .into_iter()
+        .map(|(n, t)| (n, t.into_bytes()))
+        .collect();
+    if kept != expected {
+        return Err(MergeError::NotTheSweeps(first_dir));
+    }
+    sweep.base_name = first.base.clone();
+    let (total, count) = (sweep.total_samples(), first.shards);
+    let cut = |path: PathBuf, index: u64| {
+        Shard::new(index, count, total).map_err(|cause| MergeError::Shard { path, cause })
+    };
+    let mut shards: std::collections::BTreeMap<u64, (PathBuf, Manifest)> = Default::default();
     for dir in dirs {
-        let m = manifest(dir)?;
-        let these = crate::folder::check_kept(dir).map_err(|cause| MergeError::Kept {
-            dir: dir.clone(),
-            cause,
-        })?;
+        let m = if *dir == first_dir {
+            first.clone()
+        } else {
+            manifest(dir)?
+        };
+        let path = dir.join(MANIFEST_FILE);
+        let these = crate::folder::check_kept(dir).map_err(kept_error(dir))?;
         let (_, list) = these.last().expect("the list of digests comes last");
         let spec_digest = hex(gate::digest(list));
-        if kept.is_empty() {
-            kept = these;
+        if spec_digest != m.spec_digest {
+            return Err(MergeError::KeptOther {
+                dir: dir.clone(),
+                kept: spec_digest,
+                manifest: m.spec_digest,
+            });
         }
         let foreign = |what: &'static str, this: String, first: String| MergeError::Foreign {
             dir: dir.clone(),
@@ -667,40 +702,39 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
             first_dir: first_dir.clone(),
             first,
         };
-        if spec_digest != m.spec_digest {
-            return Err(MergeError::KeptOther {
-                dir: dir.clone(),
-                kept: spec_digest,
-                manifest: m.spec_digest,
+        if these != kept {
+            return Err(foreign(
+                "the sweep's kept files' digest",
+                spec_digest,
+                first.spec_digest.clone(),
+            ));
+        }
+        if m.sweep != sweep.name {
+            return Err(MergeError::Manifest {
+                line: scenario::field_line(
+                    &std::fs::read_to_string(&path).unwrap_or_default(),
+                    "sweep",
+                ),
+                path,
+                message: format!(
+                    "`sweep = {:?}`, but its sweep.toml is `{}`",
+                    m.sweep, sweep.name
+                ),
             });
         }
-        if let Some((_, f)) = shards.first() {
-            let differs = [
-                ("the sweep", &m.sweep, &f.sweep),
-                ("the spec's digest", &m.spec_digest, &f.spec_digest),
-                ("the base", &m.base, &f.base),
-                ("the program's digest", &m.binary_digest, &f.binary_digest),
-            ]
-            .into_iter()
-            .find(|(_, a, b)| a != b);
-            if let Some((what, a, b)) = differs {
-                return Err(foreign(what, a.clone(), b.clone()));
-            }
-            if m.shards != f.shards {
-                return Err(foreign(
-                    "the number of shards",
-                    m.shards.to_string(),
-                    f.shards.to_string(),
-                ));
-            }
+        if m.binary_digest != first.binary_digest {
+            return Err(foreign(
+                "the program's digest",
+                m.binary_digest,
+                first.binary_digest.clone(),
+            ));
         }
-        if let Some((other, _)) = shards.iter().find(|(_, o)| o.shard == m.shard) {
-            return Err(MergeError::Repeated {
-                index: m.shard,
-                count: m.shards,
-                first: other.clone(),
-                second: dir.clone(),
-            });
+        if m.shards != count {
+            return Err(foreign(
+                "the number of shards",
+                m.shards.to_string(),
+                count.to_string(),
+            ));
         }
         if m.binary_digest != binary_digest {
             return Err(MergeError::OtherBuild {
@@ -709,20 +743,10 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
                 merge: binary_digest.into(),
             });
         }
-        shards.push((dir.clone(), m));
-    }
-    let mut sweep = Sweep::load(&first_dir.join(crate::folder::SPEC_FILE))?;
-    sweep.base_name = shards[0].1.base.clone();
-    let (total, count) = (sweep.total_samples(), shards[0].1.shards);
-    let cut = |path: PathBuf, index: u64| {
-        Shard::new(index, count, total).map_err(|cause| MergeError::Shard { path, cause })
-    };
-    for (dir, m) in &shards {
-        let path = dir.join(MANIFEST_FILE);
         let s = cut(path.clone(), m.shard)?;
         let runs = s.jobs(&sweep).len() as u64;
         let range = s.samples();
-        if m.samples != [range.start, range.end] || m.runs != runs || m.sweep != sweep.name {
+        if m.samples != [range.start, range.end] || m.runs != runs {
             return Err(MergeError::Cut {
                 path,
                 index: m.shard,
@@ -733,18 +757,31 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
                 runs: m.runs,
             });
         }
+        if let Some((other, _)) = shards.get(&m.shard) {
+            return Err(MergeError::Repeated {
+                index: m.shard,
+                count,
+                first: other.clone(),
+                second: dir.clone(),
+            });
+        }
+        shards.insert(m.shard, (dir.clone(), m));
     }
-    let missing: Vec<(u64, Range<u64>)> = (1..=count)
-        .filter(|k| !shards.iter().any(|(_, m)| m.shard == *k))
-        .map(|k| (k, cut(first_dir.clone(), k).map(|s| s.samples())))
-        .map(|(k, r)| r.map(|r| (k, r)))
-        .collect::<Result<_, _>>()?;
-    if !missing.is_empty() {
-        return Err(MergeError::Missing { count, missing });
+    if shards.len() as u64 != count {
+        let absent = (1..=count).filter(|k| !shards.contains_key(k));
+        let missing = absent
+            .clone()
+            .take(LISTED)
+            .map(|k| cut(first_dir.clone(), k).map(|s| (k, s.samples())))
+            .collect::<Result<_, _>>()?;
+        return Err(MergeError::Missing {
+            count,
+            missing,
+            more: absent.count().saturating_sub(LISTED) as u64,
+        });
     }
-    shards.sort_by_key(|(_, m)| m.shard);
     let mut rows = Vec::with_capacity(sweep.jobs().len());
-    for (dir, m) in &shards {
+    for (dir, m) in shards.values() {
         let path = dir.join(ROWS_FILE);
         let bytes = gate::bytes(&path, MAX_ROWS_BYTES).map_err(|cause| MergeError::Read {
             path: path.clone(),
@@ -757,6 +794,17 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
         let these = decode_rows(&bytes, &sweep, &shard)
             .map_err(|cause| MergeError::Rows { path, cause })?;
         let made = these.iter().filter(|r| r.status != Status::NotRun).count() as u64;
+        if made != m.made {
+            let path = dir.join(MANIFEST_FILE);
+            return Err(MergeError::Manifest {
+                line: scenario::field_line(
+                    &std::fs::read_to_string(&path).unwrap_or_default(),
+                    "made",
+                ),
+                path,
+                message: format!("`made = {}`, but its rows have {made} runs made", m.made),
+            });
+        }
         if !m.complete || made != m.runs {
             return Err(MergeError::Partial {
                 dir: dir.clone(),
@@ -777,8 +825,10 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
         sweep,
         rows,
         shards: count,
-        threads: shards.iter().map(|(_, m)| m.threads).sum(),
-        wall_s: shards.iter().map(|(_, m)| m.wall_s).sum(),
+        threads: shards
+            .values()
+            .fold(0, |t, (_, m)| t.saturating_add(m.threads)),
+        wall_s: shards.values().map(|(_, m)| m.wall_s).sum(),
         kept,
     })
 }

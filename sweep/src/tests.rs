@@ -344,9 +344,17 @@ mod shards {
         // --array=0-3: ids from 0.
         assert_eq!(auto(None, &slurm("0", "0", "3", "4")), Ok((1, 4)));
         assert_eq!(auto(Some(4), &slurm("4", "1", "4", "4")), Ok((4, 4)));
+        // Task 3 submitted again alone (--array=3) with N given: still shard 3 of 4.
+        assert_eq!(auto(Some(4), &slurm("3", "3", "3", "1")), Ok((3, 4)));
+        assert_eq!(auto(None, &slurm("3", "3", "3", "1")), Ok((1, 1)));
+        // A span that overflows is no array.
         assert_eq!(
-            auto(Some(5), &slurm("4", "1", "4", "4")),
-            Err(EnvError::CountDiffers { given: 5, array: 4 })
+            auto(None, &slurm("0", "0", "18446744073709551615", "0")),
+            Err(EnvError::NotContiguous {
+                min: 0,
+                max: u64::MAX,
+                count: 0
+            })
         );
         // --array=1-7:2 has four tasks 1, 3, 5, 7: not shards 1..4.
         assert_eq!(
@@ -463,6 +471,12 @@ mod shards {
         assert!(matches!(
             decode_rows(&bytes[..bytes.len() - 3], &s, &one),
             Err(RowsError::Decode(_))
+        ));
+        let mut longer = bytes.clone();
+        longer.extend([0, 0]);
+        assert!(matches!(
+            decode_rows(&longer, &s, &one),
+            Err(RowsError::Trailing(2))
         ));
         assert!(matches!(
             decode_rows(&encode_rows(&rows[..3]), &s, &one),
