@@ -93,8 +93,22 @@ pub fn main(args: SweepArgs) -> ExitCode {
         .iter()
         .filter(|r| r.status == sweep::Status::NotRun);
     let (made, not_made) = (ran.rows.len() - not_run.clone().count(), not_run.count());
+    let out = args.output.out.display();
+    // What the run wrote, said once it is written (unless it was interrupted).
     let written = match folder {
-        Some(f) => write_shard(&sweep, f, &ran).map(|()| None),
+        Some(f) => {
+            let (s, r) = (f.shard, f.shard.samples());
+            write_shard(&sweep, f, &ran).map(|()| {
+                format!(
+                    "wrote shard {}/{} (samples {}..{}, {made} runs in {:.1} s on {threads} threads) to {out}",
+                    s.index(),
+                    s.count(),
+                    r.start,
+                    r.end,
+                    ran.wall_s
+                )
+            })
+        }
         None => {
             let kept = kept_files(&sweep)
                 .into_iter()
@@ -104,22 +118,24 @@ pub fn main(args: SweepArgs) -> ExitCode {
                 wall_s: ran.wall_s,
                 shards: 1,
             };
-            write(
-                &sweep,
-                &ran.rows,
-                totals,
-                &args.output.out,
-                args.output.no_figures,
-                kept,
-            )
-            .map(Some)
+            let no_figures = args.output.no_figures;
+            write(&sweep, &ran.rows, totals, &args.output.out, no_figures, kept).map(|summary| {
+                let bad: usize = summary
+                    .groups
+                    .iter()
+                    .map(|g| g.diverged + g.invalid + g.failed)
+                    .sum();
+                format!(
+                    "wrote {out} ({made} runs in {:.1} s on {threads} threads; {bad} diverged, invalid or failed: see sweep.csv)",
+                    ran.wall_s
+                )
+            })
         }
     };
-    let summary = match written {
-        Ok(s) => s,
+    let done = match written {
+        Ok(d) => d,
         Err(e) => return fail(&e, 1),
     };
-    let out = args.output.out.display();
     if not_made > 0 {
         report::say!(
             "error: sweep interrupted; the {made} runs made are in {out} ({not_made} not made, {})",
@@ -131,31 +147,7 @@ pub fn main(args: SweepArgs) -> ExitCode {
         );
         return ExitCode::FAILURE;
     }
-    match (shard, summary) {
-        (Some(s), _) => {
-            let r = s.samples();
-            report::say!(
-                "wrote shard {}/{} (samples {}..{}, {made} runs in {:.1} s on {threads} threads) to {out}",
-                s.index(),
-                s.count(),
-                r.start,
-                r.end,
-                ran.wall_s
-            );
-        }
-        (None, Some(summary)) => {
-            let bad: usize = summary
-                .groups
-                .iter()
-                .map(|g| g.diverged + g.invalid + g.failed)
-                .sum();
-            report::say!(
-                "wrote {out} ({made} runs in {:.1} s on {threads} threads; {bad} diverged, invalid or failed: see sweep.csv)",
-                ran.wall_s
-            );
-        }
-        (None, None) => unreachable!("a sweep that is no shard writes its summary"),
-    }
+    report::say!("{done}");
     ExitCode::SUCCESS
 }
 

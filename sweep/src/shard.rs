@@ -111,20 +111,30 @@ pub enum ShardArg {
     Auto(Option<u64>),
 }
 
-impl std::str::FromStr for ShardArg {
-    type Err = String;
+/// A `--shard` that is not `K/N`, `auto` or `auto/N`.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ShardArgError {
+    /// A part that should be a whole number.
+    #[error("`{0}` is not a whole number")]
+    NotNumber(String),
+    /// Neither form.
+    #[error("`{0}`: expected K/N (1 <= K <= N), auto or auto/N")]
+    Form(String),
+}
 
-    fn from_str(s: &str) -> Result<Self, String> {
+impl std::str::FromStr for ShardArg {
+    type Err = ShardArgError;
+
+    fn from_str(s: &str) -> Result<Self, ShardArgError> {
         let number = |t: &str| {
             t.parse::<u64>()
-                .map_err(|_| format!("`{t}` is not a whole number"))
+                .map_err(|_| ShardArgError::NotNumber(t.to_string()))
         };
-        let usage = "K/N (1 <= K <= N), auto or auto/N";
         match s.split_once('/') {
             None if s == "auto" => Ok(Self::Auto(None)),
             Some(("auto", n)) => Ok(Self::Auto(Some(number(n)?))),
             Some((k, n)) => Ok(Self::Fixed(number(k)?, number(n)?)),
-            None => Err(format!("`{s}`: expected {usage}")),
+            None => Err(ShardArgError::Form(s.to_string())),
         }
     }
 }
@@ -601,8 +611,8 @@ pub struct Merged {
     pub kept: crate::folder::Kept,
 }
 
-/// The manifest of shard folder `dir`.
-pub fn manifest(dir: &Path) -> Result<Manifest, MergeError> {
+/// The manifest of shard folder `dir`, and its text (for the lines of later errors).
+pub fn manifest(dir: &Path) -> Result<(Manifest, String), MergeError> {
     let path = dir.join(MANIFEST_FILE);
     let text = match gate::text(&path, gate::MAX_TEXT) {
         Err(gate::ReadError::Io(e)) if e.kind() == std::io::ErrorKind::NotFound => {
@@ -613,7 +623,7 @@ pub fn manifest(dir: &Path) -> Result<Manifest, MergeError> {
             cause,
         })?,
     };
-    parse_manifest(&text, &path)
+    Ok((parse_manifest(&text, &path)?, text))
 }
 
 /// Manifest text `text`, of the file `path` (for errors).
@@ -659,7 +669,7 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
     let first_dir = dirs.first().ok_or(MergeError::None)?.clone();
     // The sweep, from the first shard's kept files as they were checked; they must be exactly
     // what a sweep of it keeps (no other file rides along into the merged folder).
-    let first = manifest(&first_dir)?;
+    let (first, first_text) = manifest(&first_dir)?;
     let kept_error = |dir: &Path| {
         let dir = dir.to_path_buf();
         move |cause| MergeError::Kept { dir, cause }
@@ -677,15 +687,17 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
     let cut = |path: PathBuf, index: u64| {
         Shard::new(index, count, total).map_err(|cause| MergeError::Shard { path, cause })
     };
-    let mut shards: std::collections::BTreeMap<u64, (PathBuf, Manifest)> = Default::default();
+    let mut shards: std::collections::BTreeMap<u64, (PathBuf, Manifest, String)> =
+        Default::default();
     for dir in dirs {
-        let m = if *dir == first_dir {
-            first.clone()
+        // The first folder's manifest and kept files were read above.
+        let ((m, text), these) = if *dir == first_dir {
+            ((first.clone(), first_text.clone()), kept.clone())
         } else {
-            manifest(dir)?
+            let m = manifest(dir)?;
+            (m, crate::folder::check_kept(dir).map_err(kept_error(dir))?)
         };
         let path = dir.join(MANIFEST_FILE);
-        let these = crate::folder::check_kept(dir).map_err(kept_error(dir))?;
         let (_, list) = these.last().expect("the list of digests comes last");
         let spec_digest = hex(gate::digest(list));
         if spec_digest != m.spec_digest {
@@ -711,10 +723,7 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
         }
         if m.sweep != sweep.name {
             return Err(MergeError::Manifest {
-                line: scenario::field_line(
-                    &std::fs::read_to_string(&path).unwrap_or_default(),
-                    "sweep",
-                ),
+                line: scenario::field_line(&text, "sweep"),
                 path,
                 message: format!(
                     "`sweep = {:?}`, but its sweep.toml is `{}`",
@@ -757,7 +766,7 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
                 runs: m.runs,
             });
         }
-        if let Some((other, _)) = shards.get(&m.shard) {
+        if let Some((other, ..)) = shards.get(&m.shard) {
             return Err(MergeError::Repeated {
                 index: m.shard,
                 count,
@@ -765,7 +774,7 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
                 second: dir.clone(),
             });
         }
-        shards.insert(m.shard, (dir.clone(), m));
+        shards.insert(m.shard, (dir.clone(), m, text));
     }
     if shards.len() as u64 != count {
         let absent = (1..=count).filter(|k| !shards.contains_key(k));
@@ -781,7 +790,7 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
         });
     }
     let mut rows = Vec::with_capacity(sweep.jobs().len());
-    for (dir, m) in shards.values() {
+    for (dir, m, text) in shards.values() {
         let path = dir.join(ROWS_FILE);
         let bytes = gate::bytes(&path, MAX_ROWS_BYTES).map_err(|cause| MergeError::Read {
             path: path.clone(),
@@ -797,10 +806,7 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
         if made != m.made {
             let path = dir.join(MANIFEST_FILE);
             return Err(MergeError::Manifest {
-                line: scenario::field_line(
-                    &std::fs::read_to_string(&path).unwrap_or_default(),
-                    "made",
-                ),
+                line: scenario::field_line(text, "made"),
                 path,
                 message: format!("`made = {}`, but its rows have {made} runs made", m.made),
             });
@@ -827,8 +833,8 @@ pub fn read(dirs: &[PathBuf], binary_digest: &str) -> Result<Merged, MergeError>
         shards: count,
         threads: shards
             .values()
-            .fold(0, |t, (_, m)| t.saturating_add(m.threads)),
-        wall_s: shards.values().map(|(_, m)| m.wall_s).sum(),
+            .fold(0, |t, (_, m, _)| t.saturating_add(m.threads)),
+        wall_s: shards.values().map(|(_, m, _)| m.wall_s).sum(),
         kept,
     })
 }

@@ -316,7 +316,7 @@ mod shards {
             "3", "a/4", "3/", "/4", "auto/", "auto/x", "3/4/5", "-1/4", "",
         ] {
             let e = parse(bad).expect_err(bad);
-            assert!(!e.is_empty(), "{bad}");
+            assert!(!e.to_string().is_empty(), "{bad}");
         }
     }
 
